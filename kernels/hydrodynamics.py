@@ -1,0 +1,76 @@
+"""Water forces on one plate: buoyancy, pressure drag and skin friction (``wp.func``).
+
+Plate frame: x along the plate length, y its normal, z its height (hinge axis).
+
+Pressure drag acts against the normal velocity at ``Q`` quadrature points of the plate's
+mid-plane, each carrying ``c_q = 1/2 rho C_D S w_q`` (``w_q`` the normalised Gauss weight), so
+the force ``-c_q |u_q| u_q`` at point ``r_q`` both resists translation and, through its lever,
+rotation about the plate's length and height axes. The normal velocity at a point is
+``u_q = j_q . (v_n, omega_x, omega_z)`` with ``j_q = (1, -z_q, x_q)``.
+
+The drag is integrated implicitly (linearised backward Euler, the drag coefficient
+``b_q = c_q |u_q|`` frozen at the start of the substep): with ``K = sum_q b_q j_q j_q^T`` and
+``A`` the inverse generalised mass in the same three coordinates,
+
+    (I + dt K A) y = dt K x,        x' = x - M^-1 B y,
+
+which never reverses the flow at a point and is stable however large ``dt b / m`` is. For a
+plate translating normal to itself this is exact: ``v' = v / (1 + dt k |v|)`` is the closed
+form ``v(t) = v0 / (1 + k v0 t)`` sampled at the substeps.
+
+Skin friction ``-1/2 rho C_f S_wet |u_t| u_t`` (``S_wet`` both faces) acts on the tangential
+velocity of the plate centre, implicitly in the same way.
+"""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def buoyancy_force(volume: float, density: float, gravity: wp.vec3) -> wp.vec3:
+    """Archimedes: -rho V g (N, world), applied at the centre of buoyancy."""
+    return gravity * (-density * volume)
+
+
+@wp.func
+def implicit_plate_drag(
+    v: wp.vec3,
+    w: wp.vec3,
+    inv_mass: float,
+    inv_inertia: wp.mat33,
+    drag_point: wp.array2d(dtype=wp.vec3),
+    drag_area: wp.array2d(dtype=float),
+    plate: int,
+    pressure_coeff: float,
+    friction_coeff: float,
+    dt: float,
+):
+    """Velocities after one substep of drag.
+
+    ``v`` (m/s) plate velocity relative to the water, ``w`` (rad/s) angular velocity, both in
+    the plate frame. ``drag_point`` [P, Q] (m, plate frame) and ``drag_area`` [P, Q] (m^2, S w_q) the quadrature;
+    ``pressure_coeff`` (kg/m^3) 1/2 rho C_D; ``friction_coeff`` (kg/m) 1/2 rho C_f S_wet.
+    Returns (v', w').
+    """
+    x = wp.vec3(v[1], w[0], w[2])
+    K = wp.mat33(0.0)
+    for q in range(drag_point.shape[1]):
+        r = drag_point[plate, q]
+        j = wp.vec3(1.0, -r[2], r[0])
+        u = wp.dot(j, x)
+        K += wp.outer(j, j) * (pressure_coeff * drag_area[plate, q] * wp.abs(u))
+    A = wp.mat33(
+        inv_mass, 0.0, 0.0,
+        0.0, inv_inertia[0, 0], inv_inertia[0, 2],
+        0.0, inv_inertia[2, 0], inv_inertia[2, 2],
+    )  # fmt: skip
+    S = wp.identity(n=3, dtype=float) + K @ A * dt
+    y = wp.inverse(S) @ (K @ x) * dt
+    v_new = v - wp.vec3(0.0, y[0] * inv_mass, 0.0)
+    w_new = w - inv_inertia @ wp.vec3(y[1], 0.0, y[2])
+    # skin friction on the tangential (in-plane) velocity of the centre
+    ut = wp.vec3(v_new[0], 0.0, v_new[2])
+    shrink = 1.0 / (1.0 + dt * friction_coeff * wp.length(ut) * inv_mass)
+    v_new = wp.vec3(v_new[0] * shrink, v_new[1], v_new[2] * shrink)
+    return v_new, w_new

@@ -1,0 +1,143 @@
+"""XPBD joints (Mueller et al. 2020, "Detailed Rigid Body Simulation with Extended Position
+Based Dynamics"): positional and angular constraint projection, then the velocity update.
+
+Why XPBD: the fish is one closed loop of 12 plates (two fixed joints, ten hinges). A reduced-
+coordinate solver must cut the loop and add loop-closure constraints; XPBD works in maximal
+coordinates, where a closed loop is just more constraints, redundant ones included (the ten
+parallel hinge axes over-constrain the out-of-plane motion). With many small substeps and one
+Gauss-Seidel pass each, the joint error falls as dt^2 while the cost stays linear in the
+joint count; compliance is zero (rigid joints); hinge elasticity is an explicit torque
+(:mod:`.hinges`).
+
+Threads ``fish_id``: one thread walks the joints of its fish in order (Gauss-Seidel round the
+loop), so no two threads ever touch the same plate and the result is deterministic.
+"""
+
+import warp as wp
+
+from .rigid import generalized_inv_mass, rotate_by_impulse, world_inv_inertia_mul
+
+wp.set_module_options({"enable_backward": False})
+
+JOINT_FIXED = wp.constant(0)
+JOINT_HINGE = wp.constant(1)
+
+
+@wp.func
+def angular_impulse(dphi: wp.vec3, qp: wp.quat, qc: wp.quat, inv_Ip: wp.mat33, inv_Ic: wp.mat33) -> wp.vec3:
+    """Angular impulse-like correction (world) that removes the child's rotation error ``dphi``
+    (world, rad); the child turns by ``I_c^-1 p``, the parent by ``-I_p^-1 p``."""
+    theta = wp.length(dphi)
+    if theta < 1.0e-12:
+        return wp.vec3(0.0)
+    n = dphi / theta
+    wp_ = wp.dot(n, world_inv_inertia_mul(qp, inv_Ip, n))
+    wc = wp.dot(n, world_inv_inertia_mul(qc, inv_Ic, n))
+    return n * (-theta / (wp_ + wc))
+
+
+@wp.func
+def positional_impulse(
+    xp: wp.vec3,
+    qp: wp.quat,
+    xc: wp.vec3,
+    qc: wp.quat,
+    rp: wp.vec3,
+    rc: wp.vec3,
+    inv_mp: float,
+    inv_mc: float,
+    inv_Ip: wp.mat33,
+    inv_Ic: wp.mat33,
+) -> wp.vec3:
+    """Positional correction (world, kg m) that brings the anchor ``xc + rc`` onto ``xp + rp``
+    (``rp``, ``rc`` world levers); the child moves by ``+p``, the parent by ``-p``."""
+    d = (xc + rc) - (xp + rp)
+    c = wp.length(d)
+    if c < 1.0e-12:
+        return wp.vec3(0.0)
+    n = d / c
+    wsum = generalized_inv_mass(qp, inv_mp, inv_Ip, rp, n) + generalized_inv_mass(qc, inv_mc, inv_Ic, rc, n)
+    return n * (-c / wsum)
+
+
+@wp.func
+def rotation_error(qp: wp.quat, qc: wp.quat, joint_type: int, rel_rest: wp.quat, axis_p: wp.vec3, axis_c: wp.vec3):
+    """World rotation vector (rad) by which the child is off its constrained orientation."""
+    if joint_type == JOINT_HINGE:
+        return wp.cross(wp.quat_rotate(qp, axis_p), wp.quat_rotate(qc, axis_c))
+    qe = qc * wp.quat_inverse(qp * rel_rest)
+    dphi = wp.vec3(qe[0], qe[1], qe[2]) * 2.0
+    if qe[3] < 0.0:
+        dphi = -dphi
+    return dphi
+
+
+@wp.kernel
+def solve_joints(
+    # model in
+    plate_mass: wp.array(dtype=float),
+    plate_inv_inertia: wp.array(dtype=wp.mat33),
+    joint_type: wp.array(dtype=int),
+    joint_parent: wp.array(dtype=int),
+    joint_child: wp.array(dtype=int),
+    joint_anchor_parent: wp.array(dtype=wp.vec3),
+    joint_anchor_child: wp.array(dtype=wp.vec3),
+    joint_rel_rest: wp.array(dtype=wp.quat),
+    joint_axis_parent: wp.array(dtype=wp.vec3),
+    joint_axis_child: wp.array(dtype=wp.vec3),
+    iterations: int,
+    dt: float,
+    # state in/out: predicted poses and velocities in, projected ones out
+    plate_q: wp.array2d(dtype=wp.transform),
+    plate_v: wp.array2d(dtype=wp.vec3),
+    plate_w: wp.array2d(dtype=wp.vec3),
+):
+    fish_id = wp.tid()
+    inv_dt = 1.0 / dt
+    for _it in range(iterations):
+        for j in range(joint_type.shape[0]):
+            par = joint_parent[j]
+            chi = joint_child[j]
+            Xp = plate_q[fish_id, par]
+            Xc = plate_q[fish_id, chi]
+            xp = wp.transform_get_translation(Xp)
+            qp = wp.transform_get_rotation(Xp)
+            xc = wp.transform_get_translation(Xc)
+            qc = wp.transform_get_rotation(Xc)
+            vp = plate_v[fish_id, par]
+            wpa = plate_w[fish_id, par]
+            vc = plate_v[fish_id, chi]
+            wc = plate_w[fish_id, chi]
+            inv_mp = 1.0 / plate_mass[par]
+            inv_mc = 1.0 / plate_mass[chi]
+            inv_Ip = plate_inv_inertia[par]
+            inv_Ic = plate_inv_inertia[chi]
+
+            # anchors coincide
+            rp = wp.quat_rotate(qp, joint_anchor_parent[j])
+            rc = wp.quat_rotate(qc, joint_anchor_child[j])
+            p = positional_impulse(xp, qp, xc, qc, rp, rc, inv_mp, inv_mc, inv_Ip, inv_Ic)
+            dxc = p * inv_mc
+            dxp = -p * inv_mp
+            dphic = world_inv_inertia_mul(qc, inv_Ic, wp.cross(rc, p))
+            dphip = -world_inv_inertia_mul(qp, inv_Ip, wp.cross(rp, p))
+            xc = xc + dxc
+            xp = xp + dxp
+            qc = rotate_by_impulse(qc, dphic)
+            qp = rotate_by_impulse(qp, dphip)
+            # orientations (hinge: axes aligned; fixed: relative rotation at rest)
+            dphi = rotation_error(qp, qc, joint_type[j], joint_rel_rest[j], joint_axis_parent[j], joint_axis_child[j])
+            pa = angular_impulse(dphi, qp, qc, inv_Ip, inv_Ic)
+            dac = world_inv_inertia_mul(qc, inv_Ic, pa)
+            dap = -world_inv_inertia_mul(qp, inv_Ip, pa)
+            qc = rotate_by_impulse(qc, dac)
+            qp = rotate_by_impulse(qp, dap)
+
+            # XPBD velocity update v = (x - x_prev) / dt, accumulated correction by correction
+            # (the same in exact arithmetic, but free of the float32 rounding of x / dt)
+            plate_q[fish_id, par] = wp.transform(xp, qp)
+            plate_q[fish_id, chi] = wp.transform(xc, qc)
+            plate_v[fish_id, par] = vp + dxp * inv_dt
+            plate_v[fish_id, chi] = vc + dxc * inv_dt
+            plate_w[fish_id, par] = wpa + (dphip + dap) * inv_dt
+            plate_w[fish_id, chi] = wc + (dphic + dac) * inv_dt

@@ -1,0 +1,37 @@
+"""Rigid-body kinematics of one plate (pure ``wp.func``s).
+
+Conventions: quaternions are (x, y, z, w); angular velocities are world-frame (rad/s);
+``inv_inertia`` is the inverse inertia tensor about the centre of mass in the plate frame
+(1/(kg m^2)).
+"""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.func
+def integrate_rotation(q: wp.quat, omega: wp.vec3, dt: float) -> wp.quat:
+    """q + dt/2 [omega, 0] q, renormalised (world-frame omega, rad/s)."""
+    dq = wp.quat(omega[0], omega[1], omega[2], 0.0) * q
+    return wp.normalize(q + dq * (0.5 * dt))
+
+
+@wp.func
+def rotate_by_impulse(q: wp.quat, dphi: wp.vec3) -> wp.quat:
+    """Apply a small world-frame rotation vector dphi (rad) to q (XPBD correction)."""
+    dq = wp.quat(dphi[0], dphi[1], dphi[2], 0.0) * q
+    return wp.normalize(q + dq * 0.5)
+
+
+@wp.func
+def world_inv_inertia_mul(q: wp.quat, inv_inertia: wp.mat33, v: wp.vec3) -> wp.vec3:
+    """(R I^-1 R^T) v for a world-frame vector v."""
+    return wp.quat_rotate(q, inv_inertia @ wp.quat_rotate_inv(q, v))
+
+
+@wp.func
+def generalized_inv_mass(q: wp.quat, inv_mass: float, inv_inertia: wp.mat33, r: wp.vec3, n: wp.vec3) -> float:
+    """w = 1/m + (r x n) . I_w^-1 (r x n) for a world lever r and world direction n."""
+    rn = wp.quat_rotate_inv(q, wp.cross(r, n))
+    return inv_mass + wp.dot(rn, inv_inertia @ rn)

@@ -1,0 +1,1 @@
+"""Scene files shipped with warpfish (``fukumoto2009.toml``: the paper's fish)."""

@@ -1,0 +1,150 @@
+"""The fish's body: springs, joints, momentum, the paper's drive, convergence, batching."""
+
+from __future__ import annotations
+
+import numpy as np
+from helpers import run, set_velocity
+
+import warpfish
+from warpfish import ModelBuilder
+from warpfish.analysis import joint_errors, summarize
+from warpfish.geometry import quat_rotate
+
+NO_WATER = {"enabled": False}
+NO_GRAVITY = {"gravity": [0.0, 0.0, 0.0]}
+
+
+def test_two_plates_on_a_spring_oscillate_at_the_analytic_frequency(device):
+    """omega = sqrt(k / mu), mu = m1 m2 / (m1 + m2); no water, no gravity, no damping."""
+    b = ModelBuilder(gravity=(0.0, 0.0, 0.0))
+    b.water["enabled"] = False
+    ident = np.array([0.0, 0.0, 0.0, 1.0])
+    a = b.add_plate("A", (0.06, 0.005, 0.1), 1000.0, np.array([0.0, 0.0, 0.0]), ident)
+    c = b.add_plate("B", (0.09, 0.005, 0.1), 1000.0, np.array([0.0, 0.1, 0.0]), ident)
+    k = 100.0
+    b.add_muscle(a, [0.0, 0.0, 0.0], c, [0.0, 0.1, 0.0], k, 0.0, natural_length=0.09)
+    model = b.finalize(device, 1)
+    m1, m2 = model.plate_mass.numpy()
+    omega = np.sqrt(k * (m1 + m2) / (m1 * m2))
+    gaps, times = [], []
+
+    def record(s, t):
+        p = s.plate_q.numpy()[0, :, :3]
+        gaps.append(p[1, 1] - p[0, 1] - 0.09)
+        times.append(t)
+
+    run(model, model.state(), 1.0, 1e-4, record=record)
+    gaps, times = np.asarray(gaps), np.asarray(times)
+    # upward zero crossings, linearly interpolated
+    i = np.where((gaps[:-1] < 0) & (gaps[1:] >= 0))[0]
+    tc = times[i] - gaps[i] * (times[i + 1] - times[i]) / (gaps[i + 1] - gaps[i])
+    period = np.diff(tc).mean()
+    assert len(tc) > 10
+    np.testing.assert_allclose(2 * np.pi / period, omega, rtol=0.01)
+    np.testing.assert_allclose(np.abs(gaps).max(), 0.01, rtol=0.02)  # undamped: amplitude kept
+
+
+def _momenta(model, state):
+    """Linear (kg m/s) and angular momentum about the world origin (kg m^2/s) of fish 0."""
+    m = model.plate_mass.numpy().astype(np.float64)
+    inertia = model.plate_inertia.numpy().astype(np.float64)
+    q = state.plate_q.numpy()[0].astype(np.float64)
+    v = state.plate_v.numpy()[0].astype(np.float64)
+    w = state.plate_w.numpy()[0].astype(np.float64)
+    x, quat = q[:, :3], q[:, 3:]
+    P = (m[:, None] * v).sum(0)
+    wl = quat_rotate(quat * [-1, -1, -1, 1], w)  # into the plate frames
+    spin = quat_rotate(quat, np.einsum("pij,pj->pi", inertia, wl))
+    L = (np.cross(x, m[:, None] * v) + spin).sum(0)
+    return P, L
+
+
+def test_free_fish_conserves_momentum(device, make_scene):
+    """No water, no gravity, no muscles: a moving, spinning fish keeps P and L."""
+    scene = make_scene(water=NO_WATER, world=NO_GRAVITY, muscles={"stiffness": 0.0, "damping": 0.0})
+    model = warpfish.build_model(scene, 1, device)
+    state = model.state()
+    x = state.positions()[0].astype(np.float64)
+    mass = model.plate_mass.numpy()
+    com = (mass[:, None] * x).sum(0) / mass.sum()
+    v0 = np.array([0.3, -0.1, 0.05])
+    w0 = np.array([0.5, -1.0, 4.0])  # tumbling: spin about every axis
+    v = v0 + np.cross(w0, x - com)
+    # plus an internal bend so that the hinges work: the tail plates swing sideways
+    v[[4, 5, 10, 11], 1] += 0.2
+    set_velocity(state, v=v[None], w=np.tile(w0, (1, len(x), 1)))
+    P0, L0 = _momenta(model, state)
+    state = run(model, state, 2.0, scene["solver"]["dt"], iterations=scene["solver"]["iterations"])
+    P1, L1 = _momenta(model, state)
+    assert np.isfinite(P1).all()
+    np.testing.assert_allclose(P1, P0, atol=1e-4 * np.linalg.norm(P0))
+    np.testing.assert_allclose(L1, L0, atol=2e-3 * np.linalg.norm(L0))
+    moved = np.linalg.norm(state.positions()[0].mean(0) - x.mean(0))
+    assert moved > 0.3  # it did travel
+
+
+def _swim(scene, device, seconds, **drive):
+    model = warpfish.build_model(scene, 1, device)
+    traj = warpfish.simulate(model, scene, seconds, **drive)
+    return model, traj
+
+
+def test_joints_stay_closed_at_full_drive(device, make_scene):
+    """Square drive at the largest amplitude the scene schema allows in practice (alpha 0.25)."""
+    scene = make_scene(drive={"amplitude": 0.25, "phase_lag": 0.8})
+    model, traj = _swim(scene, device, 3.0, fps=1000.0)
+    err = joint_errors(model, traj.plate_pos, traj.plate_quat)
+    assert err.max() < 1e-4
+    # control: the drive bent the hinges a lot
+    s = summarize(traj, model)
+    assert s.tail_amplitude[0] > 0.03
+
+
+def test_paper_drive_swings_the_tail_more_than_the_head(device, make_scene):
+    """The paper's synchronous square drive bends the body; the tail tip swings more (Fig. 4)."""
+    scene = make_scene()
+    model, traj = _swim(scene, device, 3.0)
+    s = summarize(traj, model)
+    assert s.tail_amplitude[0] > 0.02  # the body bends: 2 cm peak-to-peak at least
+    assert s.tail_amplitude[0] > 1.2 * s.head_amplitude[0]
+    # control: without drive nothing moves
+    still = summarize(_swim(scene, device, 1.0, amplitude=0.0)[1], model)
+    assert still.tail_amplitude[0] < 1e-5
+
+
+def test_halving_dt_changes_distance_by_under_two_percent(device, make_scene):
+    """Travelling-wave drive, 5 s: distance swum at dt and dt/2 agree to 2 %."""
+    dists = []
+    for dt in (5e-4, 2.5e-4):
+        scene = make_scene(solver={"dt": dt}, drive={"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15})
+        model, traj = _swim(scene, device, 5.0, fps=20.0)
+        mass = model.plate_mass.numpy()
+        com = np.einsum("fp,p->f", traj.plate_pos[:, 0, :, 0], mass) / mass.sum()
+        dists.append(com[-1] - com[0])
+    assert dists[0] > 0.1  # it swims forward, > 10 cm
+    assert abs(dists[0] - dists[1]) < 0.02 * abs(dists[1])
+
+
+def test_fish_in_a_batch_moves_as_when_alone(device, make_scene):
+    """Fish k of a batch of 4 (each with its own drive) equals the same fish simulated alone."""
+    scene = make_scene(drive={"waveform": "sine"})
+    n = 4
+    lags = np.array([0.0, 0.5, 1.0, -0.7])
+    freqs = np.array([1.5, 2.0, 2.5, 3.0])
+    batch = warpfish.build_model(scene, n, device)
+    tb = warpfish.simulate(batch, scene, 1.0, phase_lag=lags, frequency=freqs, fps=50.0)
+    origins = warpfish.fish.fish_origins(scene, n)
+    for k in (0, 2, 3):
+        alone = warpfish.fish_builder(scene).finalize(device, 1, origins[k : k + 1])
+        ta = warpfish.simulate(alone, scene, 1.0, phase_lag=lags[k], frequency=freqs[k], fps=50.0)
+        np.testing.assert_array_equal(ta.plate_pos[:, 0], tb.plate_pos[:, k])
+        np.testing.assert_array_equal(ta.plate_quat[:, 0], tb.plate_quat[:, k])
+    # and the fish really differ from each other
+    assert np.abs(tb.plate_pos[-1, 1] - tb.plate_pos[-1, 2] + origins[2, :3] - origins[1, :3]).max() > 1e-3
+
+
+def test_same_inputs_same_trajectory(device, make_scene):
+    scene = make_scene(drive={"phase_lag": 0.6})
+    runs = [_swim(scene, device, 0.5)[1] for _ in range(2)]
+    np.testing.assert_array_equal(runs[0].plate_pos, runs[1].plate_pos)
+    np.testing.assert_array_equal(runs[0].plate_quat, runs[1].plate_quat)

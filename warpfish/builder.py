@@ -1,0 +1,276 @@
+"""``ModelBuilder``: collect plates, joints and muscles of one fish, then ``finalize()`` the
+model of ``fish_count`` copies into device arrays.
+
+Positions given to ``add_*`` are in the fish frame (m); the builder converts them to plate
+frames. Mass properties come from the plate's mesh (trimesh), so a plate of any shape gets
+its full inertia tensor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+import warp as wp
+
+from .geometry import quat_conj, quat_mul, quat_rotate
+from .model import JOINT_FIXED, JOINT_HINGE, Model
+
+__all__ = ["ModelBuilder"]
+
+_MAX_PER_PLATE = 2
+
+
+@dataclass
+class _Plate:
+    name: str
+    mesh: trimesh.Trimesh
+    density: float
+    pos: np.ndarray  # centre of mass, fish frame
+    quat: np.ndarray  # plate frame -> fish frame
+    size: np.ndarray  # length, thickness, height
+
+
+@dataclass
+class ModelBuilder:
+    """Accumulates one fish; ``finalize`` replicates it ``fish_count`` times."""
+
+    plates: list[_Plate] = field(default_factory=list)
+    joints: list[dict] = field(default_factory=list)
+    muscles: list[dict] = field(default_factory=list)
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    water: dict = field(
+        default_factory=lambda: {
+            "enabled": True,
+            "density": 1000.0,
+            "drag_coefficient": 1.98,
+            "friction_coefficient": 0.02,
+            "current": (0.0, 0.0, 0.0),
+            "quadrature": (4, 2),
+        }
+    )
+    body_length: float = 0.0
+
+    # -- plates --------------------------------------------------------------------------
+    def add_plate(
+        self,
+        name: str,
+        size: tuple[float, float, float],
+        density: float,
+        pos: np.ndarray,
+        quat: np.ndarray,
+        mesh: trimesh.Trimesh | None = None,
+    ) -> int:
+        """Add a plate; returns its index.
+
+        ``size`` (length, thickness, height) in m, along the plate frame's x, y, z; ``density``
+        kg/m^3; ``pos`` (m) its centre in the fish frame, ``quat`` (x, y, z, w) its frame's
+        orientation. ``mesh`` (plate frame, m) defaults to the box of ``size``; the drag model
+        always treats the plate as a flat plate of ``size``.
+        """
+        if density <= 0:
+            raise ValueError(f"plate {name}: density must be > 0, got {density}")
+        if mesh is None:
+            mesh = trimesh.creation.box(extents=size)
+        if not mesh.is_volume:
+            raise ValueError(f"plate {name}: mesh is not a closed volume")
+        # the plate frame sits at the centre of mass
+        mesh = mesh.copy()
+        com = np.asarray(mesh.center_mass, float)
+        mesh.apply_translation(-com)
+        quat = np.asarray(quat, float) / np.linalg.norm(quat)
+        pos = np.asarray(pos, float) + quat_rotate(quat, com)
+        self.plates.append(_Plate(name, mesh, float(density), pos, quat, np.asarray(size, float)))
+        return len(self.plates) - 1
+
+    def _to_plate(self, plate: int, point: np.ndarray) -> np.ndarray:
+        pl = self.plates[plate]
+        return quat_rotate(quat_conj(pl.quat), np.asarray(point, float) - pl.pos)
+
+    # -- joints --------------------------------------------------------------------------
+    def add_joint(
+        self,
+        kind: str,
+        parent: int,
+        child: int,
+        anchor: np.ndarray,
+        axis: np.ndarray = (0.0, 0.0, 1.0),
+        stiffness: float = 0.0,
+        damping: float = 0.0,
+    ) -> int:
+        """Join two plates at ``anchor`` (m, fish frame). ``kind`` "fixed" or "hinge" (about
+        ``axis``, fish frame, with ``stiffness`` N m/rad and ``damping`` N m s/rad)."""
+        if kind not in ("fixed", "hinge"):
+            raise ValueError(f"unknown joint kind {kind!r}")
+        qp, qc = self.plates[parent].quat, self.plates[child].quat
+        axis = np.asarray(axis, float) / np.linalg.norm(axis)
+        self.joints.append(
+            {
+                "type": JOINT_HINGE if kind == "hinge" else JOINT_FIXED,
+                "parent": parent,
+                "child": child,
+                "anchor_parent": self._to_plate(parent, anchor),
+                "anchor_child": self._to_plate(child, anchor),
+                "rel_rest": quat_mul(quat_conj(qp), qc),
+                "axis_parent": quat_rotate(quat_conj(qp), axis),
+                "axis_child": quat_rotate(quat_conj(qc), axis),
+                "stiffness": float(stiffness),
+                "damping": float(damping),
+            }
+        )
+        return len(self.joints) - 1
+
+    # -- muscles -------------------------------------------------------------------------
+    def add_muscle(
+        self,
+        plate_a: int,
+        point_a: np.ndarray,
+        plate_b: int,
+        point_b: np.ndarray,
+        stiffness: float,
+        damping: float,
+        natural_length: float | None = None,
+        pair: int = 0,
+        sign: float = 1.0,
+    ) -> int:
+        """A damped spring from ``point_a`` on ``plate_a`` to ``point_b`` on ``plate_b`` (m, fish
+        frame). ``natural_length`` defaults to the current distance. ``pair`` and ``sign``
+        (+1 a-b, -1 c-d) tell the drive how to alternate it."""
+        length = float(np.linalg.norm(np.asarray(point_b, float) - np.asarray(point_a, float)))
+        self.muscles.append(
+            {
+                "plate_a": plate_a,
+                "plate_b": plate_b,
+                "anchor_a": self._to_plate(plate_a, point_a),
+                "anchor_b": self._to_plate(plate_b, point_b),
+                "natural_length": length if natural_length is None else float(natural_length),
+                "stiffness": float(stiffness),
+                "damping": float(damping),
+                "pair": int(pair),
+                "sign": float(sign),
+            }
+        )
+        return len(self.muscles) - 1
+
+    # -- finalize ------------------------------------------------------------------------
+    def finalize(
+        self,
+        device: wp.context.Device | str | None = None,
+        fish_count: int = 1,
+        fish_origin: np.ndarray | None = None,
+    ) -> Model:
+        """Upload ``fish_count`` copies of the fish. ``fish_origin`` [fish_count, 7] places
+        each fish frame in the world (position m, quaternion xyzw); default: all at the origin."""
+        device = wp.get_device(device)
+        P, J, M = len(self.plates), len(self.joints), len(self.muscles)
+        if P == 0:
+            raise ValueError("a fish needs at least one plate")
+        if fish_origin is None:
+            fish_origin = np.tile([0, 0, 0, 0, 0, 0, 1.0], (fish_count, 1))
+        fish_origin = np.asarray(fish_origin, dtype=np.float64).reshape(fish_count, 7)
+
+        mass, inertia, volume, cob, rest, size = [], [], [], [], [], []
+        for pl in self.plates:
+            mesh = pl.mesh.copy()
+            mesh.density = pl.density
+            mass.append(mesh.mass)
+            inertia.append(np.asarray(mesh.moment_inertia))  # about the centre of mass
+            volume.append(mesh.volume)
+            # centre of buoyancy = centroid of the displaced volume, which for a uniform plate is
+            # its centre of mass, the plate frame's origin (the kernel takes any offset)
+            cob.append(np.zeros(3))
+            rest.append(np.concatenate([pl.pos, pl.quat]))
+            size.append(pl.size)
+        inertia = np.asarray(inertia)
+
+        nl, nh = self.water["quadrature"]
+        gl, wl = np.polynomial.legendre.leggauss(nl)
+        gh, wh = np.polynomial.legendre.leggauss(nh)
+        drag_point = np.zeros((P, nl * nh, 3))
+        drag_area = np.zeros((P, nl * nh))
+        for i, s in enumerate(size):
+            length, _, height = s
+            pts = [(0.5 * length * a, 0.0, 0.5 * height * b) for a in gl for b in gh]
+            wts = [0.25 * wa * wb for wa in wl for wb in wh]
+            drag_point[i] = pts
+            drag_area[i] = np.asarray(wts) * length * height
+        friction_area = np.array([2.0 * s[0] * s[2] for s in size])
+
+        plate_muscles = -np.ones((P, _MAX_PER_PLATE), dtype=np.int32)
+        plate_joints = -np.ones((P, _MAX_PER_PLATE), dtype=np.int32)
+
+        def attach(table: np.ndarray, plate: int, idx: int, what: str) -> None:
+            free = np.where(table[plate] < 0)[0]
+            if len(free) == 0:
+                raise ValueError(f"plate {self.plates[plate].name}: more than {_MAX_PER_PLATE} {what} attached")
+            table[plate, free[0]] = idx
+
+        for m, mu in enumerate(self.muscles):
+            attach(plate_muscles, mu["plate_a"], m, "muscles")
+            attach(plate_muscles, mu["plate_b"], m, "muscles")
+        for j, jt in enumerate(self.joints):
+            if jt["type"] == JOINT_HINGE:
+                attach(plate_joints, jt["parent"], j, "hinges")
+                attach(plate_joints, jt["child"], j, "hinges")
+
+        def arr(values, dtype, shape=None):
+            a = np.asarray(values, dtype=np.float32 if dtype is not int else np.int32)
+            if shape is not None:
+                a = a.reshape(shape)
+            return wp.array(a, dtype=dtype, device=device)
+
+        def col(items, key, dtype, width=None):
+            shape = (len(items),) if width is None else (len(items), width)
+            if not items:
+                return wp.zeros(len(items), dtype=dtype, device=device)
+            return arr([it[key] for it in items], dtype, shape)
+
+        w = self.water
+        return Model(
+            device=device,
+            fish_count=fish_count,
+            plate_count=P,
+            joint_count=J,
+            muscle_count=M,
+            plate_names=[pl.name for pl in self.plates],
+            plate_mass=arr(mass, float),
+            plate_inertia=arr(inertia, wp.mat33),
+            plate_inv_inertia=arr(np.linalg.inv(inertia), wp.mat33),
+            plate_volume=arr(volume, float),
+            plate_cob=arr(cob, wp.vec3),
+            plate_friction_area=arr(friction_area, float),
+            plate_muscles=arr(plate_muscles, int),
+            plate_joints=arr(plate_joints, int),
+            plate_size=np.asarray(size),
+            plate_rest=np.asarray(rest),
+            drag_point=arr(drag_point, wp.vec3),
+            drag_area=arr(drag_area, float),
+            joint_type=col(self.joints, "type", int),
+            joint_parent=col(self.joints, "parent", int),
+            joint_child=col(self.joints, "child", int),
+            joint_anchor_parent=col(self.joints, "anchor_parent", wp.vec3, 3),
+            joint_anchor_child=col(self.joints, "anchor_child", wp.vec3, 3),
+            joint_rel_rest=col(self.joints, "rel_rest", wp.quat, 4),
+            joint_axis_parent=col(self.joints, "axis_parent", wp.vec3, 3),
+            joint_axis_child=col(self.joints, "axis_child", wp.vec3, 3),
+            joint_stiffness=col(self.joints, "stiffness", float),
+            joint_damping=col(self.joints, "damping", float),
+            muscle_plate_a=col(self.muscles, "plate_a", int),
+            muscle_plate_b=col(self.muscles, "plate_b", int),
+            muscle_anchor_a=col(self.muscles, "anchor_a", wp.vec3, 3),
+            muscle_anchor_b=col(self.muscles, "anchor_b", wp.vec3, 3),
+            muscle_natural_length=col(self.muscles, "natural_length", float),
+            muscle_stiffness=col(self.muscles, "stiffness", float),
+            muscle_damping=col(self.muscles, "damping", float),
+            muscle_pair=col(self.muscles, "pair", int),
+            muscle_sign=col(self.muscles, "sign", float),
+            fish_origin=fish_origin,
+            gravity=tuple(float(g) for g in self.gravity),
+            water_enabled=bool(w["enabled"]),
+            water_density=float(w["density"]),
+            water_drag_coefficient=float(w["drag_coefficient"]),
+            water_friction_coefficient=float(w["friction_coefficient"]),
+            water_current=tuple(float(c) for c in w["current"]),
+            body_length=float(self.body_length),
+        )

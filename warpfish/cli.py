@@ -1,0 +1,93 @@
+"""The ``warpfish`` command line: ``warpfish simulate SCENE --out DIR``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def default_device() -> str:
+    """``cuda`` when Warp sees a GPU, else ``cpu``."""
+    import warp as wp
+
+    return "cuda" if wp.get_cuda_device_count() > 0 else "cpu"
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    import warp as wp
+
+    from .analysis import summarize
+    from .fish import build_model
+    from .plots import plot_midline
+    from .scene import load_scene
+    from .simulate import simulate
+
+    scene = load_scene(args.scene)
+    device = args.device or default_device()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model = build_model(scene, args.fish, device)
+    d = scene["drive"]
+    freq = d["frequency"] if args.frequency is None else args.frequency
+    traj = simulate(
+        model,
+        scene,
+        args.seconds,
+        waveform=args.drive,
+        frequency=freq,
+        amplitude=args.amplitude,
+        phase_lag=args.phase_lag,
+        fps=args.fps,
+    )
+    wp.synchronize()
+    traj.save(out / "trajectory.npz")
+    summary = summarize(traj, model)
+    plot_midline(traj, summary, out / "midline.png", freq)
+    f = 0
+    print(
+        f"tail/head amplitude ratio {summary.amplitude_ratio[f]:.2f} "
+        f"(tail {summary.tail_amplitude[f] * 1000:.1f} mm, head {summary.head_amplitude[f] * 1000:.1f} mm), "
+        f"mean forward speed {summary.speed_bl[f]:.3f} body lengths/s ({summary.speed[f] * 1000:.1f} mm/s), "
+        f"constraint error {summary.joint_error.max() * 1000:.4f} mm "
+        f"[{args.fish} fish, {args.seconds:g} s, {device}; wrote {out}/trajectory.npz, {out}/midline.png]"
+    )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="warpfish", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("simulate", help="the paper's open-loop experiment: drive the muscles, record the swim")
+    s.add_argument("scene", help="scene TOML file (a bare name is looked up among the installed scenes)")
+    s.add_argument("--out", required=True, help="output directory (trajectory.npz, midline.png)")
+    s.add_argument("--seconds", type=float, default=4.0, help="simulated time (s), default 4")
+    s.add_argument("--frequency", type=float, default=None, help="drive frequency (Hz), default [drive] frequency")
+    s.add_argument("--phase-lag", type=float, default=None, help="phase lag between pairs (rad); 0 = synchronous")
+    s.add_argument("--amplitude", type=float, default=None, help="alpha, fraction of the natural length")
+    s.add_argument("--drive", choices=("square", "sine"), default=None, help="drive waveform")
+    s.add_argument("--fish", type=int, default=1, help="number of fish simulated together (same drive)")
+    s.add_argument("--fps", type=float, default=100.0, help="recorded frames per second")
+    s.add_argument("--device", default=None, help="Warp device (cpu, cuda, cuda:0); default: cuda if present")
+    s.set_defaults(func=_simulate)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .scene import SceneError
+
+    args = build_parser().parse_args(argv)
+    if getattr(args, "fish", 1) < 1:
+        print("warpfish: --fish must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except SceneError as exc:
+        print(f"warpfish: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

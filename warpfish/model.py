@@ -1,0 +1,157 @@
+"""``Model`` (static arrays), ``State`` (what changes), ``Control`` (what the brain sets).
+
+All fish of a model share one morphology: per-plate, per-joint and per-muscle arrays have
+no fish dimension; state and control arrays are ``[fish_count, ...]``. Frames: world Z up;
+each plate's frame sits at its centre of mass with x along the plate length, y along its
+normal and z along its height (the hinge axis). Quaternions are (x, y, z, w).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+__all__ = ["Control", "Model", "State", "JOINT_FIXED", "JOINT_HINGE"]
+
+JOINT_FIXED = 0
+JOINT_HINGE = 1
+
+
+@dataclass
+class State:
+    """Time-varying state of every plate of every fish.
+
+    - ``plate_q`` [fish, plate] ``wp.transform``: pose of the plate frame (m, world).
+    - ``plate_v`` [fish, plate] ``wp.vec3``: centre-of-mass velocity (m/s, world).
+    - ``plate_w`` [fish, plate] ``wp.vec3``: angular velocity (rad/s, world).
+    """
+
+    plate_q: wp.array
+    plate_v: wp.array
+    plate_w: wp.array
+
+    def assign(self, other: State) -> None:
+        """Copy ``other`` into this state (device to device)."""
+        self.plate_q.assign(other.plate_q)
+        self.plate_v.assign(other.plate_v)
+        self.plate_w.assign(other.plate_w)
+
+    def positions(self) -> np.ndarray:
+        """Plate centres [fish, plate, 3] (m), host copy."""
+        return self.plate_q.numpy()[..., :3].copy()
+
+    def quaternions(self) -> np.ndarray:
+        """Plate orientations [fish, plate, 4] (x, y, z, w), host copy."""
+        return self.plate_q.numpy()[..., 3:].copy()
+
+
+@dataclass
+class Control:
+    """What the controller sets: ``muscle_rest_length`` [fish, muscle] (m)."""
+
+    muscle_rest_length: wp.array
+
+
+@dataclass
+class Model:
+    """Static description of ``fish_count`` identical fish (device arrays, SI units).
+
+    Plates [plate_count]: ``plate_mass`` (kg), ``plate_inertia`` / ``plate_inv_inertia``
+    (``wp.mat33``, kg m^2 and its inverse, about the centre of mass, plate frame),
+    ``plate_volume`` (m^3), ``plate_cob`` (``vec3``, m: centre of buoyancy, plate frame),
+    ``plate_size`` (host ``[P, 3]``: length, thickness, height, m), ``plate_friction_area``
+    (m^2, wetted area of both faces), ``plate_rest`` (host ``[P, 7]``: pose in the fish frame),
+    ``plate_muscles`` / ``plate_joints`` ([P, 2] int, -1 padded: what acts on each plate).
+
+    Drag quadrature [plate_count, Q]: ``drag_point`` (``vec3``, m, plate frame),
+    ``drag_area`` (m^2: plate area times the normalised Gauss weight).
+
+    Joints [joint_count]: ``joint_type`` (0 fixed, 1 hinge), ``joint_parent``,
+    ``joint_child``, ``joint_anchor_parent`` / ``joint_anchor_child`` (m, plate frames),
+    ``joint_rel_rest`` (quat: q_parent^-1 q_child at rest), ``joint_axis_parent`` /
+    ``joint_axis_child`` (hinge axis, plate frames), ``joint_stiffness`` (N m/rad),
+    ``joint_damping`` (N m s/rad).
+
+    Muscles [muscle_count]: ``muscle_plate_a`` / ``muscle_plate_b``, ``muscle_anchor_a`` /
+    ``muscle_anchor_b`` (m, plate frames), ``muscle_natural_length`` (m),
+    ``muscle_stiffness`` (N/m), ``muscle_damping`` (N s/m), ``muscle_pair`` (pair index,
+    head to tail), ``muscle_sign`` (+1 a-b, -1 c-d).
+
+    Fish [fish_count]: ``fish_origin`` (host ``[N, 7]``: pose of each fish frame in the world).
+    World: ``gravity`` (m/s^2), ``water_*`` (see the scene's ``[water]`` table).
+    """
+
+    device: wp.context.Device
+    fish_count: int
+    plate_count: int
+    joint_count: int
+    muscle_count: int
+    plate_names: list[str]
+    plate_mass: wp.array
+    plate_inertia: wp.array
+    plate_inv_inertia: wp.array
+    plate_volume: wp.array
+    plate_cob: wp.array
+    plate_friction_area: wp.array
+    plate_muscles: wp.array
+    plate_joints: wp.array
+    plate_size: np.ndarray
+    plate_rest: np.ndarray
+    drag_point: wp.array
+    drag_area: wp.array
+    joint_type: wp.array
+    joint_parent: wp.array
+    joint_child: wp.array
+    joint_anchor_parent: wp.array
+    joint_anchor_child: wp.array
+    joint_rel_rest: wp.array
+    joint_axis_parent: wp.array
+    joint_axis_child: wp.array
+    joint_stiffness: wp.array
+    joint_damping: wp.array
+    muscle_plate_a: wp.array
+    muscle_plate_b: wp.array
+    muscle_anchor_a: wp.array
+    muscle_anchor_b: wp.array
+    muscle_natural_length: wp.array
+    muscle_stiffness: wp.array
+    muscle_damping: wp.array
+    muscle_pair: wp.array
+    muscle_sign: wp.array
+    fish_origin: np.ndarray
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    water_enabled: bool = True
+    water_density: float = 1000.0
+    water_drag_coefficient: float = 1.98
+    water_friction_coefficient: float = 0.02
+    water_current: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    body_length: float = 0.0
+
+    def rest_poses(self) -> np.ndarray:
+        """Plate poses [fish, plate, 7] (world) of every fish in its rest pose."""
+        from .geometry import quat_mul, quat_rotate
+
+        shape = (self.fish_count, self.plate_count)
+        oq = np.broadcast_to(self.fish_origin[:, None, 3:], shape + (4,))
+        rp = np.broadcast_to(self.plate_rest[None, :, :3], shape + (3,))
+        rq = np.broadcast_to(self.plate_rest[None, :, 3:], shape + (4,))
+        pos = self.fish_origin[:, None, :3] + quat_rotate(oq, rp)
+        quat = quat_mul(oq, rq)
+        return np.concatenate([pos, quat], axis=-1)
+
+    def state(self, plate_q: np.ndarray | None = None) -> State:
+        """A new ``State``: the rest pose (or ``plate_q`` [fish, plate, 7]) at rest."""
+        q = self.rest_poses() if plate_q is None else np.asarray(plate_q)
+        shape = (self.fish_count, self.plate_count)
+        return State(
+            plate_q=wp.array(q.astype(np.float32), dtype=wp.transform, device=self.device),
+            plate_v=wp.zeros(shape, dtype=wp.vec3, device=self.device),
+            plate_w=wp.zeros(shape, dtype=wp.vec3, device=self.device),
+        )
+
+    def control(self) -> Control:
+        """A new ``Control`` with every muscle at its natural length."""
+        rest = np.tile(self.muscle_natural_length.numpy(), (self.fish_count, 1))
+        return Control(muscle_rest_length=wp.array(rest.astype(np.float32), dtype=float, device=self.device))

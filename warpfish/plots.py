@@ -1,0 +1,78 @@
+"""Figures: ``midline.png``, the body seen from above over one or two beats (paper Fig. 4)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import SwimSummary, outline_nodes
+from .simulate import Trajectory
+
+__all__ = ["plot_midline"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_midline(
+    traj: Trajectory,
+    summary: SwimSummary,
+    path: str | Path,
+    frequency: float,
+    fish: int = 0,
+    beats: float = 1.0,
+    snapshots: int = 8,
+) -> None:
+    """Top views of fish ``fish`` at ``snapshots`` instants over the last ``beats`` beats.
+
+    Left: a film strip (snapshot k drawn k rows down, at its true x, numbered in time order as
+    in the paper's Fig. 4). Right: the same outlines overlaid about the centre of mass, the
+    envelope of the tail's sweep. The head and tail-tip lateral excursions (peak-to-peak,
+    relative to the centre of mass) are printed on the figure.
+    """
+    plt = _pyplot()
+    nodes = outline_nodes(traj)[:, fish]  # [F, K, 3]
+    t = traj.time
+    t_end = t[-1]
+    t0 = max(0.0, t_end - beats / max(frequency, 1e-9))
+    idx = np.unique(np.searchsorted(t, np.linspace(t0, t_end, snapshots)).clip(0, len(t) - 1))
+    n = len(traj.plate_names) // 2
+    bl = traj.body_length or 1.0
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 6.5))
+    cmap = plt.get_cmap("viridis")
+    row = 0.22 * bl
+    for k, i in enumerate(idx):
+        c = cmap(k / max(1, len(idx) - 1))
+        xy = nodes[i, :, :2]
+        ax0.plot(xy[:, 0], xy[:, 1] - k * row, color=c, lw=1.5)
+        ax0.plot(xy[0, 0], xy[0, 1] - k * row, "o", color=c, ms=3)
+        ax0.text(xy[n, 0] - 0.06 * bl, xy[n, 1] - k * row, f"{k + 1}", fontsize=8, va="center", ha="right")
+        com = xy.mean(axis=0)
+        ax1.plot(xy[:, 0] - com[0], xy[:, 1] - com[1], color=c, lw=1.2, label=f"{k + 1}: t={t[i]:.3f} s")
+        ax1.plot(xy[0, 0] - com[0], xy[0, 1] - com[1], "o", color=c, ms=3)
+        ax1.plot(xy[n, 0] - com[0], xy[n, 1] - com[1], "s", color=c, ms=3)
+    ax0.set_title("top view, snapshots in time order (1 = earliest)")
+    ax0.set_xlabel("x (m)")
+    ax0.set_ylabel("y (m), rows offset")
+    ax0.set_aspect("equal")
+    ax1.set_title("overlaid about the outline's centroid (o nose, s tail tip)")
+    ax1.set_xlabel("x - x_c (m)")
+    ax1.set_ylabel("y - y_c (m), scale exaggerated")
+    ax1.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=4)
+    head, tail = summary.head_amplitude[fish], summary.tail_amplitude[fish]
+    fig.suptitle(
+        f"head excursion {head * 1000:.1f} mm, tail-tip excursion {tail * 1000:.1f} mm "
+        f"(peak-to-peak; tail/head = {tail / max(head, 1e-12):.2f}); "
+        f"speed {summary.speed_bl[fish]:.3f} BL/s",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,305 @@
+"""Scene files: loading, validation and defaults.
+
+A scene is a TOML file of tables (``[body]``, ``[joints]``, ``[muscles]``, ``[water]``,
+``[world]``, ``[solver]``, ``[drive]``, ``[fish]``). Every key has a unit, a default (or is
+required) and a check; :data:`SCHEMA` is the single source of truth for all three, and the
+README's scene-format table is generated from it (``python -m warpfish.scene``).
+
+All quantities are SI (m, kg, s, rad). The paper's millimetres are converted once, in the
+scene file itself.
+
+Errors name the file and the field: ``SceneError: scenes/x.toml: [body] plate_density: must
+be > 0, got -5.0``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+__all__ = ["SCHEMA", "Field", "Scene", "SceneError", "load_scene", "scene_from_dict", "default_scene_path"]
+
+
+class SceneError(ValueError):
+    """A scene file is malformed; the message names the file and the field."""
+
+
+_REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class Field:
+    """One scene key: its type, default (or required), unit, check and description."""
+
+    kind: str  # "float", "int", "bool", "str", "floats", "ints", "vec3"
+    default: Any
+    unit: str
+    doc: str
+    check: Callable[[Any], str | None] | None = None
+    length: int | None = None  # for lists of fixed length
+    choices: tuple[str, ...] | None = None
+
+    @property
+    def required(self) -> bool:
+        return self.default is _REQUIRED
+
+
+def _pos(v: Any) -> str | None:
+    vals = v if isinstance(v, list) else [v]
+    return None if all(x > 0 for x in vals) else "must be > 0"
+
+
+def _nonneg(v: Any) -> str | None:
+    vals = v if isinstance(v, list) else [v]
+    return None if all(x >= 0 for x in vals) else "must be >= 0"
+
+
+def _unit_interval(v: Any) -> str | None:
+    return None if 0.0 <= v < 1.0 else "must be in [0, 1)"
+
+
+def _at_least_one(v: Any) -> str | None:
+    vals = v if isinstance(v, list) else [v]
+    return None if all(x >= 1 for x in vals) else "must be >= 1"
+
+
+SCHEMA: dict[str, dict[str, Field]] = {
+    "body": {
+        "plate_widths": Field(
+            "floats",
+            _REQUIRED,
+            "m",
+            "length of each plate along the body surface, head to tail (one side; the other side mirrors it)",
+            _pos,
+        ),
+        "plate_height": Field("float", 0.100, "m", "plate extent along the hinge (dorso-ventral) axis", _pos),
+        "plate_thickness": Field("float", 0.005, "m", "plate thickness (normal to the plate)", _pos),
+        "plate_density": Field("float", 1000.0, "kg/m^3", "plate material density", _pos),
+        "head_half_width": Field(
+            "float",
+            0.014,
+            "m",
+            "half-width h1 of the outline at the first hinge; the muscle natural lengths fix all the others",
+            _pos,
+        ),
+    },
+    "joints": {
+        "hinge_stiffness": Field("float", 0.005, "N m/rad", "elastic stiffness of each of the 10 hinges", _nonneg),
+        "hinge_damping": Field("float", 5e-5, "N m s/rad", "viscous damping of each hinge", _nonneg),
+    },
+    "muscles": {
+        "pair_plates": Field(
+            "ints", [1, 2, 3, 4], "-", "0-based plate index (per side) of each muscle pair, head to tail", _nonneg
+        ),
+        "natural_lengths": Field(
+            "floats", _REQUIRED, "m", "natural length of both crossed springs of each pair (straight pose)", _pos
+        ),
+        "stiffness": Field("float", 100.0, "N/m", "spring constant of every muscle", _nonneg),
+        "damping": Field("float", 0.1, "N s/m", "damping coefficient of every muscle", _nonneg),
+    },
+    "water": {
+        "enabled": Field("bool", True, "-", "false: no buoyancy, no drag (the paper's in-air experiment)"),
+        "density": Field("float", 1000.0, "kg/m^3", "water density rho", _pos),
+        "drag_coefficient": Field(
+            "float", 1.98, "-", "pressure-drag coefficient C_D of a plate moving normal to itself", _nonneg
+        ),
+        "friction_coefficient": Field(
+            "float",
+            0.02,
+            "-",
+            "skin-friction coefficient C_f on the wetted area (both faces), tangential motion",
+            _nonneg,
+        ),
+        "current": Field("vec3", [0.0, 0.0, 0.0], "m/s", "uniform water velocity (world frame)"),
+        "quadrature": Field(
+            "ints",
+            [4, 2],
+            "-",
+            "Gauss-Legendre points along the plate length and along its height for the pressure drag",
+            _at_least_one,
+            length=2,
+        ),
+    },
+    "world": {
+        "gravity": Field("vec3", [0.0, 0.0, -9.81], "m/s^2", "gravitational acceleration (Z up)"),
+    },
+    "solver": {
+        "dt": Field("float", 0.0005, "s", "physics substep (one XPBD substep per dt)", _pos),
+        "iterations": Field("int", 8, "-", "XPBD Gauss-Seidel passes over the joints per substep", _at_least_one),
+    },
+    "drive": {
+        "waveform": Field(
+            "str", "square", "-", "open-loop muscle drive: square (the paper's) or sine", choices=("square", "sine")
+        ),
+        "frequency": Field("float", 2.0, "Hz", "drive (tail-beat) frequency", _pos),
+        "amplitude": Field(
+            "float",
+            0.1,
+            "-",
+            "alpha: rest length of a-b is L0 (1 + alpha u), of c-d is L0 (1 - alpha u), u in [-1, 1]",
+            _unit_interval,
+        ),
+        "phase_lag": Field(
+            "float", 0.0, "rad", "phase lag between successive muscle pairs; 0 = synchronous, > 0 head-to-tail wave"
+        ),
+    },
+    "fish": {
+        "position": Field("vec3", [0.0, 0.0, -1.0], "m", "nose position of fish 0 at rest (world frame)"),
+        "heading": Field("float", 0.0, "rad", "yaw of the body axis (nose direction) about +Z, 0 = +X"),
+        "spacing": Field("float", 0.5, "m", "distance along +Y between successive fish of a batch", _nonneg),
+    },
+}
+
+
+@dataclass
+class Scene:
+    """A validated scene: ``values[section][key]`` with every default filled in.
+
+    ``path`` is the file it came from (or ``"<dict>"``), used in error messages.
+    """
+
+    values: dict[str, dict[str, Any]]
+    path: str = "<dict>"
+    raw: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, section: str) -> dict[str, Any]:
+        return self.values[section]
+
+    def error(self, section: str, key: str, msg: str) -> SceneError:
+        return SceneError(f"{self.path}: [{section}] {key}: {msg}")
+
+
+def _coerce(f: Field, v: Any, where: str) -> Any:
+    def bad(msg: str) -> SceneError:
+        return SceneError(f"{where}: {msg}")
+
+    def num(x: Any) -> float:
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise bad(f"expected a number, got {x!r}")
+        if not math.isfinite(x):
+            raise bad(f"must be finite, got {x!r}")
+        return float(x)
+
+    if f.kind == "float":
+        return num(v)
+    if f.kind == "int":
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise bad(f"expected an integer, got {v!r}")
+        return int(v)
+    if f.kind == "bool":
+        if not isinstance(v, bool):
+            raise bad(f"expected true or false, got {v!r}")
+        return v
+    if f.kind == "str":
+        if not isinstance(v, str):
+            raise bad(f"expected a string, got {v!r}")
+        if f.choices and v not in f.choices:
+            raise bad(f"must be one of {', '.join(f.choices)}, got {v!r}")
+        return v
+    if f.kind in ("floats", "ints", "vec3"):
+        if not isinstance(v, list) or not v:
+            raise bad(f"expected a non-empty list, got {v!r}")
+        n = 3 if f.kind == "vec3" else f.length
+        if n is not None and len(v) != n:
+            raise bad(f"expected {n} values, got {len(v)}")
+        if f.kind == "ints":
+            out = []
+            for x in v:
+                if isinstance(x, bool) or not isinstance(x, int):
+                    raise bad(f"expected integers, got {x!r}")
+                out.append(int(x))
+            return out
+        return [num(x) for x in v]
+    raise AssertionError(f.kind)
+
+
+def scene_from_dict(data: dict[str, Any], path: str = "<dict>") -> Scene:
+    """Validate a parsed scene mapping against :data:`SCHEMA` and fill in defaults.
+
+    Raises :class:`SceneError` naming ``path`` and the offending ``[section] key``.
+    """
+    values: dict[str, dict[str, Any]] = {}
+    for section in data:
+        if section not in SCHEMA:
+            raise SceneError(f"{path}: [{section}]: unknown table (known: {', '.join(SCHEMA)})")
+        if not isinstance(data[section], dict):
+            raise SceneError(f"{path}: [{section}]: expected a table")
+    for section, fields in SCHEMA.items():
+        given = data.get(section, {})
+        for key in given:
+            if key not in fields:
+                raise SceneError(f"{path}: [{section}] {key}: unknown key (known: {', '.join(fields)})")
+        out: dict[str, Any] = {}
+        for key, f in fields.items():
+            where = f"{path}: [{section}] {key}"
+            if key not in given:
+                if f.required:
+                    raise SceneError(f"{where}: missing (required, unit {f.unit})")
+                out[key] = list(f.default) if isinstance(f.default, list) else f.default
+                continue
+            v = _coerce(f, given[key], where)
+            if f.check is not None:
+                msg = f.check(v)
+                if msg:
+                    raise SceneError(f"{where}: {msg}, got {v!r}")
+            out[key] = v
+        values[section] = out
+    scene = Scene(values=values, path=path, raw=data)
+    _cross_checks(scene)
+    return scene
+
+
+def _cross_checks(scene: Scene) -> None:
+    body, muscles = scene["body"], scene["muscles"]
+    n = len(body["plate_widths"])
+    if n < 2:
+        raise scene.error("body", "plate_widths", f"need at least 2 plates per side, got {n}")
+    pairs, lengths = muscles["pair_plates"], muscles["natural_lengths"]
+    if len(pairs) != len(lengths):
+        raise scene.error("muscles", "natural_lengths", f"has {len(lengths)} values but pair_plates has {len(pairs)}")
+    for i, p in enumerate(pairs):
+        if p >= n:
+            raise scene.error("muscles", "pair_plates", f"plate index {p} out of range (0..{n - 1})")
+        if i and p <= pairs[i - 1]:
+            raise scene.error("muscles", "pair_plates", "must be strictly increasing (head to tail)")
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene TOML file. Bare names (``fukumoto2009.toml``) are also
+    looked up among the scenes installed with the package."""
+    p = Path(path)
+    if not p.exists():
+        packaged = resources.files("warpfish.scenes").joinpath(p.name)
+        if packaged.is_file():
+            p = Path(str(packaged))
+        else:
+            raise SceneError(f"{path}: no such scene file")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: not valid TOML: {exc}") from exc
+    return scene_from_dict(data, str(path))
+
+
+def default_scene_path() -> Path:
+    """Path of the installed ``fukumoto2009.toml``."""
+    return Path(str(resources.files("warpfish.scenes").joinpath("fukumoto2009.toml")))
+
+
+def schema_markdown() -> str:
+    """The README's scene-format table, generated from :data:`SCHEMA`."""
+    lines = ["| table | key | unit | default | meaning |", "| --- | --- | --- | --- | --- |"]
+    for section, fields in SCHEMA.items():
+        for key, f in fields.items():
+            d = "required" if f.required else f"`{f.default}`".replace("True", "true").replace("False", "false")
+            lines.append(f"| `[{section}]` | `{key}` | {f.unit} | {d} | {f.doc} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(schema_markdown())

@@ -1,0 +1,137 @@
+"""Run the open-loop experiment and record a trajectory.
+
+Trajectory file (``trajectory.npz``, plain arrays, no pickles):
+
+- ``time`` [F] (s) frame times;
+- ``plate_pos`` [F, fish, plates, 3] (m) plate centres of mass, world frame;
+- ``plate_quat`` [F, fish, plates, 4] (x, y, z, w) plate orientations, world frame;
+- ``plate_names`` [plates] (str) ``L1..L6, R1..R6``;
+- ``plate_size`` [plates, 3] (m) length, thickness, height of each plate (plate frame x, y, z);
+- ``body_length`` () (m); ``dt`` () (s) the substep;
+- ``scene`` () (str) the scene as TOML-equivalent JSON, so the run can be replayed.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from .drive import OpenLoopDrive
+from .model import Model
+from .scene import Scene
+from .solver import XPBDSolver
+
+__all__ = ["Trajectory", "simulate"]
+
+
+@dataclass
+class Trajectory:
+    """Recorded frames; arrays as in the module docstring."""
+
+    time: np.ndarray
+    plate_pos: np.ndarray
+    plate_quat: np.ndarray
+    plate_names: list[str]
+    plate_size: np.ndarray
+    body_length: float
+    dt: float
+    scene_json: str = "{}"
+
+    @property
+    def fish_count(self) -> int:
+        return self.plate_pos.shape[1]
+
+    def save(self, path: str | Path) -> None:
+        """Write ``path`` (npz) atomically (temporary file, then rename)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(
+            tmp,
+            time=self.time,
+            plate_pos=self.plate_pos,
+            plate_quat=self.plate_quat,
+            plate_names=np.asarray(self.plate_names),
+            plate_size=self.plate_size,
+            body_length=np.float64(self.body_length),
+            dt=np.float64(self.dt),
+            scene=np.asarray(self.scene_json),
+        )
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """Read a trajectory written by :meth:`save` (``allow_pickle=False``)."""
+        with np.load(path, allow_pickle=False) as z:
+            missing = {"time", "plate_pos", "plate_quat", "plate_names"} - set(z.files)
+            if missing:
+                raise ValueError(f"{path}: not a warpfish trajectory (missing {', '.join(sorted(missing))})")
+            return cls(
+                time=z["time"],
+                plate_pos=z["plate_pos"],
+                plate_quat=z["plate_quat"],
+                plate_names=[str(s) for s in z["plate_names"]],
+                plate_size=z["plate_size"] if "plate_size" in z.files else np.zeros((len(z["plate_names"]), 3)),
+                body_length=float(z["body_length"]) if "body_length" in z.files else 0.0,
+                dt=float(z["dt"]) if "dt" in z.files else 0.0,
+                scene_json=str(z["scene"]) if "scene" in z.files else "{}",
+            )
+
+
+def simulate(
+    model: Model,
+    scene: Scene,
+    seconds: float,
+    *,
+    waveform: str | None = None,
+    frequency: float | np.ndarray | None = None,
+    amplitude: float | np.ndarray | None = None,
+    phase_lag: float | np.ndarray | None = None,
+    dt: float | None = None,
+    fps: float = 100.0,
+    state=None,
+) -> Trajectory:
+    """Drive every fish of ``model`` open-loop for ``seconds`` (s) and record ``fps`` frames/s.
+
+    Drive parameters default to the scene's ``[drive]`` table; each may be a scalar or an
+    array [fish_count]. ``dt`` defaults to ``[solver] dt``. Frame 0 is the initial state.
+    """
+    d = scene["drive"]
+    dt = float(scene["solver"]["dt"] if dt is None else dt)
+    drive = OpenLoopDrive(
+        model,
+        d["waveform"] if waveform is None else waveform,
+        d["frequency"] if frequency is None else frequency,
+        d["amplitude"] if amplitude is None else amplitude,
+        d["phase_lag"] if phase_lag is None else phase_lag,
+    )
+    solver = XPBDSolver(model, scene["solver"]["iterations"])
+    s0 = model.state() if state is None else state
+    s1 = model.state()
+    control = model.control()
+    steps = int(round(seconds / dt))
+    every = max(1, int(round(1.0 / (fps * dt))))
+    frames_q = [s0.plate_q.numpy().copy()]
+    times = [0.0]
+    for i in range(steps):
+        drive.apply(control, i * dt)
+        solver.step(s0, s1, control, dt)
+        s0, s1 = s1, s0
+        if (i + 1) % every == 0:
+            frames_q.append(s0.plate_q.numpy().copy())
+            times.append((i + 1) * dt)
+    wp.synchronize_device(model.device)
+    q = np.stack(frames_q).astype(np.float64)
+    return Trajectory(
+        time=np.asarray(times),
+        plate_pos=q[..., :3],
+        plate_quat=q[..., 3:],
+        plate_names=list(model.plate_names),
+        plate_size=np.asarray(model.plate_size),
+        body_length=model.body_length,
+        dt=dt,
+        scene_json=json.dumps(scene.values),
+    )
