@@ -61,13 +61,10 @@ def fish_builder(scene: Scene) -> ModelBuilder:
     builder.add_joint("fixed", left[-1], right[-1], nodes[+1][n])
     for i in reversed(range(n - 1)):
         builder.add_joint("hinge", right[i], right[i + 1], nodes[-1][i + 1], z, k, c)
-    for pair, (p, L0) in enumerate(zip(mu["pair_plates"], mu["natural_lengths"])):
-        builder.add_muscle(
-            left[p], nodes[+1][p], right[p], nodes[-1][p + 1], mu["stiffness"], mu["damping"], L0, pair, +1.0
-        )
-        builder.add_muscle(
-            right[p], nodes[-1][p], left[p], nodes[+1][p + 1], mu["stiffness"], mu["damping"], L0, pair, -1.0
-        )
+    ks, cs = mu["stiffness"], mu["damping"]
+    for pair, (p, L0) in enumerate(zip(mu["pair_plates"], mu["natural_lengths"], strict=True)):
+        builder.add_muscle(left[p], nodes[+1][p], right[p], nodes[-1][p + 1], ks, cs, L0, pair, +1.0)  # a-b
+        builder.add_muscle(right[p], nodes[-1][p], left[p], nodes[+1][p + 1], ks, cs, L0, pair, -1.0)  # c-d
     return builder
 
 

@@ -69,7 +69,7 @@ def fish_outline(
     if first == 0:
         raise ValueError("the first muscle pair cannot sit on the nose plate (its front half-width is 0)")
     h[first] = free_half_width
-    for p, L in zip(pair_plates, natural_lengths):
+    for p, L in zip(pair_plates, natural_lengths, strict=True):
         prod = (L * L - w[p] * w[p]) / 4.0
         if prod <= 0.0:
             raise ValueError(f"natural length {L} of the pair on plate {p} must exceed the plate width {w[p]}")
