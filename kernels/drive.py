@@ -1,4 +1,5 @@
-"""``open_loop_drive``: the paper's alternating muscle drive (threads ``fish_id, muscle_id``).
+"""``open_loop_drive``: the paper's alternating muscle drive (threads ``fish_id, muscle_id``);
+``advance_clock``: the simulation time, kept in a device array.
 
 Pair ``k`` is driven by ``u_k(t) = s(2 pi f t - k phi)`` with ``s = sin`` or the square wave
 ``sign(sin)``; ``phi`` > 0 delays the tail pairs (a wave travelling head to tail). The rest
@@ -15,8 +16,16 @@ WAVE_SINE = wp.constant(1)
 
 
 @wp.kernel
+def advance_clock(step: wp.array(dtype=int)):
+    """step[0] += 1 (one thread; time stays on the device so that the loop can be
+    graph-captured, and is an integer count of substeps so that it does not drift)."""
+    step[0] = step[0] + 1
+
+
+@wp.kernel
 def open_loop_drive(
-    time: float,
+    step: wp.array(dtype=int),
+    dt: float,
     waveform: int,
     fish_frequency: wp.array(dtype=float),
     fish_amplitude: wp.array(dtype=float),
@@ -27,6 +36,7 @@ def open_loop_drive(
     muscle_rest_length: wp.array2d(dtype=float),
 ):
     fish_id, muscle_id = wp.tid()
+    time = float(step[0]) * dt
     phase = 2.0 * wp.pi * fish_frequency[fish_id] * time - fish_phase_lag[fish_id] * float(muscle_pair[muscle_id])
     u = wp.sin(phase)
     if waveform == WAVE_SQUARE:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from warpfish.kernels.drive import open_loop_drive
+from warpfish.kernels.drive import advance_clock, open_loop_drive
 
 from .model import Control, Model
 
@@ -18,10 +18,11 @@ class OpenLoopDrive:
     ``waveform`` "square" (the paper's: lengthen a-b and shorten c-d, then the reverse) or
     "sine"; ``frequency`` (Hz), ``amplitude`` (alpha, fraction of the natural length) and
     ``phase_lag`` (rad between successive pairs; > 0 travels head to tail) are scalars or
-    arrays [fish_count] (one value per fish).
+    arrays [fish_count] (one value per fish). ``dt`` (s) is the substep: the clock counts
+    substeps on the device.
     """
 
-    def __init__(self, model: Model, waveform: str, frequency, amplitude, phase_lag):
+    def __init__(self, model: Model, waveform: str, frequency, amplitude, phase_lag, dt: float):
         if waveform not in ("square", "sine"):
             raise ValueError(f"waveform must be 'square' or 'sine', got {waveform!r}")
         self.model = model
@@ -38,8 +39,20 @@ class OpenLoopDrive:
         self.amplitude = per_fish(amplitude, "amplitude")
         self.phase_lag = per_fish(phase_lag, "phase_lag")
 
-    def apply(self, control: Control, time: float) -> None:
-        """Write the rest lengths for time ``time`` (s) into ``control``."""
+        self.dt = float(dt)
+        self.step = wp.zeros(1, dtype=int, device=model.device)
+
+    @property
+    def time(self) -> float:
+        """The drive's clock (s): substeps taken times ``dt``; a host read (synchronises)."""
+        return float(self.step.numpy()[0]) * self.dt
+
+    def advance(self) -> None:
+        """Move the clock on by one substep, on the device."""
+        wp.launch(advance_clock, dim=1, inputs=[self.step], device=self.model.device)
+
+    def apply(self, control: Control) -> None:
+        """Write the rest lengths for the clock's time into ``control``."""
         m = self.model
         if m.muscle_count == 0:
             return
@@ -47,7 +60,8 @@ class OpenLoopDrive:
             open_loop_drive,
             dim=(m.fish_count, m.muscle_count),
             inputs=[
-                float(time),
+                self.step,
+                self.dt,
                 self.waveform,
                 self.frequency,
                 self.amplitude,

@@ -25,7 +25,7 @@ from .model import Model
 from .scene import Scene
 from .solver import XPBDSolver
 
-__all__ = ["Trajectory", "simulate"]
+__all__ = ["OpenLoopRun", "Trajectory", "simulate"]
 
 
 @dataclass
@@ -81,6 +81,71 @@ class Trajectory:
             )
 
 
+class OpenLoopRun:
+    """The open-loop experiment as a stepper: drive, solver and a double-buffered state.
+
+    ``advance(n)`` runs ``n`` substeps (drive, solver step, clock) and leaves the result in
+    ``self.state``; on CUDA the ``n``-substep block is captured once as a CUDA graph and
+    replayed (``use_graph=False`` turns that off). Drive parameters default to the scene's
+    ``[drive]`` table; each may be a scalar or an array [fish_count].
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        scene: Scene,
+        *,
+        waveform: str | None = None,
+        frequency: float | np.ndarray | None = None,
+        amplitude: float | np.ndarray | None = None,
+        phase_lag: float | np.ndarray | None = None,
+        dt: float | None = None,
+        state=None,
+        use_graph: bool | None = None,
+    ):
+        d = scene["drive"]
+        self.model = model
+        self.dt = float(scene["solver"]["dt"] if dt is None else dt)
+        self.drive = OpenLoopDrive(
+            model,
+            d["waveform"] if waveform is None else waveform,
+            d["frequency"] if frequency is None else frequency,
+            d["amplitude"] if amplitude is None else amplitude,
+            d["phase_lag"] if phase_lag is None else phase_lag,
+            self.dt,
+        )
+        self.solver = XPBDSolver(model, scene["solver"]["iterations"])
+        self.state = model.state() if state is None else state
+        self._other = model.state()
+        self.control = model.control()
+        self.use_graph = model.device.is_cuda if use_graph is None else bool(use_graph)
+        self._graphs: dict[int, object] = {}
+
+    def _run(self, n: int) -> None:
+        a, b = self.state, self._other
+        for _ in range(n):
+            self.drive.apply(self.control)
+            self.solver.step(a, b, self.control, self.dt)
+            self.drive.advance()
+            a, b = b, a
+        if a is not self.state:  # odd n: the result is in the spare buffer
+            self.state.assign(a)
+
+    def advance(self, n: int) -> None:
+        """Run ``n`` substeps (asynchronous on CUDA)."""
+        if n <= 0:
+            return
+        if not self.use_graph:
+            self._run(n)
+            return
+        graph = self._graphs.get(n)
+        if graph is None:
+            with wp.ScopedCapture(self.model.device) as capture:
+                self._run(n)
+            graph = self._graphs[n] = capture.graph
+        wp.capture_launch(graph)
+
+
 def simulate(
     model: Model,
     scene: Scene,
@@ -99,30 +164,21 @@ def simulate(
     Drive parameters default to the scene's ``[drive]`` table; each may be a scalar or an
     array [fish_count]. ``dt`` defaults to ``[solver] dt``. Frame 0 is the initial state.
     """
-    d = scene["drive"]
-    dt = float(scene["solver"]["dt"] if dt is None else dt)
-    drive = OpenLoopDrive(
-        model,
-        d["waveform"] if waveform is None else waveform,
-        d["frequency"] if frequency is None else frequency,
-        d["amplitude"] if amplitude is None else amplitude,
-        d["phase_lag"] if phase_lag is None else phase_lag,
-    )
-    solver = XPBDSolver(model, scene["solver"]["iterations"])
-    s0 = model.state() if state is None else state
-    s1 = model.state()
-    control = model.control()
-    steps = int(round(seconds / dt))
-    every = max(1, int(round(1.0 / (fps * dt))))
-    frames_q = [s0.plate_q.numpy().copy()]
+    run = OpenLoopRun(
+        model, scene, waveform=waveform, frequency=frequency, amplitude=amplitude, phase_lag=phase_lag, dt=dt,
+        state=state,
+    )  # fmt: skip
+    steps = int(round(seconds / run.dt))
+    every = max(1, int(round(1.0 / (fps * run.dt))))
+    frames_q = [run.state.plate_q.numpy().copy()]
     times = [0.0]
-    for i in range(steps):
-        drive.apply(control, i * dt)
-        solver.step(s0, s1, control, dt)
-        s0, s1 = s1, s0
-        if (i + 1) % every == 0:
-            frames_q.append(s0.plate_q.numpy().copy())
-            times.append((i + 1) * dt)
+    done = 0
+    while done < steps:
+        n = min(every, steps - done)
+        run.advance(n)
+        done += n
+        frames_q.append(run.state.plate_q.numpy().copy())
+        times.append(done * run.dt)
     wp.synchronize_device(model.device)
     q = np.stack(frames_q).astype(np.float64)
     return Trajectory(
@@ -132,6 +188,6 @@ def simulate(
         plate_names=list(model.plate_names),
         plate_size=np.asarray(model.plate_size),
         body_length=model.body_length,
-        dt=dt,
+        dt=run.dt,
         scene_json=json.dumps(scene.values),
     )

@@ -1,0 +1,103 @@
+"""Fish-substeps per second of warpfish's solver, and MuJoCo C on the same fish for the ratio.
+
+    python benchmarks/step.py --device cpu --fish 1 64 1024
+    python benchmarks/step.py --device cuda --fish 1024 4096 16384 65536 --no-mujoco
+
+Every substep is the full model: open-loop drive of 8 muscles, 12 plates with gravity,
+buoyancy, muscles, hinges and implicit drag at 4 x 2 quadrature points, then the XPBD joint
+projection (8 passes over the 12 joints). On CUDA each block of substeps is one CUDA graph.
+The MuJoCo model is built from the same scene (``benchmarks/mujoco_fish.py``); it runs its
+own default dt (1 ms) on one core, so the ratio is given both per step and per simulated
+second (warpfish's dt is the scene's, 0.5 ms).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import platform
+import time
+
+import warp as wp
+
+import warpfish
+from warpfish.simulate import OpenLoopRun
+
+
+def device_name(device: str) -> str:
+    d = wp.get_device(device)
+    if d.is_cuda:
+        return d.name
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip() + " (1 thread)"
+    except OSError:
+        pass
+    return platform.processor() or "cpu"
+
+
+def warpfish_rate(scene, fish: int, device: str, min_seconds: float, block: int = 100) -> tuple[float, int]:
+    """(fish-substeps per second, substeps timed) for ``fish`` fish."""
+    model = warpfish.build_model(scene, fish, device)
+    run = OpenLoopRun(model, scene)
+    run.advance(block)  # compile, load, capture
+    wp.synchronize_device(device)
+    steps = 0
+    t0 = time.perf_counter()
+    while True:
+        run.advance(block)
+        steps += block
+        if steps % (4 * block) == 0:
+            wp.synchronize_device(device)
+            if time.perf_counter() - t0 >= min_seconds:
+                break
+    wp.synchronize_device(device)
+    elapsed = time.perf_counter() - t0
+    return fish * steps / elapsed, steps
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scene", default="fukumoto2009.toml")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--fish", type=int, nargs="+", default=[1, 64, 1024])
+    p.add_argument("--seconds", type=float, default=2.0, help="minimum wall time per measurement")
+    p.add_argument("--no-mujoco", action="store_true", help="skip the MuJoCo C comparison")
+    args = p.parse_args()
+
+    wp.config.quiet = True
+    wp.init()
+    scene = warpfish.load_scene(args.scene)
+    dt = scene["solver"]["dt"]
+    mj = None
+    if not args.no_mujoco:
+        try:
+            import mujoco_fish  # benchmarks/mujoco_fish.py
+
+            mj_dt = 0.001
+            mj = mujoco_fish.steps_per_second(scene, seconds=args.seconds, dt=mj_dt)
+        except ImportError as exc:
+            print(f"(MuJoCo comparison skipped: {exc}; pip install '.[bench]')")
+
+    print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}")
+    print(f"device: {args.device} = {device_name(args.device)}; scene {args.scene}, dt {dt * 1e3:g} ms")
+    if mj is not None:
+        print(f"MuJoCo C {mujoco_fish.mujoco.__version__} (1 core, implicitfast, dt 1 ms, fluid on): {mj:,.0f} steps/s")
+    head = "| fish | substeps timed | fish-substeps/s | simulated fish-s per s |"
+    rule = "| ---: | ---: | ---: | ---: |"
+    if mj is not None:
+        head += " x MuJoCo per step | x MuJoCo per simulated s |"
+        rule += " ---: | ---: |"
+    print(head)
+    print(rule)
+    for n in args.fish:
+        rate, steps = warpfish_rate(scene, n, args.device, args.seconds)
+        row = f"| {n} | {steps} | {rate:,.0f} | {rate * dt:,.1f} |"
+        if mj is not None:
+            row += f" {rate / mj:.2f} | {rate * dt / (mj * mj_dt):.2f} |"
+        print(row, flush=True)
+
+
+if __name__ == "__main__":
+    main()
