@@ -114,3 +114,9 @@ def test_schema_documents_every_key():
             assert field.unit and field.doc, key
             if isinstance(field.default, float):
                 assert math.isfinite(field.default)
+
+
+def test_readme_scene_table_matches_the_schema():
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = readme.split("<!-- scene-table -->")[1].split("<!-- /scene-table -->")[0].strip()
+    assert table == warpfish.scene.schema_markdown()

@@ -8,6 +8,15 @@ Quick start::
     result = warpfish.simulate(model, scene, seconds=1.0)
 """
 
+from pathlib import Path as _Path
+
+# Installed, ``warpfish.kernels`` and ``warpfish.scenes`` are subpackages (pyproject maps the
+# top-level kernels/ and scenes/ folders there). In a source checkout they sit beside this
+# folder instead: look there too, so that ``python -c "import warpfish"`` works from the root.
+_root = _Path(__file__).resolve().parent.parent
+if not (_Path(__file__).parent / "kernels").is_dir() and (_root / "kernels" / "__init__.py").is_file():
+    __path__.append(str(_root))  # noqa: F821 (the package's own __path__)
+
 from .analysis import SwimSummary, summarize
 from .builder import ModelBuilder
 from .drive import OpenLoopDrive
