@@ -1,4 +1,4 @@
-"""The ``warpfish`` command line: ``warpfish simulate SCENE --out DIR``."""
+"""The ``warpfish`` command line: ``warpfish simulate SCENE --out DIR``, ``warpfish evolve SCENE --out DIR``."""
 
 from __future__ import annotations
 
@@ -57,6 +57,33 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evolve(args: argparse.Namespace) -> int:
+    from .evolve import evolve
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    device = args.device or default_device()
+    res = evolve(
+        scene,
+        args.out,
+        device=device,
+        generations=args.generations,
+        population=args.population,
+        seed=args.seed,
+        workers=args.workers,
+        resume=args.resume,
+        progress=not args.quiet,
+    )
+    last = res.log[-1] if res.log else {}
+    print(
+        f"best fitness {res.best_fitness:.3f} after {len(res.log)} generations "
+        f"(last generation: best {last.get('best', float('nan')):.3f}, mean {last.get('mean', float('nan')):.3f}); "
+        f"champion reached {res.success_rate * 100:.0f}% of the held-out lights within one body length "
+        f"[{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png]"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="warpfish", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -72,10 +99,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fps", type=float, default=100.0, help="recorded frames per second")
     s.add_argument("--device", default=None, help="Warp device (cpu, cuda, cuda:0); default: cuda if present")
     s.set_defaults(func=_simulate)
+
+    e = sub.add_parser("evolve", help="evolve brains that swim to the light (GA or ES over network genomes)")
+    e.add_argument("scene", help="scene TOML file, e.g. scenes/light_seek.toml")
+    e.add_argument("--out", required=True, help="run directory (log.csv, checkpoint.npz, best.npz, *.png)")
+    e.add_argument("--generations", type=int, default=None, help="default [evolution] generations")
+    e.add_argument("--population", type=int, default=None, help="default [evolution] population")
+    e.add_argument("--seed", type=int, default=None, help="default [evolution] seed")
+    e.add_argument("--workers", type=int, default=None, help="evaluation processes (default: one per core on CPU)")
+    e.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    e.add_argument("--device", default=None, help="Warp device; default: cuda if present")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.set_defaults(func=_evolve)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .brain import GenomeError
+    from .checkpoint import CheckpointError
     from .scene import SceneError
 
     args = build_parser().parse_args(argv)
@@ -84,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.func(args)
-    except SceneError as exc:
+    except (SceneError, CheckpointError, GenomeError) as exc:
         print(f"warpfish: {exc}", file=sys.stderr)
         return 2
 

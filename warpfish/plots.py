@@ -76,3 +76,48 @@ def plot_midline(
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_fitness(rows: list[dict], path: str | Path) -> None:
+    """``fitness.png``: best, mean and median fitness per generation, and the best so far."""
+    plt = _pyplot()
+    g = [r["generation"] for r in rows]
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for key, style in (("best", "-"), ("median", "--"), ("mean", ":"), ("best_ever", "-")):
+        lw = 2.5 if key == "best_ever" else 1.5
+        ax.plot(g, [r[key] for r in rows], style, lw=lw, label=key.replace("_", " "))
+    ax.set_xlabel("generation")
+    ax.set_ylabel("fitness: mean progress to the light, (d0 - dT) / d0")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    unstable = sum(int(r["unstable"]) for r in rows)
+    ax.set_title(f"{len(rows)} generations; {unstable} unstable genome evaluations")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_champion(paths: np.ndarray, lights: np.ndarray, start: np.ndarray, reached: np.ndarray, scene, path) -> None:
+    """``champion.png``: the champion's eye paths [T, H, 3] to the held-out lights [H, 3],
+    seen from above; reached lights are filled, circles of one body length around each."""
+    plt = _pyplot()
+    from .fish import scene_outline
+
+    bl = scene_outline(scene).body_length
+    fig, ax = plt.subplots(figsize=(7, 7))
+    cmap = plt.get_cmap("tab20")
+    for h in range(len(lights)):
+        c = cmap(h % 20)
+        ax.plot(paths[:, h, 0], paths[:, h, 1], color=c, lw=1.2)
+        ax.plot(*lights[h, :2], "o", color=c, ms=7, mfc=c if reached[h] else "white")
+        ax.add_patch(plt.Circle(lights[h, :2], bl, color=c, fill=False, lw=0.5, ls=":"))
+    ax.plot(*start[:2], "k^", ms=9, label="start (eye)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower left")
+    ax.set_title(f"champion, {len(lights)} held-out lights: {int(reached.sum())} reached within one body length")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

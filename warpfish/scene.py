@@ -36,13 +36,14 @@ _REQUIRED = object()
 class Field:
     """One scene key: its type, default (or required), unit, check and description."""
 
-    kind: str  # "float", "int", "bool", "str", "floats", "ints", "vec3"
+    kind: str  # "float", "int", "bool", "str", "floats", "ints", "vec3", "vec3s" (list of points)
     default: Any
     unit: str
     doc: str
     check: Callable[[Any], str | None] | None = None
     length: int | None = None  # for lists of fixed length
     choices: tuple[str, ...] | None = None
+    allow_empty: bool = False  # for lists
 
     @property
     def required(self) -> bool:
@@ -148,6 +149,95 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "float", 0.0, "rad", "phase lag between successive muscle pairs; 0 = synchronous, > 0 head-to-tail wave"
         ),
     },
+    "sensor": {
+        "eye_offset": Field(
+            "float", 0.02, "m", "photosensor position: this far behind the nose along the heading", _nonneg
+        ),
+        "distance_scale": Field("float", 1.0, "m", "the distance input is distance / distance_scale", _pos),
+        "falloff": Field(
+            "float", 0.0, "m", "intensity 1 / (1 + (d / falloff)^2); 0: intensity 1 whenever the light is seen", _nonneg
+        ),
+        "field_of_view": Field(
+            "float",
+            6.2832,
+            "rad",
+            "full angle of the cone about the heading that the eye sees; outside: inputs 0",
+            _pos,
+        ),
+        "noise": Field("float", 0.0, "-", "standard deviation of Gaussian noise added to each sensor input", _nonneg),
+    },
+    "brain": {
+        "hidden": Field(
+            "ints",
+            [12],
+            "-",
+            "neurons of each hidden layer ([] = inputs straight to outputs)",
+            _at_least_one,
+            allow_empty=True,
+        ),
+        "activation": Field("str", "tanh", "-", "hidden activation", choices=("tanh", "relu")),
+        "recurrence": Field(
+            "str",
+            "none",
+            "-",
+            "none, or elman: the first hidden layer also sees its last output",
+            choices=("none", "elman"),
+        ),
+        "proprioception": Field(
+            "str",
+            "hinges",
+            "-",
+            "own-body inputs: hinge angles (10), muscle strains (8), none",
+            choices=("hinges", "muscles", "none"),
+        ),
+        "clock": Field("bool", True, "-", "inputs sin and cos of 2 pi f t, f an evolvable frequency"),
+        "clock_frequency": Field("floats", [0.5, 4.0], "Hz", "range of the evolvable clock frequency", _pos, length=2),
+        "control_rate": Field("float", 50.0, "Hz", "network evaluations per second (between physics substeps)", _pos),
+        "amplitude": Field(
+            "float", 0.2, "-", "alpha: rest lengths L0 (1 +- alpha u), u the network output", _unit_interval
+        ),
+    },
+    "light": {
+        "distance": Field(
+            "floats", [0.5, 0.8], "m", "range of the light's distance from the eye at the start", _pos, length=2
+        ),
+        "bearing": Field(
+            "float", 1.5708, "rad", "lights are drawn within +- this bearing of the start heading", _nonneg
+        ),
+        "depth": Field("float", 0.0, "m", "lights are drawn within +- this height of the eye", _nonneg),
+        "positions": Field(
+            "vec3s",
+            [],
+            "m",
+            "fixed lights (relative to the eye at the start, fish frame); if given, trials draw from these instead",
+            allow_empty=True,
+        ),
+        "mirror": Field("bool", True, "-", "trials in mirrored pairs (bearing b and -b), so that steering to one "
+                        "side only cannot score; needs an even number of trials"),
+        "held_out": Field("int", 20, "-", "held-out lights for the champion's success rate", _at_least_one),
+    },
+    "evolution": {
+        "strategy": Field("str", "ga", "-", "ga or openai_es", choices=("ga", "openai_es")),
+        "population": Field("int", 64, "-", "genomes per generation", _at_least_one),
+        "generations": Field("int", 30, "-", "generations to run", _at_least_one),
+        "trials": Field(
+            "int", 2, "-", "episodes per genome, each with its own light (drawn per generation)", _at_least_one
+        ),
+        "episode_seconds": Field("float", 6.0, "s", "simulated time per episode", _pos),
+        "seed": Field("int", 0, "-", "seed of every random stream of the run"),
+        "workers": Field("int", 0, "-", "evaluation processes; 0 = one per CPU core on CPU, 1 on GPU", _nonneg),
+        "elite": Field("int", 2, "-", "GA: best genomes copied unchanged", _nonneg),
+        "tournament": Field("int", 3, "-", "GA: tournament size", _at_least_one),
+        "crossover": Field("str", "blx", "-", "GA: uniform or blx (BLX-alpha)", choices=("uniform", "blx")),
+        "crossover_rate": Field("float", 0.9, "-", "GA: probability that a child is a crossover", _nonneg),
+        "blx_alpha": Field("float", 0.5, "-", "GA: BLX-alpha extension", _nonneg),
+        "mutation_rate": Field("float", 0.1, "-", "GA: per-gene mutation probability", _nonneg),
+        "mutation_scale": Field("float", 0.2, "-", "GA: standard deviation of a mutation", _nonneg),
+        "init_scale": Field("float", 0.5, "-", "standard deviation of the initial genomes (ES: of the mean)", _nonneg),
+        "sigma": Field("float", 0.1, "-", "ES: perturbation standard deviation", _pos),
+        "learning_rate": Field("float", 0.03, "-", "ES: Adam step size", _pos),
+        "weight_decay": Field("float", 0.005, "-", "ES: L2 decay of the mean", _nonneg),
+    },
     "fish": {
         "position": Field("vec3", [0.0, 0.0, -1.0], "m", "nose position of fish 0 at rest (world frame)"),
         "heading": Field("float", 0.0, "rad", "yaw of the body axis (nose direction) about +Z, 0 = +X"),
@@ -201,8 +291,12 @@ def _coerce(f: Field, v: Any, where: str) -> Any:
         if f.choices and v not in f.choices:
             raise bad(f"must be one of {', '.join(f.choices)}, got {v!r}")
         return v
+    if f.kind == "vec3s":
+        if not isinstance(v, list):
+            raise bad(f"expected a list of [x, y, z] points, got {v!r}")
+        return [_coerce(Field("vec3", None, f.unit, f.doc), p, f"{where}[{i}]") for i, p in enumerate(v)]
     if f.kind in ("floats", "ints", "vec3"):
-        if not isinstance(v, list) or not v:
+        if not isinstance(v, list) or (not v and not f.allow_empty):
             raise bad(f"expected a non-empty list, got {v!r}")
         n = 3 if f.kind == "vec3" else f.length
         if n is not None and len(v) != n:

@@ -1,0 +1,132 @@
+"""Photosensor against analytic poses, the in-kernel network against numpy, genome checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import warpfish
+from warpfish.brain import Brain, GenomeError, numpy_forward
+from warpfish.evaluate import eye_at_rest
+from warpfish.fish import fish_builder
+from warpfish.simulate import OpenLoopRun
+
+
+@pytest.fixture
+def seek(make_scene):
+    def make(**tables):
+        base = warpfish.load_scene("light_seek.toml").raw
+        merged = {k: dict(v) for k, v in base.items()}
+        for t, v in tables.items():
+            merged.setdefault(t, {}).update(v)
+        return warpfish.scene_from_dict(merged, "<test>")
+
+    return make
+
+
+def _placed(scene, device, yaws):
+    """Fish at the origin's depth with the given headings (rad); returns model, eyes [F, 3], headings."""
+    n = len(yaws)
+    origins = np.zeros((n, 7))
+    origins[:, :3] = scene["fish"]["position"]
+    origins[:, 5] = np.sin(np.asarray(yaws) / 2)
+    origins[:, 6] = np.cos(np.asarray(yaws) / 2)
+    model = fish_builder(scene).finalize(device, n, origins)
+    heading = np.stack([np.cos(yaws), np.sin(yaws), np.zeros(n)], axis=1)
+    eye = np.asarray(scene["fish"]["position"]) - heading * scene["sensor"]["eye_offset"]
+    return model, eye, heading
+
+
+def test_photosensor_reads_analytic_distance_bearing_elevation(device, seek):
+    scene = seek(sensor={"noise": 0.0, "falloff": 0.5, "field_of_view": 2.0})
+    yaws = np.array([0.0, 0.7, -2.0, 3.0])
+    model, eye, heading = _placed(scene, device, yaws)
+    left = np.stack([-heading[:, 1], heading[:, 0], np.zeros(len(yaws))], axis=1)
+    dist = np.array([0.5, 1.2, 0.3, 0.8])
+    bearing = np.array([0.3, -0.8, 0.95, 1.3])  # the last is outside the 2 rad field of view
+    elev = np.array([0.0, 0.2, -0.4, 0.0])
+    d = dist[:, None] * (
+        np.cos(elev)[:, None] * (np.cos(bearing)[:, None] * heading + np.sin(bearing)[:, None] * left)
+        + np.sin(elev)[:, None] * np.array([0.0, 0.0, 1.0])
+    )
+    brain = Brain(scene, model, 1)
+    brain.reset(eye + d, np.zeros(len(yaws)))
+    brain.apply(model.state(), model.control())
+    x = brain.inputs()
+    seen = np.array([1, 1, 1, 0])
+    intensity = seen / (1 + (dist / 0.5) ** 2)
+    np.testing.assert_allclose(x[:, 0], intensity, atol=1e-5)
+    np.testing.assert_allclose(x[:, 1], seen * bearing / np.pi, atol=1e-5)
+    np.testing.assert_allclose(x[:, 2], seen * elev / (np.pi / 2), atol=1e-5)
+    np.testing.assert_allclose(x[:, 3], seen * dist / scene["sensor"]["distance_scale"], atol=1e-5)
+    np.testing.assert_allclose(brain.distance.numpy(), dist, atol=1e-5)  # distance is known even unseen
+    np.testing.assert_allclose(x[:, 4:14], 0.0, atol=1e-5)  # straight body: hinge angles 0
+
+
+def _random_genomes(config, n, seed=0):
+    return np.random.default_rng(seed).normal(0.0, 0.8, (n, config.genome_size)).astype(np.float32)
+
+
+@pytest.mark.parametrize(
+    "brain_table",
+    [
+        {},
+        {"hidden": [8, 6], "activation": "relu", "proprioception": "muscles"},
+        {"hidden": [], "clock": False, "proprioception": "none"},
+        {"hidden": [7], "recurrence": "elman"},
+    ],
+)
+def test_kernel_network_matches_numpy(device, seek, brain_table):
+    scene = seek(brain=brain_table, sensor={"noise": 0.0})
+    n = 5
+    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), n, device)
+    run = OpenLoopRun(model, scene, waveform="sine", frequency=2.0, phase_lag=0.8, amplitude=0.2)
+    run.advance(150)  # a bent body: the hinge and muscle inputs are not zero
+    brain = Brain(scene, model, 1)
+    cfg = brain.config
+    genomes = _random_genomes(cfg, n)
+    brain.set_genomes(genomes)
+    eye, heading = eye_at_rest(scene)
+    lights = eye + np.random.default_rng(1).normal(0, 0.5, (n, 3))
+    brain.reset(lights, np.arange(n))
+    control = model.control()
+    contexts = [None] * n
+    L0 = model.muscle_natural_length.numpy()
+    pair, sign = model.muscle_pair.numpy(), model.muscle_sign.numpy()
+    for _ in range(2):  # twice: the Elman context must carry over
+        brain.apply(run.state, control)
+        x = brain.inputs()
+        assert np.abs(x[:, 4 : 4 + cfg.proprio]).max() > 1e-3 or cfg.proprio == 0
+        rest = control.muscle_rest_length.numpy()
+        for f in range(n):
+            u, contexts[f] = numpy_forward(cfg, genomes[f], x[f], contexts[f])
+            np.testing.assert_allclose(rest[f], L0 * (1 + cfg.amplitude * sign * u[pair]), rtol=1e-5, atol=1e-7)
+
+
+def test_sensor_noise_is_seeded(seek):
+    scene = seek(sensor={"noise": 0.1})
+    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), 3, "cpu")
+    brain = Brain(scene, model, 1)
+    eye, _ = eye_at_rest(scene)
+    reads = []
+    for seeds in ([5, 5, 6], [5, 5, 6]):
+        brain.reset(np.tile(eye + [0.5, 0.1, 0.0], (3, 1)), np.array(seeds))
+        brain.apply(model.state(), model.control())
+        reads.append(brain.inputs()[:, :4])
+    np.testing.assert_array_equal(reads[0], reads[1])  # same seeds, same noise
+    np.testing.assert_array_equal(reads[0][0], reads[0][1])
+    assert np.abs(reads[0][0] - reads[0][2]).max() > 1e-3  # another seed, other noise
+
+
+def test_bad_genomes_are_refused(seek):
+    scene = seek()
+    model = warpfish.build_model(scene, 2, "cpu")
+    brain = Brain(scene, model, 1)
+    G = brain.config.genome_size
+    assert G == 16 * 12 + 12 + 12 * 4 + 4 + 1  # documented layout: W0, b0, W1, b1, clock gene
+    with pytest.raises(GenomeError, match=f"length {G - 1} does not match"):
+        brain.set_genomes(np.zeros((2, G - 1)))
+    bad = np.zeros((2, G))
+    bad[1, 7] = np.nan
+    with pytest.raises(GenomeError, match="genome 1 contains NaN"):
+        brain.set_genomes(bad)

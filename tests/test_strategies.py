@@ -1,0 +1,97 @@
+"""Every strategy behind ask()/tell() runs the same suite (evosax style)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from warpfish.strategies import STRATEGIES, make_strategy
+
+PARAMS = {
+    "ga": {"mutation_scale": 0.1, "mutation_rate": 0.2, "init_scale": 1.0},
+    "openai_es": {"sigma": 0.1, "learning_rate": 0.05, "weight_decay": 0.0, "init_scale": 1.0},
+}
+
+
+def sphere(x: np.ndarray) -> np.ndarray:
+    return -np.sum((x - 0.7) ** 2, axis=-1)  # maximum 0 at x = 0.7
+
+
+def rastrigin(x: np.ndarray) -> np.ndarray:
+    z = x - 0.7
+    return -(10 * z.shape[-1] + np.sum(z * z - 10 * np.cos(2 * np.pi * z), axis=-1))
+
+
+def optimise(name: str, fn, dim: int, generations: int, population: int = 32, seed: int = 0):
+    s = make_strategy(name, dim, population, seed, **PARAMS[name])
+    first = None
+    for _ in range(generations):
+        x = s.ask()
+        f = fn(x)
+        first = f.max() if first is None else first
+        s.tell(f)
+    return s, first
+
+
+@pytest.fixture(params=sorted(STRATEGIES))
+def name(request) -> str:
+    return request.param
+
+
+def test_solves_the_sphere(name):
+    s, first = optimise(name, sphere, dim=10, generations=200)
+    assert first < -3.0  # the start is far off
+    assert s.best_fitness > -0.05
+    np.testing.assert_allclose(s.best_genome, 0.7, atol=0.15)
+
+
+def test_improves_on_rastrigin(name):
+    s, first = optimise(name, rastrigin, dim=5, generations=200, population=64)
+    assert s.best_fitness > first + 15.0 and s.best_fitness > -8.0
+
+
+def test_state_round_trip_continues_exactly(name, tmp_path):
+    a = make_strategy(name, 6, 16, 3, **PARAMS[name])
+    for _ in range(4):
+        a.tell(sphere(a.ask()))
+    a.ask()  # a generation asked but not told is saved too
+    np.savez(tmp_path / "s.npz", **{k: np.asarray(v) for k, v in a.state_dict().items()})
+    with np.load(tmp_path / "s.npz", allow_pickle=False) as z:
+        state = {k: (z[k].item() if z[k].ndim == 0 else z[k]) for k in z.files}
+    b = make_strategy(name, 6, 16, 999, **PARAMS[name])  # other seed: everything must come from the state
+    b.load_state_dict(state)
+    for _ in range(3):
+        xa, xb = a.ask(), b.ask()
+        np.testing.assert_array_equal(xa, xb)
+        a.tell(sphere(xa))
+        b.tell(sphere(xb))
+    np.testing.assert_array_equal(a.best_genome, b.best_genome)
+    assert a.best_fitness == b.best_fitness and a.generation == b.generation == 7
+
+
+def test_non_finite_fitness_is_worst_and_never_best(name):
+    s = make_strategy(name, 4, 8, 0, **PARAMS[name])
+    x = s.ask()
+    f = sphere(x)
+    f[0] = np.nan
+    f[1] = np.inf
+    s.tell(f)
+    finite = np.isfinite(f)
+    assert s.best_fitness == f[finite].max()
+    assert s.ask().shape == (8, 4) and np.isfinite(s.ask()).all()
+
+
+def test_ask_is_stable_until_tell_and_seeded(name):
+    a = make_strategy(name, 5, 10, 42, **PARAMS[name])
+    b = make_strategy(name, 5, 10, 42, **PARAMS[name])
+    np.testing.assert_array_equal(a.ask(), a.ask())
+    np.testing.assert_array_equal(a.ask(), b.ask())
+    c = make_strategy(name, 5, 10, 43, **PARAMS[name])
+    assert not np.array_equal(a.ask(), c.ask())
+
+
+def test_bad_fitness_shape_is_refused(name):
+    s = make_strategy(name, 3, 6, 0, **PARAMS[name])
+    s.ask()
+    with pytest.raises(ValueError, match="shape"):
+        s.tell(np.zeros(5))

@@ -1,0 +1,257 @@
+"""Brains: the network shape, the genome layout, a numpy reference forward pass, and
+:class:`Brain`, which evaluates every fish's network in a Warp kernel.
+
+Genome layout (a flat float32 vector, ``genome_size`` long), in this order:
+
+1. for each layer ``l`` (hidden layers, then the output layer of ``pairs`` neurons):
+   ``W_l`` [n_out, n_in] row-major, then ``b_l`` [n_out];
+2. with ``recurrence = "elman"``: ``R`` [h0, h0] (the first hidden layer's feedback);
+3. with ``clock = true``: one gene ``c``; the clock frequency is
+   ``f = f_lo + (f_hi - f_lo) sigmoid(c)`` (Hz).
+
+Inputs (``n_inputs``): 4 photosensor values, then 10 hinge angles or 8 muscle strains (or
+none), then sin and cos of the clock; see :mod:`warpfish.kernels.brain`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from warpfish.kernels.brain import brain_control
+
+from .model import JOINT_HINGE, Model
+from .scene import Scene
+
+__all__ = ["BrainConfig", "Brain", "GenomeError", "numpy_forward"]
+
+SENSOR_INPUTS = 4
+
+
+class GenomeError(ValueError):
+    """A genome (or a genome file) does not fit the scene's brain."""
+
+
+@dataclass(frozen=True)
+class BrainConfig:
+    """Network shape. ``hidden`` neuron counts; ``pairs`` outputs (one per muscle pair);
+    ``proprio`` input count (hinges or muscles); see the module docstring."""
+
+    hidden: tuple[int, ...]
+    activation: str
+    recurrence: str
+    proprioception: str
+    proprio: int
+    clock: bool
+    clock_frequency: tuple[float, float]
+    pairs: int
+    amplitude: float
+    control_rate: float
+
+    @classmethod
+    def from_scene(cls, scene: Scene, model: Model) -> BrainConfig:
+        b = scene["brain"]
+        if b["recurrence"] == "elman" and not b["hidden"]:
+            raise scene.error("brain", "recurrence", "elman recurrence needs at least one hidden layer")
+        lo, hi = b["clock_frequency"]
+        if not lo < hi:
+            raise scene.error("brain", "clock_frequency", f"needs low < high, got {b['clock_frequency']}")
+        hinges = int((model.joint_type.numpy() == JOINT_HINGE).sum())
+        proprio = {"hinges": hinges, "muscles": model.muscle_count, "none": 0}[b["proprioception"]]
+        pairs = int(model.muscle_pair.numpy().max()) + 1 if model.muscle_count else 0
+        return cls(
+            hidden=tuple(b["hidden"]),
+            activation=b["activation"],
+            recurrence=b["recurrence"],
+            proprioception=b["proprioception"],
+            proprio=proprio,
+            clock=b["clock"],
+            clock_frequency=(lo, hi),
+            pairs=pairs,
+            amplitude=b["amplitude"],
+            control_rate=b["control_rate"],
+        )
+
+    @property
+    def n_inputs(self) -> int:
+        return SENSOR_INPUTS + self.proprio + (2 if self.clock else 0)
+
+    @property
+    def layer_sizes(self) -> list[int]:
+        return [self.n_inputs, *self.hidden, self.pairs]
+
+    def layout(self) -> list[tuple[str, tuple[int, ...], int]]:
+        """(name, shape, offset) of every block of the genome."""
+        out, off = [], 0
+        sizes = self.layer_sizes
+        for i in range(len(sizes) - 1):
+            n_in, n_out = sizes[i], sizes[i + 1]
+            out.append((f"W{i}", (n_out, n_in), off))
+            off += n_out * n_in
+            out.append((f"b{i}", (n_out,), off))
+            off += n_out
+        if self.recurrence == "elman":
+            h = self.hidden[0]
+            out.append(("R", (h, h), off))
+            off += h * h
+        if self.clock:
+            out.append(("clock", (1,), off))
+        return out
+
+    @property
+    def genome_size(self) -> int:
+        name, shape, off = self.layout()[-1]
+        return off + int(np.prod(shape))
+
+    def clock_hz(self, genome: np.ndarray) -> float:
+        """The clock frequency (Hz) a genome sets (nan without a clock)."""
+        if not self.clock:
+            return float("nan")
+        lo, hi = self.clock_frequency
+        return lo + (hi - lo) / (1.0 + np.exp(-float(genome[self.genome_size - 1])))
+
+    def check_genomes(self, genomes: np.ndarray, where: str = "genomes") -> np.ndarray:
+        """[P, G] float32 array, or :class:`GenomeError` naming the problem."""
+        g = np.asarray(genomes, dtype=np.float32)
+        if g.ndim == 1:
+            g = g[None]
+        if g.ndim != 2 or g.shape[1] != self.genome_size:
+            raise GenomeError(
+                f"{where}: genome length {g.shape[-1]} does not match the scene's brain "
+                f"({self.genome_size} = layers {self.layer_sizes}, recurrence {self.recurrence}, clock {self.clock})"
+            )
+        bad = ~np.isfinite(g).all(axis=1)
+        if bad.any():
+            raise GenomeError(f"{where}: genome {int(np.argmax(bad))} contains NaN or infinity")
+        return g
+
+
+def numpy_forward(config: BrainConfig, genome: np.ndarray, inputs: np.ndarray, context: np.ndarray | None = None):
+    """Reference forward pass (float64): outputs u [pairs] and the new Elman context."""
+    g = np.asarray(genome, dtype=np.float64)
+    blocks = {name: g[off : off + int(np.prod(shape))].reshape(shape) for name, shape, off in config.layout()}
+    x = np.asarray(inputs, dtype=np.float64)
+    n_layers = len(config.layer_sizes) - 1
+    new_context = None
+    for i in range(n_layers):
+        a = blocks[f"W{i}"] @ x + blocks[f"b{i}"]
+        if i == 0 and config.recurrence == "elman":
+            a = a + blocks["R"] @ (np.zeros(config.hidden[0]) if context is None else context)
+        if i == n_layers - 1:
+            x = np.tanh(a)
+        else:
+            x = np.maximum(a, 0.0) if config.activation == "relu" else np.tanh(a)
+        if i == 0 and config.recurrence == "elman":
+            new_context = x.copy()
+    return x, new_context
+
+
+class Brain:
+    """Device arrays and the launch of ``brain_control`` for every fish of ``model``.
+
+    ``genomes`` [P, G] are shared by ``trials`` consecutive fish each (fish ``f`` uses genome
+    ``f // trials``); ``set_lights`` takes the light of every fish [F, 3] (m, world).
+    """
+
+    def __init__(self, scene: Scene, model: Model, trials: int = 1):
+        if model.fish_count % trials:
+            raise ValueError(f"fish_count {model.fish_count} is not a multiple of trials {trials}")
+        self.model = model
+        self.scene = scene
+        self.config = BrainConfig.from_scene(scene, model)
+        self.trials = int(trials)
+        c, dev, F = self.config, model.device, model.fish_count
+        self.control_dt = 1.0 / c.control_rate
+        self.layer_sizes = wp.array(np.asarray(c.layer_sizes, np.int32), dtype=int, device=dev)
+        offsets = [off for name, _, off in c.layout() if name.startswith("W")]
+        self.layer_offsets = wp.array(np.asarray(offsets, np.int32), dtype=int, device=dev)
+        named = {name: off for name, _, off in c.layout()}
+        self.recurrent_offset = named.get("R", -1)
+        self.clock_gene = named.get("clock", -1)
+        self.genomes = wp.zeros((F // trials, c.genome_size), dtype=float, device=dev)
+        self.fish_light = wp.zeros(F, dtype=wp.vec3, device=dev)
+        self.fish_seed = wp.zeros(F, dtype=int, device=dev)
+        self.control_step = wp.zeros(1, dtype=int, device=dev)
+        width = max(c.layer_sizes)
+        self.context = wp.zeros((F, max(1, c.hidden[0] if c.hidden else 1)), dtype=float, device=dev)
+        self.activations = wp.zeros((F, 3, width), dtype=float, device=dev)
+        self.min_distance = wp.zeros(F, dtype=float, device=dev)
+        self.unstable = wp.zeros(F, dtype=int, device=dev)
+        self.distance = wp.zeros(F, dtype=float, device=dev)
+        n = model.plate_count // 2
+        self.head_left, self.head_right = 0, n
+        self.head_half_length = float(model.plate_size[0, 0]) * 0.5
+
+    def set_genomes(self, genomes: np.ndarray) -> None:
+        """Upload genomes [P, G] (checked: length, finiteness)."""
+        g = self.config.check_genomes(genomes)
+        if g.shape[0] != self.genomes.shape[0]:
+            raise GenomeError(f"expected {self.genomes.shape[0]} genomes, got {g.shape[0]}")
+        self.genomes.assign(g)
+
+    def reset(self, lights: np.ndarray, seeds: np.ndarray) -> None:
+        """Start an episode: lights [F, 3] (m, world), noise seeds [F] (int)."""
+        self.fish_light.assign(np.asarray(lights, np.float32).reshape(-1, 3))
+        self.fish_seed.assign(np.asarray(seeds, np.int64).astype(np.int32))
+        self.control_step.zero_()
+        self.context.zero_()
+        self.min_distance.fill_(np.inf)
+        self.unstable.zero_()
+
+    def apply(self, state, control) -> None:
+        """Evaluate every network on ``state`` and write ``control.muscle_rest_length``."""
+        m, c, s = self.model, self.config, self.scene["sensor"]
+        wp.launch(
+            brain_control,
+            dim=m.fish_count,
+            inputs=[
+                self.head_left,
+                self.head_right,
+                self.head_half_length,
+                m.joint_type,
+                m.joint_parent,
+                m.joint_child,
+                m.joint_rel_rest,
+                m.joint_axis_child,
+                m.muscle_plate_a,
+                m.muscle_plate_b,
+                m.muscle_anchor_a,
+                m.muscle_anchor_b,
+                m.muscle_natural_length,
+                m.muscle_pair,
+                m.muscle_sign,
+                s["eye_offset"],
+                s["distance_scale"],
+                s["field_of_view"],
+                s["falloff"],
+                s["noise"],
+                {"none": 0, "hinges": 1, "muscles": 2}[c.proprioception],
+                0 if c.activation == "tanh" else 1,
+                self.layer_sizes,
+                self.layer_offsets,
+                self.recurrent_offset,
+                self.clock_gene,
+                c.clock_frequency[0],
+                c.clock_frequency[1],
+                c.amplitude,
+                self.control_dt,
+                self.trials,
+                self.genomes,
+                self.fish_light,
+                self.fish_seed,
+                self.control_step,
+                state.plate_q,
+                self.context,
+                self.activations,
+                self.min_distance,
+                self.unstable,
+            ],
+            outputs=[self.distance, control.muscle_rest_length],
+            device=m.device,
+        )
+
+    def inputs(self) -> np.ndarray:
+        """The last network inputs [F, n_inputs] (host copy; noise included)."""
+        return self.activations.numpy()[:, 0, : self.config.n_inputs].copy()

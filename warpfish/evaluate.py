@@ -1,0 +1,206 @@
+"""Episodes of brain-driven fish: every genome x trial fish of a generation in one batched run.
+
+Fitness of a genome, averaged over its ``K`` trials (each with its own light):
+
+    fitness = (1/K) sum_k (d_k(0) - d_k(T)) / d_k(0)
+
+with ``d`` the distance from the eye to that trial's light: 1 means the fish ended at the
+light, 0 that it ended as far as it started, negative that it swam away. A genome any of whose
+trial fish became non-finite gets the worst fitness (-inf: never selected, never the best)
+and is counted as unstable. Success (for held-out evaluations): the eye came within one body
+length of the light at some control step of the episode.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from warpfish.kernels.drive import advance_clock
+
+from .brain import Brain
+from .fish import build_model
+from .geometry import quat_rotate
+from .scene import Scene, scene_from_dict
+from .solver import XPBDSolver
+
+__all__ = ["EpisodeResult", "Evaluator", "eye_at_rest", "fish_seeds", "fitness_from", "held_out_lights", "trial_lights"]
+
+
+@dataclass
+class EpisodeResult:
+    """Per fish [F]: distances (m) at the start, the end and the closest approach; whether the
+    fish became unstable. ``path`` [T, F, 3] (m): the eye at every control step (if recorded)."""
+
+    start_distance: np.ndarray
+    final_distance: np.ndarray
+    min_distance: np.ndarray
+    unstable: np.ndarray
+    fish_substeps: int
+    wall_seconds: float
+    path: np.ndarray | None = None
+
+
+def fitness_from(result: EpisodeResult, trials: int) -> tuple[np.ndarray, np.ndarray]:
+    """(fitness [P], unstable [P]) from an episode of P x trials fish (see the module doc)."""
+    progress = (result.start_distance - result.final_distance) / result.start_distance
+    progress = progress.reshape(-1, trials)
+    unstable = result.unstable.reshape(-1, trials).any(axis=1) | ~np.isfinite(progress).all(axis=1)
+    fitness = np.where(unstable, -np.inf, progress.mean(axis=1))
+    return fitness, unstable
+
+
+def evolution_scene(scene: Scene) -> Scene:
+    """The scene with every fish of a batch at the same start (``[fish] spacing = 0``), so a
+    fish's result does not depend on its place in the batch or on the worker that ran it."""
+    values = copy.deepcopy(scene.values)
+    values["fish"]["spacing"] = 0.0
+    return scene_from_dict(values, scene.path)
+
+
+def eye_at_rest(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """(eye position [3], heading [3]) of the scene's fish at its start (m, world): the fish
+    frame's origin is the nose (``[fish] position``), its x axis the heading."""
+    yaw = scene["fish"]["heading"]
+    heading = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    nose = np.asarray(scene["fish"]["position"], dtype=np.float64)
+    return nose - heading * scene["sensor"]["eye_offset"], heading
+
+
+def _to_world(scene: Scene, offsets: np.ndarray) -> np.ndarray:
+    eye, heading = eye_at_rest(scene)
+    left = np.array([-heading[1], heading[0], 0.0])
+    o = np.asarray(offsets, dtype=np.float64).reshape(-1, 3)
+    return eye + o[:, :1] * heading + o[:, 1:2] * left + o[:, 2:3] * np.array([0.0, 0.0, 1.0])
+
+
+def trial_lights(scene: Scene, seed: int, generation: int, trials: int) -> np.ndarray:
+    """World positions [trials, 3] (m) of generation ``generation``'s lights (Sims 1994: drawn
+    anew every generation, the same for every genome). From ``[light] positions`` if given,
+    else at distance U(d_lo, d_hi) and bearing U(-b, b) from the eye, height U(-z, z); with
+    ``[light] mirror`` trial 2i+1 is trial 2i mirrored across the start heading."""
+    L = scene["light"]
+    rng = np.random.default_rng([seed, generation, 0x11647])
+    mirror = L["mirror"] and trials > 1
+    n = (trials + 1) // 2 if mirror else trials
+    if L["positions"]:
+        pts = np.asarray(L["positions"], dtype=np.float64)
+        offsets = pts[np.resize(rng.permutation(len(pts)), n)]
+    else:
+        lo, hi = L["distance"]
+        r = rng.uniform(lo, hi, n)
+        b = rng.uniform(-L["bearing"], L["bearing"], n)
+        z = rng.uniform(-L["depth"], L["depth"], n)
+        offsets = np.stack([r * np.cos(b), r * np.sin(b), z], axis=1)
+    if mirror:  # each light and its mirror image across the start heading
+        offsets = np.stack([offsets, offsets * [1.0, -1.0, 1.0]], axis=1).reshape(-1, 3)[:trials]
+    return _to_world(scene, offsets)
+
+
+def held_out_lights(scene: Scene) -> np.ndarray:
+    """World positions [H, 3] of the held-out lights: bearings evenly over [-b, b], distances
+    spread evenly over [d_lo, d_hi] in a fixed shuffled order, at the eye's height; never
+    drawn by :func:`trial_lights`' stream."""
+    L = scene["light"]
+    H = L["held_out"]
+    lo, hi = L["distance"]
+    bear = -L["bearing"] + 2 * L["bearing"] * (np.arange(H) + 0.5) / H
+    r = lo + (hi - lo) * np.random.default_rng(7).permutation(H) / max(1, H - 1)
+    return _to_world(scene, np.stack([r * np.cos(bear), r * np.sin(bear), np.zeros(H)], axis=1))
+
+
+def fish_seeds(seed: int, generation: int, genome_index: np.ndarray, trials: int) -> np.ndarray:
+    """Noise seeds [len(genome_index) * trials] from (seed, generation, genome, trial) alone."""
+    out = []
+    for g in np.asarray(genome_index).ravel():
+        for k in range(trials):
+            out.append(np.random.SeedSequence([seed, generation, int(g), k]).generate_state(1)[0] & 0x7FFFFFFF)
+    return np.asarray(out, dtype=np.int64)
+
+
+class Evaluator:
+    """Runs episodes of ``genomes x trials`` fish on ``device``; keeps the compiled simulator
+    (and on CUDA the captured control-period graph) between generations."""
+
+    def __init__(self, scene: Scene, genomes: int, trials: int, device: str | None = None):
+        self.scene = evolution_scene(scene)
+        self.trials = int(trials)
+        self.model = build_model(self.scene, genomes * trials, device)
+        self.brain = Brain(self.scene, self.model, trials)
+        self.config = self.brain.config
+        sol = self.scene["solver"]
+        self.dt = float(sol["dt"])
+        self.solver = XPBDSolver(self.model, sol["iterations"])
+        self.substeps = max(1, int(round(self.brain.control_dt / self.dt)))
+        self.control_steps = int(round(self.scene["evolution"]["episode_seconds"] * self.config.control_rate))
+        self.initial = self.model.state()
+        self.state = self.model.state()
+        self._other = self.model.state()
+        self.control = self.model.control()
+        self.use_graph = self.model.device.is_cuda
+        self._graph = None
+        self.eye0, _ = eye_at_rest(self.scene)
+
+    @property
+    def fish_count(self) -> int:
+        return self.model.fish_count
+
+    def _period(self) -> None:
+        self.brain.apply(self.state, self.control)
+        wp.launch(advance_clock, dim=1, inputs=[self.brain.control_step], device=self.model.device)
+        a, b = self.state, self._other
+        for _ in range(self.substeps):
+            self.solver.step(a, b, self.control, self.dt)
+            a, b = b, a
+        if a is not self.state:
+            self.state.assign(a)
+
+    def _advance(self) -> None:
+        if not self.use_graph:
+            self._period()
+            return
+        if self._graph is None:
+            with wp.ScopedCapture(self.model.device) as capture:
+                self._period()
+            self._graph = capture.graph
+        wp.capture_launch(self._graph)
+
+    def run(self, genomes: np.ndarray, lights: np.ndarray, seeds: np.ndarray, record: bool = False) -> EpisodeResult:
+        """One episode. ``genomes`` [P, G]; ``lights`` [F, 3] (m, world); ``seeds`` [F]."""
+        t0 = time.perf_counter()
+        self.brain.set_genomes(genomes)
+        lights = np.asarray(lights, dtype=np.float64).reshape(self.fish_count, 3)
+        self.brain.reset(lights, seeds)
+        self.state.assign(self.initial)
+        path = []
+        for _ in range(self.control_steps):
+            self._advance()
+            if record:
+                path.append(self.eye_positions())
+        self.brain.apply(self.state, self.control)  # final sensor reading
+        wp.synchronize_device(self.model.device)
+        start = np.linalg.norm(lights - self.eye0, axis=1)
+        return EpisodeResult(
+            start_distance=start,
+            final_distance=self.brain.distance.numpy().astype(np.float64).copy(),
+            min_distance=np.minimum(self.brain.min_distance.numpy().astype(np.float64), start),
+            unstable=self.brain.unstable.numpy().astype(bool).copy(),
+            fish_substeps=self.fish_count * self.control_steps * self.substeps,
+            wall_seconds=time.perf_counter() - t0,
+            path=np.stack(path) if record else None,
+        )
+
+    def eye_positions(self) -> np.ndarray:
+        """Eye positions [F, 3] (m, world) of the current state (host side, numpy)."""
+        q = self.state.plate_q.numpy().astype(np.float64)
+        n = self.model.plate_count // 2
+        half = self.brain.head_half_length
+        pos, quat = q[:, [0, n], :3], q[:, [0, n], 3:]
+        ax = quat_rotate(quat, np.array([1.0, 0.0, 0.0])).sum(axis=1)
+        heading = -ax / np.linalg.norm(ax, axis=1, keepdims=True)
+        nose = (pos - quat_rotate(quat, np.array([half, 0.0, 0.0]))).mean(axis=1)
+        return nose - heading * self.scene["sensor"]["eye_offset"]

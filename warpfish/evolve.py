@@ -1,0 +1,198 @@
+"""The main job: evolve brains that swim to the light (``warpfish evolve``).
+
+Each generation: ``ask()`` the strategy for P genomes, draw K lights (the same for every
+genome, new every generation), simulate all P x K fish in one batch (or one batch per
+worker), ``tell()`` the fitness (``warpfish.evaluate``), append a row to ``log.csv`` and
+write ``checkpoint.npz`` atomically. ``--resume`` continues from the checkpoint and ends
+with exactly the genomes an uninterrupted run would have. At the end: ``best.npz`` (the
+champion), ``fitness.png`` and ``champion.png`` (the champion swimming to the held-out lights).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .brain import BrainConfig
+from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint, save_genome
+from .evaluate import Evaluator, fitness_from, held_out_lights, trial_lights
+from .scene import Scene, scene_from_dict
+from .strategies import Strategy, make_strategy
+from .workers import GenerationEvaluator
+
+__all__ = ["EvolutionResult", "evolve", "make_scene_strategy", "champion_success"]
+
+LOG_FIELDS = ["generation", "best", "mean", "median", "unstable", "wall_s", "fish_steps_per_s", "best_ever"]
+
+_GA_KEYS = ("elite", "tournament", "crossover", "crossover_rate", "blx_alpha", "mutation_rate", "mutation_scale",
+            "init_scale")  # fmt: skip
+_ES_KEYS = ("sigma", "learning_rate", "weight_decay", "init_scale")
+
+
+@dataclass
+class EvolutionResult:
+    """``best_genome`` [G], ``best_fitness``; ``log`` the rows of ``log.csv``;
+    ``success_rate`` of the champion on the held-out lights (None if not evaluated)."""
+
+    best_genome: np.ndarray
+    best_fitness: float
+    log: list[dict]
+    success_rate: float | None
+    out: Path
+
+
+def make_scene_strategy(scene: Scene, genome_size: int) -> Strategy:
+    """The strategy of the scene's ``[evolution]`` table."""
+    e = scene["evolution"]
+    keys = _GA_KEYS if e["strategy"] == "ga" else _ES_KEYS
+    if e["strategy"] == "openai_es" and e["population"] % 2:
+        raise scene.error("evolution", "population", "openai_es needs an even population")
+    if e["strategy"] == "ga" and e["elite"] >= e["population"]:
+        raise scene.error("evolution", "elite", f"must be below the population ({e['population']})")
+    return make_strategy(e["strategy"], genome_size, e["population"], e["seed"], **{k: e[k] for k in keys})
+
+
+def _default_workers(device: str) -> int:
+    return 1 if device.startswith("cuda") else max(1, os.cpu_count() or 1)
+
+
+def _progress(gen: int, total: int, row: dict, t0: float) -> None:
+    width = 24
+    done = int(width * gen / total)
+    eta = (time.perf_counter() - t0) / max(gen, 1) * (total - gen)
+    sys.stderr.write(
+        f"\r[{'#' * done}{'.' * (width - done)}] gen {gen}/{total} best {row['best']:+.3f} "
+        f"mean {row['mean']:+.3f} unstable {row['unstable']} {row['fish_steps_per_s']:,.0f} fish-steps/s "
+        f"eta {eta:5.0f}s "
+    )
+    sys.stderr.flush()
+
+
+def _write_log(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=LOG_FIELDS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, path)
+
+
+def evolve(
+    scene: Scene,
+    out: str | Path,
+    *,
+    device: str = "cpu",
+    generations: int | None = None,
+    population: int | None = None,
+    seed: int | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    finish: bool = True,
+) -> EvolutionResult:
+    """Run (or resume) an evolution into ``out``; see the module docstring.
+
+    ``generations``, ``population``, ``seed`` and ``workers`` override the scene's
+    ``[evolution]`` table. ``finish`` writes best.npz and the figures at the end.
+    """
+    out = Path(out)
+    ckpt_path = out / "checkpoint.npz"
+    values = json.loads(json.dumps(scene.values))
+    ev = values["evolution"]
+    for key, val in (("generations", generations), ("population", population), ("seed", seed)):
+        if val is not None:
+            ev[key] = int(val)
+    if resume:
+        if not ckpt_path.exists():
+            raise CheckpointError(f"{ckpt_path}: no checkpoint to resume from")
+        ck = load_checkpoint(ckpt_path)
+        saved = ck["scene"]
+        saved["evolution"]["generations"] = ev["generations"]  # a resumed run may be extended
+        values = saved
+    elif ckpt_path.exists():
+        raise CheckpointError(f"{ckpt_path}: a run is already there; pass --resume or choose another --out")
+    scene = scene_from_dict(values, scene.path)
+    ev = scene["evolution"]
+    out.mkdir(parents=True, exist_ok=True)
+
+    from .fish import build_model
+
+    config = BrainConfig.from_scene(scene, build_model(scene, 1, "cpu"))
+    strategy = make_scene_strategy(scene, config.genome_size)
+    rows: list[dict] = []
+    if resume:
+        try:
+            strategy.load_state_dict(ck["strategy"])
+        except (KeyError, ValueError) as exc:
+            raise CheckpointError(f"{ckpt_path}: strategy state does not fit the scene: {exc}") from exc
+        rows = ck["log"]
+    scene_json = json.dumps(scene.values)
+    (out / "scene.json").write_text(json.dumps(scene.values, indent=1))
+
+    P, K, total = ev["population"], ev["trials"], ev["generations"]
+    n_workers = workers if workers is not None else (ev["workers"] or _default_workers(device))
+    n_workers = max(1, min(int(n_workers), P))
+    t_start = time.perf_counter()
+    if strategy.generation < total:
+        with GenerationEvaluator(scene, P, K, device, n_workers) as gen_eval:
+            while strategy.generation < total:
+                g = strategy.generation
+                t0 = time.perf_counter()
+                genomes = strategy.ask()
+                result = gen_eval.evaluate(genomes, trial_lights(scene, ev["seed"], g, K), ev["seed"], g)
+                fitness, unstable = fitness_from(result, K)
+                strategy.tell(fitness)
+                wall = time.perf_counter() - t0
+                ok = fitness[np.isfinite(fitness)]
+                row = {
+                    "generation": g,
+                    "best": float(ok.max()) if ok.size else float("nan"),
+                    "mean": float(ok.mean()) if ok.size else float("nan"),
+                    "median": float(np.median(ok)) if ok.size else float("nan"),
+                    "unstable": int(unstable.sum()),
+                    "wall_s": round(wall, 4),
+                    "fish_steps_per_s": round(result.fish_substeps / max(wall, 1e-9), 1),
+                    "best_ever": float(strategy.best_fitness),
+                }
+                if row["unstable"]:
+                    print(f"\ngeneration {g}: {row['unstable']} genome(s) unstable, given the worst fitness",
+                          file=sys.stderr)  # fmt: skip
+                rows.append(row)
+                _write_log(out / "log.csv", rows)
+                save_checkpoint(ckpt_path, generation=strategy.generation, seed=ev["seed"], scene_json=scene_json,
+                                log_rows=rows, strategy_state=strategy.state_dict())  # fmt: skip
+                if progress:
+                    _progress(strategy.generation, total, row, t_start)
+        if progress:
+            sys.stderr.write("\n")
+    _write_log(out / "log.csv", rows)
+    success = None
+    if finish:
+        save_genome(out / "best.npz", strategy.best_genome, strategy.best_fitness, config.layout(), scene_json)
+        success, paths, lights, start = champion_success(scene, strategy.best_genome, device)
+        from .plots import plot_champion, plot_fitness
+
+        plot_fitness(rows, out / "fitness.png")
+        plot_champion(paths, lights, start, success, scene, out / "champion.png")
+        success = float(np.mean(success))
+    return EvolutionResult(strategy.best_genome, strategy.best_fitness, rows, success, out)
+
+
+def champion_success(scene: Scene, genome: np.ndarray, device: str = "cpu"):
+    """Replay ``genome`` to every held-out light. Returns (reached [H] bool: the eye came
+    within one body length, eye paths [T, H, 3], lights [H, 3], start eye [3])."""
+    lights = held_out_lights(scene)
+    H = len(lights)
+    ev = Evaluator(scene, H, 1, device)
+    r = ev.run(np.repeat(np.asarray(genome)[None], H, 0), lights, np.arange(H), record=True)
+    reached = (r.min_distance <= ev.model.body_length) & ~r.unstable
+    return reached, r.path, lights, ev.eye0

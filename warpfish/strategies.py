@@ -1,0 +1,253 @@
+"""Population managers behind one interface: ``ask() -> genomes [P, G]``, ``tell(fitness [P])``.
+
+Fitness is maximised. Every strategy keeps its whole state -- population, search
+distribution, its numpy random generator -- in :meth:`Strategy.state_dict`, a mapping of plain
+numpy arrays and JSON-able values, so a checkpoint restores it exactly (same future genomes).
+Non-finite fitness is treated as the worst possible and never becomes the best.
+
+- :class:`GeneticAlgorithm`: tournament selection, elitism, uniform or BLX-alpha crossover,
+  Gaussian mutation (per-gene rate and scale).
+- :class:`OpenAIES`: OpenAI-ES (Salimans et al. 2017): antithetic Gaussian perturbations,
+  centred-rank fitness shaping, Adam on the mean.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["GAParams", "ESParams", "GeneticAlgorithm", "OpenAIES", "Strategy", "make_strategy", "STRATEGIES"]
+
+
+def _worst_to_neg_inf(fitness: np.ndarray) -> np.ndarray:
+    f = np.asarray(fitness, dtype=np.float64).copy()
+    f[~np.isfinite(f)] = -np.inf
+    return f
+
+
+class Strategy:
+    """Base class: subclasses implement ``_ask``/``_tell`` and declare their state fields."""
+
+    name = "base"
+
+    def __init__(self, genome_size: int, population: int, seed: int):
+        if genome_size < 1 or population < 2:
+            raise ValueError(f"need genome_size >= 1 and population >= 2, got {genome_size}, {population}")
+        self.genome_size = int(genome_size)
+        self.population = int(population)
+        self.rng = np.random.default_rng(seed)
+        self.generation = 0
+        self.best_genome = np.zeros(self.genome_size, dtype=np.float32)
+        self.best_fitness = -np.inf
+        self._asked: np.ndarray | None = None
+
+    # -- interface ---------------------------------------------------------------------------
+    def ask(self) -> np.ndarray:
+        """Genomes [P, G] (float32) of the current generation (the same array until ``tell``)."""
+        if self._asked is None:
+            self._asked = np.ascontiguousarray(self._ask(), dtype=np.float32)
+        return self._asked
+
+    def tell(self, fitness: np.ndarray) -> None:
+        """Fitness [P] of the genomes returned by ``ask``; advances one generation."""
+        genomes = self.ask()
+        f = _worst_to_neg_inf(fitness)
+        if f.shape != (self.population,):
+            raise ValueError(f"fitness must have shape ({self.population},), got {f.shape}")
+        i = int(np.argmax(f))
+        if f[i] > self.best_fitness:
+            self.best_fitness = float(f[i])
+            self.best_genome = genomes[i].copy()
+        self._tell(genomes, f)
+        self._asked = None
+        self.generation += 1
+
+    # -- state -------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue exactly: arrays and JSON-able values only."""
+        d = {
+            "strategy": self.name,
+            "genome_size": self.genome_size,
+            "population": self.population,
+            "generation": self.generation,
+            "rng": json.dumps(self.rng.bit_generator.state),
+            "best_genome": self.best_genome,
+            "best_fitness": self.best_fitness,
+            "asked": self._asked if self._asked is not None else np.zeros((0, self.genome_size), np.float32),
+        }
+        d.update(self._state())
+        return d
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` output (raises ``ValueError`` on a mismatch)."""
+        if d["strategy"] != self.name:
+            raise ValueError(f"state is of strategy {d['strategy']!r}, not {self.name!r}")
+        if int(d["genome_size"]) != self.genome_size or int(d["population"]) != self.population:
+            raise ValueError(
+                f"state is for genome size {d['genome_size']} and population {d['population']}, "
+                f"not {self.genome_size} and {self.population}"
+            )
+        self.generation = int(d["generation"])
+        self.rng.bit_generator.state = json.loads(str(d["rng"]))
+        self.best_genome = np.asarray(d["best_genome"], dtype=np.float32).copy()
+        self.best_fitness = float(d["best_fitness"])
+        asked = np.asarray(d["asked"], dtype=np.float32)
+        self._asked = asked.copy() if asked.size else None
+        self._load(d)
+
+    def _state(self) -> dict[str, Any]:
+        return {}
+
+    def _load(self, d: dict[str, Any]) -> None:
+        pass
+
+    def _ask(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _tell(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class GAParams:
+    """``elite`` genomes copied unchanged; parents by ``tournament``-size tournaments;
+    ``crossover`` "uniform" or "blx" (BLX-alpha with ``blx_alpha``) applied with probability
+    ``crossover_rate``; each gene mutated with probability ``mutation_rate`` by
+    N(0, ``mutation_scale``^2); generation 0 is N(0, ``init_scale``^2)."""
+
+    elite: int = 2
+    tournament: int = 3
+    crossover: str = "blx"
+    crossover_rate: float = 0.9
+    blx_alpha: float = 0.5
+    mutation_rate: float = 0.1
+    mutation_scale: float = 0.2
+    init_scale: float = 0.5
+
+
+class GeneticAlgorithm(Strategy):
+    name = "ga"
+
+    def __init__(self, genome_size: int, population: int, seed: int, params: GAParams = GAParams()):
+        super().__init__(genome_size, population, seed)
+        if params.crossover not in ("uniform", "blx"):
+            raise ValueError(f"crossover must be 'uniform' or 'blx', got {params.crossover!r}")
+        if not 0 <= params.elite < population:
+            raise ValueError(f"elite must be in [0, population), got {params.elite}")
+        if params.tournament < 1:
+            raise ValueError(f"tournament must be >= 1, got {params.tournament}")
+        self.params = params
+        self.parents = np.zeros((0, genome_size), dtype=np.float32)
+        self.parent_fitness = np.zeros(0)
+
+    def _state(self) -> dict[str, Any]:
+        return {"parents": self.parents, "parent_fitness": self.parent_fitness}
+
+    def _load(self, d: dict[str, Any]) -> None:
+        self.parents = np.asarray(d["parents"], dtype=np.float32).copy()
+        self.parent_fitness = np.asarray(d["parent_fitness"], dtype=np.float64).copy()
+
+    def _ask(self) -> np.ndarray:
+        p, rng, P, G = self.params, self.rng, self.population, self.genome_size
+        if len(self.parents) == 0:
+            return rng.normal(0.0, p.init_scale, (P, G))
+        f = self.parent_fitness
+        order = np.argsort(-f, kind="stable")
+        children = [self.parents[order[: p.elite]].astype(np.float64)]
+        n = P - p.elite
+
+        def select(k: int) -> np.ndarray:
+            cand = rng.integers(0, len(f), size=(k, p.tournament))
+            return cand[np.arange(k), np.argmax(f[cand], axis=1)]
+
+        a = self.parents[select(n)].astype(np.float64)
+        b = self.parents[select(n)].astype(np.float64)
+        cross = rng.random(n) < p.crossover_rate
+        if p.crossover == "uniform":
+            mask = rng.random((n, G)) < 0.5
+            kids = np.where(mask, a, b)
+        else:
+            lo, hi = np.minimum(a, b), np.maximum(a, b)
+            span = hi - lo
+            kids = rng.uniform(lo - p.blx_alpha * span, hi + p.blx_alpha * span)
+        kids = np.where(cross[:, None], kids, a)
+        mutate = rng.random((n, G)) < p.mutation_rate
+        kids = kids + mutate * rng.normal(0.0, p.mutation_scale, (n, G))
+        children.append(kids)
+        return np.concatenate(children, axis=0)
+
+    def _tell(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
+        self.parents = genomes.copy()
+        self.parent_fitness = fitness.copy()
+
+
+@dataclass(frozen=True)
+class ESParams:
+    """OpenAI-ES: perturbation scale ``sigma``, Adam ``learning_rate`` (beta 0.9 / 0.999),
+    L2 ``weight_decay`` on the mean, initial mean N(0, ``init_scale``^2)."""
+
+    sigma: float = 0.1
+    learning_rate: float = 0.03
+    weight_decay: float = 0.005
+    init_scale: float = 0.1
+
+
+def centered_ranks(f: np.ndarray) -> np.ndarray:
+    """Ranks mapped to [-0.5, 0.5]; -inf ranks lowest."""
+    ranks = np.empty(len(f))
+    ranks[np.argsort(f, kind="stable")] = np.arange(len(f))
+    return ranks / max(1, len(f) - 1) - 0.5
+
+
+class OpenAIES(Strategy):
+    name = "openai_es"
+
+    def __init__(self, genome_size: int, population: int, seed: int, params: ESParams = ESParams()):
+        if population % 2:
+            raise ValueError(f"OpenAI-ES samples antithetic pairs: population must be even, got {population}")
+        super().__init__(genome_size, population, seed)
+        self.params = params
+        self.mean = self.rng.normal(0.0, params.init_scale, genome_size)
+        self.m = np.zeros(genome_size)
+        self.v = np.zeros(genome_size)
+        self.noise = np.zeros((0, genome_size))
+
+    def _state(self) -> dict[str, Any]:
+        return {"mean": self.mean, "adam_m": self.m, "adam_v": self.v, "noise": self.noise}
+
+    def _load(self, d: dict[str, Any]) -> None:
+        self.mean = np.asarray(d["mean"], dtype=np.float64).copy()
+        self.m = np.asarray(d["adam_m"], dtype=np.float64).copy()
+        self.v = np.asarray(d["adam_v"], dtype=np.float64).copy()
+        self.noise = np.asarray(d["noise"], dtype=np.float64).copy()
+
+    def _ask(self) -> np.ndarray:
+        half = self.rng.normal(0.0, 1.0, (self.population // 2, self.genome_size))
+        self.noise = np.concatenate([half, -half])
+        return self.mean + self.params.sigma * self.noise
+
+    def _tell(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
+        p = self.params
+        w = centered_ranks(fitness)
+        grad = w @ self.noise / (len(w) * p.sigma) - p.weight_decay * self.mean
+        t = self.generation + 1
+        self.m = 0.9 * self.m + 0.1 * grad
+        self.v = 0.999 * self.v + 0.001 * grad * grad
+        mhat = self.m / (1 - 0.9**t)
+        vhat = self.v / (1 - 0.999**t)
+        self.mean = self.mean + p.learning_rate * mhat / (np.sqrt(vhat) + 1e-8)
+
+
+STRATEGIES = {"ga": GeneticAlgorithm, "openai_es": OpenAIES}
+
+
+def make_strategy(name: str, genome_size: int, population: int, seed: int, **params: Any) -> Strategy:
+    """Strategy ``name`` ("ga" or "openai_es") with its parameters (``GAParams``/``ESParams``)."""
+    if name == "ga":
+        return GeneticAlgorithm(genome_size, population, seed, GAParams(**params))
+    if name == "openai_es":
+        return OpenAIES(genome_size, population, seed, ESParams(**params))
+    raise ValueError(f"unknown strategy {name!r} (known: {', '.join(STRATEGIES)})")
