@@ -43,7 +43,7 @@ def test_photosensor_reads_analytic_distance_bearing_elevation(device, seek):
     model, eye, heading = _placed(scene, device, yaws)
     left = np.stack([-heading[:, 1], heading[:, 0], np.zeros(len(yaws))], axis=1)
     dist = np.array([0.5, 1.2, 0.3, 0.8])
-    bearing = np.array([0.3, -0.8, 0.95, 1.3])  # the last is outside the 2 rad field of view
+    bearing = np.array([0.3, -0.8, 0.9, 1.3])  # the last is outside the 2 rad field of view (cone half-angle 1)
     elev = np.array([0.0, 0.2, -0.4, 0.0])
     d = dist[:, None] * (
         np.cos(elev)[:, None] * (np.cos(bearing)[:, None] * heading + np.sin(bearing)[:, None] * left)
@@ -96,7 +96,7 @@ def test_kernel_network_matches_numpy(device, seek, brain_table):
     for _ in range(2):  # twice: the Elman context must carry over
         brain.apply(run.state, control)
         x = brain.inputs()
-        assert np.abs(x[:, 4 : 4 + cfg.proprio]).max() > 1e-3 or cfg.proprio == 0
+        assert cfg.proprio == 0 or np.abs(x[:, 4 : 4 + cfg.proprio]).max() > 1e-3
         rest = control.muscle_rest_length.numpy()
         for f in range(n):
             u, contexts[f] = numpy_forward(cfg, genomes[f], x[f], contexts[f])

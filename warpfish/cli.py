@@ -76,11 +76,18 @@ def _evolve(args: argparse.Namespace) -> int:
     )
     last = res.log[-1] if res.log else {}
     print(
-        f"best fitness {res.best_fitness:.3f} after {len(res.log)} generations "
+        f"champion fitness {res.best_fitness:.3f} on the validation lights after {len(res.log)} generations "
         f"(last generation: best {last.get('best', float('nan')):.3f}, mean {last.get('mean', float('nan')):.3f}); "
         f"champion reached {res.success_rate * 100:.0f}% of the held-out lights within one body length "
         f"[{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png]"
     )
+    return 0
+
+
+def _schema(args: argparse.Namespace) -> int:
+    from .scene import schema_markdown
+
+    print(schema_markdown())
     return 0
 
 
@@ -111,6 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--device", default=None, help="Warp device; default: cuda if present")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=_evolve)
+
+    c = sub.add_parser("schema", help="print every scene key, its unit and default (the README's table)")
+    c.set_defaults(func=_schema)
     return p
 
 

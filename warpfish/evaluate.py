@@ -78,13 +78,14 @@ def _to_world(scene: Scene, offsets: np.ndarray) -> np.ndarray:
     return eye + o[:, :1] * heading + o[:, 1:2] * left + o[:, 2:3] * np.array([0.0, 0.0, 1.0])
 
 
-def trial_lights(scene: Scene, seed: int, generation: int, trials: int) -> np.ndarray:
+def trial_lights(scene: Scene, seed: int, generation: int, trials: int, stream: int = 0) -> np.ndarray:
     """World positions [trials, 3] (m) of generation ``generation``'s lights (Sims 1994: drawn
     anew every generation, the same for every genome). From ``[light] positions`` if given,
     else at distance U(d_lo, d_hi) and bearing U(-b, b) from the eye, height U(-z, z); with
-    ``[light] mirror`` trial 2i+1 is trial 2i mirrored across the start heading."""
+    ``[light] mirror`` trial 2i+1 is trial 2i mirrored across the start heading. ``stream`` 1
+    gives the validation lights on which the champion is chosen (see ``warpfish.evolve``)."""
     L = scene["light"]
-    rng = np.random.default_rng([seed, generation, 0x11647])
+    rng = np.random.default_rng([seed, generation, 0x11647 + stream])
     mirror = L["mirror"] and trials > 1
     n = (trials + 1) // 2 if mirror else trials
     if L["positions"]:

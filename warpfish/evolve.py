@@ -4,8 +4,10 @@ Each generation: ``ask()`` the strategy for P genomes, draw K lights (the same f
 genome, new every generation), simulate all P x K fish in one batch (or one batch per
 worker), ``tell()`` the fitness (``warpfish.evaluate``), append a row to ``log.csv`` and
 write ``checkpoint.npz`` atomically. ``--resume`` continues from the checkpoint and ends
-with exactly the genomes an uninterrupted run would have. At the end: ``best.npz`` (the
-champion), ``fitness.png`` and ``champion.png`` (the champion swimming to the held-out lights).
+with exactly the genomes an uninterrupted run would have. At the end the champion is chosen
+among the best genome ever and the last generation's best (:func:`select_champion`, on
+validation lights) and written to ``best.npz``, with ``fitness.png`` and ``champion.png``
+(the champion swimming to the held-out lights).
 """
 
 from __future__ import annotations
@@ -28,19 +30,23 @@ from .scene import Scene, scene_from_dict
 from .strategies import Strategy, make_strategy
 from .workers import GenerationEvaluator
 
-__all__ = ["EvolutionResult", "evolve", "make_scene_strategy", "champion_success"]
+__all__ = ["EvolutionResult", "evolve", "make_scene_strategy", "champion_success", "select_champion"]
+
+VALIDATION_LIGHTS = 8  # lights (4 mirrored pairs) on which the champion is chosen
+CANDIDATES = 8  # best genomes of the last generation considered, besides the best ever
 
 LOG_FIELDS = ["generation", "best", "mean", "median", "unstable", "wall_s", "fish_steps_per_s", "best_ever"]
 
-_GA_KEYS = ("elite", "tournament", "crossover", "crossover_rate", "blx_alpha", "mutation_rate", "mutation_scale",
+_GA_KEYS = ("tournament", "crossover", "crossover_rate", "blx_alpha", "mutation_rate", "mutation_scale",
             "init_scale")  # fmt: skip
 _ES_KEYS = ("sigma", "learning_rate", "weight_decay", "init_scale")
 
 
 @dataclass
 class EvolutionResult:
-    """``best_genome`` [G], ``best_fitness``; ``log`` the rows of ``log.csv``;
-    ``success_rate`` of the champion on the held-out lights (None if not evaluated)."""
+    """``best_genome`` [G] and ``best_fitness``: the champion and its validation fitness when
+    ``finish``, else the best genome ever and its generation fitness; ``log`` the rows of
+    ``log.csv``; ``success_rate`` of the champion on the held-out lights (None if not run)."""
 
     best_genome: np.ndarray
     best_fitness: float
@@ -55,9 +61,11 @@ def make_scene_strategy(scene: Scene, genome_size: int) -> Strategy:
     keys = _GA_KEYS if e["strategy"] == "ga" else _ES_KEYS
     if e["strategy"] == "openai_es" and e["population"] % 2:
         raise scene.error("evolution", "population", "openai_es needs an even population")
-    if e["strategy"] == "ga" and e["elite"] >= e["population"]:
-        raise scene.error("evolution", "elite", f"must be below the population ({e['population']})")
-    return make_strategy(e["strategy"], genome_size, e["population"], e["seed"], **{k: e[k] for k in keys})
+    params = {k: e[k] for k in keys}
+    if e["strategy"] == "ga":
+        # elitism in proportion to the population: 2 of 48 on a CPU, 64 of 4096 on a GPU
+        params["elite"] = min(e["population"] - 1, max(2, round(e["elite_fraction"] * e["population"])))
+    return make_strategy(e["strategy"], genome_size, e["population"], e["seed"], **params)
 
 
 def _default_workers(device: str) -> int:
@@ -176,15 +184,33 @@ def evolve(
             sys.stderr.write("\n")
     _write_log(out / "log.csv", rows)
     success = None
+    champion, champion_fitness = strategy.best_genome, strategy.best_fitness
     if finish:
-        save_genome(out / "best.npz", strategy.best_genome, strategy.best_fitness, config.layout(), scene_json)
-        success, paths, lights, start = champion_success(scene, strategy.best_genome, device)
-        from .plots import plot_champion, plot_fitness
-
-        plot_fitness(rows, out / "fitness.png")
-        plot_champion(paths, lights, start, success, scene, out / "champion.png")
+        champion, champion_fitness = select_champion(scene, strategy.candidates(CANDIDATES), device)
+        save_genome(out / "best.npz", champion, champion_fitness, config.layout(), scene_json)
+        success, paths, lights, start = champion_success(scene, champion, device)
+        try:
+            from .plots import plot_champion, plot_fitness
+        except ImportError as exc:  # a stripped machine: the run's results matter more than its figures
+            print(f"warpfish: no figures ({exc}); best.npz and log.csv are written", file=sys.stderr)
+        else:
+            plot_fitness(rows, out / "fitness.png")
+            plot_champion(paths, lights, start, success, scene, out / "champion.png")
         success = float(np.mean(success))
-    return EvolutionResult(strategy.best_genome, strategy.best_fitness, rows, success, out)
+    return EvolutionResult(champion, champion_fitness, rows, success, out)
+
+
+def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -> tuple[np.ndarray, float]:
+    """The candidate [G] with the best mean fitness on ``VALIDATION_LIGHTS`` validation lights
+    (drawn like training lights from their own stream, disjoint from the held-out set), and that
+    fitness. A generation's best is chosen on K lucky or unlucky lights; this choice is not."""
+    n, V = len(candidates), VALIDATION_LIGHTS
+    ev = Evaluator(scene, n, V, device)
+    lights = trial_lights(scene, scene["evolution"]["seed"], 0, V, stream=1)
+    r = ev.run(candidates, np.tile(lights, (n, 1)), np.arange(n * V))
+    fitness, _ = fitness_from(r, V)
+    i = int(np.argmax(fitness))
+    return np.asarray(candidates[i], dtype=np.float32), float(fitness[i])
 
 
 def champion_success(scene: Scene, genome: np.ndarray, device: str = "cpu"):

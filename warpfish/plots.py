@@ -4,18 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 
 from .analysis import SwimSummary, outline_nodes
 from .simulate import Trajectory
 
-__all__ = ["plot_midline"]
+matplotlib.use("Agg")  # files only, no display
+
+__all__ = ["plot_champion", "plot_fitness", "plot_midline"]
 
 
 def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt

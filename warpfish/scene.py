@@ -3,7 +3,7 @@
 A scene is a TOML file of tables (``[body]``, ``[joints]``, ``[muscles]``, ``[water]``,
 ``[world]``, ``[solver]``, ``[drive]``, ``[fish]``). Every key has a unit, a default (or is
 required) and a check; :data:`SCHEMA` is the single source of truth for all three, and the
-README's scene-format table is generated from it (``python -m warpfish.scene``).
+README's scene-format table is generated from it (``warpfish schema``).
 
 All quantities are SI (m, kg, s, rad). The paper's millimetres are converted once, in the
 scene file itself.
@@ -212,27 +212,34 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "fixed lights (relative to the eye at the start, fish frame); if given, trials draw from these instead",
             allow_empty=True,
         ),
-        "mirror": Field("bool", True, "-", "trials in mirrored pairs (bearing b and -b), so that steering to one "
-                        "side only cannot score; needs an even number of trials"),
+        "mirror": Field(
+            "bool",
+            True,
+            "-",
+            "trials in mirrored pairs (bearing b and -b), so that steering to one "
+            "side only cannot score; needs an even number of trials",
+        ),
         "held_out": Field("int", 20, "-", "held-out lights for the champion's success rate", _at_least_one),
     },
     "evolution": {
         "strategy": Field("str", "ga", "-", "ga or openai_es", choices=("ga", "openai_es")),
-        "population": Field("int", 64, "-", "genomes per generation", _at_least_one),
+        "population": Field("int", 48, "-", "genomes per generation", _at_least_one),
         "generations": Field("int", 30, "-", "generations to run", _at_least_one),
         "trials": Field(
             "int", 2, "-", "episodes per genome, each with its own light (drawn per generation)", _at_least_one
         ),
-        "episode_seconds": Field("float", 6.0, "s", "simulated time per episode", _pos),
+        "episode_seconds": Field("float", 5.0, "s", "simulated time per episode", _pos),
         "seed": Field("int", 0, "-", "seed of every random stream of the run"),
         "workers": Field("int", 0, "-", "evaluation processes; 0 = one per CPU core on CPU, 1 on GPU", _nonneg),
-        "elite": Field("int", 2, "-", "GA: best genomes copied unchanged", _nonneg),
-        "tournament": Field("int", 3, "-", "GA: tournament size", _at_least_one),
+        "elite_fraction": Field(
+            "float", 0.015625, "-", "GA: share of the population copied unchanged (at least 2 genomes)", _unit_interval
+        ),
+        "tournament": Field("int", 5, "-", "GA: tournament size", _at_least_one),
         "crossover": Field("str", "blx", "-", "GA: uniform or blx (BLX-alpha)", choices=("uniform", "blx")),
-        "crossover_rate": Field("float", 0.9, "-", "GA: probability that a child is a crossover", _nonneg),
+        "crossover_rate": Field("float", 0.5, "-", "GA: probability that a child is a crossover", _unit_interval),
         "blx_alpha": Field("float", 0.5, "-", "GA: BLX-alpha extension", _nonneg),
         "mutation_rate": Field("float", 0.1, "-", "GA: per-gene mutation probability", _nonneg),
-        "mutation_scale": Field("float", 0.2, "-", "GA: standard deviation of a mutation", _nonneg),
+        "mutation_scale": Field("float", 0.1, "-", "GA: standard deviation of a mutation", _nonneg),
         "init_scale": Field("float", 0.5, "-", "standard deviation of the initial genomes (ES: of the mean)", _nonneg),
         "sigma": Field("float", 0.1, "-", "ES: perturbation standard deviation", _pos),
         "learning_rate": Field("float", 0.03, "-", "ES: Adam step size", _pos),
@@ -393,7 +400,3 @@ def schema_markdown() -> str:
             d = "required" if f.required else f"`{f.default}`".replace("True", "true").replace("False", "false")
             lines.append(f"| `[{section}]` | `{key}` | {f.unit} | {d} | {f.doc} |")
     return "\n".join(lines)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    print(schema_markdown())

@@ -42,6 +42,8 @@ class Strategy:
         self.generation = 0
         self.best_genome = np.zeros(self.genome_size, dtype=np.float32)
         self.best_fitness = -np.inf
+        self.last_genomes = np.zeros((0, self.genome_size), dtype=np.float32)
+        self.last_fitness = np.zeros(0)
         self._asked: np.ndarray | None = None
 
     # -- interface ---------------------------------------------------------------------------
@@ -62,8 +64,20 @@ class Strategy:
             self.best_fitness = float(f[i])
             self.best_genome = genomes[i].copy()
         self._tell(genomes, f)
+        self.last_genomes, self.last_fitness = genomes.copy(), f
         self._asked = None
         self.generation += 1
+
+    def candidates(self, k: int) -> np.ndarray:
+        """Champion candidates [n, G]: the best genome ever, the ``k`` best of the last
+        generation (and, for a distribution-based strategy, its mean), duplicates removed."""
+        order = np.argsort(-self.last_fitness, kind="stable")[:k]
+        c = np.concatenate([self.best_genome[None], self.last_genomes[order], self._extra_candidates()])
+        _, first = np.unique(c, axis=0, return_index=True)
+        return c[np.sort(first)]
+
+    def _extra_candidates(self) -> np.ndarray:
+        return np.zeros((0, self.genome_size), dtype=np.float32)
 
     # -- state -------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -77,6 +91,8 @@ class Strategy:
             "best_genome": self.best_genome,
             "best_fitness": self.best_fitness,
             "asked": self._asked if self._asked is not None else np.zeros((0, self.genome_size), np.float32),
+            "last_genomes": self.last_genomes,
+            "last_fitness": self.last_fitness,
         }
         d.update(self._state())
         return d
@@ -96,6 +112,8 @@ class Strategy:
         self.best_fitness = float(d["best_fitness"])
         asked = np.asarray(d["asked"], dtype=np.float32)
         self._asked = asked.copy() if asked.size else None
+        self.last_genomes = np.asarray(d["last_genomes"], dtype=np.float32).reshape(-1, self.genome_size).copy()
+        self.last_fitness = np.asarray(d["last_fitness"], dtype=np.float64).copy()
         self._load(d)
 
     def _state(self) -> dict[str, Any]:
@@ -119,12 +137,12 @@ class GAParams:
     N(0, ``mutation_scale``^2); generation 0 is N(0, ``init_scale``^2)."""
 
     elite: int = 2
-    tournament: int = 3
+    tournament: int = 5
     crossover: str = "blx"
-    crossover_rate: float = 0.9
+    crossover_rate: float = 0.5
     blx_alpha: float = 0.5
     mutation_rate: float = 0.1
-    mutation_scale: float = 0.2
+    mutation_scale: float = 0.1
     init_scale: float = 0.5
 
 
@@ -217,6 +235,9 @@ class OpenAIES(Strategy):
 
     def _state(self) -> dict[str, Any]:
         return {"mean": self.mean, "adam_m": self.m, "adam_v": self.v, "noise": self.noise}
+
+    def _extra_candidates(self) -> np.ndarray:
+        return self.mean[None].astype(np.float32)
 
     def _load(self, d: dict[str, Any]) -> None:
         self.mean = np.asarray(d["mean"], dtype=np.float64).copy()
