@@ -130,6 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     from .scene import SceneError
 
     args = build_parser().parse_args(argv)
+    import warp as wp
+
+    wp.config.quiet = True  # no per-module load messages on the command line
     if getattr(args, "fish", 1) < 1:
         print("warpfish: --fish must be >= 1", file=sys.stderr)
         return 2

@@ -35,7 +35,8 @@ __all__ = ["EvolutionResult", "evolve", "make_scene_strategy", "champion_success
 VALIDATION_LIGHTS = 8  # lights (4 mirrored pairs) on which the champion is chosen
 CANDIDATES = 8  # best genomes of the last generation considered, besides the best ever
 
-LOG_FIELDS = ["generation", "best", "mean", "median", "unstable", "wall_s", "fish_steps_per_s", "best_ever"]
+LOG_FIELDS = ["generation", "best", "mean", "median", "unstable", "validation", "wall_s", "fish_steps_per_s",
+              "best_ever"]  # fmt: skip
 
 _GA_KEYS = ("tournament", "crossover", "crossover_rate", "blx_alpha", "mutation_rate", "mutation_scale",
             "init_scale")  # fmt: skip
@@ -151,6 +152,7 @@ def evolve(
     n_workers = max(1, min(int(n_workers), P))
     t_start = time.perf_counter()
     if strategy.generation < total:
+        validator = Validator(scene, 1, device)
         with GenerationEvaluator(scene, P, K, device, n_workers) as gen_eval:
             while strategy.generation < total:
                 g = strategy.generation
@@ -159,6 +161,7 @@ def evolve(
                 result = gen_eval.evaluate(genomes, trial_lights(scene, ev["seed"], g, K), ev["seed"], g)
                 fitness, unstable = fitness_from(result, K)
                 strategy.tell(fitness)
+                validation = float(validator.fitness(genomes[int(np.argmax(fitness))][None])[0])
                 wall = time.perf_counter() - t0
                 ok = fitness[np.isfinite(fitness)]
                 row = {
@@ -167,6 +170,7 @@ def evolve(
                     "mean": float(ok.mean()) if ok.size else float("nan"),
                     "median": float(np.median(ok)) if ok.size else float("nan"),
                     "unstable": int(unstable.sum()),
+                    "validation": validation,
                     "wall_s": round(wall, 4),
                     "fish_steps_per_s": round(result.fish_substeps / max(wall, 1e-9), 1),
                     "best_ever": float(strategy.best_fitness),
@@ -200,15 +204,26 @@ def evolve(
     return EvolutionResult(champion, champion_fitness, rows, success, out)
 
 
+class Validator:
+    """Fitness of ``n`` genomes on ``VALIDATION_LIGHTS`` fixed validation lights: drawn like the
+    training lights but from their own stream (and disjoint from the held-out set), the same
+    every generation, so that it is a fixed yardstick where a generation's fitness depends on
+    that generation's lights."""
+
+    def __init__(self, scene: Scene, n: int, device: str):
+        self.n, self.V = int(n), VALIDATION_LIGHTS
+        self.evaluator = Evaluator(scene, self.n, self.V, device)
+        self.lights = np.tile(trial_lights(scene, scene["evolution"]["seed"], 0, self.V, stream=1), (self.n, 1))
+
+    def fitness(self, genomes: np.ndarray) -> np.ndarray:
+        r = self.evaluator.run(genomes, self.lights, np.arange(self.n * self.V))
+        return fitness_from(r, self.V)[0]
+
+
 def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -> tuple[np.ndarray, float]:
-    """The candidate [G] with the best mean fitness on ``VALIDATION_LIGHTS`` validation lights
-    (drawn like training lights from their own stream, disjoint from the held-out set), and that
-    fitness. A generation's best is chosen on K lucky or unlucky lights; this choice is not."""
-    n, V = len(candidates), VALIDATION_LIGHTS
-    ev = Evaluator(scene, n, V, device)
-    lights = trial_lights(scene, scene["evolution"]["seed"], 0, V, stream=1)
-    r = ev.run(candidates, np.tile(lights, (n, 1)), np.arange(n * V))
-    fitness, _ = fitness_from(r, V)
+    """The candidate [G] with the best :class:`Validator` fitness, and that fitness. A
+    generation's best is chosen on K lucky or unlucky lights; this choice is not."""
+    fitness = Validator(scene, len(candidates), device).fitness(candidates)
     i = int(np.argmax(fitness))
     return np.asarray(candidates[i], dtype=np.float32), float(fitness[i])
 

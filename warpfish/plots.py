@@ -79,13 +79,18 @@ def plot_midline(
 
 
 def plot_fitness(rows: list[dict], path: str | Path) -> None:
-    """``fitness.png``: best, mean and median fitness per generation, and the best so far."""
+    """``fitness.png``: best and median fitness per generation (on that generation's lights),
+    and the generation's best genome on the fixed validation lights (a steady yardstick)."""
     plt = _pyplot()
     g = [r["generation"] for r in rows]
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    for key, style in (("best", "-"), ("median", "--"), ("mean", ":"), ("best_ever", "-")):
-        lw = 2.5 if key == "best_ever" else 1.5
-        ax.plot(g, [r[key] for r in rows], style, lw=lw, label=key.replace("_", " "))
+    labels = {
+        "best": "best (this generation's lights)",
+        "median": "median (this generation's lights)",
+        "validation": "best genome on the fixed validation lights",
+    }
+    for key, style, lw in (("best", "-", 1.0), ("median", "--", 1.0), ("validation", "-", 2.5)):
+        ax.plot(g, [r[key] for r in rows], style, lw=lw, label=labels[key])
     ax.set_xlabel("generation")
     ax.set_ylabel("fitness: mean progress to the light, (d0 - dT) / d0")
     ax.grid(alpha=0.3)
