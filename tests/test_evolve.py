@@ -16,7 +16,8 @@ import pytest
 import warpfish
 from warpfish.checkpoint import CheckpointError, load_checkpoint, load_genome
 from warpfish.evaluate import Evaluator, fish_seeds, fitness_from, trial_lights
-from warpfish.evolve import evolve
+from warpfish.evolve import evolve, make_scene_strategy, select_champion
+from warpfish.workers import GenerationEvaluator
 
 TINY = {"population": 8, "generations": 6, "trials": 1, "episode_seconds": 0.6, "workers": 1}
 
@@ -33,21 +34,30 @@ def seek_scene(tmp_path: Path, **evolution) -> Path:
 
 
 def test_evolution_beats_random_search_of_the_same_budget(tmp_path):
-    """Same number of genome evaluations on the same lights (generation g's lights for the g-th
-    batch of random genomes, drawn from the GA's own initial distribution): evolution's best
-    fitness beats random search's by more than 0.1 (measured margin 0.15 for seeds 1 and 2)."""
-    P, G, K = 16, 12, 2
-    path = seek_scene(tmp_path, population=P, generations=G, trials=K, episode_seconds=4.0, workers=1, seed=1)
+    """32 genomes x 20 generations x 4 trials. Random search gets the same budget: the GA's own
+    generation 0, then 19 more batches from the same initial distribution, each batch evaluated
+    on that generation's lights. Both champions are chosen the same way (the best ever and the
+    best of the rest, on the validation lights). The evolved one must be better on the
+    validation lights by a margin (measured: +0.08 for seed 1, +0.04 for seed 2), and the GA's
+    validation curve must rise. The body is made cheaper for this test (dt 2 ms, 4 joint passes)."""
+    P, G, K = 32, 20, 4
+    path = seek_scene(tmp_path, population=P, generations=G, trials=K, episode_seconds=5.0, workers=2, seed=1)
+    path.write_text(path.read_text().replace("dt = 0.001", "dt = 0.002").replace("iterations = 8", "iterations = 4"))
     scene = warpfish.load_scene(path)
-    res = evolve(scene, tmp_path / "run", progress=False, finish=False)
-    ev = Evaluator(scene, P * G, K, "cpu")
+    res = evolve(scene, tmp_path / "run", progress=False)
+    strategy = make_scene_strategy(scene, res.best_genome.shape[0])
     rng = np.random.default_rng(123)
-    cand = rng.normal(0.0, scene["evolution"]["init_scale"], (P * G, ev.config.genome_size)).astype(np.float32)
-    lights = np.concatenate([np.tile(trial_lights(scene, 1, g, K), (P, 1)) for g in range(G)])
-    seeds = np.concatenate([fish_seeds(1, g, np.arange(P), K) for g in range(G)])
-    random_fit, _ = fitness_from(ev.run(cand, lights, seeds), K)
-    assert res.best_fitness > random_fit.max() + 0.1, (res.best_fitness, random_fit.max())
-    assert res.log[-1]["median"] > res.log[0]["median"] + 0.05  # the whole population improved
+    batches = [strategy.ask()] + [
+        rng.normal(0.0, scene["evolution"]["init_scale"], (P, res.best_genome.shape[0])).astype(np.float32)
+        for _ in range(G - 1)
+    ]
+    with GenerationEvaluator(scene, P, K, "cpu", workers=2) as gen_eval:
+        fit = [fitness_from(gen_eval.evaluate(x, trial_lights(scene, 1, g, K), 1, g), K)[0]
+               for g, x in enumerate(batches)]  # fmt: skip
+    allx, allf = np.concatenate(batches), np.concatenate(fit)
+    _, random_val = select_champion(scene, allx[np.argsort(-allf)[:9]])
+    assert res.best_fitness > random_val + 0.04, (res.best_fitness, random_val)
+    assert res.log[-1]["validation"] > res.log[0]["validation"] + 0.05
 
 
 def _run_cli(args, cwd, **kw):
@@ -143,3 +153,24 @@ def test_unstable_fish_gets_the_worst_fitness_and_harms_no_other(tmp_path):
     s.ask()
     s.tell(np.concatenate([fit, fit])[: scene["evolution"]["population"]])
     assert np.isfinite(s.best_fitness)
+
+
+def test_episodes_are_deterministic_and_batch_independent(device, tmp_path):
+    """The same genomes give the same episode twice (graph replay on CUDA), and genome k of a
+    batch swims as it does alone with the same light and noise seed."""
+    path = seek_scene(tmp_path, **TINY)
+    scene = warpfish.load_scene(path)
+    P, K = 4, 2
+    ev = Evaluator(scene, P, K, device)
+    genomes = np.random.default_rng(5).normal(0, 0.5, (P, ev.config.genome_size)).astype(np.float32)
+    lights = np.tile(trial_lights(scene, 0, 0, K), (P, 1))
+    seeds = fish_seeds(0, 0, np.arange(P), K)
+    a = ev.run(genomes, lights, seeds)
+    b = ev.run(genomes, lights, seeds)
+    np.testing.assert_array_equal(a.final_distance, b.final_distance)
+    np.testing.assert_array_equal(a.min_distance, b.min_distance)
+    alone = Evaluator(scene, 1, K, device)
+    k = 2
+    c = alone.run(genomes[k : k + 1], lights[k * K : (k + 1) * K], seeds[k * K : (k + 1) * K])
+    np.testing.assert_array_equal(c.final_distance, a.final_distance[k * K : (k + 1) * K])
+    assert np.abs(a.final_distance - a.start_distance).max() > 1e-3  # they did swim

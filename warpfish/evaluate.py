@@ -25,6 +25,7 @@ from warpfish.kernels.drive import advance_clock
 from .brain import Brain
 from .fish import build_model
 from .geometry import quat_rotate
+from .graphs import GraphCache
 from .scene import Scene, scene_from_dict
 from .solver import XPBDSolver
 
@@ -142,8 +143,7 @@ class Evaluator:
         self.state = self.model.state()
         self._other = self.model.state()
         self.control = self.model.control()
-        self.use_graph = self.model.device.is_cuda
-        self._graph = None
+        self.graphs = GraphCache(self.model.device)
         self.eye0, _ = eye_at_rest(self.scene)
 
     @property
@@ -161,14 +161,7 @@ class Evaluator:
             self.state.assign(a)
 
     def _advance(self) -> None:
-        if not self.use_graph:
-            self._period()
-            return
-        if self._graph is None:
-            with wp.ScopedCapture(self.model.device) as capture:
-                self._period()
-            self._graph = capture.graph
-        wp.capture_launch(self._graph)
+        self.graphs.run("period", self._period)
 
     def run(self, genomes: np.ndarray, lights: np.ndarray, seeds: np.ndarray, record: bool = False) -> EpisodeResult:
         """One episode. ``genomes`` [P, G]; ``lights`` [F, 3] (m, world); ``seeds`` [F]."""

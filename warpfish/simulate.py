@@ -21,6 +21,7 @@ import numpy as np
 import warp as wp
 
 from .drive import OpenLoopDrive
+from .graphs import GraphCache
 from .model import Model
 from .scene import Scene
 from .solver import XPBDSolver
@@ -118,8 +119,7 @@ class OpenLoopRun:
         self.state = model.state() if state is None else state
         self._other = model.state()
         self.control = model.control()
-        self.use_graph = model.device.is_cuda if use_graph is None else bool(use_graph)
-        self._graphs: dict[int, object] = {}
+        self.graphs = GraphCache(model.device, use_graph)
 
     def _run(self, n: int) -> None:
         a, b = self.state, self._other
@@ -133,17 +133,8 @@ class OpenLoopRun:
 
     def advance(self, n: int) -> None:
         """Run ``n`` substeps (asynchronous on CUDA)."""
-        if n <= 0:
-            return
-        if not self.use_graph:
-            self._run(n)
-            return
-        graph = self._graphs.get(n)
-        if graph is None:
-            with wp.ScopedCapture(self.model.device) as capture:
-                self._run(n)
-            graph = self._graphs[n] = capture.graph
-        wp.capture_launch(graph)
+        if n > 0:
+            self.graphs.run(n, lambda: self._run(n))
 
 
 def simulate(
