@@ -22,9 +22,11 @@ def _simulate(args: argparse.Namespace) -> int:
     from .analysis import summarize
     from .fish import build_model
     from .plots import plot_midline
-    from .scene import load_scene
+    from .scene import SceneError, load_scene
     from .simulate import simulate
 
+    if args.fish < 1:
+        raise SceneError(f"--fish must be >= 1, got {args.fish}")
     scene = load_scene(args.scene)
     device = args.device or default_device()
     out = Path(args.out)
@@ -46,6 +48,11 @@ def _simulate(args: argparse.Namespace) -> int:
     traj.save(out / "trajectory.npz")
     summary = summarize(traj, model)
     plot_midline(traj, summary, out / "midline.png", freq)
+    if args.usd:
+        from .usd import export_usd
+
+        info = export_usd(traj, args.usd, layout=args.layout, physics=args.physics)
+        print(f"wrote {info.path} ({info.layout} layout, {info.frames} frames, {info.fish} fish)")
     f = 0
     print(
         f"tail/head amplitude ratio {summary.amplitude_ratio[f]:.2f} "
@@ -81,6 +88,40 @@ def _evolve(args: argparse.Namespace) -> int:
         f"champion reached {res.success_rate * 100:.0f}% of the held-out lights within one body length "
         f"[{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png]"
     )
+    if args.usd:
+        _export_run(res.out, args.usd, device, args.layout, None, None, args.physics)
+    return 0
+
+
+def _export_run(run_dir, usd, device, layout, fps, fish, physics) -> None:
+    from .evolve import replay_champion
+    from .usd import export_usd, parse_fish_selection
+
+    traj, lights = replay_champion(run_dir, device)
+    sel = parse_fish_selection(fish, traj.fish_count)
+    info = export_usd(traj, usd, fps=fps, layout=layout, fish=sel, lights=lights[sel], physics=physics)
+    print(f"wrote {info.path}: the champion of {run_dir} swimming to {info.fish} held-out lights "
+          f"({info.layout} layout, {info.frames} frames)")  # fmt: skip
+
+
+def _export(args: argparse.Namespace) -> int:
+    from .simulate import Trajectory
+    from .usd import ExportError, export_usd, parse_fish_selection
+
+    src = Path(args.source)
+    device = args.device or default_device()
+    if src.is_dir():
+        if not (src / "best.npz").exists():
+            raise ExportError(f"{src}: a run directory needs best.npz (the run has not finished)")
+        _export_run(src, args.usd, device, args.layout, args.fps, args.fish, args.physics)
+        return 0
+    try:
+        traj = Trajectory.load(src)
+    except (OSError, ValueError) as exc:
+        raise ExportError(f"{src}: not a readable trajectory ({exc})") from exc
+    sel = parse_fish_selection(args.fish, traj.fish_count)
+    info = export_usd(traj, args.usd, fps=args.fps, layout=args.layout, fish=sel, physics=args.physics)
+    print(f"wrote {info.path} ({info.layout} layout, {info.frames} frames, {info.fish} fish)")
     return 0
 
 
@@ -105,6 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fish", type=int, default=1, help="number of fish simulated together (same drive)")
     s.add_argument("--fps", type=float, default=100.0, help="recorded frames per second")
     s.add_argument("--device", default=None, help="Warp device (cpu, cuda, cuda:0); default: cuda if present")
+    s.add_argument("--usd", default=None, help="also write the trajectory to this USD file (.usdc/.usda)")
+    s.add_argument("--layout", choices=("auto", "prims", "instancer"), default="auto", help="USD layout")
+    s.add_argument("--physics", action="store_true", help="also write the UsdPhysics layer beside --usd")
     s.set_defaults(func=_simulate)
 
     e = sub.add_parser("evolve", help="evolve brains that swim to the light (GA or ES over network genomes)")
@@ -117,7 +161,20 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     e.add_argument("--device", default=None, help="Warp device; default: cuda if present")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.add_argument("--usd", default=None, help="at the end, export the champion's replay to this USD file")
+    e.add_argument("--layout", choices=("auto", "prims", "instancer"), default="auto", help="USD layout")
+    e.add_argument("--physics", action="store_true", help="also write the UsdPhysics layer beside --usd")
     e.set_defaults(func=_evolve)
+
+    x = sub.add_parser("export", help="write a trajectory.npz, or a run's champion replay, to USD")
+    x.add_argument("source", help="trajectory.npz, or an evolve run directory (its champion is replayed)")
+    x.add_argument("--usd", required=True, help="output file (.usdc binary, .usda text, .usd)")
+    x.add_argument("--fps", type=float, default=None, help="export frame rate (default: the trajectory's)")
+    x.add_argument("--layout", default="auto", help="auto (prims up to 16 fish, else instancer), prims, instancer")
+    x.add_argument("--fish", default=None, help="fish to export, e.g. 0,2,5-9 (default all)")
+    x.add_argument("--physics", action="store_true", help="also write the UsdPhysics layer <name>.physics.usda")
+    x.add_argument("--device", default=None, help="Warp device for a champion replay")
+    x.set_defaults(func=_export)
 
     c = sub.add_parser("schema", help="print every scene key, its unit and default (the README's table)")
     c.set_defaults(func=_schema)
@@ -128,17 +185,15 @@ def main(argv: list[str] | None = None) -> int:
     from .brain import GenomeError
     from .checkpoint import CheckpointError
     from .scene import SceneError
+    from .usd import ExportError
 
     args = build_parser().parse_args(argv)
     import warp as wp
 
     wp.config.quiet = True  # no per-module load messages on the command line
-    if getattr(args, "fish", 1) < 1:
-        print("warpfish: --fish must be >= 1", file=sys.stderr)
-        return 2
     try:
         return args.func(args)
-    except (SceneError, CheckpointError, GenomeError) as exc:
+    except (SceneError, CheckpointError, GenomeError, ExportError) as exc:
         print(f"warpfish: {exc}", file=sys.stderr)
         return 2
 

@@ -35,7 +35,9 @@ __all__ = ["EpisodeResult", "Evaluator", "eye_at_rest", "fish_seeds", "fitness_f
 @dataclass
 class EpisodeResult:
     """Per fish [F]: distances (m) at the start, the end and the closest approach; whether the
-    fish became unstable. ``path`` [T, F, 3] (m): the eye at every control step (if recorded)."""
+    fish became unstable. ``path`` [T, F, 3] (m): the eye at every control step, ``poses``
+    [T + 1, F, plates, 7]: every plate's pose at the start and after every control step
+    (both only if recorded)."""
 
     start_distance: np.ndarray
     final_distance: np.ndarray
@@ -44,6 +46,7 @@ class EpisodeResult:
     fish_substeps: int
     wall_seconds: float
     path: np.ndarray | None = None
+    poses: np.ndarray | None = None
 
 
 def fitness_from(result: EpisodeResult, trials: int) -> tuple[np.ndarray, np.ndarray]:
@@ -164,17 +167,19 @@ class Evaluator:
         self.graphs.run("period", self._period)
 
     def run(self, genomes: np.ndarray, lights: np.ndarray, seeds: np.ndarray, record: bool = False) -> EpisodeResult:
-        """One episode. ``genomes`` [P, G]; ``lights`` [F, 3] (m, world); ``seeds`` [F]."""
+        """One episode. ``genomes`` [P, G]; ``lights`` [F, 3] (m, world); ``seeds`` [F];
+        ``record``: keep the eye path and the plate poses of every control step."""
         t0 = time.perf_counter()
         self.brain.set_genomes(genomes)
         lights = np.asarray(lights, dtype=np.float64).reshape(self.fish_count, 3)
         self.brain.reset(lights, seeds)
         self.state.assign(self.initial)
-        path = []
+        path, poses = [], [self.state.plate_q.numpy().copy()] if record else []
         for _ in range(self.control_steps):
             self._advance()
             if record:
                 path.append(self.eye_positions())
+                poses.append(self.state.plate_q.numpy().copy())
         self.brain.apply(self.state, self.control)  # final sensor reading
         wp.synchronize_device(self.model.device)
         start = np.linalg.norm(lights - self.eye0, axis=1)
@@ -186,6 +191,7 @@ class Evaluator:
             fish_substeps=self.fish_count * self.control_steps * self.substeps,
             wall_seconds=time.perf_counter() - t0,
             path=np.stack(path) if record else None,
+            poses=np.stack(poses) if record else None,
         )
 
     def eye_positions(self) -> np.ndarray:

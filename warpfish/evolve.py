@@ -30,7 +30,7 @@ from .scene import Scene, scene_from_dict
 from .strategies import Strategy, make_strategy
 from .workers import GenerationEvaluator
 
-__all__ = ["EvolutionResult", "evolve", "make_scene_strategy", "champion_success", "select_champion"]
+__all__ = ["EvolutionResult", "evolve", "make_scene_strategy", "champion_success", "replay_champion", "select_champion"]
 
 VALIDATION_LIGHTS = 8  # lights (4 mirrored pairs) on which the champion is chosen
 CANDIDATES = 8  # best genomes of the last generation considered, besides the best ever
@@ -226,6 +226,34 @@ def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -
     fitness = Validator(scene, len(candidates), device).fitness(candidates)
     i = int(np.argmax(fitness))
     return np.asarray(candidates[i], dtype=np.float32), float(fitness[i])
+
+
+def replay_champion(run_dir: str | Path, device: str = "cpu"):
+    """Replay the champion of a run directory (``best.npz`` + ``scene.json``) to every held-out
+    light, deterministically. Returns (Trajectory of H fish, lights [H, 3])."""
+    from .checkpoint import load_genome
+    from .simulate import Trajectory
+
+    run_dir = Path(run_dir)
+    best = load_genome(run_dir / "best.npz")
+    scene = scene_from_dict(best["scene"], str(run_dir / "best.npz"))
+    lights = held_out_lights(scene)
+    H = len(lights)
+    ev = Evaluator(scene, H, 1, device)
+    genome = ev.config.check_genomes(best["genome"], str(run_dir / "best.npz"))[0]
+    r = ev.run(np.repeat(genome[None], H, 0), lights, np.arange(H), record=True)
+    q = r.poses.astype(np.float64)
+    traj = Trajectory(
+        time=np.arange(len(q)) * ev.brain.control_dt,
+        plate_pos=q[..., :3],
+        plate_quat=q[..., 3:],
+        plate_names=list(ev.model.plate_names),
+        plate_size=np.asarray(ev.model.plate_size),
+        body_length=ev.model.body_length,
+        dt=ev.dt,
+        scene_json=json.dumps(ev.scene.values),
+    )
+    return traj, lights
 
 
 def champion_success(scene: Scene, genome: np.ndarray, device: str = "cpu"):
