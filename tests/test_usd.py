@@ -40,7 +40,8 @@ def _read_back(stage, layout: str, t: int, n_fish: int, names: list[str]):
     if layout == "prims":
         for f in range(n_fish):
             for p, name in enumerate(names):
-                m = UsdGeom.Xformable(stage.GetPrimAtPath(f"/World/Fish_{f:03d}/{name}")).ComputeLocalToWorldTransform(t)
+                prim = stage.GetPrimAtPath(f"/World/Fish_{f:03d}/{name}")
+                m = UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t)
                 pos[f, p] = m.ExtractTranslation()
                 q = m.ExtractRotationQuat()
                 quat[f, p] = [*q.GetImaginary(), q.GetReal()]
