@@ -18,7 +18,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 def test_simulate_writes_the_documented_files(tmp_path, capsys):
     out = tmp_path / "out"
     args = ["simulate", "fukumoto2009.toml", "--seconds", "1", "--fish", "3", "--fps", "50", "--out", str(out)]
-    args += ["--device", "cpu", "--phase-lag", "1.0", "--drive", "sine"]
+    args += ["--device", "cpu", "--phase-lag", "1.0", "--drive", "sine", "--usd", str(out / "fish.usdc")]
     assert warpfish.cli.main(args) == 0
     line = capsys.readouterr().out.strip().splitlines()[-1]
     assert re.search(r"tail/head amplitude ratio [0-9.]+", line)
@@ -33,6 +33,12 @@ def test_simulate_writes_the_documented_files(tmp_path, capsys):
         assert list(z["plate_names"]) == [f"L{i}" for i in range(1, 7)] + [f"R{i}" for i in range(1, 7)]
         # the three fish have the same drive: they swim the same, 0.5 m apart along y
         np.testing.assert_allclose(z["plate_pos"][-1, 1] - z["plate_pos"][-1, 0], [[0, 0.5, 0]] * 12, atol=1e-5)
+    from pxr import Usd, UsdValidation
+
+    stage = Usd.Stage.Open(str(out / "fish.usdc"))
+    errs = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators()).Validate(stage)
+    assert [e.GetMessage() for e in errs if e.GetType() == UsdValidation.ValidationErrorType.Error] == []
+    assert stage.GetPrimAtPath("/World/Fish_002/R6")  # 3 fish: the prims layout
     png = (out / "midline.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
 
