@@ -117,3 +117,35 @@ def test_export_command_selects_fish_and_frames(traj, tmp_path, capsys):
     np.testing.assert_allclose(pos[1], traj.plate_pos[10, 2], atol=1e-5)  # frame 5 at 25 fps = 0.2 s
     assert warpfish.cli.main(["export", str(src), "--usd", str(tmp_path / "x.usdc"), "--fish", "7"]) == 2
     assert "--fish" in capsys.readouterr().err
+
+
+def test_plate_given_as_a_mesh_file_is_simulated_and_exported_as_that_mesh(tmp_path):
+    """A tail fin from a mesh file: its mass comes from the mesh, and USD gets the mesh itself."""
+    import trimesh
+
+    fin = trimesh.creation.cylinder(radius=0.03, height=0.1, sections=24)  # axis z = plate height
+    fin.apply_scale([0.8, 0.08, 1.0])  # a flattened elliptic cylinder, 48 x 4.8 x 100 mm
+    fin.export(tmp_path / "fin.stl")
+    text = (warpfish.scene.default_scene_path()).read_text()
+    meshes = ['""'] * 5 + ['"fin.stl"'] + ['""'] * 5 + ['"fin.stl"']
+    text = text.replace("head_half_width = 0.014", f"head_half_width = 0.014\nplate_meshes = [{', '.join(meshes)}]")
+    scene_path = tmp_path / "finned.toml"
+    scene_path.write_text(text)
+    scene = warpfish.load_scene(scene_path)
+    model = warpfish.build_model(scene, 2, "cpu")
+    mass = model.plate_mass.numpy()
+    assert mass[5] == pytest.approx(fin.volume * 1000.0, rel=1e-5) and mass[11] == mass[5]
+    assert mass[5] != pytest.approx(0.050 * 0.1 * 0.005 * 1000.0, rel=0.01)  # not the box
+    traj = warpfish.simulate(model, scene, 0.2, fps=50.0)
+    for layout in ("prims", "instancer"):
+        path = tmp_path / f"fin_{layout}.usda"
+        export_usd(traj, path, layout=layout)
+        assert _errors(path) == []
+        stage = Usd.Stage.Open(str(path))
+        where = "/World/Fish_000/L6/geom" if layout == "prims" else "/World/Fish/Prototypes/L6"
+        points = UsdGeom.Mesh(stage.GetPrimAtPath(where)).GetPointsAttr().Get()
+        assert len(points) == len(fin.vertices) and len(points) != 8
+    bad = text.replace('"fin.stl"', '"nowhere.stl"', 1)
+    scene_path.write_text(bad)
+    with pytest.raises(warpfish.SceneError, match=r"\[body\] plate_meshes: entry 5: no such file"):
+        warpfish.load_scene(scene_path)

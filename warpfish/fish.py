@@ -11,6 +11,7 @@ the left plate, attached on the plates' mid-planes at mid-height.
 from __future__ import annotations
 
 import numpy as np
+import trimesh
 import warp as wp
 
 from .builder import ModelBuilder
@@ -18,7 +19,7 @@ from .geometry import Outline, fish_outline, quat_from_matrix
 from .model import Model
 from .scene import Scene, SceneError
 
-__all__ = ["fish_builder", "build_model", "fish_origins", "scene_outline"]
+__all__ = ["fish_builder", "build_model", "fish_origins", "plate_mesh", "scene_outline"]
 
 
 def scene_outline(scene: Scene) -> Outline:
@@ -39,6 +40,7 @@ def fish_builder(scene: Scene) -> ModelBuilder:
     builder.water = dict(water)
     z = np.array([0.0, 0.0, 1.0])
     nodes = {+1: outline.nodes(+1), -1: outline.nodes(-1)}
+    meshes = [plate_mesh(scene, k) for k in range(2 * n)]
     for side, tag in ((+1, "L"), (-1, "R")):
         nd = nodes[side]
         for i in range(n):
@@ -51,6 +53,7 @@ def fish_builder(scene: Scene) -> ModelBuilder:
                 b["plate_density"],
                 0.5 * (nd[i] + nd[i + 1]),
                 quat,
+                mesh=meshes[i if side > 0 else n + i],
             )
     left = list(range(n))
     right = list(range(n, 2 * n))
@@ -66,6 +69,20 @@ def fish_builder(scene: Scene) -> ModelBuilder:
         builder.add_muscle(left[p], nodes[+1][p], right[p], nodes[-1][p + 1], ks, cs, L0, pair, +1.0)  # a-b
         builder.add_muscle(right[p], nodes[-1][p], left[p], nodes[+1][p + 1], ks, cs, L0, pair, -1.0)  # c-d
     return builder
+
+
+def plate_mesh(scene: Scene, plate: int) -> trimesh.Trimesh | None:
+    """The mesh file of plate ``plate`` (``[body] plate_meshes``), or None for the box."""
+    meshes = scene["body"]["plate_meshes"]
+    if not meshes or not meshes[plate]:
+        return None
+    try:
+        mesh = trimesh.load(meshes[plate], force="mesh")
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise scene.error("body", "plate_meshes", f"entry {plate}: cannot read {meshes[plate]}: {exc}") from exc
+    if not mesh.is_volume:
+        raise scene.error("body", "plate_meshes", f"entry {plate}: {meshes[plate]} is not a closed volume")
+    return mesh
 
 
 def fish_origins(scene: Scene, fish_count: int) -> np.ndarray:

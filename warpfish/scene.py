@@ -36,7 +36,7 @@ _REQUIRED = object()
 class Field:
     """One scene key: its type, default (or required), unit, check and description."""
 
-    kind: str  # "float", "int", "bool", "str", "floats", "ints", "vec3", "vec3s" (list of points)
+    kind: str  # "float", "int", "bool", "str", "strs", "floats", "ints", "vec3", "vec3s" (list of points)
     default: Any
     unit: str
     doc: str
@@ -81,6 +81,15 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "plate_height": Field("float", 0.100, "m", "plate extent along the hinge (dorso-ventral) axis", _pos),
         "plate_thickness": Field("float", 0.005, "m", "plate thickness (normal to the plate)", _pos),
         "plate_density": Field("float", 1000.0, "kg/m^3", "plate material density", _pos),
+        "plate_meshes": Field(
+            "strs",
+            [],
+            "-",
+            "optional mesh file per plate (L1..Ln, R1..Rn; '' = the box), in metres in the plate frame "
+            "(x along the plate, y its normal, z its height), relative to the scene file; mass properties "
+            "and the USD export use the mesh, the drag its box",
+            allow_empty=True,
+        ),
         "head_half_width": Field(
             "float",
             0.014,
@@ -298,6 +307,10 @@ def _coerce(f: Field, v: Any, where: str) -> Any:
         if f.choices and v not in f.choices:
             raise bad(f"must be one of {', '.join(f.choices)}, got {v!r}")
         return v
+    if f.kind == "strs":
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise bad(f"expected a list of strings, got {v!r}")
+        return list(v)
     if f.kind == "vec3s":
         if not isinstance(v, list):
             raise bad(f"expected a list of [x, y, z] points, got {v!r}")
@@ -358,6 +371,12 @@ def scene_from_dict(data: dict[str, Any], path: str = "<dict>") -> Scene:
 def _cross_checks(scene: Scene) -> None:
     body, muscles = scene["body"], scene["muscles"]
     n = len(body["plate_widths"])
+    meshes = body["plate_meshes"]
+    if meshes and len(meshes) != 2 * n:
+        raise scene.error("body", "plate_meshes", f"needs {2 * n} entries (L1..L{n}, R1..R{n}), got {len(meshes)}")
+    for i, m in enumerate(meshes):
+        if m and not Path(m).is_file():
+            raise scene.error("body", "plate_meshes", f"entry {i}: no such file {m}")
     if n < 2:
         raise scene.error("body", "plate_widths", f"need at least 2 plates per side, got {n}")
     pairs, lengths = muscles["pair_plates"], muscles["natural_lengths"]
@@ -384,6 +403,11 @@ def load_scene(path: str | Path) -> Scene:
         data = tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: not valid TOML: {exc}") from exc
+    meshes = data.get("body", {}).get("plate_meshes")
+    if isinstance(meshes, list):  # relative to the scene file, kept absolute from here on
+        data["body"]["plate_meshes"] = [
+            str((p.parent / m).resolve()) if isinstance(m, str) and m else m for m in meshes
+        ]
     return scene_from_dict(data, str(path))
 
 

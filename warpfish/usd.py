@@ -98,17 +98,37 @@ def _frame_indices(time: np.ndarray, fps: float | None) -> tuple[np.ndarray, flo
     return np.clip(np.round(t * src).astype(int), 0, len(time) - 1), float(fps)
 
 
-def _define_mesh(stage, path: str, size: np.ndarray, colour=None):
+def _plate_meshes(traj: Trajectory) -> list[trimesh.Trimesh]:
+    """Each plate's mesh: the scene's mesh file where one is given, else the plate's box (both
+    centred on the centre of mass, as the simulation's plate frame)."""
+    from .fish import plate_mesh
+    from .scene import SceneError, scene_from_dict
+
+    try:
+        scene = scene_from_dict(json.loads(traj.scene_json), "<trajectory scene>")
+    except (SceneError, json.JSONDecodeError, KeyError):
+        scene = None
+    out = []
+    for p in range(len(traj.plate_names)):
+        mesh = plate_mesh(scene, p) if scene is not None else None
+        if mesh is None:
+            mesh = trimesh.creation.box(extents=traj.plate_size[p])
+        else:
+            mesh = mesh.copy()
+            mesh.apply_translation(-np.asarray(mesh.center_mass))
+        out.append(mesh)
+    return out
+
+
+def _define_mesh(stage, path: str, box: trimesh.Trimesh, colour=None):
     from pxr import UsdGeom, Vt
 
-    box = trimesh.creation.box(extents=size)
     mesh = UsdGeom.Mesh.Define(stage, path)
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(box.vertices, dtype=np.float32)))
     mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(box.faces), 3, dtype=np.int32)))
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.asarray(box.faces, dtype=np.int32).ravel()))
     mesh.CreateSubdivisionSchemeAttr("none")
-    half = 0.5 * np.asarray(size, dtype=np.float32)
-    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.stack([-half, half])))
+    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.asarray(box.bounds, dtype=np.float32)))
     if colour is not None:
         mesh.CreateDisplayColorAttr(Vt.Vec3fArray.FromNumpy(np.asarray([colour], dtype=np.float32)))
     return mesh
@@ -193,6 +213,7 @@ def export_usd(
 def _author_prims(stage, traj, sel, idx, alive, colours) -> None:
     from pxr import Gf, UsdGeom
 
+    meshes = _plate_meshes(traj)
     for j, f in enumerate(sel):
         root = UsdGeom.Xform.Define(stage, f"/World/Fish_{f:03d}")
         vis = root.CreateVisibilityAttr()
@@ -204,7 +225,7 @@ def _author_prims(stage, traj, sel, idx, alive, colours) -> None:
             x = UsdGeom.Xform.Define(stage, f"/World/Fish_{f:03d}/{name}")
             t_op = x.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble)
             q_op = x.AddOrientOp(UsdGeom.XformOp.PrecisionFloat)
-            _define_mesh(stage, f"/World/Fish_{f:03d}/{name}/geom", traj.plate_size[p], colours[j, p])
+            _define_mesh(stage, f"/World/Fish_{f:03d}/{name}/geom", meshes[p], colours[j, p])
             last = 0
             for t, i in enumerate(idx):
                 if alive[t, j]:
@@ -220,9 +241,9 @@ def _author_instancer(stage, traj, sel, idx, alive, colours) -> None:
     n_fish, n_plates = len(sel), len(traj.plate_names)
     inst = UsdGeom.PointInstancer.Define(stage, "/World/Fish")
     protos = []
-    for p, name in enumerate(traj.plate_names):
-        # prototype colour: mid grey; the per-instance colours below tell fish and sides apart
-        protos.append(_define_mesh(stage, f"/World/Fish/Prototypes/{name}", traj.plate_size[p]).GetPath())
+    for name, mesh in zip(traj.plate_names, _plate_meshes(traj), strict=True):
+        # no prototype colour: the per-instance colours below tell fish and sides apart
+        protos.append(_define_mesh(stage, f"/World/Fish/Prototypes/{name}", mesh).GetPath())
     inst.CreatePrototypesRel().SetTargets(protos)
     inst.CreateProtoIndicesAttr(Vt.IntArray.FromNumpy(np.tile(np.arange(n_plates, dtype=np.int32), n_fish)))
     inst.CreateIdsAttr(Vt.Int64Array.FromNumpy(np.arange(n_fish * n_plates, dtype=np.int64)))
@@ -261,6 +282,7 @@ def _write_physics_layer(traj: Trajectory, path: Path) -> Path:
 
     scene = scene_from_dict(json.loads(traj.scene_json), f"{path} (scene)")
     model = build_model(scene, 1, "cpu")
+    meshes = _plate_meshes(traj)
     out = path.with_name(path.stem + ".physics.usda")
     tmp = out.with_name(f".{out.stem}.{os.getpid()}.tmp.usda")
     try:
@@ -292,7 +314,7 @@ def _write_physics_layer(traj: Trajectory, path: Path) -> Path:
             m.CreateDiagonalInertiaAttr(Gf.Vec3f(*moments))
             m.CreatePrincipalAxesAttr(Gf.Quatf(float(pa[3]), float(pa[0]), float(pa[1]), float(pa[2])))
             m.CreateCenterOfMassAttr(Gf.Vec3f(0.0, 0.0, 0.0))
-            _define_mesh(stage, f"/Physics/Fish/{name}/geom", model.plate_size[p])
+            _define_mesh(stage, f"/Physics/Fish/{name}/geom", meshes[p])
         jt = model.joint_type.numpy()
         par, chi = model.joint_parent.numpy(), model.joint_child.numpy()
         ap, ac = model.joint_anchor_parent.numpy(), model.joint_anchor_child.numpy()
