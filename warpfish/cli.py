@@ -132,6 +132,12 @@ def _schema(args: argparse.Namespace) -> int:
     return 0
 
 
+def _usd_arguments(p: argparse.ArgumentParser, usd_help: str) -> None:
+    p.add_argument("--usd", default=None, help=usd_help)
+    p.add_argument("--layout", choices=("auto", "prims", "instancer"), default="auto", help="USD layout")
+    p.add_argument("--physics", action="store_true", help="also write the UsdPhysics layer beside --usd")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="warpfish", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -146,9 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fish", type=int, default=1, help="number of fish simulated together (same drive)")
     s.add_argument("--fps", type=float, default=100.0, help="recorded frames per second")
     s.add_argument("--device", default=None, help="Warp device (cpu, cuda, cuda:0); default: cuda if present")
-    s.add_argument("--usd", default=None, help="also write the trajectory to this USD file (.usdc/.usda)")
-    s.add_argument("--layout", choices=("auto", "prims", "instancer"), default="auto", help="USD layout")
-    s.add_argument("--physics", action="store_true", help="also write the UsdPhysics layer beside --usd")
+    _usd_arguments(s, "also write the trajectory to this USD file (.usdc/.usda)")
     s.set_defaults(func=_simulate)
 
     e = sub.add_parser("evolve", help="evolve brains that swim to the light (GA or ES over network genomes)")
@@ -161,9 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     e.add_argument("--device", default=None, help="Warp device; default: cuda if present")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
-    e.add_argument("--usd", default=None, help="at the end, export the champion's replay to this USD file")
-    e.add_argument("--layout", choices=("auto", "prims", "instancer"), default="auto", help="USD layout")
-    e.add_argument("--physics", action="store_true", help="also write the UsdPhysics layer beside --usd")
+    _usd_arguments(e, "at the end, export the champion's replay to this USD file")
     e.set_defaults(func=_evolve)
 
     x = sub.add_parser("export", help="write a trajectory.npz, or a run's champion replay, to USD")

@@ -27,6 +27,7 @@ from __future__ import annotations
 import colorsys
 import json
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -98,6 +99,27 @@ def _frame_indices(time: np.ndarray, fps: float | None) -> tuple[np.ndarray, flo
     return np.clip(np.round(t * src).astype(int), 0, len(time) - 1), float(fps)
 
 
+@contextmanager
+def _new_stage(path: Path, root: str):
+    """A new stage (Z up, SI units, defaultPrim ``root``) written to a temporary file beside
+    ``path`` and renamed onto it when the block ends without an error."""
+    from pxr import Usd, UsdGeom, UsdPhysics
+
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    try:
+        stage = Usd.Stage.CreateNew(str(tmp))
+        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
+        UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+        UsdPhysics.SetStageKilogramsPerUnit(stage, 1.0)
+        stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, root).GetPrim())
+        yield stage
+        stage.GetRootLayer().Save()
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def _plate_meshes(traj: Trajectory) -> list[trimesh.Trimesh]:
     """Each plate's mesh: the scene's mesh file where one is given, else the plate's box (both
     centred on the centre of mass, as the simulation's plate frame)."""
@@ -153,7 +175,7 @@ def export_usd(
     """Write ``traj`` to ``path`` (.usd, .usda or .usdc). ``fish``: indices to export (default
     all); ``lights`` [L, 3] or [frames_of_traj, L, 3] (m, world); ``physics``: also write the
     UsdPhysics layer ``<stem>.physics.usda``. Returns what was written."""
-    from pxr import Gf, Usd, UsdGeom, UsdLux, UsdPhysics
+    from pxr import Gf, UsdLux
 
     if layout not in LAYOUTS:
         raise ExportError(f"unknown layout {layout!r} (choose from {', '.join(LAYOUTS)})")
@@ -169,21 +191,13 @@ def export_usd(
         layout = "prims" if n_fish <= AUTO_PRIMS_MAX_FISH else "instancer"
     alive = _finite_frames(traj.plate_pos[:, sel], traj.plate_quat[:, sel])[idx]  # [frames, fish]
 
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    try:
-        stage = Usd.Stage.CreateNew(str(tmp))
-        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
-        UsdGeom.SetStageMetersPerUnit(stage, 1.0)
-        UsdPhysics.SetStageKilogramsPerUnit(stage, 1.0)
+    with _new_stage(path, "/World") as stage:
         stage.SetTimeCodesPerSecond(fps)
         stage.SetFramesPerSecond(fps)
         stage.SetStartTimeCode(0)
         stage.SetEndTimeCode(max(0, n_frames - 1))
-        world = UsdGeom.Xform.Define(stage, "/World")
-        stage.SetDefaultPrim(world.GetPrim())
-        world.GetPrim().SetCustomDataByKey("warpfish:scene", traj.scene_json)
+        stage.GetDefaultPrim().SetCustomDataByKey("warpfish:scene", traj.scene_json)
         colours = _colours(n_fish, n_plates)
-
         if layout == "prims":
             _author_prims(stage, traj, sel, idx, alive, colours)
         else:
@@ -200,12 +214,6 @@ def export_usd(
                 else:
                     for t, i in enumerate(idx):
                         op.Set(Gf.Vec3d(*L[i, k]), t)
-        stage.GetRootLayer().Save()
-        del stage
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     phys = _write_physics_layer(traj, path) if physics else None
     return ExportInfo(path, layout, n_frames, n_fish, phys)
 
@@ -273,7 +281,7 @@ def _author_instancer(stage, traj, sel, idx, alive, colours) -> None:
 def _write_physics_layer(traj: Trajectory, path: Path) -> Path:
     """``<stem>.physics.usda``: one fish of the trajectory's scene in its rest pose, described
     with UsdPhysics (bodies, masses, inertias, revolute and fixed joints)."""
-    from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
+    from pxr import Gf, Sdf, UsdGeom, UsdPhysics
 
     from .fish import build_model
     from .geometry import quat_from_matrix
@@ -284,14 +292,7 @@ def _write_physics_layer(traj: Trajectory, path: Path) -> Path:
     model = build_model(scene, 1, "cpu")
     meshes = _plate_meshes(traj)
     out = path.with_name(path.stem + ".physics.usda")
-    tmp = out.with_name(f".{out.stem}.{os.getpid()}.tmp.usda")
-    try:
-        stage = Usd.Stage.CreateNew(str(tmp))
-        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
-        UsdGeom.SetStageMetersPerUnit(stage, 1.0)
-        UsdPhysics.SetStageKilogramsPerUnit(stage, 1.0)
-        root = UsdGeom.Xform.Define(stage, "/Physics")
-        stage.SetDefaultPrim(root.GetPrim())
+    with _new_stage(out, "/Physics") as stage:
         UsdPhysics.Scene.Define(stage, "/Physics/scene").CreateGravityMagnitudeAttr(
             float(np.linalg.norm(model.gravity))
         )
@@ -334,10 +335,4 @@ def _write_physics_layer(traj: Trajectory, path: Path) -> Path:
             r = rel[j]
             joint.CreateLocalRot0Attr(Gf.Quatf(1.0, 0.0, 0.0, 0.0))
             joint.CreateLocalRot1Attr(Gf.Quatf(float(r[3]), float(-r[0]), float(-r[1]), float(-r[2])))
-        stage.GetRootLayer().Save()
-        del stage
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return out
