@@ -121,6 +121,14 @@ def test_corrupt_checkpoint_is_refused_and_kept(tmp_path, damage):
     assert ckpt.read_bytes() == before  # never overwritten
 
 
+def test_resume_refuses_to_change_the_population(tmp_path):
+    path = seek_scene(tmp_path, **{**TINY, "generations": 1})
+    scene = warpfish.load_scene(path)
+    evolve(scene, tmp_path / "run", progress=False, finish=False)
+    with pytest.raises(CheckpointError, match="population 8"):
+        evolve(scene, tmp_path / "run", resume=True, population=16, progress=False, finish=False)
+
+
 def test_new_run_refuses_to_overwrite_a_checkpoint(tmp_path):
     path = seek_scene(tmp_path, **{**TINY, "generations": 1})
     scene = warpfish.load_scene(path)

@@ -125,6 +125,11 @@ def evolve(
             raise CheckpointError(f"{ckpt_path}: no checkpoint to resume from")
         ck = load_checkpoint(ckpt_path)
         saved = ck["scene"]
+        for key, val in (("population", population), ("seed", seed)):
+            if val is not None and int(val) != saved["evolution"][key]:
+                raise CheckpointError(
+                    f"{ckpt_path}: the run has {key} {saved['evolution'][key]}; --{key} {val} cannot change on resume"
+                )
         saved["evolution"]["generations"] = ev["generations"]  # a resumed run may be extended
         values = saved
     elif ckpt_path.exists():
