@@ -64,11 +64,16 @@ def main() -> None:
     p.add_argument("--fish", type=int, nargs="+", default=[1, 64, 1024])
     p.add_argument("--seconds", type=float, default=2.0, help="minimum wall time per measurement")
     p.add_argument("--no-mujoco", action="store_true", help="skip the MuJoCo C comparison")
+    p.add_argument("--iterations", type=int, default=None, help="XPBD passes per substep (default: the scene's)")
     args = p.parse_args()
 
     wp.config.quiet = True
     wp.init()
     scene = warpfish.load_scene(args.scene)
+    if args.iterations is not None:
+        values = {k: dict(v) for k, v in scene.values.items()}
+        values["solver"]["iterations"] = args.iterations
+        scene = warpfish.scene_from_dict(values, f"{args.scene} (iterations {args.iterations})")
     dt = scene["solver"]["dt"]
     mj = None
     if not args.no_mujoco:
@@ -81,7 +86,10 @@ def main() -> None:
             print(f"(MuJoCo comparison skipped: {exc}; pip install '.[bench]')")
 
     print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}")
-    print(f"device: {args.device} = {device_name(args.device)}; scene {args.scene}, dt {dt * 1e3:g} ms")
+    print(
+        f"device: {args.device} = {device_name(args.device)}; scene {scene.path}, dt {dt * 1e3:g} ms, "
+        f"{scene['solver']['iterations']} joint passes"
+    )
     if mj is not None:
         print(f"MuJoCo C {mujoco_fish.mujoco.__version__} (1 core, implicitfast, dt 1 ms, fluid on): {mj:,.0f} steps/s")
     head = "| fish | substeps timed | fish-substeps/s | simulated fish-s per s |"

@@ -175,7 +175,7 @@ class Brain:
         self.fish_seed = wp.zeros(F, dtype=int, device=dev)
         self.control_step = wp.zeros(1, dtype=int, device=dev)
         width = max(c.layer_sizes)
-        self.context = wp.zeros((F, max(1, c.hidden[0] if c.hidden else 1)), dtype=float, device=dev)
+        self.context = wp.zeros((F, c.hidden[0] if c.hidden else 1), dtype=float, device=dev)
         self.activations = wp.zeros((F, 3, width), dtype=float, device=dev)
         self.min_distance = wp.zeros(F, dtype=float, device=dev)
         self.unstable = wp.zeros(F, dtype=int, device=dev)

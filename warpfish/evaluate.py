@@ -27,7 +27,7 @@ from .fish import build_model
 from .geometry import quat_rotate
 from .graphs import GraphCache
 from .scene import Scene, scene_from_dict
-from .solver import XPBDSolver
+from .solver import XPBDSolver, run_substeps
 
 __all__ = ["EpisodeResult", "Evaluator", "eye_at_rest", "fish_seeds", "fitness_from", "held_out_lights", "trial_lights"]
 
@@ -156,12 +156,7 @@ class Evaluator:
     def _period(self) -> None:
         self.brain.apply(self.state, self.control)
         wp.launch(advance_clock, dim=1, inputs=[self.brain.control_step], device=self.model.device)
-        a, b = self.state, self._other
-        for _ in range(self.substeps):
-            self.solver.step(a, b, self.control, self.dt)
-            a, b = b, a
-        if a is not self.state:
-            self.state.assign(a)
+        run_substeps(self.state, self._other, self.substeps, lambda a, b: self.solver.step(a, b, self.control, self.dt))
 
     def _advance(self) -> None:
         self.graphs.run("period", self._period)

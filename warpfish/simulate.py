@@ -24,7 +24,7 @@ from .drive import OpenLoopDrive
 from .graphs import GraphCache
 from .model import Model
 from .scene import Scene
-from .solver import XPBDSolver
+from .solver import XPBDSolver, run_substeps
 
 __all__ = ["OpenLoopRun", "Trajectory", "simulate"]
 
@@ -121,20 +121,15 @@ class OpenLoopRun:
         self.control = model.control()
         self.graphs = GraphCache(model.device, use_graph)
 
-    def _run(self, n: int) -> None:
-        a, b = self.state, self._other
-        for _ in range(n):
-            self.drive.apply(self.control)
-            self.solver.step(a, b, self.control, self.dt)
-            self.drive.advance()
-            a, b = b, a
-        if a is not self.state:  # odd n: the result is in the spare buffer
-            self.state.assign(a)
+    def _substep(self, src, dst) -> None:
+        self.drive.apply(self.control)
+        self.solver.step(src, dst, self.control, self.dt)
+        self.drive.advance()
 
     def advance(self, n: int) -> None:
         """Run ``n`` substeps (asynchronous on CUDA)."""
         if n > 0:
-            self.graphs.run(n, lambda: self._run(n))
+            self.graphs.run(n, lambda: run_substeps(self.state, self._other, n, self._substep))
 
 
 def simulate(

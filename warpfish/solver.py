@@ -14,7 +14,18 @@ from warpfish.kernels.joints import solve_joints
 
 from .model import Control, Model, State
 
-__all__ = ["XPBDSolver"]
+__all__ = ["XPBDSolver", "run_substeps"]
+
+
+def run_substeps(state: State, scratch: State, n: int, substep) -> None:
+    """Run ``n`` substeps ``substep(src, dst)``, ping-ponging between ``state`` and
+    ``scratch``; the result ends in ``state`` (one device copy when ``n`` is odd)."""
+    a, b = state, scratch
+    for _ in range(n):
+        substep(a, b)
+        a, b = b, a
+    if a is not state:
+        state.assign(a)
 
 
 class XPBDSolver:

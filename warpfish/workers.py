@@ -39,11 +39,8 @@ def _run_shard(args: tuple) -> dict[str, Any]:
 def _merge(parts: list[EpisodeResult], keep: int) -> EpisodeResult:
     cat = {k: np.concatenate([getattr(p, k) for p in parts])[:keep] for k in
            ("start_distance", "final_distance", "min_distance", "unstable")}  # fmt: skip
-    return EpisodeResult(
-        **cat,
-        fish_substeps=sum(p.fish_substeps for p in parts) * keep // sum(len(p.unstable) for p in parts),
-        wall_seconds=max(p.wall_seconds for p in parts),
-    )
+    per_fish = parts[0].fish_substeps // len(parts[0].unstable)  # every fish runs the same episode
+    return EpisodeResult(**cat, fish_substeps=per_fish * keep, wall_seconds=max(p.wall_seconds for p in parts))
 
 
 class GenerationEvaluator:
