@@ -7,14 +7,14 @@ Per-element physics lives in ``wp.func``s, grouped by concern:
 - :mod:`.muscles`: damped spring muscles;
 - :mod:`.hinges`: hinge angle, elastic and damping torques;
 - :mod:`.hydrodynamics`: buoyancy and implicit pressure drag / skin friction;
-- :mod:`.joints`: XPBD positional and angular joint constraints.
+- :mod:`.integrate`: loads on the plates of one fish and the XPBD predict step;
+- :mod:`.joints`: XPBD positional and angular joint projection (Gauss-Seidel over one fish).
 
 Kernels compose them (each Warp module with a kernel is compiled once, so there are few):
 
-- :mod:`.integrate`: ``integrate_plates`` -- forces and the predicted pose of every plate
-  (threads: ``fish_id, plate_id``);
-- :mod:`.joints`: ``solve_joints`` -- Gauss-Seidel XPBD joint projection and the velocity
-  update of one fish (threads: ``fish_id``);
-- :mod:`.drive`: ``open_loop_drive`` -- the paper's alternating muscle drive
-  (threads: ``fish_id, muscle_id``).
+- :mod:`.substep`: ``simulate_fish`` -- any number of whole substeps of one fish per thread,
+  in one launch, the fish held in local arrays (threads: ``fish_id``);
+- :mod:`.drive`: ``open_loop_drive`` -- the paper's alternating muscle drive written to the
+  control (threads: ``fish_id, muscle_id``); the fused kernel evaluates the same function;
+- :mod:`.sensor`, :mod:`.brain`: the photosensor and the neural network (threads: ``fish_id``).
 """

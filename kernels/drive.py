@@ -16,10 +16,28 @@ WAVE_SINE = wp.constant(1)
 
 
 @wp.kernel
-def advance_clock(step: wp.array(dtype=int)):
-    """step[0] += 1 (one thread; time stays on the device so that the loop can be
+def advance_clock(step: wp.array(dtype=int), count: int):
+    """step[0] += count (one thread; time stays on the device so that the loop can be
     graph-captured, and is an integer count of substeps so that it does not drift)."""
-    step[0] = step[0] + 1
+    step[0] = step[0] + count
+
+
+@wp.func
+def drive_rest_length(
+    time: float,
+    waveform: int,
+    frequency: float,
+    amplitude: float,
+    phase_lag: float,
+    pair: int,
+    sign: float,
+    natural_length: float,
+) -> float:
+    """Rest length (m) at ``time`` (s) of a muscle of pair ``pair`` and side ``sign``."""
+    u = wp.sin(2.0 * wp.pi * frequency * time - phase_lag * float(pair))
+    if waveform == WAVE_SQUARE:
+        u = wp.where(u >= 0.0, 1.0, -1.0)
+    return natural_length * (1.0 + amplitude * sign * u)
 
 
 @wp.kernel
@@ -36,10 +54,13 @@ def open_loop_drive(
     muscle_rest_length: wp.array2d(dtype=float),
 ):
     fish_id, muscle_id = wp.tid()
-    time = float(step[0]) * dt
-    phase = 2.0 * wp.pi * fish_frequency[fish_id] * time - fish_phase_lag[fish_id] * float(muscle_pair[muscle_id])
-    u = wp.sin(phase)
-    if waveform == WAVE_SQUARE:
-        u = wp.where(u >= 0.0, 1.0, -1.0)
-    alpha = fish_amplitude[fish_id] * muscle_sign[muscle_id]
-    muscle_rest_length[fish_id, muscle_id] = muscle_natural_length[muscle_id] * (1.0 + alpha * u)
+    muscle_rest_length[fish_id, muscle_id] = drive_rest_length(
+        float(step[0]) * dt,
+        waveform,
+        fish_frequency[fish_id],
+        fish_amplitude[fish_id],
+        fish_phase_lag[fish_id],
+        muscle_pair[muscle_id],
+        muscle_sign[muscle_id],
+        muscle_natural_length[muscle_id],
+    )

@@ -1,14 +1,16 @@
-"""``integrate_plates``: forces on every plate and its predicted pose (XPBD predict step).
+"""Forces on the plates of one fish and their predicted poses (the XPBD predict step).
 
-Threads ``fish_id, plate_id``. Reads ``state_in`` only and writes ``state_out``, so every
-plate sees its neighbours at the start of the substep (no atomics: each plate gathers the
-muscle and hinge forces acting on it, which keeps the result bit-identical from run to run).
+``wp.func``s over one fish's plates, held in fixed-size local arrays (``PLATE_CAPACITY``):
 
-Order within one substep of length ``dt``:
-1. explicit forces: gravity at the centre of mass, buoyancy at the centre of buoyancy,
-   spring muscles, hinge elasticity and damping, gyroscopic torque;
-2. implicit water drag (:mod:`.hydrodynamics`);
-3. position and orientation prediction ``x' = x + dt v'``, ``q' = q + dt/2 [w', 0] q``.
+- :func:`accumulate_loads` gathers the explicit forces and torques of a substep from the
+  poses and velocities at its start: gravity at the centre of mass, buoyancy at the centre of
+  buoyancy, the spring muscles (equal and opposite on their two anchors), hinge elasticity and
+  damping (equal and opposite on the two plates);
+- :func:`predict_plate` applies them over ``dt`` (gyroscopic torque included, angular part in
+  the plate frame), then the implicit water drag (:mod:`.hydrodynamics`), and predicts the pose
+  ``x' = x + dt v'``, ``q' = q + dt/2 [w', 0] q``.
+
+One thread owns the whole fish, so the sums need no atomics and are bit-deterministic.
 """
 
 import warp as wp
@@ -20,23 +22,23 @@ from .rigid import integrate_rotation
 
 wp.set_module_options({"enable_backward": False})
 
-JOINT_FIXED = wp.constant(0)
+PLATE_CAPACITY = 16
+"""Most plates per fish the fused kernel holds in local arrays (the paper's fish has 12)."""
+MUSCLE_CAPACITY = 16
+"""Most muscles per fish (the paper's fish has 8)."""
+
 JOINT_HINGE = wp.constant(1)
 
+PlateVec = wp.fixedarray(dtype=wp.vec3, shape=(PLATE_CAPACITY,))
+PlateQuat = wp.fixedarray(dtype=wp.quat, shape=(PLATE_CAPACITY,))
+MuscleScalar = wp.fixedarray(dtype=float, shape=(MUSCLE_CAPACITY,))
 
-@wp.kernel
-def integrate_plates(
-    # model in
+
+@wp.func
+def accumulate_loads(
     plate_mass: wp.array(dtype=float),
-    plate_inertia: wp.array(dtype=wp.mat33),
-    plate_inv_inertia: wp.array(dtype=wp.mat33),
     plate_volume: wp.array(dtype=float),
     plate_cob: wp.array(dtype=wp.vec3),
-    plate_friction_area: wp.array(dtype=float),
-    plate_muscles: wp.array2d(dtype=int),
-    plate_joints: wp.array2d(dtype=int),
-    drag_point: wp.array2d(dtype=wp.vec3),
-    drag_area: wp.array2d(dtype=float),
     muscle_plate_a: wp.array(dtype=int),
     muscle_plate_b: wp.array(dtype=int),
     muscle_anchor_a: wp.array(dtype=wp.vec3),
@@ -53,103 +55,92 @@ def integrate_plates(
     gravity: wp.vec3,
     water_enabled: int,
     water_density: float,
+    rest_length: MuscleScalar,
+    x: PlateVec,
+    q: PlateQuat,
+    v: PlateVec,
+    w: PlateVec,
+    force: PlateVec,
+    torque: PlateVec,
+):
+    """Force (N) and torque about the centre of mass (N m), world frame, on every plate."""
+    for i in range(plate_mass.shape[0]):
+        fi = gravity * plate_mass[i]
+        ti = wp.vec3(0.0)
+        if water_enabled != 0:
+            fb = buoyancy_force(plate_volume[i], water_density, gravity)
+            fi += fb
+            ti += wp.cross(wp.quat_rotate(q[i], plate_cob[i]), fb)
+        force[i] = fi
+        torque[i] = ti
+    for mu in range(muscle_plate_a.shape[0]):
+        a = muscle_plate_a[mu]
+        b = muscle_plate_b[mu]
+        ra = wp.quat_rotate(q[a], muscle_anchor_a[mu])
+        rb = wp.quat_rotate(q[b], muscle_anchor_b[mu])
+        fa = muscle_force(
+            x[a] + ra,
+            v[a] + wp.cross(w[a], ra),
+            x[b] + rb,
+            v[b] + wp.cross(w[b], rb),
+            rest_length[mu],
+            muscle_stiffness[mu],
+            muscle_damping[mu],
+        )
+        force[a] = force[a] + fa
+        torque[a] = torque[a] + wp.cross(ra, fa)
+        force[b] = force[b] - fa
+        torque[b] = torque[b] - wp.cross(rb, fa)
+    for j in range(joint_type.shape[0]):
+        if joint_type[j] == JOINT_HINGE:
+            par = joint_parent[j]
+            chi = joint_child[j]
+            tau = hinge_torque(
+                q[par], q[chi], w[par], w[chi], joint_rel_rest[j], joint_axis_child[j], joint_stiffness[j], joint_damping[j]
+            )
+            torque[chi] = torque[chi] + tau
+            torque[par] = torque[par] - tau
+
+
+@wp.func
+def predict_plate(
+    i: int,
+    plate_mass: wp.array(dtype=float),
+    plate_inertia: wp.array(dtype=wp.mat33),
+    plate_inv_inertia: wp.array(dtype=wp.mat33),
+    plate_friction_area: wp.array(dtype=float),
+    drag_point: wp.array2d(dtype=wp.vec3),
+    drag_area: wp.array2d(dtype=float),
+    water_enabled: int,
+    water_density: float,
     water_drag_coefficient: float,
     water_friction_coefficient: float,
     water_current: wp.vec3,
     dt: float,
-    # state in
-    plate_q_in: wp.array2d(dtype=wp.transform),
-    plate_v_in: wp.array2d(dtype=wp.vec3),
-    plate_w_in: wp.array2d(dtype=wp.vec3),
-    # control in
-    muscle_rest_length: wp.array2d(dtype=float),
-    # state out
-    plate_q_out: wp.array2d(dtype=wp.transform),
-    plate_v_out: wp.array2d(dtype=wp.vec3),
-    plate_w_out: wp.array2d(dtype=wp.vec3),
+    force: wp.vec3,
+    torque: wp.vec3,
+    x: PlateVec,
+    q: PlateQuat,
+    v: PlateVec,
+    w: PlateVec,
 ):
-    fish_id, plate_id = wp.tid()
-    X = plate_q_in[fish_id, plate_id]
-    x = wp.transform_get_translation(X)
-    q = wp.transform_get_rotation(X)
-    v = plate_v_in[fish_id, plate_id]
-    w = plate_w_in[fish_id, plate_id]
-    m = plate_mass[plate_id]
-
-    # 1. explicit forces (world frame; torques about the centre of mass)
-    force = gravity * m
-    torque = wp.vec3(0.0)
-    if water_enabled != 0:
-        fb = buoyancy_force(plate_volume[plate_id], water_density, gravity)
-        force += fb
-        torque += wp.cross(wp.quat_rotate(q, plate_cob[plate_id]), fb)
-
-    for k in range(plate_muscles.shape[1]):
-        mu = plate_muscles[plate_id, k]
-        if mu >= 0:
-            pa_id = muscle_plate_a[mu]
-            pb_id = muscle_plate_b[mu]
-            Xa = plate_q_in[fish_id, pa_id]
-            Xb = plate_q_in[fish_id, pb_id]
-            ra = wp.quat_rotate(wp.transform_get_rotation(Xa), muscle_anchor_a[mu])
-            rb = wp.quat_rotate(wp.transform_get_rotation(Xb), muscle_anchor_b[mu])
-            va = plate_v_in[fish_id, pa_id] + wp.cross(plate_w_in[fish_id, pa_id], ra)
-            vb = plate_v_in[fish_id, pb_id] + wp.cross(plate_w_in[fish_id, pb_id], rb)
-            fa = muscle_force(
-                wp.transform_get_translation(Xa) + ra,
-                va,
-                wp.transform_get_translation(Xb) + rb,
-                vb,
-                muscle_rest_length[fish_id, mu],
-                muscle_stiffness[mu],
-                muscle_damping[mu],
-            )
-            if pa_id == plate_id:
-                force += fa
-                torque += wp.cross(ra, fa)
-            else:
-                force -= fa
-                torque -= wp.cross(rb, fa)
-
-    for k in range(plate_joints.shape[1]):
-        j = plate_joints[plate_id, k]
-        if j >= 0:
-            if joint_type[j] == JOINT_HINGE:
-                par = joint_parent[j]
-                chi = joint_child[j]
-                tau = hinge_torque(
-                    wp.transform_get_rotation(plate_q_in[fish_id, par]),
-                    wp.transform_get_rotation(plate_q_in[fish_id, chi]),
-                    plate_w_in[fish_id, par],
-                    plate_w_in[fish_id, chi],
-                    joint_rel_rest[j],
-                    joint_axis_child[j],
-                    joint_stiffness[j],
-                    joint_damping[j],
-                )
-                if chi == plate_id:
-                    torque += tau
-                else:
-                    torque -= tau
-
-    # explicit velocity update, angular part in the plate frame (gyroscopic term included)
-    inv_m = 1.0 / m
-    inv_I = plate_inv_inertia[plate_id]
-    v = v + force * (inv_m * dt)
-    wl = wp.quat_rotate_inv(q, w)
-    tl = wp.quat_rotate_inv(q, torque)
-    wl = wl + inv_I @ (tl - wp.cross(wl, plate_inertia[plate_id] @ wl)) * dt
-
-    # 2. implicit water drag in the plate frame, relative to the current
-    if water_enabled != 0:
-        vl = wp.quat_rotate_inv(q, v - water_current)
-        fc = 0.5 * water_density * water_friction_coefficient * plate_friction_area[plate_id]
+    """Velocity update of plate ``i`` under ``force`` / ``torque`` and the water, then its
+    predicted pose; overwrites ``x, q, v, w`` [i]."""
+    qi = q[i]
+    inv_m = 1.0 / plate_mass[i]
+    inv_I = plate_inv_inertia[i]
+    vi = v[i] + force * (inv_m * dt)
+    wl = wp.quat_rotate_inv(qi, w[i])
+    tl = wp.quat_rotate_inv(qi, torque)
+    wl = wl + inv_I @ (tl - wp.cross(wl, plate_inertia[i] @ wl)) * dt
+    if water_enabled != 0:  # implicit drag in the plate frame, relative to the current
+        vl = wp.quat_rotate_inv(qi, vi - water_current)
+        fc = 0.5 * water_density * water_friction_coefficient * plate_friction_area[i]
         pc = 0.5 * water_density * water_drag_coefficient
-        vl, wl = implicit_plate_drag(vl, wl, inv_m, inv_I, drag_point, drag_area, plate_id, pc, fc, dt)
-        v = wp.quat_rotate(q, vl) + water_current
-    w = wp.quat_rotate(q, wl)
-
-    # 3. predicted pose
-    plate_q_out[fish_id, plate_id] = wp.transform(x + v * dt, integrate_rotation(q, w, dt))
-    plate_v_out[fish_id, plate_id] = v
-    plate_w_out[fish_id, plate_id] = w
+        vl, wl = implicit_plate_drag(vl, wl, inv_m, inv_I, drag_point, drag_area, i, pc, fc, dt)
+        vi = wp.quat_rotate(qi, vl) + water_current
+    wi = wp.quat_rotate(qi, wl)
+    x[i] = x[i] + vi * dt
+    q[i] = integrate_rotation(qi, wi, dt)
+    v[i] = vi
+    w[i] = wi

@@ -9,12 +9,14 @@ Gauss-Seidel pass each, the joint error falls as dt^2 while the cost stays linea
 joint count; compliance is zero (rigid joints); hinge elasticity is an explicit torque
 (:mod:`.hinges`).
 
-Threads ``fish_id``: one thread walks the joints of its fish in order (Gauss-Seidel round the
-loop), so no two threads ever touch the same plate and the result is deterministic.
+:func:`project_joints` walks the joints of one fish in order (Gauss-Seidel round the loop) on
+its thread's local copy of the plates, so no two threads ever touch the same plate and the
+result is deterministic.
 """
 
 import warp as wp
 
+from .integrate import PlateQuat, PlateVec
 from .rigid import generalized_inv_mass, rotate_by_impulse, world_inv_inertia_mul
 
 wp.set_module_options({"enable_backward": False})
@@ -72,9 +74,8 @@ def rotation_error(qp: wp.quat, qc: wp.quat, joint_type: int, rel_rest: wp.quat,
     return dphi
 
 
-@wp.kernel
-def solve_joints(
-    # model in
+@wp.func
+def project_joints(
     plate_mass: wp.array(dtype=float),
     plate_inv_inertia: wp.array(dtype=wp.mat33),
     joint_type: wp.array(dtype=int),
@@ -87,27 +88,23 @@ def solve_joints(
     joint_axis_child: wp.array(dtype=wp.vec3),
     iterations: int,
     dt: float,
-    # state in/out: predicted poses and velocities in, projected ones out
-    plate_q: wp.array2d(dtype=wp.transform),
-    plate_v: wp.array2d(dtype=wp.vec3),
-    plate_w: wp.array2d(dtype=wp.vec3),
+    x: PlateVec,
+    q: PlateQuat,
+    v: PlateVec,
+    w: PlateVec,
 ):
-    fish_id = wp.tid()
+    """``iterations`` Gauss-Seidel passes over the joints of one fish: predicted poses
+    ``x, q`` in, projected ones out; each correction also corrects ``v, w`` by its
+    displacement / dt (the XPBD velocity update)."""
     inv_dt = 1.0 / dt
     for _it in range(iterations):
         for j in range(joint_type.shape[0]):
             par = joint_parent[j]
             chi = joint_child[j]
-            Xp = plate_q[fish_id, par]
-            Xc = plate_q[fish_id, chi]
-            xp = wp.transform_get_translation(Xp)
-            qp = wp.transform_get_rotation(Xp)
-            xc = wp.transform_get_translation(Xc)
-            qc = wp.transform_get_rotation(Xc)
-            vp = plate_v[fish_id, par]
-            wpa = plate_w[fish_id, par]
-            vc = plate_v[fish_id, chi]
-            wc = plate_w[fish_id, chi]
+            xp = x[par]
+            qp = q[par]
+            xc = x[chi]
+            qc = q[chi]
             inv_mp = 1.0 / plate_mass[par]
             inv_mc = 1.0 / plate_mass[chi]
             inv_Ip = plate_inv_inertia[par]
@@ -135,9 +132,11 @@ def solve_joints(
 
             # XPBD velocity update v = (x - x_prev) / dt, accumulated correction by correction
             # (the same in exact arithmetic, but free of the float32 rounding of x / dt)
-            plate_q[fish_id, par] = wp.transform(xp, qp)
-            plate_q[fish_id, chi] = wp.transform(xc, qc)
-            plate_v[fish_id, par] = vp + dxp * inv_dt
-            plate_v[fish_id, chi] = vc + dxc * inv_dt
-            plate_w[fish_id, par] = wpa + (dphip + dap) * inv_dt
-            plate_w[fish_id, chi] = wc + (dphic + dac) * inv_dt
+            x[par] = xp
+            q[par] = qp
+            x[chi] = xc
+            q[chi] = qc
+            v[par] = v[par] + dxp * inv_dt
+            v[chi] = v[chi] + dxc * inv_dt
+            w[par] = w[par] + (dphip + dap) * inv_dt
+            w[chi] = w[chi] + (dphic + dac) * inv_dt

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from helpers import run, set_velocity
 
 import warpfish
-from warpfish import ModelBuilder
+from warpfish import ModelBuilder, XPBDSolver
 from warpfish.analysis import joint_errors, summarize
+from warpfish.drive import OpenLoopDrive
 from warpfish.geometry import quat_rotate
 
 NO_WATER = {"enabled": False}
@@ -148,3 +150,37 @@ def test_same_inputs_same_trajectory(device, make_scene):
     runs = [_swim(scene, device, 0.5)[1] for _ in range(2)]
     np.testing.assert_array_equal(runs[0].plate_pos, runs[1].plate_pos)
     np.testing.assert_array_equal(runs[0].plate_quat, runs[1].plate_quat)
+
+
+def test_one_launch_of_n_substeps_equals_n_single_substeps(device, make_scene):
+    """The fused kernel's in-launch loop (drive evaluated inside) gives bit for bit what n
+    separate substeps give with the drive kernel writing the control before each one."""
+    scene = make_scene(drive={"waveform": "sine", "phase_lag": 0.8, "frequency": 3.0})
+    model = warpfish.build_model(scene, 3, device)
+    d = scene["drive"]
+    dt, n = scene["solver"]["dt"], 40
+    solver = XPBDSolver(model, scene["solver"]["iterations"])
+    fused, fused_drive = model.state(), OpenLoopDrive(model, "sine", d["frequency"], d["amplitude"], 0.8, dt)
+    solver.simulate(fused, fused, model.control(), dt, n, fused_drive)
+    single, other, control = model.state(), model.state(), model.control()
+    drive = OpenLoopDrive(model, "sine", d["frequency"], d["amplitude"], 0.8, dt)
+    for _ in range(n):
+        drive.apply(control)
+        solver.step(single, other, control, dt)
+        drive.advance()
+        single, other = other, single
+    assert fused_drive.time == drive.time == n * dt
+    np.testing.assert_array_equal(fused.plate_q.numpy(), single.plate_q.numpy())
+    np.testing.assert_array_equal(fused.plate_v.numpy(), single.plate_v.numpy())
+    np.testing.assert_array_equal(fused.plate_w.numpy(), single.plate_w.numpy())
+    assert np.abs(fused.plate_q.numpy() - model.state().plate_q.numpy()).max() > 1e-4  # it moved
+
+
+def test_solver_refuses_a_fish_larger_than_its_local_arrays(device):
+    b = ModelBuilder()
+    ident = np.array([0.0, 0.0, 0.0, 1.0])
+    for i in range(17):
+        b.add_plate(f"P{i}", (0.01, 0.001, 0.01), 1000.0, np.array([0.02 * i, 0.0, 0.0]), ident)
+    model = b.finalize(device, 1)
+    with pytest.raises(ValueError, match="at most 16 plates"):
+        XPBDSolver(model)

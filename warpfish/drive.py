@@ -47,9 +47,9 @@ class OpenLoopDrive:
         """The drive's clock (s): substeps taken times ``dt``; a host read (synchronises)."""
         return float(self.step.numpy()[0]) * self.dt
 
-    def advance(self) -> None:
-        """Move the clock on by one substep, on the device."""
-        wp.launch(advance_clock, dim=1, inputs=[self.step], device=self.model.device)
+    def advance(self, substeps: int = 1) -> None:
+        """Move the clock on by ``substeps`` substeps, on the device."""
+        wp.launch(advance_clock, dim=1, inputs=[self.step, int(substeps)], device=self.model.device)
 
     def apply(self, control: Control) -> None:
         """Write the rest lengths for the clock's time into ``control``."""

@@ -27,7 +27,7 @@ from .fish import build_model
 from .geometry import quat_rotate
 from .graphs import GraphCache
 from .scene import Scene, scene_from_dict
-from .solver import XPBDSolver, run_substeps
+from .solver import XPBDSolver
 
 __all__ = ["EpisodeResult", "Evaluator", "eye_at_rest", "fish_seeds", "fitness_from", "held_out_lights", "trial_lights"]
 
@@ -144,7 +144,6 @@ class Evaluator:
         self.control_steps = int(round(self.scene["evolution"]["episode_seconds"] * self.config.control_rate))
         self.initial = self.model.state()
         self.state = self.model.state()
-        self._other = self.model.state()
         self.control = self.model.control()
         self.graphs = GraphCache(self.model.device)
         self.eye0, _ = eye_at_rest(self.scene)
@@ -155,8 +154,8 @@ class Evaluator:
 
     def _period(self) -> None:
         self.brain.apply(self.state, self.control)
-        wp.launch(advance_clock, dim=1, inputs=[self.brain.control_step], device=self.model.device)
-        run_substeps(self.state, self._other, self.substeps, lambda a, b: self.solver.step(a, b, self.control, self.dt))
+        wp.launch(advance_clock, dim=1, inputs=[self.brain.control_step, 1], device=self.model.device)
+        self.solver.simulate(self.state, self.state, self.control, self.dt, self.substeps)
 
     def _advance(self) -> None:
         self.graphs.run("period", self._period)

@@ -24,7 +24,7 @@ from .drive import OpenLoopDrive
 from .graphs import GraphCache
 from .model import Model
 from .scene import Scene
-from .solver import XPBDSolver, run_substeps
+from .solver import XPBDSolver
 
 __all__ = ["OpenLoopRun", "Trajectory", "simulate"]
 
@@ -117,19 +117,13 @@ class OpenLoopRun:
         )
         self.solver = XPBDSolver(model, scene["solver"]["iterations"])
         self.state = model.state() if state is None else state
-        self._other = model.state()
         self.control = model.control()
         self.graphs = GraphCache(model.device, use_graph)
-
-    def _substep(self, src, dst) -> None:
-        self.drive.apply(self.control)
-        self.solver.step(src, dst, self.control, self.dt)
-        self.drive.advance()
 
     def advance(self, n: int) -> None:
         """Run ``n`` substeps (asynchronous on CUDA)."""
         if n > 0:
-            self.graphs.run(n, lambda: run_substeps(self.state, self._other, n, self._substep))
+            self.graphs.run(n, lambda: self.solver.simulate(self.state, self.state, self.control, self.dt, n, self.drive))
 
 
 def simulate(

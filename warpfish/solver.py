@@ -1,48 +1,78 @@
-"""``XPBDSolver``: one substep ``step(state_in, state_out, control, dt)`` for all fish.
+"""``XPBDSolver``: substepped XPBD for all fish, one kernel launch per block of substeps.
 
-A substep is two launches: ``integrate_plates`` (forces, implicit drag, predicted poses;
-threads ``fish, plate``) and ``solve_joints`` (XPBD joint projection and the velocity update;
-threads ``fish``). See :mod:`warpfish.kernels` for the physics.
+``step(state_in, state_out, control, dt)`` is one substep; ``simulate(..., substeps)`` runs
+``substeps`` of them in the same single launch of :func:`warpfish.kernels.substep.simulate_fish`
+(one thread per fish, the fish's plates in registers / local memory throughout), with the
+muscle rest lengths either held from ``control`` (the brain's control period) or computed
+every substep by an open-loop drive. See :mod:`warpfish.kernels` for the physics.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import warp as wp
 
-from warpfish.kernels.integrate import integrate_plates
-from warpfish.kernels.joints import solve_joints
+from warpfish.kernels.integrate import MUSCLE_CAPACITY, PLATE_CAPACITY
+from warpfish.kernels.substep import simulate_fish
 
 from .model import Control, Model, State
 
-__all__ = ["XPBDSolver", "run_substeps"]
+if TYPE_CHECKING:
+    from .drive import OpenLoopDrive
 
-
-def run_substeps(state: State, scratch: State, n: int, substep) -> None:
-    """Run ``n`` substeps ``substep(src, dst)``, ping-ponging between ``state`` and
-    ``scratch``; the result ends in ``state`` (one device copy when ``n`` is odd)."""
-    a, b = state, scratch
-    for _ in range(n):
-        substep(a, b)
-        a, b = b, a
-    if a is not state:
-        state.assign(a)
+__all__ = ["XPBDSolver"]
 
 
 class XPBDSolver:
-    """Substepped XPBD (one Gauss-Seidel pass over the joints per substep by default)."""
+    """Substepped XPBD: ``iterations`` Gauss-Seidel passes over the joints per substep.
+
+    The fused kernel holds a fish in fixed-size local arrays: at most ``PLATE_CAPACITY`` (16)
+    plates and ``MUSCLE_CAPACITY`` (16) muscles per fish.
+    """
 
     def __init__(self, model: Model, iterations: int = 1):
         if iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {iterations}")
+        if model.plate_count > PLATE_CAPACITY or model.muscle_count > MUSCLE_CAPACITY:
+            raise ValueError(
+                f"the solver holds at most {PLATE_CAPACITY} plates and {MUSCLE_CAPACITY} muscles per fish; "
+                f"this model has {model.plate_count} plates and {model.muscle_count} muscles"
+            )
         self.model = model
         self.iterations = int(iterations)
+        d = model.device
+        self._no_step = wp.zeros(1, dtype=int, device=d)
+        self._no_fish = wp.zeros(1, dtype=float, device=d)
 
     def step(self, state_in: State, state_out: State, control: Control, dt: float) -> None:
-        """Advance every fish by ``dt`` (s) from ``state_in`` into ``state_out``."""
+        """Advance every fish by one substep ``dt`` (s) from ``state_in`` into ``state_out``."""
+        self.simulate(state_in, state_out, control, dt, 1)
+
+    def simulate(
+        self,
+        state_in: State,
+        state_out: State,
+        control: Control,
+        dt: float,
+        substeps: int,
+        drive: OpenLoopDrive | None = None,
+    ) -> None:
+        """Advance every fish by ``substeps`` substeps of ``dt`` (s) in one launch.
+
+        ``state_out`` may be ``state_in`` (each thread reads its fish before writing it).
+        Rest lengths come from ``control.muscle_rest_length`` [fish, muscle] (m), held for the
+        whole launch, or with ``drive`` from the drive at each substep's time; the drive's
+        clock then moves on by ``substeps``.
+        """
         m = self.model
+        if drive is None:
+            wave, step, freq, amp, lag = -1, self._no_step, self._no_fish, self._no_fish, self._no_fish
+        else:
+            wave, step, freq, amp, lag = drive.waveform, drive.step, drive.frequency, drive.amplitude, drive.phase_lag
         wp.launch(
-            integrate_plates,
-            dim=(m.fish_count, m.plate_count),
+            simulate_fish,
+            dim=m.fish_count,
             inputs=[
                 m.plate_mass,
                 m.plate_inertia,
@@ -50,8 +80,6 @@ class XPBDSolver:
                 m.plate_volume,
                 m.plate_cob,
                 m.plate_friction_area,
-                m.plate_muscles,
-                m.plate_joints,
                 m.drag_point,
                 m.drag_area,
                 m.muscle_plate_a,
@@ -60,10 +88,16 @@ class XPBDSolver:
                 m.muscle_anchor_b,
                 m.muscle_stiffness,
                 m.muscle_damping,
+                m.muscle_pair,
+                m.muscle_sign,
+                m.muscle_natural_length,
                 m.joint_type,
                 m.joint_parent,
                 m.joint_child,
+                m.joint_anchor_parent,
+                m.joint_anchor_child,
                 m.joint_rel_rest,
+                m.joint_axis_parent,
                 m.joint_axis_child,
                 m.joint_stiffness,
                 m.joint_damping,
@@ -74,31 +108,20 @@ class XPBDSolver:
                 m.water_friction_coefficient,
                 wp.vec3(*m.water_current),
                 float(dt),
+                int(substeps),
+                self.iterations,
+                wave,
+                step,
+                freq,
+                amp,
+                lag,
+                control.muscle_rest_length,
                 state_in.plate_q,
                 state_in.plate_v,
                 state_in.plate_w,
-                control.muscle_rest_length,
             ],
             outputs=[state_out.plate_q, state_out.plate_v, state_out.plate_w],
             device=m.device,
         )
-        wp.launch(
-            solve_joints,
-            dim=m.fish_count,
-            inputs=[
-                m.plate_mass,
-                m.plate_inv_inertia,
-                m.joint_type,
-                m.joint_parent,
-                m.joint_child,
-                m.joint_anchor_parent,
-                m.joint_anchor_child,
-                m.joint_rel_rest,
-                m.joint_axis_parent,
-                m.joint_axis_child,
-                self.iterations,
-                float(dt),
-            ],
-            outputs=[state_out.plate_q, state_out.plate_v, state_out.plate_w],
-            device=m.device,
-        )
+        if drive is not None:
+            drive.advance(substeps)

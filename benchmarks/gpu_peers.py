@@ -1,0 +1,137 @@
+"""warpfish against MuJoCo Warp on one GPU, the same fish, in the same process.
+
+    python benchmarks/gpu_peers.py --fish 4096 65536 262144
+    python benchmarks/gpu_peers.py --fish 65536 --no-mujoco-warp --million   # memory check
+
+Columns (all measured in this run, on this device):
+
+- ``warpfish open-loop``: the paper's drive computed inside the fused kernel, blocks of
+  ``--block`` substeps (one launch each, captured in a CUDA graph), the scene's dt (0.5 ms)
+  and 8 joint passes;
+- ``warpfish brain``: the full evolution model: photosensor and ANN at the control rate
+  (light_seek.toml: 50 Hz, dt 1 ms, 20 substeps per control period), one brain launch, one
+  clock launch and one fused simulation launch per control period, in a CUDA graph;
+- ``MuJoCo Warp``: the same fish as MJCF (``benchmarks/mujoco_fish.py``: free root, 10 hinges,
+  tail weld, 8 spatial tendons, fluid on), Euler, dt 1 ms, ``mjw.step`` captured in a CUDA
+  graph, tendon spring lengths fixed (no drive: that only favours MuJoCo Warp).
+
+Ratios are per step and per simulated second (warpfish 0.5 ms vs MuJoCo Warp 1 ms).
+``--million`` also builds 1,048,576 fish, runs one block and reports the device memory used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import time
+
+import numpy as np
+import warp as wp
+
+import warpfish
+from warpfish.evaluate import Evaluator, trial_lights
+from warpfish.simulate import OpenLoopRun
+
+
+def timed(run_block, steps_per_block: int, min_seconds: float, device) -> float:
+    """Steps per second of ``run_block`` (one warm-up call first)."""
+    run_block()
+    wp.synchronize_device(device)
+    steps, t0 = 0, time.perf_counter()
+    while True:
+        for _ in range(4):
+            run_block()
+        steps += 4 * steps_per_block
+        wp.synchronize_device(device)
+        if time.perf_counter() - t0 >= min_seconds:
+            return steps / (time.perf_counter() - t0)
+
+
+def warpfish_open_loop(scene, fish: int, device, block: int, seconds: float) -> float:
+    model = warpfish.build_model(scene, fish, device)
+    run = OpenLoopRun(model, scene)
+    return fish * timed(lambda: run.advance(block), block, seconds, device)
+
+
+def warpfish_brain(scene, fish: int, device, seconds: float) -> float:
+    ev = Evaluator(scene, fish, 1, device)
+    genomes = np.random.default_rng(0).normal(0.0, 0.5, (fish, ev.config.genome_size)).astype(np.float32)
+    lights = np.repeat(trial_lights(ev.scene, 0, 0, 1), fish, axis=0)
+    ev.brain.set_genomes(genomes)
+    ev.brain.reset(lights, np.arange(fish))
+    return fish * timed(ev._advance, ev.substeps, seconds, device)
+
+
+def mujoco_warp_rate(scene, fish: int, device, seconds: float) -> float:
+    import mujoco
+    import mujoco_fish  # benchmarks/mujoco_fish.py
+    import mujoco_warp as mjw
+
+    mjm = mujoco.MjModel.from_xml_string(mujoco_fish.mjcf_from_scene(scene, "Euler", 0.001, True))
+    with wp.ScopedDevice(device):
+        m = mjw.put_model(mjm)
+        d = mjw.make_data(mjm, nworld=fish)
+        mjw.step(m, d)  # compile
+        with wp.ScopedCapture() as cap:
+            for _ in range(10):
+                mjw.step(m, d)
+        rate = fish * timed(lambda: wp.capture_launch(cap.graph), 10, seconds, device)
+        if not np.isfinite(d.qpos.numpy()).all():
+            raise RuntimeError("MuJoCo Warp state became non-finite")
+    return rate
+
+
+def million(scene, device, block: int) -> tuple[int, float]:
+    """(bytes per fish of device memory, fish-substeps/s) for 2^20 open-loop fish."""
+    wp.synchronize_device(device)
+    free0 = wp.get_device(device).free_memory
+    n = 1 << 20
+    model = warpfish.build_model(scene, n, device)
+    run = OpenLoopRun(model, scene)
+    rate = n * timed(lambda: run.advance(block), block, 1.0, device)
+    used = free0 - wp.get_device(device).free_memory
+    if not np.isfinite(run.state.plate_q.numpy()).all():
+        raise RuntimeError("non-finite state at 2^20 fish")
+    return used // n, rate
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--device", default="cuda:0")
+    p.add_argument("--fish", type=int, nargs="+", default=[4096, 65536])
+    p.add_argument("--block", type=int, default=100, help="open-loop substeps per launch")
+    p.add_argument("--seconds", type=float, default=2.0)
+    p.add_argument("--no-mujoco-warp", action="store_true")
+    p.add_argument("--million", action="store_true", help="also run 2^20 fish and report bytes per fish")
+    args = p.parse_args()
+    wp.config.quiet = True
+    wp.init()
+    device = wp.get_device(args.device)
+    body = warpfish.load_scene("fukumoto2009.toml")
+    evo = warpfish.load_scene("light_seek.toml")
+    print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")
+    print(
+        f"open-loop: {body.path}, dt {body['solver']['dt'] * 1e3:g} ms, {body['solver']['iterations']} passes; "
+        f"brain: {evo.path}, dt {evo['solver']['dt'] * 1e3:g} ms, {evo['solver']['iterations']} passes"
+    )
+    print("| fish | warpfish open-loop fish-substeps/s | warpfish brain fish-substeps/s | MuJoCo Warp fish-steps/s "
+          "| x per step | x per simulated s |")  # fmt: skip
+    print("| ---: | ---: | ---: | ---: | ---: | ---: |")
+    for n in args.fish:
+        ol = warpfish_open_loop(body, n, device, args.block, args.seconds)
+        br = warpfish_brain(evo, n, device, args.seconds)
+        row = f"| {n} | {ol:,.0f} | {br:,.0f} |"
+        if args.no_mujoco_warp:
+            row += " - | - | - |"
+        else:
+            mj = mujoco_warp_rate(body, n, device, args.seconds)
+            row += f" {mj:,.0f} | {ol / mj:.1f} | {ol * body['solver']['dt'] / (mj * 0.001):.1f} |"
+        print(row, flush=True)
+    if args.million:
+        per_fish, rate = million(body, device, args.block)
+        print(f"2^20 fish: {per_fish:,} bytes of device memory per fish (model + state + control + drive), "
+              f"{rate:,.0f} fish-substeps/s; fish per 80 GB: {80e9 / max(per_fish, 1):,.0f}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,195 @@
+"""``simulate_fish``: ``substeps`` XPBD substeps of every fish in one launch (threads ``fish_id``).
+
+One thread owns one fish: it loads the fish's plates into fixed-size local arrays
+(``PLATE_CAPACITY``), runs the whole substep loop on them and writes them back once, so that
+nothing goes through global memory between substeps and a control period (or any block of
+substeps) is one launch. ``plate_*_in`` may be the same arrays as ``plate_*_out``.
+
+A substep of length ``dt``:
+
+1. muscle rest lengths: from ``muscle_rest_length`` (the brain's control, held over the
+   launch), or, when ``drive_waveform >= 0``, from the open-loop drive at time
+   ``(drive_step[0] + s) dt`` (:func:`.drive.drive_rest_length`);
+2. explicit loads from the poses at the start of the substep (:func:`.integrate.accumulate_loads`);
+3. velocity update, implicit water drag and the predicted pose of every plate
+   (:func:`.integrate.predict_plate`);
+4. ``iterations`` Gauss-Seidel passes of XPBD joint projection with the velocity update
+   (:func:`.joints.project_joints`).
+"""
+
+import warp as wp
+
+from .drive import drive_rest_length
+from .integrate import MUSCLE_CAPACITY, PLATE_CAPACITY, accumulate_loads, predict_plate
+from .joints import project_joints
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def simulate_fish(
+    # model in
+    plate_mass: wp.array(dtype=float),
+    plate_inertia: wp.array(dtype=wp.mat33),
+    plate_inv_inertia: wp.array(dtype=wp.mat33),
+    plate_volume: wp.array(dtype=float),
+    plate_cob: wp.array(dtype=wp.vec3),
+    plate_friction_area: wp.array(dtype=float),
+    drag_point: wp.array2d(dtype=wp.vec3),
+    drag_area: wp.array2d(dtype=float),
+    muscle_plate_a: wp.array(dtype=int),
+    muscle_plate_b: wp.array(dtype=int),
+    muscle_anchor_a: wp.array(dtype=wp.vec3),
+    muscle_anchor_b: wp.array(dtype=wp.vec3),
+    muscle_stiffness: wp.array(dtype=float),
+    muscle_damping: wp.array(dtype=float),
+    muscle_pair: wp.array(dtype=int),
+    muscle_sign: wp.array(dtype=float),
+    muscle_natural_length: wp.array(dtype=float),
+    joint_type: wp.array(dtype=int),
+    joint_parent: wp.array(dtype=int),
+    joint_child: wp.array(dtype=int),
+    joint_anchor_parent: wp.array(dtype=wp.vec3),
+    joint_anchor_child: wp.array(dtype=wp.vec3),
+    joint_rel_rest: wp.array(dtype=wp.quat),
+    joint_axis_parent: wp.array(dtype=wp.vec3),
+    joint_axis_child: wp.array(dtype=wp.vec3),
+    joint_stiffness: wp.array(dtype=float),
+    joint_damping: wp.array(dtype=float),
+    gravity: wp.vec3,
+    water_enabled: int,
+    water_density: float,
+    water_drag_coefficient: float,
+    water_friction_coefficient: float,
+    water_current: wp.vec3,
+    # solver
+    dt: float,
+    substeps: int,
+    iterations: int,
+    # drive in (drive_waveform < 0: no drive, rest lengths from the control)
+    drive_waveform: int,
+    drive_step: wp.array(dtype=int),
+    drive_frequency: wp.array(dtype=float),
+    drive_amplitude: wp.array(dtype=float),
+    drive_phase_lag: wp.array(dtype=float),
+    # control in
+    muscle_rest_length: wp.array2d(dtype=float),
+    # state in
+    plate_q_in: wp.array2d(dtype=wp.transform),
+    plate_v_in: wp.array2d(dtype=wp.vec3),
+    plate_w_in: wp.array2d(dtype=wp.vec3),
+    # state out
+    plate_q_out: wp.array2d(dtype=wp.transform),
+    plate_v_out: wp.array2d(dtype=wp.vec3),
+    plate_w_out: wp.array2d(dtype=wp.vec3),
+):
+    fish_id = wp.tid()
+    x = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
+    q = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.quat)
+    v = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
+    w = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
+    force = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
+    torque = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
+    rest = wp.zeros(shape=MUSCLE_CAPACITY, dtype=float)
+    n_plates = plate_mass.shape[0]
+    n_muscles = muscle_plate_a.shape[0]
+    for i in range(n_plates):
+        X = plate_q_in[fish_id, i]
+        x[i] = wp.transform_get_translation(X)
+        q[i] = wp.transform_get_rotation(X)
+        v[i] = plate_v_in[fish_id, i]
+        w[i] = plate_w_in[fish_id, i]
+    step0 = 0
+    if drive_waveform < 0:
+        for mu in range(n_muscles):
+            rest[mu] = muscle_rest_length[fish_id, mu]
+    else:
+        step0 = drive_step[0]
+
+    for s in range(substeps):
+        if drive_waveform >= 0:
+            time = float(step0 + s) * dt
+            for mu in range(n_muscles):
+                rest[mu] = drive_rest_length(
+                    time,
+                    drive_waveform,
+                    drive_frequency[fish_id],
+                    drive_amplitude[fish_id],
+                    drive_phase_lag[fish_id],
+                    muscle_pair[mu],
+                    muscle_sign[mu],
+                    muscle_natural_length[mu],
+                )
+        accumulate_loads(
+            plate_mass,
+            plate_volume,
+            plate_cob,
+            muscle_plate_a,
+            muscle_plate_b,
+            muscle_anchor_a,
+            muscle_anchor_b,
+            muscle_stiffness,
+            muscle_damping,
+            joint_type,
+            joint_parent,
+            joint_child,
+            joint_rel_rest,
+            joint_axis_child,
+            joint_stiffness,
+            joint_damping,
+            gravity,
+            water_enabled,
+            water_density,
+            rest,
+            x,
+            q,
+            v,
+            w,
+            force,
+            torque,
+        )
+        for i in range(n_plates):
+            predict_plate(
+                i,
+                plate_mass,
+                plate_inertia,
+                plate_inv_inertia,
+                plate_friction_area,
+                drag_point,
+                drag_area,
+                water_enabled,
+                water_density,
+                water_drag_coefficient,
+                water_friction_coefficient,
+                water_current,
+                dt,
+                force[i],
+                torque[i],
+                x,
+                q,
+                v,
+                w,
+            )
+        project_joints(
+            plate_mass,
+            plate_inv_inertia,
+            joint_type,
+            joint_parent,
+            joint_child,
+            joint_anchor_parent,
+            joint_anchor_child,
+            joint_rel_rest,
+            joint_axis_parent,
+            joint_axis_child,
+            iterations,
+            dt,
+            x,
+            q,
+            v,
+            w,
+        )
+
+    for i in range(n_plates):
+        plate_q_out[fish_id, i] = wp.transform(x[i], q[i])
+        plate_v_out[fish_id, i] = v[i]
+        plate_w_out[fish_id, i] = w[i]
