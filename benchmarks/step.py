@@ -1,6 +1,7 @@
 """Fish-substeps per second of warpfish's solver, and MuJoCo C on the same fish for the ratio.
 
     python benchmarks/step.py --device cpu --fish 1 64 1024
+    python benchmarks/step.py --device cpu --fish 1024 --processes 2    # both cores
     python benchmarks/step.py --device cuda --fish 1024 4096 16384 65536 --no-mujoco
 
 Every substep is the full model: open-loop drive of 8 muscles, 12 plates with gravity,
@@ -9,12 +10,17 @@ projection (8 passes over the 12 joints). On CUDA each block of substeps is one 
 The MuJoCo model is built from the same scene (``benchmarks/mujoco_fish.py``); it runs its
 own default dt (1 ms) on one core, so the ratio is given both per step and per simulated
 second (warpfish's dt is the scene's, 0.5 ms).
+
+Warp runs a CPU launch on one thread; ``--processes N`` splits the fish over N processes (one
+per core, as the evolution's workers do), started together, and reports their summed rate and
+the ratio to N MuJoCo cores (N x the one-core MuJoCo rate).
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import multiprocessing as mp
 import platform
 import time
 
@@ -57,6 +63,33 @@ def warpfish_rate(scene, fish: int, device: str, min_seconds: float, block: int 
     return fish * steps / elapsed, steps
 
 
+def _worker(args) -> float:
+    scene_path, iterations, fish, device, seconds, barrier = args
+    wp.config.quiet = True
+    scene = _scene(scene_path, iterations)
+    barrier.wait()
+    return warpfish_rate(scene, fish, device, seconds)[0]
+
+
+def _scene(path: str, iterations: int | None):
+    scene = warpfish.load_scene(path)
+    if iterations is not None:
+        values = {k: dict(v) for k, v in scene.values.items()}
+        values["solver"]["iterations"] = iterations
+        scene = warpfish.scene_from_dict(values, f"{path} (iterations {iterations})")
+    return scene
+
+
+def parallel_rate(scene_path: str, iterations, fish: int, device: str, seconds: float, processes: int) -> float:
+    """Summed fish-substeps/s of ``processes`` processes, each with ``fish // processes`` fish."""
+    ctx = mp.get_context("spawn")
+    with ctx.Manager() as manager:
+        barrier = manager.Barrier(processes)
+        with ctx.Pool(processes) as pool:
+            job = (scene_path, iterations, fish // processes, device, seconds, barrier)
+            return float(sum(pool.map(_worker, [job] * processes)))
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scene", default="fukumoto2009.toml")
@@ -65,15 +98,12 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=2.0, help="minimum wall time per measurement")
     p.add_argument("--no-mujoco", action="store_true", help="skip the MuJoCo C comparison")
     p.add_argument("--iterations", type=int, default=None, help="XPBD passes per substep (default: the scene's)")
+    p.add_argument("--processes", type=int, default=1, help="split the fish over N processes (CPU cores)")
     args = p.parse_args()
 
     wp.config.quiet = True
     wp.init()
-    scene = warpfish.load_scene(args.scene)
-    if args.iterations is not None:
-        values = {k: dict(v) for k, v in scene.values.items()}
-        values["solver"]["iterations"] = args.iterations
-        scene = warpfish.scene_from_dict(values, f"{args.scene} (iterations {args.iterations})")
+    scene = _scene(args.scene, args.iterations)
     dt = scene["solver"]["dt"]
     mj = None
     if not args.no_mujoco:
@@ -92,6 +122,9 @@ def main() -> None:
     )
     if mj is not None:
         print(f"MuJoCo C {mujoco_fish.mujoco.__version__} (1 core, implicitfast, dt 1 ms, fluid on): {mj:,.0f} steps/s")
+    if args.processes > 1:
+        print(f"{args.processes} processes (one per core); ratios against {args.processes} MuJoCo cores")
+    cores = args.processes
     head = "| fish | substeps timed | fish-substeps/s | simulated fish-s per s |"
     rule = "| ---: | ---: | ---: | ---: |"
     if mj is not None:
@@ -100,10 +133,13 @@ def main() -> None:
     print(head)
     print(rule)
     for n in args.fish:
-        rate, steps = warpfish_rate(scene, n, args.device, args.seconds)
+        if cores > 1:
+            rate, steps = parallel_rate(args.scene, args.iterations, n, args.device, args.seconds, cores), "-"
+        else:
+            rate, steps = warpfish_rate(scene, n, args.device, args.seconds)
         row = f"| {n} | {steps} | {rate:,.0f} | {rate * dt:,.1f} |"
         if mj is not None:
-            row += f" {rate / mj:.2f} | {rate * dt / (mj * mj_dt):.2f} |"
+            row += f" {rate / (cores * mj):.2f} | {rate * dt / (cores * mj * mj_dt):.2f} |"
         print(row, flush=True)
 
 
