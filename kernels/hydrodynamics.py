@@ -37,7 +37,7 @@ def buoyancy_force(volume: float, density: float, gravity: wp.vec3) -> wp.vec3:
 def implicit_plate_drag(
     v: wp.vec3,
     w: wp.vec3,
-    inv_mass: float,
+    inv_mass: wp.vec3,
     inv_inertia: wp.mat33,
     drag_point: wp.array2d(dtype=wp.vec3),
     drag_area: wp.array2d(dtype=float),
@@ -49,7 +49,9 @@ def implicit_plate_drag(
     """Velocities after one substep of drag.
 
     ``v`` (m/s) plate velocity relative to the water, ``w`` (rad/s) angular velocity, both in
-    the plate frame. ``drag_point`` [P, Q] (m, plate frame) and ``drag_area`` [P, Q] (m^2, S w_q) the quadrature;
+    the plate frame; ``inv_mass`` (1/kg) and ``inv_inertia`` the plate's inverse mass along its
+    axes and inverse inertia, added mass included. ``drag_point`` [P, Q] (m, plate frame) and
+    ``drag_area`` [P, Q] (m^2, S w_q): the quadrature.
     ``pressure_coeff`` (kg/m^3) 1/2 rho C_D; ``friction_coeff`` (kg/m) 1/2 rho C_f S_wet.
     Returns (v', w').
     """
@@ -61,16 +63,18 @@ def implicit_plate_drag(
         u = wp.dot(j, x)
         K += wp.outer(j, j) * (pressure_coeff * drag_area[plate, q] * wp.abs(u))
     A = wp.mat33(
-        inv_mass, 0.0, 0.0,
+        inv_mass[1], 0.0, 0.0,
         0.0, inv_inertia[0, 0], inv_inertia[0, 2],
         0.0, inv_inertia[2, 0], inv_inertia[2, 2],
     )  # fmt: skip
     S = wp.identity(n=3, dtype=float) + K @ A * dt
     y = wp.inverse(S) @ (K @ x) * dt
-    v_new = v - wp.vec3(0.0, y[0] * inv_mass, 0.0)
+    v_new = v - wp.vec3(0.0, y[0] * inv_mass[1], 0.0)
     w_new = w - inv_inertia @ wp.vec3(y[1], 0.0, y[2])
     # skin friction on the tangential (in-plane) velocity of the centre
     ut = wp.vec3(v_new[0], 0.0, v_new[2])
-    shrink = 1.0 / (1.0 + dt * friction_coeff * wp.length(ut) * inv_mass)
-    v_new = wp.vec3(v_new[0] * shrink, v_new[1], v_new[2] * shrink)
+    k = dt * friction_coeff * wp.length(ut)
+    shrink_x = 1.0 / (1.0 + k * inv_mass[0])
+    shrink_z = 1.0 / (1.0 + k * inv_mass[2])
+    v_new = wp.vec3(v_new[0] * shrink_x, v_new[1], v_new[2] * shrink_z)
     return v_new, w_new

@@ -6,9 +6,9 @@
   poses and velocities at its start: gravity at the centre of mass, buoyancy at the centre of
   buoyancy, the spring muscles (equal and opposite on their two anchors), hinge elasticity and
   damping (equal and opposite on the two plates);
-- :func:`predict_plate` applies them over ``dt`` (gyroscopic torque included, angular part in
-  the plate frame), then the implicit water drag (:mod:`.hydrodynamics`), and predicts the pose
-  ``x' = x + dt v'``, ``q' = q + dt/2 [w', 0] q``.
+- :func:`predict_plate` applies them over ``dt`` in the plate frame (the plate's mass and
+  inertia plus the water's added mass and inertia; gyroscopic torque included), then the
+  implicit water drag (:mod:`.hydrodynamics`), and predicts the pose ``x' = x + dt v'``, ``q' = q + dt/2 [w', 0] q``.
 
 One thread owns the whole fish, so the sums need no atomics and are bit-deterministic.
 """
@@ -18,7 +18,7 @@ import warp as wp
 from .hinges import hinge_torque
 from .hydrodynamics import buoyancy_force, implicit_plate_drag
 from .muscles import muscle_force
-from .rigid import integrate_rotation
+from .rigid import integrate_rotation, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
 
@@ -95,8 +95,9 @@ def accumulate_loads(
         if joint_type[j] == JOINT_HINGE:
             par = joint_parent[j]
             chi = joint_child[j]
+            rest_j = joint_rel_rest[j]
             tau = hinge_torque(
-                q[par], q[chi], w[par], w[chi], joint_rel_rest[j], joint_axis_child[j], joint_stiffness[j], joint_damping[j]
+                q[par], q[chi], w[par], w[chi], rest_j, joint_axis_child[j], joint_stiffness[j], joint_damping[j]
             )
             torque[chi] = torque[chi] + tau
             torque[par] = torque[par] - tau
@@ -105,7 +106,7 @@ def accumulate_loads(
 @wp.func
 def predict_plate(
     i: int,
-    plate_mass: wp.array(dtype=float),
+    plate_inv_mass: wp.array(dtype=wp.vec3),
     plate_inertia: wp.array(dtype=wp.mat33),
     plate_inv_inertia: wp.array(dtype=wp.mat33),
     plate_friction_area: wp.array(dtype=float),
@@ -125,11 +126,16 @@ def predict_plate(
     w: PlateVec,
 ):
     """Velocity update of plate ``i`` under ``force`` / ``torque`` and the water, then its
-    predicted pose; overwrites ``x, q, v, w`` [i]."""
+    predicted pose; overwrites ``x, q, v, w`` [i].
+
+    ``plate_inv_mass`` / ``plate_inertia`` / ``plate_inv_inertia`` are the body's (added mass
+    included): the added mass is part of the mass matrix the update divides by, which is the
+    implicit treatment of the reaction ``-m_a dv_n/dt`` (stable however large ``m_a / m``).
+    """
     qi = q[i]
-    inv_m = 1.0 / plate_mass[i]
+    inv_m = plate_inv_mass[i]
     inv_I = plate_inv_inertia[i]
-    vi = v[i] + force * (inv_m * dt)
+    vi = v[i] + world_inv_mass_mul(qi, inv_m * dt, force)
     wl = wp.quat_rotate_inv(qi, w[i])
     tl = wp.quat_rotate_inv(qi, torque)
     wl = wl + inv_I @ (tl - wp.cross(wl, plate_inertia[i] @ wl)) * dt

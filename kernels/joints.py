@@ -17,7 +17,7 @@ result is deterministic.
 import warp as wp
 
 from .integrate import PlateQuat, PlateVec
-from .rigid import generalized_inv_mass, rotate_by_impulse, world_inv_inertia_mul
+from .rigid import generalized_inv_mass, rotate_by_impulse, world_inv_inertia_mul, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
 
@@ -46,8 +46,8 @@ def positional_impulse(
     qc: wp.quat,
     rp: wp.vec3,
     rc: wp.vec3,
-    inv_mp: float,
-    inv_mc: float,
+    inv_mp: wp.vec3,
+    inv_mc: wp.vec3,
     inv_Ip: wp.mat33,
     inv_Ic: wp.mat33,
 ) -> wp.vec3:
@@ -76,7 +76,7 @@ def rotation_error(qp: wp.quat, qc: wp.quat, joint_type: int, rel_rest: wp.quat,
 
 @wp.func
 def project_joints(
-    plate_mass: wp.array(dtype=float),
+    plate_inv_mass: wp.array(dtype=wp.vec3),
     plate_inv_inertia: wp.array(dtype=wp.mat33),
     joint_type: wp.array(dtype=int),
     joint_parent: wp.array(dtype=int),
@@ -105,8 +105,8 @@ def project_joints(
             qp = q[par]
             xc = x[chi]
             qc = q[chi]
-            inv_mp = 1.0 / plate_mass[par]
-            inv_mc = 1.0 / plate_mass[chi]
+            inv_mp = plate_inv_mass[par]
+            inv_mc = plate_inv_mass[chi]
             inv_Ip = plate_inv_inertia[par]
             inv_Ic = plate_inv_inertia[chi]
 
@@ -114,8 +114,8 @@ def project_joints(
             rp = wp.quat_rotate(qp, joint_anchor_parent[j])
             rc = wp.quat_rotate(qc, joint_anchor_child[j])
             p = positional_impulse(xp, qp, xc, qc, rp, rc, inv_mp, inv_mc, inv_Ip, inv_Ic)
-            dxc = p * inv_mc
-            dxp = -p * inv_mp
+            dxc = world_inv_mass_mul(qc, inv_mc, p)
+            dxp = -world_inv_mass_mul(qp, inv_mp, p)
             dphic = world_inv_inertia_mul(qc, inv_Ic, wp.cross(rc, p))
             dphip = -world_inv_inertia_mul(qp, inv_Ip, wp.cross(rp, p))
             xc = xc + dxc

@@ -2,7 +2,8 @@
 
 Conventions: quaternions are (x, y, z, w); angular velocities are world-frame (rad/s);
 ``inv_inertia`` is the inverse inertia tensor about the centre of mass in the plate frame
-(1/(kg m^2)).
+(1/(kg m^2)); ``inv_mass`` the inverse translational mass along the plate axes (1/kg, a vec3:
+with added mass a plate is heavier along its normal than along its length).
 """
 
 import warp as wp
@@ -31,7 +32,21 @@ def world_inv_inertia_mul(q: wp.quat, inv_inertia: wp.mat33, v: wp.vec3) -> wp.v
 
 
 @wp.func
-def generalized_inv_mass(q: wp.quat, inv_mass: float, inv_inertia: wp.mat33, r: wp.vec3, n: wp.vec3) -> float:
-    """w = 1/m + (r x n) . I_w^-1 (r x n) for a world lever r and world direction n."""
+def world_inv_mass_mul(q: wp.quat, inv_mass: wp.vec3, v: wp.vec3) -> wp.vec3:
+    """(R M^-1 R^T) v for a world vector v; ``inv_mass`` the diagonal inverse translational
+    mass along the plate axes (1/kg; anisotropic with added mass). An isotropic mass skips the
+    rotations, so equal and opposite impulses stay exactly opposite (momentum to the last bit)."""
+    if inv_mass[0] == inv_mass[1] and inv_mass[1] == inv_mass[2]:
+        return v * inv_mass[0]
+    return wp.quat_rotate(q, wp.cw_mul(inv_mass, wp.quat_rotate_inv(q, v)))
+
+
+@wp.func
+def generalized_inv_mass(q: wp.quat, inv_mass: wp.vec3, inv_inertia: wp.mat33, r: wp.vec3, n: wp.vec3) -> float:
+    """w = n . M_w^-1 n + (r x n) . I_w^-1 (r x n) for a world lever r and world direction n."""
     rn = wp.quat_rotate_inv(q, wp.cross(r, n))
-    return inv_mass + wp.dot(rn, inv_inertia @ rn)
+    angular = wp.dot(rn, inv_inertia @ rn)
+    if inv_mass[0] == inv_mass[1] and inv_mass[1] == inv_mass[2]:
+        return inv_mass[0] + angular
+    nl = wp.quat_rotate_inv(q, n)
+    return wp.dot(nl, wp.cw_mul(inv_mass, nl)) + angular

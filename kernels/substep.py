@@ -28,8 +28,10 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.kernel
 def simulate_fish(
-    # model in
+    # model in (plate_mass: gravity; plate_inv_mass / plate_inertia / plate_inv_inertia: the
+    # body's, added mass included)
     plate_mass: wp.array(dtype=float),
+    plate_inv_mass: wp.array(dtype=wp.vec3),
     plate_inertia: wp.array(dtype=wp.mat33),
     plate_inv_inertia: wp.array(dtype=wp.mat33),
     plate_volume: wp.array(dtype=float),
@@ -72,7 +74,7 @@ def simulate_fish(
     drive_frequency: wp.array(dtype=float),
     drive_amplitude: wp.array(dtype=float),
     drive_phase_lag: wp.array(dtype=float),
-    # control in
+    # control in (out when driven: the drive's rest lengths of the last substep)
     muscle_rest_length: wp.array2d(dtype=float),
     # state in
     plate_q_in: wp.array2d(dtype=wp.transform),
@@ -151,7 +153,7 @@ def simulate_fish(
         for i in range(n_plates):
             predict_plate(
                 i,
-                plate_mass,
+                plate_inv_mass,
                 plate_inertia,
                 plate_inv_inertia,
                 plate_friction_area,
@@ -171,7 +173,7 @@ def simulate_fish(
                 w,
             )
         project_joints(
-            plate_mass,
+            plate_inv_mass,
             plate_inv_inertia,
             joint_type,
             joint_parent,
@@ -193,3 +195,6 @@ def simulate_fish(
         plate_q_out[fish_id, i] = wp.transform(x[i], q[i])
         plate_v_out[fish_id, i] = v[i]
         plate_w_out[fish_id, i] = w[i]
+    if drive_waveform >= 0:  # the control shows the rest lengths of the last substep
+        for mu in range(n_muscles):
+            muscle_rest_length[fish_id, mu] = rest[mu]

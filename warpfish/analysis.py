@@ -9,11 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import quat_rotate
-from .model import Model
+from .geometry import quat_conj, quat_mul, quat_rotate
+from .model import JOINT_HINGE, Model
 from .simulate import Trajectory
 
-__all__ = ["SwimSummary", "joint_errors", "outline_nodes", "summarize"]
+__all__ = ["SwimSummary", "hinge_angles", "joint_errors", "mechanical_energy", "outline_nodes", "summarize"]
 
 
 def plate_ends(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -45,6 +45,44 @@ def joint_errors(model: Model, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     pp = pos[..., par, :] + quat_rotate(quat[..., par, :], np.broadcast_to(ap, pos[..., par, :].shape))
     pc = pos[..., chi, :] + quat_rotate(quat[..., chi, :], np.broadcast_to(ac, pos[..., chi, :].shape))
     return np.linalg.norm(pc - pp, axis=-1)
+
+
+def hinge_angles(model: Model, quat: np.ndarray) -> np.ndarray:
+    """Signed hinge angles [..., joints] (rad, 0 for fixed joints) for ``quat`` [..., plates, 4],
+    as :func:`warpfish.kernels.hinges.hinge_angle` computes them."""
+    par, chi = model.joint_parent.numpy(), model.joint_child.numpy()
+    rel = model.joint_rel_rest.numpy().astype(np.float64)
+    axis = model.joint_axis_child.numpy().astype(np.float64)
+    qp, qc = quat[..., par, :], quat[..., chi, :]
+    err = quat_mul(np.broadcast_to(quat_conj(rel), qp.shape), quat_mul(quat_conj(qp), qc))
+    theta = 2.0 * np.arctan2((err[..., :3] * axis).sum(-1), err[..., 3])
+    return np.where(model.joint_type.numpy() == JOINT_HINGE, theta, 0.0)
+
+
+def mechanical_energy(
+    model: Model, pos: np.ndarray, quat: np.ndarray, v: np.ndarray, w: np.ndarray, rest_length: np.ndarray | None = None
+) -> np.ndarray:
+    """Kinetic energy of the plates and the water they carry (added mass) plus the elastic
+    energy of muscles and hinges [...] (J), for ``pos`` / ``v`` / ``w`` [..., plates, 3] (world)
+    and ``quat`` [..., plates, 4]; ``rest_length`` [..., muscles] (m) defaults to the natural
+    lengths. Gravity and buoyancy are left out (they cancel for neutrally buoyant plates)."""
+    inv_m = model.plate_body_inv_mass.numpy().astype(np.float64)
+    inertia = model.plate_body_inertia.numpy().astype(np.float64)
+    vl = quat_rotate(quat_conj(quat), v)
+    wl = quat_rotate(quat_conj(quat), w)
+    kinetic = 0.5 * (vl**2 / inv_m).sum((-1, -2)) + 0.5 * np.einsum("...pi,pij,...pj->...", wl, inertia, wl)
+    a, b = model.muscle_plate_a.numpy(), model.muscle_plate_b.numpy()
+    ra = quat_rotate(
+        quat[..., a, :], np.broadcast_to(model.muscle_anchor_a.numpy().astype(np.float64), pos[..., a, :].shape)
+    )
+    rb = quat_rotate(
+        quat[..., b, :], np.broadcast_to(model.muscle_anchor_b.numpy().astype(np.float64), pos[..., b, :].shape)
+    )
+    length = np.linalg.norm(pos[..., b, :] + rb - pos[..., a, :] - ra, axis=-1)
+    rest = model.muscle_natural_length.numpy() if rest_length is None else rest_length
+    springs = 0.5 * (model.muscle_stiffness.numpy() * (length - rest) ** 2).sum(-1)
+    hinges = 0.5 * (model.joint_stiffness.numpy() * hinge_angles(model, quat) ** 2).sum(-1)
+    return kinetic + springs + hinges
 
 
 @dataclass

@@ -19,8 +19,6 @@ from .model import JOINT_FIXED, JOINT_HINGE, Model
 
 __all__ = ["ModelBuilder"]
 
-_MAX_PER_PLATE = 2
-
 
 @dataclass
 class _Plate:
@@ -48,6 +46,8 @@ class ModelBuilder:
             "friction_coefficient": 0.02,
             "current": (0.0, 0.0, 0.0),
             "quadrature": (4, 2),
+            "added_mass": False,
+            "added_mass_coefficient": 1.0,
         }
     )
     body_length: float = 0.0
@@ -153,6 +153,34 @@ class ModelBuilder:
         )
         return len(self.muscles) - 1
 
+    # -- water ---------------------------------------------------------------------------
+    def _added_mass(self, size: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Added mass [P] (kg) for motion along the plate normal (y) and added moments of
+        inertia [P, 3] (kg m^2, plate frame: about x, y, z) of every plate, by strip theory.
+
+        A flat plate of height ``h`` (half-height ``a``) moving normal to itself carries the
+        fluid of a cylinder of radius ``a`` per unit length, ``rho pi a^2`` (Lamb, Sec. 71;
+        Lighthill's elongated-body theory uses the same section value); over the plate's length
+        ``L`` and times the scene's coefficient ``C_a``:
+
+            m_a = C_a rho pi a^2 L,     I_a,z = m_a L^2 / 12 (yaw: the normal velocity varies
+            along the length),          I_a,x = C_a rho pi a^4 L / 8 (roll about the length
+            axis: a plate rotating about its centre line, Lamb).
+
+        Tangential motion (x, z) and rotation about the normal (y) carry none (thin plate).
+        Zero when the water or ``added_mass`` is off.
+        """
+        P = len(size)
+        w = self.water
+        if not (w["enabled"] and w.get("added_mass", False)):
+            return np.zeros(P), np.zeros((P, 3))
+        c = float(w.get("added_mass_coefficient", 1.0)) * float(w["density"]) * np.pi
+        length = np.array([s[0] for s in size], dtype=np.float64)
+        a = 0.5 * np.array([s[2] for s in size], dtype=np.float64)
+        m_a = c * a**2 * length
+        added_inertia = np.stack([c * a**4 * length / 8.0, np.zeros(P), m_a * length**2 / 12.0], axis=1)
+        return m_a, added_inertia
+
     # -- finalize ------------------------------------------------------------------------
     def finalize(
         self,
@@ -197,22 +225,10 @@ class ModelBuilder:
             drag_area[i] = np.asarray(wts) * length * height
         friction_area = np.array([2.0 * s[0] * s[2] for s in size])
 
-        plate_muscles = -np.ones((P, _MAX_PER_PLATE), dtype=np.int32)
-        plate_joints = -np.ones((P, _MAX_PER_PLATE), dtype=np.int32)
-
-        def attach(table: np.ndarray, plate: int, idx: int, what: str) -> None:
-            free = np.where(table[plate] < 0)[0]
-            if len(free) == 0:
-                raise ValueError(f"plate {self.plates[plate].name}: more than {_MAX_PER_PLATE} {what} attached")
-            table[plate, free[0]] = idx
-
-        for m, mu in enumerate(self.muscles):
-            attach(plate_muscles, mu["plate_a"], m, "muscles")
-            attach(plate_muscles, mu["plate_b"], m, "muscles")
-        for j, jt in enumerate(self.joints):
-            if jt["type"] == JOINT_HINGE:
-                attach(plate_joints, jt["parent"], j, "hinges")
-                attach(plate_joints, jt["child"], j, "hinges")
+        added_mass, added_inertia = self._added_mass(size)
+        m32 = np.asarray(mass, dtype=np.float32)  # 1 / m in float32, as the kernels would divide
+        body_inv_mass = np.float32(1.0) / np.stack([m32, (m32 + added_mass).astype(np.float32), m32], axis=1)
+        body_inertia = inertia + np.stack([np.diag(a) for a in added_inertia])
 
         def arr(values, dtype, shape=None):
             a = np.asarray(values, dtype=np.float32 if dtype is not int else np.int32)
@@ -240,8 +256,11 @@ class ModelBuilder:
             plate_volume=arr(volume, float),
             plate_cob=arr(cob, wp.vec3),
             plate_friction_area=arr(friction_area, float),
-            plate_muscles=arr(plate_muscles, int),
-            plate_joints=arr(plate_joints, int),
+            plate_added_mass=added_mass,
+            plate_added_inertia=added_inertia,
+            plate_body_inv_mass=arr(body_inv_mass, wp.vec3),
+            plate_body_inertia=arr(body_inertia, wp.mat33),
+            plate_body_inv_inertia=arr(np.linalg.inv(body_inertia), wp.mat33),
             plate_size=np.asarray(size),
             plate_rest=np.asarray(rest),
             drag_point=arr(drag_point, wp.vec3),

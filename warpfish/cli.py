@@ -125,6 +125,38 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _analyze(args: argparse.Namespace) -> int:
+    import json
+
+    from .kinematics import analyze
+    from .plots import plot_envelope
+    from .simulate import Trajectory
+    from .usd import ExportError
+
+    src = Path(args.trajectory)
+    try:
+        traj = Trajectory.load(src)
+    except (OSError, ValueError) as exc:
+        raise ExportError(f"{src}: not a readable trajectory ({exc})") from exc
+    kin = analyze(traj, args.window)
+    rows = kin.rows()
+    print(f"{src}: {traj.fish_count} fish, window {kin.window[0]:.2f}-{kin.window[1]:.2f} s, "
+          f"body length {traj.body_length * 1000:.0f} mm")  # fmt: skip
+    print("| fish | U (BL/s) | f (Hz) | A tail p-p (BL) | St | stride (BL) | muscle work (J) | CoT (J/(kg m)) |")
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for i, r in enumerate(rows):
+        print(f"| {i} | {r['speed_bl']:.3f} | {r['frequency']:.2f} | {r['amplitude_bl']:.3f} | {r['strouhal']:.2f} "
+              f"| {r['stride_bl']:.3f} | {r['muscle_work']:.4f} | {r['cost_of_transport']:.2f} |")  # fmt: skip
+    out = Path(args.out) if args.out else src.parent
+    out.mkdir(parents=True, exist_ok=True)
+    plot_envelope(traj, kin, out / "envelope.png", fish=args.plot_fish)
+    tmp = out / "kinematics.json.tmp"
+    tmp.write_text(json.dumps({"source": str(src), "window": kin.window, "fish": rows}, indent=1))
+    tmp.replace(out / "kinematics.json")
+    print(f"wrote {out}/envelope.png (fish {args.plot_fish}), {out}/kinematics.json")
+    return 0
+
+
 def _schema(args: argparse.Namespace) -> int:
     from .scene import schema_markdown
 
@@ -177,6 +209,13 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--physics", action="store_true", help="also write the UsdPhysics layer <name>.physics.usda")
     x.add_argument("--device", default=None, help="Warp device for a champion replay")
     x.set_defaults(func=_export)
+
+    a = sub.add_parser("analyze", help="swimming kinematics of a trajectory: speed, tail beat, Strouhal, stride, CoT")
+    a.add_argument("trajectory", help="trajectory.npz (from simulate, or export of a run)")
+    a.add_argument("--window", type=float, default=None, help="analyse the last S seconds (default: half the run)")
+    a.add_argument("--out", default=None, help="directory for envelope.png and kinematics.json (default: beside it)")
+    a.add_argument("--plot-fish", type=int, default=0, help="fish drawn in envelope.png")
+    a.set_defaults(func=_analyze)
 
     c = sub.add_parser("schema", help="print every scene key, its unit and default (the README's table)")
     c.set_defaults(func=_schema)

@@ -36,8 +36,9 @@ __all__ = ["EpisodeResult", "Evaluator", "eye_at_rest", "fish_seeds", "fitness_f
 class EpisodeResult:
     """Per fish [F]: distances (m) at the start, the end and the closest approach; whether the
     fish became unstable. ``path`` [T, F, 3] (m): the eye at every control step, ``poses``
-    [T + 1, F, plates, 7]: every plate's pose at the start and after every control step
-    (both only if recorded)."""
+    [T + 1, F, plates, 7]: every plate's pose at the start and after every control step,
+    ``rest_lengths`` [T + 1, F, muscles] (m): the natural lengths, then the brain's rest lengths
+    of every control step (all three only if recorded)."""
 
     start_distance: np.ndarray
     final_distance: np.ndarray
@@ -47,6 +48,7 @@ class EpisodeResult:
     wall_seconds: float
     path: np.ndarray | None = None
     poses: np.ndarray | None = None
+    rest_lengths: np.ndarray | None = None
 
 
 def fitness_from(result: EpisodeResult, trials: int) -> tuple[np.ndarray, np.ndarray]:
@@ -169,11 +171,13 @@ class Evaluator:
         self.brain.reset(lights, seeds)
         self.state.assign(self.initial)
         path, poses = [], [self.state.plate_q.numpy().copy()] if record else []
+        rests = [np.tile(self.model.muscle_natural_length.numpy(), (self.fish_count, 1))] if record else []
         for _ in range(self.control_steps):
             self._advance()
             if record:
                 path.append(self.eye_positions())
                 poses.append(self.state.plate_q.numpy().copy())
+                rests.append(self.control.muscle_rest_length.numpy().copy())
         self.brain.apply(self.state, self.control)  # final sensor reading
         wp.synchronize_device(self.model.device)
         start = np.linalg.norm(lights - self.eye0, axis=1)
@@ -186,6 +190,7 @@ class Evaluator:
             wall_seconds=time.perf_counter() - t0,
             path=np.stack(path) if record else None,
             poses=np.stack(poses) if record else None,
+            rest_lengths=np.stack(rests).astype(np.float64) if record else None,
         )
 
     def eye_positions(self) -> np.ndarray:

@@ -63,7 +63,12 @@ class Model:
     ``plate_volume`` (m^3), ``plate_cob`` (``vec3``, m: centre of buoyancy, plate frame),
     ``plate_size`` (host ``[P, 3]``: length, thickness, height, m), ``plate_friction_area``
     (m^2, wetted area of both faces), ``plate_rest`` (host ``[P, 7]``: pose in the fish frame),
-    ``plate_muscles`` / ``plate_joints`` ([P, 2] int, -1 padded: what acts on each plate).
+    Added mass (``[water] added_mass``, zero when off): ``plate_added_mass`` (host [P], kg,
+    motion along the plate normal) and ``plate_added_inertia`` (host [P, 3], kg m^2, about the
+    plate axes); the dynamics use the plate's mass plus the water's:
+    ``plate_body_inv_mass`` (``vec3``, 1/kg: inverse translational mass along the plate axes
+    x, y (normal), z), ``plate_body_inertia`` / ``plate_body_inv_inertia`` (``mat33``: inertia
+    plus added inertia, plate frame). Gravity and buoyancy act on ``plate_mass`` alone.
 
     Drag quadrature [plate_count, Q]: ``drag_point`` (``vec3``, m, plate frame),
     ``drag_area`` (m^2: plate area times the normalised Gauss weight).
@@ -95,8 +100,11 @@ class Model:
     plate_volume: wp.array
     plate_cob: wp.array
     plate_friction_area: wp.array
-    plate_muscles: wp.array
-    plate_joints: wp.array
+    plate_added_mass: np.ndarray
+    plate_added_inertia: np.ndarray
+    plate_body_inv_mass: wp.array
+    plate_body_inertia: wp.array
+    plate_body_inv_inertia: wp.array
     plate_size: np.ndarray
     plate_rest: np.ndarray
     drag_point: wp.array

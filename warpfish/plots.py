@@ -12,7 +12,7 @@ from .simulate import Trajectory
 
 matplotlib.use("Agg")  # files only, no display
 
-__all__ = ["plot_champion", "plot_fitness", "plot_midline"]
+__all__ = ["plot_champion", "plot_envelope", "plot_fitness", "plot_midline"]
 
 
 def _pyplot():
@@ -123,6 +123,45 @@ def plot_champion(paths: np.ndarray, lights: np.ndarray, start: np.ndarray, reac
     ax.grid(alpha=0.3)
     ax.legend(loc="lower left")
     ax.set_title(f"champion, {len(lights)} held-out lights: {int(reached.sum())} reached within one body length")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_envelope(traj: Trajectory, kin, path: str | Path, fish: int = 0, snapshots: int = 12) -> None:
+    """``envelope.png``: fish ``fish``'s midlines over its last tail beat in the swimming frame
+    (x along the mean heading from the fitted centre-of-mass path, y across it), and the
+    envelope of the lateral excursion along the body (max and min over the whole window)."""
+    from .kinematics import midline, swimming_frame
+
+    plt = _pyplot()
+    t = traj.time
+    lo, hi = kin.window
+    sel = (t >= lo - 1e-12) & (t <= hi + 1e-12)
+    path_c, _, head, lateral = swimming_frame(traj, sel)
+    mid = midline(traj)[sel][:, fish] - path_c[:, fish][:, None]  # [T, K, 3]
+    xs = mid @ head[fish]
+    ys = mid @ lateral[fish]
+    bl = traj.body_length or 1.0
+    f = kin.frequency[fish]
+    beat = (t[sel] >= hi - 1.0 / f) if f > 0 else np.ones(sel.sum(), bool)
+    idx = np.flatnonzero(beat)[:: max(1, int(beat.sum()) // snapshots)]
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    cmap = plt.get_cmap("viridis")
+    for k, i in enumerate(idx):
+        ax.plot(xs[i] / bl, ys[i] / bl, color=cmap(k / max(1, len(idx) - 1)), lw=1.0)
+    s = xs.mean(0) / bl
+    ax.plot(s, ys.max(0) / bl, "k-", lw=2.0, label="envelope (max / min over the window)")
+    ax.plot(s, ys.min(0) / bl, "k-", lw=2.0)
+    ax.set_xlabel("along the mean heading (body lengths, centre of mass at 0; nose on the right)")
+    ax.set_ylabel("lateral (body lengths)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(
+        f"f {f:.2f} Hz, tail amplitude {kin.amplitude_bl[fish]:.3f} BL (p-p), U {kin.speed_bl[fish]:.3f} BL/s, "
+        f"St {kin.strouhal[fish]:.2f}, stride {kin.stride_bl[fish]:.3f} BL",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -126,6 +126,16 @@ SCHEMA: dict[str, dict[str, Field]] = {
             _nonneg,
         ),
         "current": Field("vec3", [0.0, 0.0, 0.0], "m/s", "uniform water velocity (world frame)"),
+        "added_mass": Field(
+            "bool",
+            False,
+            "-",
+            "true: every plate carries the water it accelerates along its normal, m_a = C_a rho pi (h/2)^2 L "
+            "(and the matching added moments of inertia), integrated implicitly as part of its mass",
+        ),
+        "added_mass_coefficient": Field(
+            "float", 1.0, "-", "C_a, scales the strip-theory added mass of every plate", _nonneg
+        ),
         "quadrature": Field(
             "ints",
             [4, 2],

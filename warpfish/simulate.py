@@ -8,7 +8,10 @@ Trajectory file (``trajectory.npz``, plain arrays, no pickles):
 - ``plate_names`` [plates] (str) ``L1..L6, R1..R6``;
 - ``plate_size`` [plates, 3] (m) length, thickness, height of each plate (plate frame x, y, z);
 - ``body_length`` () (m); ``dt`` () (s) the substep;
-- ``scene`` () (str) the scene as TOML-equivalent JSON, so the run can be replayed.
+- ``scene`` () (str) the scene as TOML-equivalent JSON, so the run can be replayed;
+- ``muscle_rest_length`` [F, fish, muscles] (m, optional) the rest lengths the drive or the
+  brain applied over the interval that ends at each frame (frame 0: the natural lengths), for
+  the muscles' work.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ class Trajectory:
     body_length: float
     dt: float
     scene_json: str = "{}"
+    muscle_rest_length: np.ndarray | None = None
 
     @property
     def fish_count(self) -> int:
@@ -60,6 +64,7 @@ class Trajectory:
             body_length=np.float64(self.body_length),
             dt=np.float64(self.dt),
             scene=np.asarray(self.scene_json),
+            **({} if self.muscle_rest_length is None else {"muscle_rest_length": self.muscle_rest_length}),
         )
         tmp.replace(path)
 
@@ -79,6 +84,7 @@ class Trajectory:
                 body_length=float(z["body_length"]) if "body_length" in z.files else 0.0,
                 dt=float(z["dt"]) if "dt" in z.files else 0.0,
                 scene_json=str(z["scene"]) if "scene" in z.files else "{}",
+                muscle_rest_length=z["muscle_rest_length"] if "muscle_rest_length" in z.files else None,
             )
 
 
@@ -123,7 +129,8 @@ class OpenLoopRun:
     def advance(self, n: int) -> None:
         """Run ``n`` substeps (asynchronous on CUDA)."""
         if n > 0:
-            self.graphs.run(n, lambda: self.solver.simulate(self.state, self.state, self.control, self.dt, n, self.drive))
+            s = self.state
+            self.graphs.run(n, lambda: self.solver.simulate(s, s, self.control, self.dt, n, self.drive))
 
 
 def simulate(
@@ -151,6 +158,7 @@ def simulate(
     steps = int(round(seconds / run.dt))
     every = max(1, int(round(1.0 / (fps * run.dt))))
     frames_q = [run.state.plate_q.numpy().copy()]
+    frames_rest = [run.control.muscle_rest_length.numpy().copy()]
     times = [0.0]
     done = 0
     while done < steps:
@@ -158,6 +166,7 @@ def simulate(
         run.advance(n)
         done += n
         frames_q.append(run.state.plate_q.numpy().copy())
+        frames_rest.append(run.control.muscle_rest_length.numpy().copy())
         times.append(done * run.dt)
     wp.synchronize_device(model.device)
     q = np.stack(frames_q).astype(np.float64)
@@ -170,4 +179,5 @@ def simulate(
         body_length=model.body_length,
         dt=run.dt,
         scene_json=json.dumps(scene.values),
+        muscle_rest_length=np.stack(frames_rest).astype(np.float64),
     )

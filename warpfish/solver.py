@@ -62,8 +62,8 @@ class XPBDSolver:
 
         ``state_out`` may be ``state_in`` (each thread reads its fish before writing it).
         Rest lengths come from ``control.muscle_rest_length`` [fish, muscle] (m), held for the
-        whole launch, or with ``drive`` from the drive at each substep's time; the drive's
-        clock then moves on by ``substeps``.
+        whole launch, or with ``drive`` from the drive at each substep's time (the control then
+        receives those of the last substep); the drive's clock then moves on by ``substeps``.
         """
         m = self.model
         if drive is None:
@@ -75,8 +75,9 @@ class XPBDSolver:
             dim=m.fish_count,
             inputs=[
                 m.plate_mass,
-                m.plate_inertia,
-                m.plate_inv_inertia,
+                m.plate_body_inv_mass,
+                m.plate_body_inertia,
+                m.plate_body_inv_inertia,
                 m.plate_volume,
                 m.plate_cob,
                 m.plate_friction_area,

@@ -1,0 +1,93 @@
+"""Swimming kinematics against biology, with and without added mass (``warpfish analyze``'s figures).
+
+    python benchmarks/validation.py [--seconds 6] [--device cpu] [--champion RUN_DIR]
+
+Every (regime, frequency, phase lag) runs as one fish of one batch per regime (sine drive,
+the scene's alpha); the figures come from :func:`warpfish.kinematics.analyze` over the last
+half of the run. Regimes: ``resistive`` (the paper's water: buoyancy and drag) and
+``reactive`` (plus added mass, ``[water] added_mass = true`` with the scene's coefficient).
+``--champion`` also replays an evolved champion (``best.npz`` of an evolve run) to its
+held-out lights, in both regimes, and reports the median over those fish.
+
+Biological ranges printed beside (steady cruising of fish): Strouhal number 0.2-0.4
+(Triantafyllou et al. 1991; Taylor et al. 2003), tail-beat amplitude ~0.2 body lengths
+peak-to-peak (Bainbridge 1958), stride length 0.5-0.8 body lengths per beat (Bainbridge 1958;
+Videler 1993; Eloy 2012).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import datetime
+
+import numpy as np
+import warp as wp
+
+import warpfish
+from warpfish.kinematics import analyze
+from warpfish.scene import scene_from_dict
+
+BIOLOGY = "| fish (biology) | cruising | | 0.2 (p-p) | 0.2-0.4 | 0.5-0.8 | |"
+
+
+def regime(scene, added: bool):
+    values = copy.deepcopy(scene.values)
+    values["water"]["added_mass"] = bool(added)
+    return scene_from_dict(values, f"{scene.path} (added_mass = {str(added).lower()})")
+
+
+def row(name: str, f, lag, k, i) -> str:
+    return (
+        f"| {name} | {f} | {lag} | {k.speed_bl[i]:+.3f} | {k.frequency[i]:.2f} | {k.amplitude_bl[i]:.3f} | "
+        f"{k.strouhal[i]:.2f} | {k.stride_bl[i]:.3f} | {k.cost_of_transport[i]:.2f} |"
+    )
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scene", default="fukumoto2009.toml")
+    p.add_argument("--seconds", type=float, default=6.0)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--frequencies", type=float, nargs="+", default=[2.0, 3.0, 4.0])
+    p.add_argument("--lags", type=float, nargs="+", default=[0.5, 1.0, 1.5])
+    p.add_argument("--champion", default=None, help="an evolve run directory: also analyse its champion")
+    args = p.parse_args()
+    wp.config.quiet = True
+    base = warpfish.load_scene(args.scene)
+    f, lag = np.meshgrid(args.frequencies, args.lags, indexing="ij")
+    amp = base["drive"]["amplitude"]
+    print(
+        f"{datetime.date.today().isoformat()}, device {args.device}, sine drive, alpha {amp}, {args.seconds:g} s "
+        f"(figures over the last half); added-mass coefficient {base['water']['added_mass_coefficient']}"
+    )
+    print("| regime | drive f (Hz) | lag (rad) | U (BL/s) | tail-beat f (Hz) | A tail (BL, p-p) | St | stride (BL) "
+          "| CoT (J/(kg m)) |")  # fmt: skip
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for added in (False, True):
+        scene = regime(base, added)
+        model = warpfish.build_model(scene, f.size, args.device)
+        traj = warpfish.simulate(
+            model, scene, args.seconds, waveform="sine", frequency=f.ravel(), phase_lag=lag.ravel(), fps=100.0
+        )
+        k = analyze(traj)
+        name = "reactive (added mass)" if added else "resistive (paper)"
+        for i, (fi, li) in enumerate(zip(f.ravel(), lag.ravel(), strict=True)):
+            print(row(name, f"{fi:g}", f"{li:g}", k, i))
+    if args.champion:
+        from warpfish.evolve import replay_champion
+
+        for added in (False, True):
+            traj, _ = replay_champion(args.champion, args.device, {"water": {"added_mass": added}})
+            k = analyze(traj)
+            med = {n: float(np.nanmedian(getattr(k, n))) for n in ("speed_bl", "frequency", "amplitude_bl", "strouhal")}
+            name = "reactive (added mass)" if added else "resistive (paper)"
+            cells = (
+                f"{med['speed_bl']:+.3f} | {med['frequency']:.2f} | {med['amplitude_bl']:.3f} | {med['strouhal']:.2f}"
+            )
+            print(f"| champion, {name}, median of {traj.fish_count} | brain | - | {cells} | - | - |")
+    print(BIOLOGY)
+
+
+if __name__ == "__main__":
+    main()

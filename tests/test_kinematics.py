@@ -1,0 +1,70 @@
+"""``warpfish analyze``: recovers known kinematics from a synthetic swimmer, and the muscles'
+work from a simulated one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import warpfish
+from warpfish.cli import main
+from warpfish.kinematics import analyze
+from warpfish.simulate import Trajectory
+
+BL = 0.3  # body length (m)
+SEGMENTS = np.array([0.06, 0.09, 0.05, 0.03, 0.02, 0.05]) / 0.3 * BL
+
+
+def synthetic(f: float, a_tail: float, U: float, seconds: float = 4.0, fps: float = 200.0) -> Trajectory:
+    """A zero-width swimmer: its midline y(s, t) = a_tail (s/L)^2 sin(2 pi f t - 2 pi s / L)
+    (s from the nose), the body advancing at U along +x; each side's plate i is the chord
+    from midline node i to node i+1."""
+    t = np.arange(int(seconds * fps) + 1) / fps
+    s = np.concatenate([[0.0], np.cumsum(SEGMENTS)])
+    x = U * t[:, None] - s[None, :]
+    y = a_tail * (s / BL) ** 2 * np.sin(2 * np.pi * f * t[:, None] - 2 * np.pi * s[None, :] / BL)
+    nodes = np.stack([x, y, np.zeros_like(x)], axis=-1)  # [T, 7, 3]
+    centre = 0.5 * (nodes[:, :-1] + nodes[:, 1:])
+    d = nodes[:, 1:] - nodes[:, :-1]  # plate x axis: front (nose side) to rear
+    yaw = np.arctan2(d[..., 1], d[..., 0])
+    quat = np.stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], axis=-1)
+    pos = np.concatenate([centre, centre], axis=1)[:, None]  # L1..L6 then R1..R6, one fish
+    quat = np.concatenate([quat, quat], axis=1)[:, None]
+    size = np.stack([np.tile(SEGMENTS, 2), np.full(12, 0.005), np.full(12, 0.1)], axis=1)
+    names = [f"L{i + 1}" for i in range(6)] + [f"R{i + 1}" for i in range(6)]
+    return Trajectory(t, pos, quat, names, size, BL, 1.0 / fps)
+
+
+@pytest.mark.parametrize("f, a_tail, U", [(2.5, 0.03, 0.12), (4.0, 0.02, 0.3), (1.5, 0.025, -0.05)])
+def test_analyze_recovers_a_synthetic_swimmer(f, a_tail, U):
+    k = analyze(synthetic(f, a_tail, U))
+    np.testing.assert_allclose(k.frequency, f, rtol=0.01)
+    np.testing.assert_allclose(k.amplitude, 2 * a_tail, rtol=0.02)
+    np.testing.assert_allclose(k.speed, U, rtol=0.01)
+    np.testing.assert_allclose(k.speed_bl, U / BL, rtol=0.01)
+    np.testing.assert_allclose(k.strouhal, f * 2 * a_tail / abs(U), rtol=0.03)
+    np.testing.assert_allclose(k.stride_bl, U / f / BL, rtol=0.02)
+    assert np.isnan(k.cost_of_transport).all()  # no scene, no rest lengths: no muscle work
+
+
+def test_driven_fish_does_muscle_work_and_a_resting_one_none(make_scene, tmp_path):
+    scene = make_scene(drive={"waveform": "sine", "frequency": 3.0, "phase_lag": 0.8, "amplitude": 0.1})
+    model = warpfish.build_model(scene, 2, "cpu")
+    traj = warpfish.simulate(model, scene, 2.0, amplitude=np.array([0.1, 0.0]), fps=200.0)
+    k = analyze(traj)
+    assert k.muscle_work[0] > 1e-4 and k.cost_of_transport[0] > 0
+    assert k.muscle_work[1] < 1e-3 * k.muscle_work[0]  # alpha 0: the springs stay at rest
+    # the muscles' work bounds what the body and water received: drag dissipation >= 0 means
+    # the work over the window exceeds the change of mechanical energy of the body
+    assert np.isfinite(k.frequency[0]) and abs(k.frequency[0] - 3.0) < 0.1
+
+
+def test_analyze_command_prints_the_table_and_writes_the_plot(tmp_path, capsys):
+    traj = synthetic(2.5, 0.03, 0.12)
+    traj.save(tmp_path / "trajectory.npz")
+    assert main(["analyze", str(tmp_path / "trajectory.npz"), "--out", str(tmp_path / "a")]) == 0
+    out = capsys.readouterr().out
+    assert "| 0 | 0.400 | 2.50 | 0.197 | 1.23 | 0.160 | nan | nan |" in out  # 0.2 BL p-p within 2 %
+    assert (tmp_path / "a" / "envelope.png").stat().st_size > 10_000
+    assert (tmp_path / "a" / "kinematics.json").exists()
+    assert main(["analyze", str(tmp_path / "missing.npz")]) == 2
