@@ -10,6 +10,14 @@ from warpfish.strategies import STRATEGIES, make_strategy
 PARAMS = {
     "ga": {"mutation_scale": 0.1, "mutation_rate": 0.2, "init_scale": 1.0},
     "openai_es": {"sigma": 0.1, "learning_rate": 0.05, "weight_decay": 0.0, "init_scale": 1.0},
+    "islands": {
+        "mutation_scale": 0.1,
+        "mutation_rate": 0.2,
+        "init_scale": 1.0,
+        "islands": 2,
+        "interval": 3,
+        "migrants": 1,
+    },  # fmt: skip
 }
 
 
@@ -95,3 +103,24 @@ def test_bad_fitness_shape_is_refused(name):
     s.ask()
     with pytest.raises(ValueError, match="shape"):
         s.tell(np.zeros(5))
+
+
+def test_islands_evolve_apart_until_migrants_arrive():
+    """Without migration the islands never share a genome; with it, island i+1 holds copies
+    of island i's best after the first migration."""
+    x = make_strategy("islands", 5, 32, 0, **{**PARAMS["islands"], "islands": 4, "migrants": 0})
+    for _ in range(6):
+        x.tell(sphere(x.ask()))
+    pops = [isl.parents for isl in x.islands]
+    for i in range(4):
+        for j in range(i + 1, 4):
+            assert not (pops[i][:, None, :] == pops[j][None, :, :]).all(-1).any()
+    m = make_strategy("islands", 5, 32, 0, **{**PARAMS["islands"], "islands": 4})
+    for _ in range(2):
+        m.tell(sphere(m.ask()))
+    best = [isl.parents[np.argmax(isl.parent_fitness)].copy() for isl in m.islands]
+    m.tell(sphere(m.ask()))  # generation 3: migration (interval 3) after the islands' own step
+    for i, isl in enumerate(m.islands):
+        before = m.islands[i - 1].last_genomes[np.argmax(m.islands[i - 1].last_fitness)]
+        assert (isl.parents == before).all(-1).any()
+    assert len(best) == 4

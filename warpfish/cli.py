@@ -78,6 +78,7 @@ def _evolve(args: argparse.Namespace) -> int:
         population=args.population,
         seed=args.seed,
         workers=args.workers,
+        ray=args.ray,
         resume=args.resume,
         progress=not args.quiet,
     )
@@ -193,7 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--generations", type=int, default=None, help="default [evolution] generations")
     e.add_argument("--population", type=int, default=None, help="default [evolution] population")
     e.add_argument("--seed", type=int, default=None, help="default [evolution] seed")
-    e.add_argument("--workers", type=int, default=None, help="evaluation processes (default: one per core on CPU)")
+    e.add_argument("--workers", type=int, default=None,
+                   help="evaluation workers (default: one per GPU on CUDA, one per core on the CPU)")  # fmt: skip
+    e.add_argument("--ray", default=None, metavar="auto|ADDRESS",
+                   help="evaluate on Ray actors: auto (a running cluster, else a local one) or a cluster address; "
+                        "pip install 'warpfish[ray]'")  # fmt: skip
     e.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     e.add_argument("--device", default=None, help="Warp device; default: cuda if present")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -227,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     from .checkpoint import CheckpointError
     from .scene import SceneError
     from .usd import ExportError
+    from .workers import WorkerError
 
     args = build_parser().parse_args(argv)
     import warp as wp
@@ -234,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     wp.config.quiet = True  # no per-module load messages on the command line
     try:
         return args.func(args)
-    except (SceneError, CheckpointError, GenomeError, ExportError) as exc:
+    except (SceneError, CheckpointError, GenomeError, ExportError, WorkerError) as exc:
         print(f"warpfish: {exc}", file=sys.stderr)
         return 2
 

@@ -36,7 +36,7 @@ VALIDATION_LIGHTS = 8  # lights (4 mirrored pairs) on which the champion is chos
 CANDIDATES = 8  # best genomes of the last generation considered, besides the best ever
 
 LOG_FIELDS = ["generation", "best", "mean", "median", "unstable", "validation", "wall_s", "fish_steps_per_s",
-              "best_ever"]  # fmt: skip
+              "best_ever", "workers", "worker_failures"]  # fmt: skip
 
 _GA_KEYS = ("tournament", "crossover", "crossover_rate", "blx_alpha", "mutation_rate", "mutation_scale",
             "init_scale")  # fmt: skip
@@ -65,12 +65,27 @@ def make_scene_strategy(scene: Scene, genome_size: int) -> Strategy:
     params = {k: e[k] for k in keys}
     if e["strategy"] == "ga":
         # elitism in proportion to the population: 2 of 48 on a CPU, 64 of 4096 on a GPU
-        params["elite"] = min(e["population"] - 1, max(2, round(e["elite_fraction"] * e["population"])))
+        n = e["population"] // e["islands"]
+        params["elite"] = min(n - 1, max(2, round(e["elite_fraction"] * n)))
+    if e["islands"] > 1:
+        if e["strategy"] != "ga":
+            raise scene.error("evolution", "islands", 'the island model runs GA islands; set strategy = "ga"')
+        if e["population"] % e["islands"]:
+            raise scene.error("evolution", "islands", f"{e['islands']} islands must divide the population")
+        if e["migrants"] >= e["population"] // e["islands"]:
+            raise scene.error("evolution", "migrants", "must be smaller than an island's population")
+        isl = {"islands": e["islands"], "interval": e["migration_interval"], "migrants": e["migrants"]}
+        return make_strategy("islands", genome_size, e["population"], e["seed"], **params, **isl)
     return make_strategy(e["strategy"], genome_size, e["population"], e["seed"], **params)
 
 
 def _default_workers(device: str) -> int:
-    return 1 if device.startswith("cuda") else max(1, os.cpu_count() or 1)
+    """One worker per GPU on CUDA, one per core on the CPU."""
+    if device.startswith("cuda"):
+        import warp as wp
+
+        return 1 if ":" in device else max(1, wp.get_cuda_device_count())
+    return max(1, os.cpu_count() or 1)
 
 
 def _progress(gen: int, total: int, row: dict, t0: float) -> None:
@@ -104,6 +119,7 @@ def evolve(
     population: int | None = None,
     seed: int | None = None,
     workers: int | None = None,
+    ray: str | None = None,
     resume: bool = False,
     progress: bool = True,
     finish: bool = True,
@@ -111,7 +127,10 @@ def evolve(
     """Run (or resume) an evolution into ``out``; see the module docstring.
 
     ``generations``, ``population``, ``seed`` and ``workers`` override the scene's
-    ``[evolution]`` table. ``finish`` writes best.npz and the figures at the end.
+    ``[evolution]`` table; ``ray`` ("auto" or a cluster address) evaluates on Ray actors (one
+    per GPU, or per CPU, of the cluster unless ``workers`` says otherwise). The log and the
+    champion do not depend on the number of workers or on the failures they survive.
+    ``finish`` writes best.npz and the figures at the end.
     """
     out = Path(out)
     ckpt_path = out / "checkpoint.npz"
@@ -153,17 +172,21 @@ def evolve(
     (out / "scene.json").write_text(json.dumps(scene.values, indent=1))
 
     P, K, total = ev["population"], ev["trials"], ev["generations"]
-    n_workers = workers if workers is not None else (ev["workers"] or _default_workers(device))
-    n_workers = max(1, min(int(n_workers), P))
+    n_workers = workers if workers is not None else (ev["workers"] or None)
+    if n_workers is None and not ray:
+        n_workers = _default_workers(device)
     t_start = time.perf_counter()
     if strategy.generation < total:
         validator = Validator(scene, 1, device)
-        with GenerationEvaluator(scene, P, K, device, n_workers) as gen_eval:
+        with GenerationEvaluator(scene, P, K, device, n_workers, ray=ray) as gen_eval:
             while strategy.generation < total:
                 g = strategy.generation
                 t0 = time.perf_counter()
                 genomes = strategy.ask()
-                result = gen_eval.evaluate(genomes, trial_lights(scene, ev["seed"], g, K), ev["seed"], g)
+                evaluation = gen_eval.evaluate(genomes, trial_lights(scene, ev["seed"], g, K), ev["seed"], g)
+                result = evaluation.result
+                for msg in evaluation.failures:
+                    print(f"\ngeneration {g}: {msg}", file=sys.stderr)
                 fitness, unstable = fitness_from(result, K)
                 strategy.tell(fitness)
                 validation = float(validator.fitness(genomes[int(np.argmax(fitness))][None])[0])
@@ -179,6 +202,8 @@ def evolve(
                     "wall_s": round(wall, 4),
                     "fish_steps_per_s": round(result.fish_substeps / max(wall, 1e-9), 1),
                     "best_ever": float(strategy.best_fitness),
+                    "workers": gen_eval.live_workers,
+                    "worker_failures": len(evaluation.failures),
                 }
                 if row["unstable"]:
                     print(f"\ngeneration {g}: {row['unstable']} genome(s) unstable, given the worst fitness",

@@ -249,7 +249,18 @@ SCHEMA: dict[str, dict[str, Field]] = {
         ),
         "episode_seconds": Field("float", 5.0, "s", "simulated time per episode", _pos),
         "seed": Field("int", 0, "-", "seed of every random stream of the run"),
-        "workers": Field("int", 0, "-", "evaluation processes; 0 = one per CPU core on CPU, 1 on GPU", _nonneg),
+        "workers": Field(
+            "int", 0, "-", "evaluation workers; 0 = one per CPU core on CPU, one per GPU on CUDA", _nonneg
+        ),
+        "islands": Field(
+            "int",
+            1,
+            "-",
+            "GA sub-populations (island model); must divide the population; 1 = one population",
+            _at_least_one,
+        ),
+        "migration_interval": Field("int", 10, "-", "islands: generations between migrations", _at_least_one),
+        "migrants": Field("int", 2, "-", "islands: best genomes each island sends to the next (ring)", _nonneg),
         "elite_fraction": Field(
             "float", 0.015625, "-", "GA: share of the population copied unchanged (at least 2 genomes)", _unit_interval
         ),

@@ -9,6 +9,11 @@ Non-finite fitness is treated as the worst possible and never becomes the best.
   Gaussian mutation (per-gene rate and scale).
 - :class:`OpenAIES`: OpenAI-ES (Salimans et al. 2017): antithetic Gaussian perturbations,
   centred-rank fitness shaping, Adam on the mean.
+- :class:`IslandModel`: ``K`` GA sub-populations (islands) side by side, each with its own
+  random stream; every ``interval`` generations each island sends copies of its ``migrants``
+  best genomes to the next island of a ring, where they replace the worst (Whitley et al.
+  1999; Cantu-Paz 2000). Island ``i`` is the contiguous block ``i`` of the population, so with
+  as many workers as islands every island is evaluated on a device of its own.
 """
 
 from __future__ import annotations
@@ -19,7 +24,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["GAParams", "ESParams", "GeneticAlgorithm", "OpenAIES", "Strategy", "make_strategy", "STRATEGIES"]
+__all__ = [
+    "GAParams",
+    "ESParams",
+    "GeneticAlgorithm",
+    "IslandModel",
+    "OpenAIES",
+    "Strategy",
+    "make_strategy",
+    "STRATEGIES",
+]
 
 
 def _worst_to_neg_inf(fitness: np.ndarray) -> np.ndarray:
@@ -262,7 +276,64 @@ class OpenAIES(Strategy):
         self.mean = self.mean + p.learning_rate * mhat / (np.sqrt(vhat) + 1e-8)
 
 
-STRATEGIES = {"ga": GeneticAlgorithm, "openai_es": OpenAIES}
+class IslandModel(Strategy):
+    """``islands`` GAs of ``population / islands`` genomes each (seeds ``[seed, island]``),
+    with ring migration of ``migrants`` genomes every ``interval`` generations."""
+
+    name = "islands"
+
+    def __init__(
+        self, genome_size: int, population: int, seed: int, islands: int, interval: int, migrants: int, params: GAParams
+    ):
+        if islands < 2 or population % islands:
+            raise ValueError(f"need islands >= 2 dividing the population, got {islands} for {population}")
+        n = population // islands
+        if not 0 <= migrants < n or interval < 1:
+            raise ValueError(f"need 0 <= migrants < {n} (island size) and interval >= 1")
+        super().__init__(genome_size, population, seed)
+        elite = min(params.elite, n - 1)
+        sub = GAParams(**{**params.__dict__, "elite": elite})
+        seeds = [int(np.random.SeedSequence([seed, i]).generate_state(1)[0]) for i in range(islands)]
+        self.islands = [GeneticAlgorithm(genome_size, n, s, sub) for s in seeds]
+        self.size, self.interval, self.migrants = n, int(interval), int(migrants)
+
+    def _ask(self) -> np.ndarray:
+        return np.concatenate([isl.ask() for isl in self.islands])
+
+    def _tell(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
+        for i, isl in enumerate(self.islands):
+            isl.tell(fitness[i * self.size : (i + 1) * self.size])
+        if self.migrants and (self.generation + 1) % self.interval == 0:
+            self.migrate()
+
+    def migrate(self) -> None:
+        """Ring migration: island i's best ``migrants`` replace island i+1's worst (copies)."""
+        best = []
+        for isl in self.islands:
+            order = np.argsort(-isl.parent_fitness, kind="stable")[: self.migrants]
+            best.append((isl.parents[order].copy(), isl.parent_fitness[order].copy()))
+        for i, isl in enumerate(self.islands):
+            genomes, fit = best[i - 1]
+            worst = np.argsort(isl.parent_fitness, kind="stable")[: self.migrants]
+            isl.parents[worst] = genomes
+            isl.parent_fitness[worst] = fit
+
+    def _state(self) -> dict[str, Any]:
+        d: dict[str, Any] = {}
+        for i, isl in enumerate(self.islands):
+            d.update({f"island{i}.{k}": v for k, v in isl.state_dict().items()})
+        return d
+
+    def _load(self, d: dict[str, Any]) -> None:
+        for i, isl in enumerate(self.islands):
+            prefix = f"island{i}."
+            sub = {k[len(prefix) :]: v for k, v in d.items() if k.startswith(prefix)}
+            if not sub:
+                raise ValueError(f"state has no island {i}")
+            isl.load_state_dict(sub)
+
+
+STRATEGIES = {"ga": GeneticAlgorithm, "openai_es": OpenAIES, "islands": IslandModel}
 
 
 def make_strategy(name: str, genome_size: int, population: int, seed: int, **params: Any) -> Strategy:
@@ -271,4 +342,7 @@ def make_strategy(name: str, genome_size: int, population: int, seed: int, **par
         return GeneticAlgorithm(genome_size, population, seed, GAParams(**params))
     if name == "openai_es":
         return OpenAIES(genome_size, population, seed, ESParams(**params))
+    if name == "islands":
+        isl = {k: params.pop(k) for k in ("islands", "interval", "migrants")}
+        return IslandModel(genome_size, population, seed, params=GAParams(**params), **isl)
     raise ValueError(f"unknown strategy {name!r} (known: {', '.join(STRATEGIES)})")
