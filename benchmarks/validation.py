@@ -1,13 +1,14 @@
 """Swimming kinematics against biology, with and without added mass (``warpfish analyze``'s figures).
 
-    python benchmarks/validation.py [--seconds 6] [--device cpu] [--champion RUN_DIR]
+    python benchmarks/validation.py [--seconds 6] [--device cpu] [--champions RUN_DIR ...]
 
 Every (regime, frequency, phase lag) runs as one fish of one batch per regime (sine drive,
 the scene's alpha); the figures come from :func:`warpfish.kinematics.analyze` over the last
 half of the run. Regimes: ``resistive`` (the paper's water: buoyancy and drag) and
 ``reactive`` (plus added mass, ``[water] added_mass = true`` with the scene's coefficient).
-``--champion`` also replays an evolved champion (``best.npz`` of an evolve run) to its
-held-out lights, in both regimes, and reports the median over those fish.
+``--champions DIR ...`` also replays evolved champions (``best.npz`` of evolve runs) to their
+held-out lights, each in the water it evolved in, and reports the medians over those fish
+(their swims turn toward lights, so their figures describe manoeuvring, not steady cruising).
 
 Biological ranges printed beside (steady cruising of fish): Strouhal number 0.2-0.4
 (Triantafyllou et al. 1991; Taylor et al. 2003), tail-beat amplitude ~0.2 body lengths
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import copy
 import datetime
+import json
 
 import numpy as np
 import warp as wp
@@ -51,7 +53,7 @@ def main() -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--frequencies", type=float, nargs="+", default=[2.0, 3.0, 4.0])
     p.add_argument("--lags", type=float, nargs="+", default=[0.5, 1.0, 1.5])
-    p.add_argument("--champion", default=None, help="an evolve run directory: also analyse its champion")
+    p.add_argument("--champions", nargs="*", default=[], help="evolve run directories: also analyse their champions")
     args = p.parse_args()
     wp.config.quiet = True
     base = warpfish.load_scene(args.scene)
@@ -74,18 +76,23 @@ def main() -> None:
         name = "reactive (added mass)" if added else "resistive (paper)"
         for i, (fi, li) in enumerate(zip(f.ravel(), lag.ravel(), strict=True)):
             print(row(name, f"{fi:g}", f"{li:g}", k, i))
-    if args.champion:
+    for run_dir in args.champions:
         from warpfish.evolve import replay_champion
 
-        for added in (False, True):
-            traj, _ = replay_champion(args.champion, args.device, {"water": {"added_mass": added}})
-            k = analyze(traj)
-            med = {n: float(np.nanmedian(getattr(k, n))) for n in ("speed_bl", "frequency", "amplitude_bl", "strouhal")}
-            name = "reactive (added mass)" if added else "resistive (paper)"
-            cells = (
-                f"{med['speed_bl']:+.3f} | {med['frequency']:.2f} | {med['amplitude_bl']:.3f} | {med['strouhal']:.2f}"
-            )
-            print(f"| champion, {name}, median of {traj.fish_count} | brain | - | {cells} | - | - |")
+        traj, _ = replay_champion(run_dir, args.device)  # in the water it evolved in
+        added = json.loads(traj.scene_json)["water"]["added_mass"]
+        k = analyze(traj)
+        med = {n: float(np.nanmedian(getattr(k, n))) for n in ("speed_bl", "frequency", "amplitude_bl", "strouhal")}
+        name = "reactive (added mass)" if added else "resistive (paper)"
+        cells = " | ".join(
+            [
+                f"{med['speed_bl']:+.3f}",
+                f"{med['frequency']:.2f}",
+                f"{med['amplitude_bl']:.3f}",
+                f"{med['strouhal']:.2f}",
+            ]
+        )
+        print(f"| evolved champion, {name}: median of {traj.fish_count} replays | brain | - | {cells} | - | - |")
     print(BIOLOGY)
 
 

@@ -52,7 +52,7 @@ def test_evolution_beats_random_search_of_the_same_budget(tmp_path):
         for _ in range(G - 1)
     ]
     with GenerationEvaluator(scene, P, K, "cpu", workers=2) as gen_eval:
-        fit = [fitness_from(gen_eval.evaluate(x, trial_lights(scene, 1, g, K), 1, g), K)[0]
+        fit = [fitness_from(gen_eval.evaluate(x, trial_lights(scene, 1, g, K), 1, g).result, K)[0]
                for g, x in enumerate(batches)]  # fmt: skip
     allx, allf = np.concatenate(batches), np.concatenate(fit)
     _, random_val = select_champion(scene, allx[np.argsort(-allf)[:9]])
