@@ -1,0 +1,88 @@
+"""FLOPs per fish-substep of the fused kernel, counted by Nsight Compute, and the fraction of
+the GPU's fp32 peak that a measured rate reaches.
+
+    python benchmarks/flops.py --ncu            # runs itself under ncu and prints the count
+    python benchmarks/flops.py --rate 2.0e8     # + fraction of peak at that fish-substeps/s
+
+One launch of ``simulate_fish`` (``--fish`` fish x ``--substeps`` substeps of the paper's
+open-loop scene) is profiled with the SASS instruction counters
+``smsp__sass_thread_inst_executed_op_{fadd,fmul,ffma}_pred_on.sum``; FLOPs = fadd + fmul +
+2 ffma (the special-function unit's sqrt / rcp / sin are counted apart, as MUFU instructions,
+not FLOPs). The fp32 peak is 2 x cores x clock: for the H100 SXM5, 2 x 16,896 x 1.98 GHz =
+66.9 TFLOP/s (boost clock).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import os
+import shutil
+import subprocess
+import sys
+
+METRICS = {
+    "fadd": "smsp__sass_thread_inst_executed_op_fadd_pred_on.sum",
+    "fmul": "smsp__sass_thread_inst_executed_op_fmul_pred_on.sum",
+    "ffma": "smsp__sass_thread_inst_executed_op_ffma_pred_on.sum",
+    "mufu": "smsp__sass_inst_executed_op_mufu.sum",
+}
+PEAK_FP32 = {"H100": 66.9e12, "H200": 66.9e12}
+
+
+def run_kernel(fish: int, substeps: int) -> None:
+    import warp as wp
+
+    import warpfish
+    from warpfish.simulate import OpenLoopRun
+
+    wp.config.quiet = True
+    scene = warpfish.load_scene("fukumoto2009.toml")
+    model = warpfish.build_model(scene, fish, "cuda:0")
+    run = OpenLoopRun(model, scene, use_graph=False)
+    run.advance(substeps)  # compile + warm
+    wp.synchronize()
+    run.advance(substeps)  # the profiled launch (ncu --launch-skip 1)
+    wp.synchronize()
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--fish", type=int, default=4096)
+    p.add_argument("--substeps", type=int, default=100)
+    p.add_argument("--ncu", action="store_true", help="profile under Nsight Compute and print the counts")
+    p.add_argument("--rate", type=float, default=None, help="a measured fish-substeps/s, for the fraction of peak")
+    p.add_argument("--gpu", default="H100", choices=sorted(PEAK_FP32))
+    args = p.parse_args()
+    if not args.ncu:
+        run_kernel(args.fish, args.substeps)
+        return
+    ncu = shutil.which("ncu") or "/opt/nvidia/nsight-compute/ncu"
+    cmd = [ncu, "--clock-control", "none", "--kernel-name", "regex:simulate_fish", "--launch-skip", "1",
+           "--launch-count", "1", "--metrics", ",".join(METRICS.values()), "--csv", "--page", "raw",
+           sys.executable, __file__, "--fish", str(args.fish), "--substeps", str(args.substeps)]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ))
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith('"')]
+    if not lines:
+        sys.exit(f"ncu gave no rows:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}")
+    rows = list(csv.DictReader(io.StringIO("\n".join(lines))))
+    row = rows[-1]
+    counts = {k: float(str(row[m]).replace(",", "")) for k, m in METRICS.items()}
+    n = args.fish * args.substeps
+    flops = (counts["fadd"] + counts["fmul"] + 2 * counts["ffma"]) / n
+    print(f"simulate_fish, {args.fish} fish x {args.substeps} substeps (paper scene, 8 passes):")
+    print("| per fish-substep | fadd | fmul | ffma | FLOPs (fadd + fmul + 2 ffma) | MUFU instructions (warp) |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    print(f"| count | {counts['fadd'] / n:,.0f} | {counts['fmul'] / n:,.0f} | {counts['ffma'] / n:,.0f} | "
+          f"{flops:,.0f} | {counts['mufu'] / n:,.1f} |")  # fmt: skip
+    peak = PEAK_FP32[args.gpu]
+    print(f"1e9 fish-substeps/s would need {flops * 1e9 / 1e12:,.1f} TFLOP/s ({flops * 1e9 / peak:.0%} of the "
+          f"{args.gpu} fp32 peak, {peak / 1e12:.1f} TFLOP/s)")  # fmt: skip
+    if args.rate:
+        print(f"at {args.rate:,.0f} fish-substeps/s: {flops * args.rate / 1e12:.2f} TFLOP/s = "
+              f"{flops * args.rate / peak:.1%} of peak")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
