@@ -16,8 +16,8 @@ result is deterministic.
 
 import warp as wp
 
-from .integrate import PlateQuat, PlateVec
-from .rigid import generalized_inv_mass, rotate_by_impulse, world_inv_inertia_mul, world_inv_mass_mul
+from .integrate import PLATE_CAPACITY, PlateQuat, PlateVec
+from .rigid import generalized_inv_mass, rotate_by_impulse, world_inv_inertia, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
 
@@ -26,15 +26,16 @@ JOINT_HINGE = wp.constant(1)
 
 
 @wp.func
-def angular_impulse(dphi: wp.vec3, qp: wp.quat, qc: wp.quat, inv_Ip: wp.mat33, inv_Ic: wp.mat33) -> wp.vec3:
+def angular_impulse(dphi: wp.vec3, inv_Ip: wp.mat33, inv_Ic: wp.mat33) -> wp.vec3:
     """Angular impulse-like correction (world) that removes the child's rotation error ``dphi``
-    (world, rad); the child turns by ``I_c^-1 p``, the parent by ``-I_p^-1 p``."""
+    (world, rad); the child turns by ``I_c^-1 p``, the parent by ``-I_p^-1 p`` (world inverse
+    inertia tensors)."""
     theta = wp.length(dphi)
     if theta < 1.0e-12:
         return wp.vec3(0.0)
     n = dphi / theta
-    wp_ = wp.dot(n, world_inv_inertia_mul(qp, inv_Ip, n))
-    wc = wp.dot(n, world_inv_inertia_mul(qc, inv_Ic, n))
+    wp_ = wp.dot(n, inv_Ip @ n)
+    wc = wp.dot(n, inv_Ic @ n)
     return n * (-theta / (wp_ + wc))
 
 
@@ -52,7 +53,8 @@ def positional_impulse(
     inv_Ic: wp.mat33,
 ) -> wp.vec3:
     """Positional correction (world, kg m) that brings the anchor ``xc + rc`` onto ``xp + rp``
-    (``rp``, ``rc`` world levers); the child moves by ``+p``, the parent by ``-p``."""
+    (``rp``, ``rc`` world levers, ``inv_I*`` world inverse inertia tensors); the child moves by
+    ``+p``, the parent by ``-p``."""
     d = (xc + rc) - (xp + rp)
     c = wp.length(d)
     if c < 1.0e-12:
@@ -95,8 +97,15 @@ def project_joints(
 ):
     """``iterations`` Gauss-Seidel passes over the joints of one fish: predicted poses
     ``x, q`` in, projected ones out; each correction also corrects ``v, w`` by its
-    displacement / dt (the XPBD velocity update)."""
+    displacement / dt (the XPBD velocity update).
+
+    The world inverse inertia tensors ``R I^-1 R^T`` are taken at the predicted orientations,
+    once per substep, and held through the passes (the corrections turn a plate by far less
+    than a degree per substep), which saves 14 of the 18 quaternion rotations of a joint."""
     inv_dt = 1.0 / dt
+    inv_I_world = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    for i in range(plate_inv_inertia.shape[0]):
+        inv_I_world[i] = world_inv_inertia(q[i], plate_inv_inertia[i])
     for _it in range(iterations):
         for j in range(joint_type.shape[0]):
             par = joint_parent[j]
@@ -107,8 +116,8 @@ def project_joints(
             qc = q[chi]
             inv_mp = plate_inv_mass[par]
             inv_mc = plate_inv_mass[chi]
-            inv_Ip = plate_inv_inertia[par]
-            inv_Ic = plate_inv_inertia[chi]
+            inv_Ip = inv_I_world[par]
+            inv_Ic = inv_I_world[chi]
 
             # anchors coincide
             rp = wp.quat_rotate(qp, joint_anchor_parent[j])
@@ -116,17 +125,17 @@ def project_joints(
             p = positional_impulse(xp, qp, xc, qc, rp, rc, inv_mp, inv_mc, inv_Ip, inv_Ic)
             dxc = world_inv_mass_mul(qc, inv_mc, p)
             dxp = -world_inv_mass_mul(qp, inv_mp, p)
-            dphic = world_inv_inertia_mul(qc, inv_Ic, wp.cross(rc, p))
-            dphip = -world_inv_inertia_mul(qp, inv_Ip, wp.cross(rp, p))
+            dphic = inv_Ic @ wp.cross(rc, p)
+            dphip = -(inv_Ip @ wp.cross(rp, p))
             xc = xc + dxc
             xp = xp + dxp
             qc = rotate_by_impulse(qc, dphic)
             qp = rotate_by_impulse(qp, dphip)
             # orientations (hinge: axes aligned; fixed: relative rotation at rest)
             dphi = rotation_error(qp, qc, joint_type[j], joint_rel_rest[j], joint_axis_parent[j], joint_axis_child[j])
-            pa = angular_impulse(dphi, qp, qc, inv_Ip, inv_Ic)
-            dac = world_inv_inertia_mul(qc, inv_Ic, pa)
-            dap = -world_inv_inertia_mul(qp, inv_Ip, pa)
+            pa = angular_impulse(dphi, inv_Ip, inv_Ic)
+            dac = inv_Ic @ pa
+            dap = -(inv_Ip @ pa)
             qc = rotate_by_impulse(qc, dac)
             qp = rotate_by_impulse(qp, dap)
 

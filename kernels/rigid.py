@@ -26,9 +26,10 @@ def rotate_by_impulse(q: wp.quat, dphi: wp.vec3) -> wp.quat:
 
 
 @wp.func
-def world_inv_inertia_mul(q: wp.quat, inv_inertia: wp.mat33, v: wp.vec3) -> wp.vec3:
-    """(R I^-1 R^T) v for a world-frame vector v."""
-    return wp.quat_rotate(q, inv_inertia @ wp.quat_rotate_inv(q, v))
+def world_inv_inertia(q: wp.quat, inv_inertia: wp.mat33) -> wp.mat33:
+    """R I^-1 R^T: the inverse inertia tensor in the world frame."""
+    r = wp.quat_to_matrix(q)
+    return r @ inv_inertia @ wp.transpose(r)
 
 
 @wp.func
@@ -42,10 +43,11 @@ def world_inv_mass_mul(q: wp.quat, inv_mass: wp.vec3, v: wp.vec3) -> wp.vec3:
 
 
 @wp.func
-def generalized_inv_mass(q: wp.quat, inv_mass: wp.vec3, inv_inertia: wp.mat33, r: wp.vec3, n: wp.vec3) -> float:
-    """w = n . M_w^-1 n + (r x n) . I_w^-1 (r x n) for a world lever r and world direction n."""
-    rn = wp.quat_rotate_inv(q, wp.cross(r, n))
-    angular = wp.dot(rn, inv_inertia @ rn)
+def generalized_inv_mass(q: wp.quat, inv_mass: wp.vec3, inv_inertia_world: wp.mat33, r: wp.vec3, n: wp.vec3) -> float:
+    """w = n . M_w^-1 n + (r x n) . I_w^-1 (r x n) for a world lever r and world direction n
+    (``inv_inertia_world`` = R I^-1 R^T)."""
+    rn = wp.cross(r, n)
+    angular = wp.dot(rn, inv_inertia_world @ rn)
     if inv_mass[0] == inv_mass[1] and inv_mass[1] == inv_mass[2]:
         return inv_mass[0] + angular
     nl = wp.quat_rotate_inv(q, n)
