@@ -7,6 +7,7 @@ Per-element physics lives in ``wp.func``s, grouped by concern:
 - :mod:`.muscles`: damped spring muscles;
 - :mod:`.hinges`: hinge angle, elastic and damping torques;
 - :mod:`.hydrodynamics`: buoyancy and implicit pressure drag / skin friction;
+- :mod:`.fish_model`: ``FishModel``, the struct of model arrays every kernel reads;
 - :mod:`.integrate`: loads on the plates of one fish and the XPBD predict step;
 - :mod:`.joints`: XPBD positional and angular joint projection (Gauss-Seidel over one fish).
 

@@ -15,6 +15,7 @@ One thread owns the whole fish, so the sums need no atomics and are bit-determin
 
 import warp as wp
 
+from .fish_model import FishModel
 from .hinges import hinge_torque
 from .hydrodynamics import buoyancy_force, implicit_plate_drag
 from .muscles import muscle_force
@@ -36,25 +37,7 @@ MuscleScalar = wp.fixedarray(dtype=float, shape=(MUSCLE_CAPACITY,))
 
 @wp.func
 def accumulate_loads(
-    plate_mass: wp.array(dtype=float),
-    plate_volume: wp.array(dtype=float),
-    plate_cob: wp.array(dtype=wp.vec3),
-    muscle_plate_a: wp.array(dtype=int),
-    muscle_plate_b: wp.array(dtype=int),
-    muscle_anchor_a: wp.array(dtype=wp.vec3),
-    muscle_anchor_b: wp.array(dtype=wp.vec3),
-    muscle_stiffness: wp.array(dtype=float),
-    muscle_damping: wp.array(dtype=float),
-    joint_type: wp.array(dtype=int),
-    joint_parent: wp.array(dtype=int),
-    joint_child: wp.array(dtype=int),
-    joint_rel_rest: wp.array(dtype=wp.quat),
-    joint_axis_child: wp.array(dtype=wp.vec3),
-    joint_stiffness: wp.array(dtype=float),
-    joint_damping: wp.array(dtype=float),
-    gravity: wp.vec3,
-    water_enabled: int,
-    water_density: float,
+    m: FishModel,
     rest_length: MuscleScalar,
     x: PlateVec,
     q: PlateQuat,
@@ -64,40 +47,40 @@ def accumulate_loads(
     torque: PlateVec,
 ):
     """Force (N) and torque about the centre of mass (N m), world frame, on every plate."""
-    for i in range(plate_mass.shape[0]):
-        fi = gravity * plate_mass[i]
+    for i in range(m.plate_mass.shape[0]):
+        fi = m.gravity * m.plate_mass[i]
         ti = wp.vec3(0.0)
-        if water_enabled != 0:
-            fb = buoyancy_force(plate_volume[i], water_density, gravity)
+        if m.water_enabled != 0:
+            fb = buoyancy_force(m.plate_volume[i], m.water_density, m.gravity)
             fi += fb
-            ti += wp.cross(wp.quat_rotate(q[i], plate_cob[i]), fb)
+            ti += wp.cross(wp.quat_rotate(q[i], m.plate_cob[i]), fb)
         force[i] = fi
         torque[i] = ti
-    for mu in range(muscle_plate_a.shape[0]):
-        a = muscle_plate_a[mu]
-        b = muscle_plate_b[mu]
-        ra = wp.quat_rotate(q[a], muscle_anchor_a[mu])
-        rb = wp.quat_rotate(q[b], muscle_anchor_b[mu])
+    for mu in range(m.muscle_plate_a.shape[0]):
+        a = m.muscle_plate_a[mu]
+        b = m.muscle_plate_b[mu]
+        ra = wp.quat_rotate(q[a], m.muscle_anchor_a[mu])
+        rb = wp.quat_rotate(q[b], m.muscle_anchor_b[mu])
         fa = muscle_force(
             x[a] + ra,
             v[a] + wp.cross(w[a], ra),
             x[b] + rb,
             v[b] + wp.cross(w[b], rb),
             rest_length[mu],
-            muscle_stiffness[mu],
-            muscle_damping[mu],
+            m.muscle_stiffness[mu],
+            m.muscle_damping[mu],
         )
         force[a] = force[a] + fa
         torque[a] = torque[a] + wp.cross(ra, fa)
         force[b] = force[b] - fa
         torque[b] = torque[b] - wp.cross(rb, fa)
-    for j in range(joint_type.shape[0]):
-        if joint_type[j] == JOINT_HINGE:
-            par = joint_parent[j]
-            chi = joint_child[j]
-            rest_j = joint_rel_rest[j]
+    for j in range(m.joint_type.shape[0]):
+        if m.joint_type[j] == JOINT_HINGE:
+            par = m.joint_parent[j]
+            chi = m.joint_child[j]
+            rest_j = m.joint_rel_rest[j]
             tau = hinge_torque(
-                q[par], q[chi], w[par], w[chi], rest_j, joint_axis_child[j], joint_stiffness[j], joint_damping[j]
+                q[par], q[chi], w[par], w[chi], rest_j, m.joint_axis_child[j], m.joint_stiffness[j], m.joint_damping[j]
             )
             torque[chi] = torque[chi] + tau
             torque[par] = torque[par] - tau
@@ -106,17 +89,7 @@ def accumulate_loads(
 @wp.func
 def predict_plate(
     i: int,
-    plate_inv_mass: wp.array(dtype=wp.vec3),
-    plate_inertia: wp.array(dtype=wp.mat33),
-    plate_inv_inertia: wp.array(dtype=wp.mat33),
-    plate_friction_area: wp.array(dtype=float),
-    drag_point: wp.array2d(dtype=wp.vec3),
-    drag_area: wp.array2d(dtype=float),
-    water_enabled: int,
-    water_density: float,
-    water_drag_coefficient: float,
-    water_friction_coefficient: float,
-    water_current: wp.vec3,
+    m: FishModel,
     dt: float,
     force: wp.vec3,
     torque: wp.vec3,
@@ -128,23 +101,23 @@ def predict_plate(
     """Velocity update of plate ``i`` under ``force`` / ``torque`` and the water, then its
     predicted pose; overwrites ``x, q, v, w`` [i].
 
-    ``plate_inv_mass`` / ``plate_inertia`` / ``plate_inv_inertia`` are the body's (added mass
-    included): the added mass is part of the mass matrix the update divides by, which is the
+    ``m.plate_inv_mass`` / ``m.plate_inertia`` / ``m.plate_inv_inertia`` are the body's (added
+    mass included): the added mass is part of the mass matrix the update divides by, which is the
     implicit treatment of the reaction ``-m_a dv_n/dt`` (stable however large ``m_a / m``).
     """
     qi = q[i]
-    inv_m = plate_inv_mass[i]
-    inv_I = plate_inv_inertia[i]
+    inv_m = m.plate_inv_mass[i]
+    inv_I = m.plate_inv_inertia[i]
     vi = v[i] + world_inv_mass_mul(qi, inv_m * dt, force)
     wl = wp.quat_rotate_inv(qi, w[i])
     tl = wp.quat_rotate_inv(qi, torque)
-    wl = wl + inv_I @ (tl - wp.cross(wl, plate_inertia[i] @ wl)) * dt
-    if water_enabled != 0:  # implicit drag in the plate frame, relative to the current
-        vl = wp.quat_rotate_inv(qi, vi - water_current)
-        fc = 0.5 * water_density * water_friction_coefficient * plate_friction_area[i]
-        pc = 0.5 * water_density * water_drag_coefficient
-        vl, wl = implicit_plate_drag(vl, wl, inv_m, inv_I, drag_point, drag_area, i, pc, fc, dt)
-        vi = wp.quat_rotate(qi, vl) + water_current
+    wl = wl + inv_I @ (tl - wp.cross(wl, m.plate_inertia[i] @ wl)) * dt
+    if m.water_enabled != 0:  # implicit drag in the plate frame, relative to the current
+        vl = wp.quat_rotate_inv(qi, vi - m.water_current)
+        fc = 0.5 * m.water_density * m.water_friction_coefficient * m.plate_friction_area[i]
+        pc = 0.5 * m.water_density * m.water_drag_coefficient
+        vl, wl = implicit_plate_drag(vl, wl, inv_m, inv_I, m.drag_point, m.drag_area, i, pc, fc, dt)
+        vi = wp.quat_rotate(qi, vl) + m.water_current
     wi = wp.quat_rotate(qi, wl)
     x[i] = x[i] + vi * dt
     q[i] = integrate_rotation(qi, wi, dt)

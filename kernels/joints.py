@@ -16,6 +16,7 @@ result is deterministic.
 
 import warp as wp
 
+from .fish_model import FishModel
 from .integrate import PLATE_CAPACITY, PlateQuat, PlateVec
 from .rigid import generalized_inv_mass, rotate_by_impulse, world_inv_inertia, world_inv_mass_mul
 
@@ -78,16 +79,7 @@ def rotation_error(qp: wp.quat, qc: wp.quat, joint_type: int, rel_rest: wp.quat,
 
 @wp.func
 def project_joints(
-    plate_inv_mass: wp.array(dtype=wp.vec3),
-    plate_inv_inertia: wp.array(dtype=wp.mat33),
-    joint_type: wp.array(dtype=int),
-    joint_parent: wp.array(dtype=int),
-    joint_child: wp.array(dtype=int),
-    joint_anchor_parent: wp.array(dtype=wp.vec3),
-    joint_anchor_child: wp.array(dtype=wp.vec3),
-    joint_rel_rest: wp.array(dtype=wp.quat),
-    joint_axis_parent: wp.array(dtype=wp.vec3),
-    joint_axis_child: wp.array(dtype=wp.vec3),
+    m: FishModel,
     iterations: int,
     dt: float,
     x: PlateVec,
@@ -104,24 +96,24 @@ def project_joints(
     than a degree per substep), which saves 14 of the 18 quaternion rotations of a joint."""
     inv_dt = 1.0 / dt
     inv_I_world = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
-    for i in range(plate_inv_inertia.shape[0]):
-        inv_I_world[i] = world_inv_inertia(q[i], plate_inv_inertia[i])
+    for i in range(m.plate_inv_inertia.shape[0]):
+        inv_I_world[i] = world_inv_inertia(q[i], m.plate_inv_inertia[i])
     for _it in range(iterations):
-        for j in range(joint_type.shape[0]):
-            par = joint_parent[j]
-            chi = joint_child[j]
+        for j in range(m.joint_type.shape[0]):
+            par = m.joint_parent[j]
+            chi = m.joint_child[j]
             xp = x[par]
             qp = q[par]
             xc = x[chi]
             qc = q[chi]
-            inv_mp = plate_inv_mass[par]
-            inv_mc = plate_inv_mass[chi]
+            inv_mp = m.plate_inv_mass[par]
+            inv_mc = m.plate_inv_mass[chi]
             inv_Ip = inv_I_world[par]
             inv_Ic = inv_I_world[chi]
 
             # anchors coincide
-            rp = wp.quat_rotate(qp, joint_anchor_parent[j])
-            rc = wp.quat_rotate(qc, joint_anchor_child[j])
+            rp = wp.quat_rotate(qp, m.joint_anchor_parent[j])
+            rc = wp.quat_rotate(qc, m.joint_anchor_child[j])
             p = positional_impulse(xp, qp, xc, qc, rp, rc, inv_mp, inv_mc, inv_Ip, inv_Ic)
             dxc = world_inv_mass_mul(qc, inv_mc, p)
             dxp = -world_inv_mass_mul(qp, inv_mp, p)
@@ -132,7 +124,9 @@ def project_joints(
             qc = rotate_by_impulse(qc, dphic)
             qp = rotate_by_impulse(qp, dphip)
             # orientations (hinge: axes aligned; fixed: relative rotation at rest)
-            dphi = rotation_error(qp, qc, joint_type[j], joint_rel_rest[j], joint_axis_parent[j], joint_axis_child[j])
+            dphi = rotation_error(
+                qp, qc, m.joint_type[j], m.joint_rel_rest[j], m.joint_axis_parent[j], m.joint_axis_child[j]
+            )
             pa = angular_impulse(dphi, inv_Ip, inv_Ic)
             dac = inv_Ic @ pa
             dap = -(inv_Ip @ pa)

@@ -20,6 +20,7 @@ A substep of length ``dt``:
 import warp as wp
 
 from .drive import drive_rest_length
+from .fish_model import FishModel
 from .integrate import MUSCLE_CAPACITY, PLATE_CAPACITY, accumulate_loads, predict_plate
 from .joints import project_joints
 
@@ -28,42 +29,8 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.kernel
 def simulate_fish(
-    # model in (plate_mass: gravity; plate_inv_mass / plate_inertia / plate_inv_inertia: the
-    # body's, added mass included)
-    plate_mass: wp.array(dtype=float),
-    plate_inv_mass: wp.array(dtype=wp.vec3),
-    plate_inertia: wp.array(dtype=wp.mat33),
-    plate_inv_inertia: wp.array(dtype=wp.mat33),
-    plate_volume: wp.array(dtype=float),
-    plate_cob: wp.array(dtype=wp.vec3),
-    plate_friction_area: wp.array(dtype=float),
-    drag_point: wp.array2d(dtype=wp.vec3),
-    drag_area: wp.array2d(dtype=float),
-    muscle_plate_a: wp.array(dtype=int),
-    muscle_plate_b: wp.array(dtype=int),
-    muscle_anchor_a: wp.array(dtype=wp.vec3),
-    muscle_anchor_b: wp.array(dtype=wp.vec3),
-    muscle_stiffness: wp.array(dtype=float),
-    muscle_damping: wp.array(dtype=float),
-    muscle_pair: wp.array(dtype=int),
-    muscle_sign: wp.array(dtype=float),
-    muscle_natural_length: wp.array(dtype=float),
-    joint_type: wp.array(dtype=int),
-    joint_parent: wp.array(dtype=int),
-    joint_child: wp.array(dtype=int),
-    joint_anchor_parent: wp.array(dtype=wp.vec3),
-    joint_anchor_child: wp.array(dtype=wp.vec3),
-    joint_rel_rest: wp.array(dtype=wp.quat),
-    joint_axis_parent: wp.array(dtype=wp.vec3),
-    joint_axis_child: wp.array(dtype=wp.vec3),
-    joint_stiffness: wp.array(dtype=float),
-    joint_damping: wp.array(dtype=float),
-    gravity: wp.vec3,
-    water_enabled: int,
-    water_density: float,
-    water_drag_coefficient: float,
-    water_friction_coefficient: float,
-    water_current: wp.vec3,
+    # model in
+    m: FishModel,
     # solver
     dt: float,
     substeps: int,
@@ -93,8 +60,8 @@ def simulate_fish(
     force = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     torque = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     rest = wp.zeros(shape=MUSCLE_CAPACITY, dtype=float)
-    n_plates = plate_mass.shape[0]
-    n_muscles = muscle_plate_a.shape[0]
+    n_plates = m.plate_mass.shape[0]
+    n_muscles = m.muscle_plate_a.shape[0]
     for i in range(n_plates):
         X = plate_q_in[fish_id, i]
         x[i] = wp.transform_get_translation(X)
@@ -118,78 +85,14 @@ def simulate_fish(
                     drive_frequency[fish_id],
                     drive_amplitude[fish_id],
                     drive_phase_lag[fish_id],
-                    muscle_pair[mu],
-                    muscle_sign[mu],
-                    muscle_natural_length[mu],
+                    m.muscle_pair[mu],
+                    m.muscle_sign[mu],
+                    m.muscle_natural_length[mu],
                 )
-        accumulate_loads(
-            plate_mass,
-            plate_volume,
-            plate_cob,
-            muscle_plate_a,
-            muscle_plate_b,
-            muscle_anchor_a,
-            muscle_anchor_b,
-            muscle_stiffness,
-            muscle_damping,
-            joint_type,
-            joint_parent,
-            joint_child,
-            joint_rel_rest,
-            joint_axis_child,
-            joint_stiffness,
-            joint_damping,
-            gravity,
-            water_enabled,
-            water_density,
-            rest,
-            x,
-            q,
-            v,
-            w,
-            force,
-            torque,
-        )
+        accumulate_loads(m, rest, x, q, v, w, force, torque)
         for i in range(n_plates):
-            predict_plate(
-                i,
-                plate_inv_mass,
-                plate_inertia,
-                plate_inv_inertia,
-                plate_friction_area,
-                drag_point,
-                drag_area,
-                water_enabled,
-                water_density,
-                water_drag_coefficient,
-                water_friction_coefficient,
-                water_current,
-                dt,
-                force[i],
-                torque[i],
-                x,
-                q,
-                v,
-                w,
-            )
-        project_joints(
-            plate_inv_mass,
-            plate_inv_inertia,
-            joint_type,
-            joint_parent,
-            joint_child,
-            joint_anchor_parent,
-            joint_anchor_child,
-            joint_rel_rest,
-            joint_axis_parent,
-            joint_axis_child,
-            iterations,
-            dt,
-            x,
-            q,
-            v,
-            w,
-        )
+            predict_plate(i, m, dt, force[i], torque[i], x, q, v, w)
+        project_joints(m, iterations, dt, x, q, v, w)
 
     for i in range(n_plates):
         plate_q_out[fish_id, i] = wp.transform(x[i], q[i])

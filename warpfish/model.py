@@ -137,6 +137,27 @@ class Model:
     water_current: tuple[float, float, float] = (0.0, 0.0, 0.0)
     body_length: float = 0.0
 
+    def kernel_model(self):
+        """The :class:`warpfish.kernels.fish_model.FishModel` struct the kernels read (built
+        once; the body's mass and inertia, added mass included, as ``plate_inv_mass`` etc.)."""
+        cached = self.__dict__.get("_kernel_model")
+        if cached is not None:
+            return cached
+        from warpfish.kernels.fish_model import FishModel
+
+        k = FishModel()
+        for name in FishModel.vars:
+            if name in ("plate_inv_mass", "plate_inertia", "plate_inv_inertia"):
+                setattr(k, name, getattr(self, name.replace("plate_", "plate_body_")))
+            elif name in ("gravity", "water_current"):
+                setattr(k, name, wp.vec3(*getattr(self, name)))
+            elif name == "water_enabled":
+                k.water_enabled = int(self.water_enabled)
+            else:
+                setattr(k, name, getattr(self, name))
+        self.__dict__["_kernel_model"] = k
+        return k
+
     def rest_poses(self) -> np.ndarray:
         """Plate poses [fish, plate, 7] (world) of every fish in its rest pose."""
         from .geometry import quat_mul, quat_rotate

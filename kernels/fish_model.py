@@ -1,0 +1,51 @@
+"""``FishModel``: the device view of a :class:`warpfish.Model` that the kernels read, one
+``wp.struct`` (as MuJoCo Warp passes its ``Model``), shared by every fish of the batch.
+
+Fields, SI units, shapes per the model (``P`` plates, ``Q`` drag points, ``M`` muscles, ``J``
+joints); every field is the :class:`warpfish.Model` attribute of the same name, except that
+``plate_inv_mass`` / ``plate_inertia`` / ``plate_inv_inertia`` are the body's (the plate plus
+the water's added mass and inertia: ``Model.plate_body_*``), while ``plate_mass`` is the
+plate's own (it feels gravity).
+"""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.struct
+class FishModel:
+    plate_mass: wp.array(dtype=float)  # [P] kg
+    plate_inv_mass: wp.array(dtype=wp.vec3)  # [P] 1/kg along the plate axes
+    plate_inertia: wp.array(dtype=wp.mat33)  # [P] kg m^2, plate frame
+    plate_inv_inertia: wp.array(dtype=wp.mat33)  # [P]
+    plate_volume: wp.array(dtype=float)  # [P] m^3
+    plate_cob: wp.array(dtype=wp.vec3)  # [P] m, plate frame
+    plate_friction_area: wp.array(dtype=float)  # [P] m^2
+    drag_point: wp.array2d(dtype=wp.vec3)  # [P, Q] m, plate frame
+    drag_area: wp.array2d(dtype=float)  # [P, Q] m^2
+    muscle_plate_a: wp.array(dtype=int)  # [M]
+    muscle_plate_b: wp.array(dtype=int)  # [M]
+    muscle_anchor_a: wp.array(dtype=wp.vec3)  # [M] m, plate frame
+    muscle_anchor_b: wp.array(dtype=wp.vec3)  # [M]
+    muscle_stiffness: wp.array(dtype=float)  # [M] N/m
+    muscle_damping: wp.array(dtype=float)  # [M] N s/m
+    muscle_pair: wp.array(dtype=int)  # [M]
+    muscle_sign: wp.array(dtype=float)  # [M] +1 a-b, -1 c-d
+    muscle_natural_length: wp.array(dtype=float)  # [M] m
+    joint_type: wp.array(dtype=int)  # [J] 0 fixed, 1 hinge
+    joint_parent: wp.array(dtype=int)  # [J]
+    joint_child: wp.array(dtype=int)  # [J]
+    joint_anchor_parent: wp.array(dtype=wp.vec3)  # [J] m, parent frame
+    joint_anchor_child: wp.array(dtype=wp.vec3)  # [J] m, child frame
+    joint_rel_rest: wp.array(dtype=wp.quat)  # [J]
+    joint_axis_parent: wp.array(dtype=wp.vec3)  # [J]
+    joint_axis_child: wp.array(dtype=wp.vec3)  # [J]
+    joint_stiffness: wp.array(dtype=float)  # [J] N m/rad
+    joint_damping: wp.array(dtype=float)  # [J] N m s/rad
+    gravity: wp.vec3  # m/s^2
+    water_enabled: int
+    water_density: float  # kg/m^3
+    water_drag_coefficient: float
+    water_friction_coefficient: float
+    water_current: wp.vec3  # m/s, world
