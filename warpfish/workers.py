@@ -212,14 +212,11 @@ class _ShardActor:
 
 
 class _RayActors:
-    def __init__(self, scene: Scene, shard: int, trials: int, n: int, device: str, address: str):
-        try:
-            import ray
-        except ImportError as exc:
-            raise WorkerError("--ray needs Ray: pip install 'warpfish[ray]'") from exc
+    def __init__(self, scene: Scene, shard: int, trials: int, n: int, device: str, owns_cluster: bool):
+        import ray
 
         self.ray = ray
-        self.owns_cluster = ray_connect(address, num_cpus=None)
+        self.owns_cluster = owns_cluster
         cuda = device.startswith("cuda")
         actor = ray.remote(num_gpus=1 if cuda else 0, num_cpus=0 if cuda else 1)(_ShardActor)
         dev = "cuda:0" if cuda else "cpu"  # Ray gives each actor its own GPU as cuda:0
@@ -304,14 +301,15 @@ class GenerationEvaluator:
         self, scene: Scene, population: int, trials: int, device: str, workers: int | None = 1, ray: str | None = None
     ):
         self.population, self.trials = int(population), int(trials)
+        owns = ray_connect(ray) if ray else False  # a cluster started here is shut down by close()
         if workers is None:  # Ray: one worker per GPU (CUDA) or per CPU of the cluster
-            workers = _cluster_workers(ray, device) if ray else 1
+            workers = _cluster_workers(device) if ray else 1
         self.workers = max(1, min(int(workers), self.population))
         self.shard = -(-self.population // self.workers)  # ceil
         self._local: Evaluator | None = None
         self._backend = None
         if ray:
-            self._backend = _RayActors(scene, self.shard, self.trials, self.workers, device, ray)
+            self._backend = _RayActors(scene, self.shard, self.trials, self.workers, device, owns)
         elif self.workers == 1:
             self._local = Evaluator(scene, self.population, self.trials, device)
         else:
@@ -348,10 +346,9 @@ class GenerationEvaluator:
         self.close()
 
 
-def _cluster_workers(address: str, device: str) -> int:
+def _cluster_workers(device: str) -> int:
     import ray
 
-    ray_connect(address)
     res = ray.cluster_resources()
     return int(res.get("GPU" if device.startswith("cuda") else "CPU", 1))
 
