@@ -204,8 +204,11 @@ class _ShardActor:
         wp.config.quiet = True
         self.evaluator = Evaluator(scene_from_dict(scene_values, path), genomes, trials, device)
 
-    def pid(self) -> int:
-        return os.getpid()
+    def where(self) -> tuple[int, str]:
+        """(process id, Ray node id) of this actor."""
+        import ray
+
+        return os.getpid(), ray.get_runtime_context().get_node_id()
 
     def run(self, genomes, lights, seeds) -> dict:
         return self.evaluator.run(genomes, lights, seeds).__dict__
@@ -221,7 +224,10 @@ class _RayActors:
         actor = ray.remote(num_gpus=1 if cuda else 0, num_cpus=0 if cuda else 1)(_ShardActor)
         dev = "cuda:0" if cuda else "cpu"  # Ray gives each actor its own GPU as cuda:0
         self.actors = [actor.remote(scene.values, scene.path, shard, trials, dev) for _ in range(n)]
-        self.pids = ray.get([a.pid.remote() for a in self.actors])
+        where = ray.get([a.where.remote() for a in self.actors])
+        self.pids = [p for p, _ in where]
+        here = ray.get_runtime_context().get_node_id()
+        self.local = [node == here for _, node in where]
         self.alive = set(range(n))
         self.names = [f"Ray actor pid {p} ({dev})" for p in self.pids]
         self.refs: dict[int, Any] = {}
@@ -244,9 +250,9 @@ class _RayActors:
         return done
 
     def kill(self, w: int) -> None:
-        try:
-            os.kill(self.pids[w], signal.SIGKILL)  # an actor on this host: a real crash
-        except ProcessLookupError:
+        if self.local[w]:  # an actor on this host: a real crash of its process
+            os.kill(self.pids[w], signal.SIGKILL)
+        else:
             self.ray.kill(self.actors[w], no_restart=True)
 
     def close(self) -> None:
