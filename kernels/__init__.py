@@ -15,7 +15,7 @@ Kernels compose them (each Warp module with a kernel is compiled once, so there 
 
 - :mod:`.substep`: ``simulate_fish`` -- any number of whole substeps of one fish per thread,
   in one launch, the fish held in local arrays (threads: ``fish_id``);
-- :mod:`.drive`: ``open_loop_drive`` -- the paper's alternating muscle drive written to the
-  control (threads: ``fish_id, muscle_id``); the fused kernel evaluates the same function;
+- :mod:`.drive`: ``advance_clock`` -- the drive's clock on the device (one thread); the
+  drive itself (``drive_rest_length``) is evaluated inside ``simulate_fish``;
 - :mod:`.sensor`, :mod:`.brain`: the photosensor and the neural network (threads: ``fish_id``).
 """

@@ -1,5 +1,5 @@
-"""``open_loop_drive``: the paper's alternating muscle drive (threads ``fish_id, muscle_id``);
-``advance_clock``: the simulation time, kept in a device array.
+"""``drive_rest_length``: the paper's alternating muscle drive, evaluated inside the fused
+substep kernel (:mod:`.substep`); ``advance_clock``: the simulation time, kept in a device array.
 
 Pair ``k`` is driven by ``u_k(t) = s(2 pi f t - k phi)`` with ``s = sin`` or the square wave
 ``sign(sin)``; ``phi`` > 0 delays the tail pairs (a wave travelling head to tail). The rest
@@ -38,29 +38,3 @@ def drive_rest_length(
     if waveform == WAVE_SQUARE:
         u = wp.where(u >= 0.0, 1.0, -1.0)
     return natural_length * (1.0 + amplitude * sign * u)
-
-
-@wp.kernel
-def open_loop_drive(
-    step: wp.array(dtype=int),
-    dt: float,
-    waveform: int,
-    fish_frequency: wp.array(dtype=float),
-    fish_amplitude: wp.array(dtype=float),
-    fish_phase_lag: wp.array(dtype=float),
-    muscle_pair: wp.array(dtype=int),
-    muscle_sign: wp.array(dtype=float),
-    muscle_natural_length: wp.array(dtype=float),
-    muscle_rest_length: wp.array2d(dtype=float),
-):
-    fish_id, muscle_id = wp.tid()
-    muscle_rest_length[fish_id, muscle_id] = drive_rest_length(
-        float(step[0]) * dt,
-        waveform,
-        fish_frequency[fish_id],
-        fish_amplitude[fish_id],
-        fish_phase_lag[fish_id],
-        muscle_pair[muscle_id],
-        muscle_sign[muscle_id],
-        muscle_natural_length[muscle_id],
-    )

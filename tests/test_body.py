@@ -153,27 +153,35 @@ def test_same_inputs_same_trajectory(device, make_scene):
 
 
 def test_one_launch_of_n_substeps_equals_n_single_substeps(device, make_scene):
-    """The fused kernel's in-launch loop (drive evaluated inside) gives bit for bit what n
-    separate substeps give with the drive kernel writing the control before each one."""
+    """One launch of n substeps (the drive evaluated inside) gives bit for bit what n launches
+    of one substep give, and leaves in the control the rest lengths of the last substep, as
+    the drive's formula (a numpy reference) gives them."""
     scene = make_scene(drive={"waveform": "sine", "phase_lag": 0.8, "frequency": 3.0})
     model = warpfish.build_model(scene, 3, device)
     d = scene["drive"]
     dt, n = scene["solver"]["dt"], 40
     solver = XPBDSolver(model, scene["solver"]["iterations"])
-    fused, fused_drive = model.state(), OpenLoopDrive(model, "sine", d["frequency"], d["amplitude"], 0.8, dt)
-    solver.simulate(fused, fused, model.control(), dt, n, fused_drive)
-    single, other, control = model.state(), model.state(), model.control()
-    drive = OpenLoopDrive(model, "sine", d["frequency"], d["amplitude"], 0.8, dt)
+
+    def drive():
+        return OpenLoopDrive(model, "sine", d["frequency"], d["amplitude"], 0.8, dt)
+
+    fused, fused_drive, fused_control = model.state(), drive(), model.control()
+    solver.simulate(fused, fused, fused_control, dt, n, fused_drive)
+    single, other, control, single_drive = model.state(), model.state(), model.control(), drive()
     for _ in range(n):
-        drive.apply(control)
-        solver.step(single, other, control, dt)
-        drive.advance()
+        solver.simulate(single, other, control, dt, 1, single_drive)
         single, other = other, single
-    assert fused_drive.time == drive.time == n * dt
+    assert fused_drive.time == single_drive.time == n * dt
     np.testing.assert_array_equal(fused.plate_q.numpy(), single.plate_q.numpy())
     np.testing.assert_array_equal(fused.plate_v.numpy(), single.plate_v.numpy())
     np.testing.assert_array_equal(fused.plate_w.numpy(), single.plate_w.numpy())
     assert np.abs(fused.plate_q.numpy() - model.state().plate_q.numpy()).max() > 1e-4  # it moved
+    # L0 (1 + alpha sign sin(2 pi f t - lag k)) at the last substep, t = (n - 1) dt
+    t = (n - 1) * dt
+    u = np.sin(2 * np.pi * d["frequency"] * t - 0.8 * model.muscle_pair.numpy())
+    expected = model.muscle_natural_length.numpy() * (1 + d["amplitude"] * model.muscle_sign.numpy() * u)
+    np.testing.assert_allclose(fused_control.muscle_rest_length.numpy(), np.tile(expected, (3, 1)), rtol=1e-5)
+    np.testing.assert_array_equal(fused_control.muscle_rest_length.numpy(), control.muscle_rest_length.numpy())
 
 
 def test_solver_refuses_a_fish_larger_than_its_local_arrays(device):

@@ -5,15 +5,17 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from warpfish.kernels.drive import advance_clock, open_loop_drive
+from warpfish.kernels.drive import advance_clock
 
-from .model import Control, Model
+from .model import Model
 
 __all__ = ["OpenLoopDrive"]
 
 
 class OpenLoopDrive:
-    """Sets ``control.muscle_rest_length`` from time.
+    """The drive's parameters and clock; ``XPBDSolver.simulate(..., drive=...)`` evaluates it
+    inside the substep kernel at every substep's time and leaves the last rest lengths in the
+    control.
 
     ``waveform`` "square" (the paper's: lengthen a-b and shorten c-d, then the reverse) or
     "sine"; ``frequency`` (Hz), ``amplitude`` (alpha, fraction of the natural length) and
@@ -50,26 +52,3 @@ class OpenLoopDrive:
     def advance(self, substeps: int = 1) -> None:
         """Move the clock on by ``substeps`` substeps, on the device."""
         wp.launch(advance_clock, dim=1, inputs=[self.step, int(substeps)], device=self.model.device)
-
-    def apply(self, control: Control) -> None:
-        """Write the rest lengths for the clock's time into ``control``."""
-        m = self.model
-        if m.muscle_count == 0:
-            return
-        wp.launch(
-            open_loop_drive,
-            dim=(m.fish_count, m.muscle_count),
-            inputs=[
-                self.step,
-                self.dt,
-                self.waveform,
-                self.frequency,
-                self.amplitude,
-                self.phase_lag,
-                m.muscle_pair,
-                m.muscle_sign,
-                m.muscle_natural_length,
-            ],
-            outputs=[control.muscle_rest_length],
-            device=m.device,
-        )
