@@ -12,6 +12,9 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
+JOINT_FIXED = wp.constant(0)  # ``joint_type`` values, as in :data:`warpfish.model.JOINT_FIXED`
+JOINT_HINGE = wp.constant(1)
+
 
 @wp.struct
 class FishModel:

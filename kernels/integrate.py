@@ -15,7 +15,7 @@ One thread owns the whole fish, so the sums need no atomics and are bit-determin
 
 import warp as wp
 
-from .fish_model import FishModel
+from .fish_model import JOINT_HINGE, FishModel
 from .hinges import hinge_torque
 from .hydrodynamics import buoyancy_force, implicit_plate_drag
 from .muscles import muscle_force
@@ -27,8 +27,6 @@ PLATE_CAPACITY = 16
 """Most plates per fish the fused kernel holds in local arrays (the paper's fish has 12)."""
 MUSCLE_CAPACITY = 16
 """Most muscles per fish (the paper's fish has 8)."""
-
-JOINT_HINGE = wp.constant(1)
 
 PlateVec = wp.fixedarray(dtype=wp.vec3, shape=(PLATE_CAPACITY,))
 PlateQuat = wp.fixedarray(dtype=wp.quat, shape=(PLATE_CAPACITY,))

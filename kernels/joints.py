@@ -16,14 +16,11 @@ result is deterministic.
 
 import warp as wp
 
-from .fish_model import FishModel
+from .fish_model import JOINT_HINGE, FishModel
 from .integrate import PLATE_CAPACITY, PlateQuat, PlateVec
 from .rigid import generalized_inv_mass, rotate_by_impulse, world_inv_inertia, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
-
-JOINT_FIXED = wp.constant(0)
-JOINT_HINGE = wp.constant(1)
 
 
 @wp.func

@@ -252,7 +252,6 @@ class ModelBuilder:
             plate_names=[pl.name for pl in self.plates],
             plate_mass=arr(mass, float),
             plate_inertia=arr(inertia, wp.mat33),
-            plate_inv_inertia=arr(np.linalg.inv(inertia), wp.mat33),
             plate_volume=arr(volume, float),
             plate_cob=arr(cob, wp.vec3),
             plate_friction_area=arr(friction_area, float),

@@ -8,6 +8,7 @@ normal and z along its height (the hinge axis). Quaternions are (x, y, z, w).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,11 +59,11 @@ class Control:
 class Model:
     """Static description of ``fish_count`` identical fish (device arrays, SI units).
 
-    Plates [plate_count]: ``plate_mass`` (kg), ``plate_inertia`` / ``plate_inv_inertia``
-    (``wp.mat33``, kg m^2 and its inverse, about the centre of mass, plate frame),
+    Plates [plate_count]: ``plate_mass`` (kg), ``plate_inertia`` (``wp.mat33``, kg m^2,
+    about the centre of mass, plate frame),
     ``plate_volume`` (m^3), ``plate_cob`` (``vec3``, m: centre of buoyancy, plate frame),
     ``plate_size`` (host ``[P, 3]``: length, thickness, height, m), ``plate_friction_area``
-    (m^2, wetted area of both faces), ``plate_rest`` (host ``[P, 7]``: pose in the fish frame),
+    (m^2, wetted area of both faces), ``plate_rest`` (host ``[P, 7]``: pose in the fish frame).
     Added mass (``[water] added_mass``, zero when off): ``plate_added_mass`` (host [P], kg,
     motion along the plate normal) and ``plate_added_inertia`` (host [P, 3], kg m^2, about the
     plate axes); the dynamics use the plate's mass plus the water's:
@@ -96,7 +97,6 @@ class Model:
     plate_names: list[str]
     plate_mass: wp.array
     plate_inertia: wp.array
-    plate_inv_inertia: wp.array
     plate_volume: wp.array
     plate_cob: wp.array
     plate_friction_area: wp.array
@@ -137,12 +137,11 @@ class Model:
     water_current: tuple[float, float, float] = (0.0, 0.0, 0.0)
     body_length: float = 0.0
 
+    @functools.cached_property
     def kernel_model(self):
-        """The :class:`warpfish.kernels.fish_model.FishModel` struct the kernels read (built
-        once; the body's mass and inertia, added mass included, as ``plate_inv_mass`` etc.)."""
-        cached = self.__dict__.get("_kernel_model")
-        if cached is not None:
-            return cached
+        """The :class:`warpfish.kernels.fish_model.FishModel` struct the kernels read (built on
+        first use; the body's mass and inertia, added mass included, as ``plate_inv_mass``,
+        ``plate_inertia`` and ``plate_inv_inertia``)."""
         from warpfish.kernels.fish_model import FishModel
 
         k = FishModel()
@@ -155,7 +154,6 @@ class Model:
                 k.water_enabled = int(self.water_enabled)
             else:
                 setattr(k, name, getattr(self, name))
-        self.__dict__["_kernel_model"] = k
         return k
 
     def rest_poses(self) -> np.ndarray:

@@ -74,7 +74,7 @@ class XPBDSolver:
             simulate_fish,
             dim=m.fish_count,
             inputs=[
-                m.kernel_model(),
+                m.kernel_model,
                 float(dt),
                 int(substeps),
                 self.iterations,
