@@ -13,7 +13,15 @@ from .geometry import quat_conj, quat_mul, quat_rotate
 from .model import JOINT_HINGE, Model
 from .simulate import Trajectory
 
-__all__ = ["SwimSummary", "hinge_angles", "joint_errors", "mechanical_energy", "outline_nodes", "summarize"]
+__all__ = [
+    "SwimSummary",
+    "hinge_angles",
+    "joint_errors",
+    "mechanical_energy",
+    "muscle_lengths",
+    "outline_nodes",
+    "summarize",
+]
 
 
 def plate_ends(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -59,6 +67,19 @@ def hinge_angles(model: Model, quat: np.ndarray) -> np.ndarray:
     return np.where(model.joint_type.numpy() == JOINT_HINGE, theta, 0.0)
 
 
+def muscle_lengths(model: Model, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """Anchor-to-anchor length of every muscle [..., muscles] (m) for poses ``pos``
+    [..., plates, 3] and ``quat`` [..., plates, 4]."""
+    a, b = model.muscle_plate_a.numpy(), model.muscle_plate_b.numpy()
+    ra = quat_rotate(
+        quat[..., a, :], np.broadcast_to(model.muscle_anchor_a.numpy().astype(np.float64), pos[..., a, :].shape)
+    )
+    rb = quat_rotate(
+        quat[..., b, :], np.broadcast_to(model.muscle_anchor_b.numpy().astype(np.float64), pos[..., b, :].shape)
+    )
+    return np.linalg.norm(pos[..., b, :] + rb - pos[..., a, :] - ra, axis=-1)
+
+
 def mechanical_energy(
     model: Model, pos: np.ndarray, quat: np.ndarray, v: np.ndarray, w: np.ndarray, rest_length: np.ndarray | None = None
 ) -> np.ndarray:
@@ -71,14 +92,7 @@ def mechanical_energy(
     vl = quat_rotate(quat_conj(quat), v)
     wl = quat_rotate(quat_conj(quat), w)
     kinetic = 0.5 * (vl**2 / inv_m).sum((-1, -2)) + 0.5 * np.einsum("...pi,pij,...pj->...", wl, inertia, wl)
-    a, b = model.muscle_plate_a.numpy(), model.muscle_plate_b.numpy()
-    ra = quat_rotate(
-        quat[..., a, :], np.broadcast_to(model.muscle_anchor_a.numpy().astype(np.float64), pos[..., a, :].shape)
-    )
-    rb = quat_rotate(
-        quat[..., b, :], np.broadcast_to(model.muscle_anchor_b.numpy().astype(np.float64), pos[..., b, :].shape)
-    )
-    length = np.linalg.norm(pos[..., b, :] + rb - pos[..., a, :] - ra, axis=-1)
+    length = muscle_lengths(model, pos, quat)
     rest = model.muscle_natural_length.numpy() if rest_length is None else rest_length
     springs = 0.5 * (model.muscle_stiffness.numpy() * (length - rest) ** 2).sum(-1)
     hinges = 0.5 * (model.joint_stiffness.numpy() * hinge_angles(model, quat) ** 2).sum(-1)

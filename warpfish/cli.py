@@ -139,7 +139,10 @@ def _analyze(args: argparse.Namespace) -> int:
         traj = Trajectory.load(src)
     except (OSError, ValueError) as exc:
         raise ExportError(f"{src}: not a readable trajectory ({exc})") from exc
-    kin = analyze(traj, args.window)
+    try:
+        kin = analyze(traj, args.window)
+    except ValueError as exc:
+        raise ExportError(f"{src}: {exc}") from exc
     rows = kin.rows()
     print(f"{src}: {traj.fish_count} fish, window {kin.window[0]:.2f}-{kin.window[1]:.2f} s, "
           f"body length {traj.body_length * 1000:.0f} mm")  # fmt: skip

@@ -258,19 +258,15 @@ def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -
     return np.asarray(candidates[i], dtype=np.float32), float(fitness[i])
 
 
-def replay_champion(run_dir: str | Path, device: str = "cpu", overrides: dict | None = None):
+def replay_champion(run_dir: str | Path, device: str = "cpu"):
     """Replay the champion of a run directory (``best.npz`` + ``scene.json``) to every held-out
-    light, deterministically. ``overrides`` {table: {key: value}} changes the run's scene (e.g.
-    ``{"water": {"added_mass": True}}``). Returns (Trajectory of H fish, lights [H, 3])."""
+    light, deterministically. Returns (Trajectory of H fish, lights [H, 3])."""
     from .checkpoint import load_genome
     from .simulate import Trajectory
 
     run_dir = Path(run_dir)
     best = load_genome(run_dir / "best.npz")
-    values = best["scene"]
-    for table, keys in (overrides or {}).items():
-        values.setdefault(table, {}).update(keys)
-    scene = scene_from_dict(values, str(run_dir / "best.npz"))
+    scene = scene_from_dict(best["scene"], str(run_dir / "best.npz"))
     lights = held_out_lights(scene)
     H = len(lights)
     ev = Evaluator(scene, H, 1, device)

@@ -26,8 +26,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .analysis import outline_nodes
-from .geometry import quat_rotate
+from .analysis import muscle_lengths, outline_nodes
 from .simulate import Trajectory
 
 __all__ = ["SwimKinematics", "analyze", "midline", "swimming_frame"]
@@ -105,15 +104,7 @@ def _muscle_work(traj: Trajectory, sel: np.ndarray) -> tuple[np.ndarray, float]:
     from .scene import scene_from_dict
 
     model = build_model(scene_from_dict(json.loads(traj.scene_json), "<trajectory>"), 1, "cpu")
-    a, b = model.muscle_plate_a.numpy(), model.muscle_plate_b.numpy()
-    pos, quat = traj.plate_pos[sel], traj.plate_quat[sel]
-    ra = quat_rotate(
-        quat[:, :, a], np.broadcast_to(model.muscle_anchor_a.numpy().astype(np.float64), pos[:, :, a].shape)
-    )
-    rb = quat_rotate(
-        quat[:, :, b], np.broadcast_to(model.muscle_anchor_b.numpy().astype(np.float64), pos[:, :, b].shape)
-    )
-    length = np.linalg.norm(pos[:, :, b] + rb - pos[:, :, a] - ra, axis=-1)  # [T, fish, M]
+    length = muscle_lengths(model, traj.plate_pos[sel], traj.plate_quat[sel])  # [T, fish, M]
     rest = traj.muscle_rest_length[sel]
     t = traj.time[sel]
     dt = np.diff(t)[:, None, None]
