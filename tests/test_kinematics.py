@@ -54,8 +54,6 @@ def test_driven_fish_does_muscle_work_and_a_resting_one_none(make_scene, tmp_pat
     k = analyze(traj)
     assert k.muscle_work[0] > 1e-4 and k.cost_of_transport[0] > 0
     assert k.muscle_work[1] < 1e-3 * k.muscle_work[0]  # alpha 0: the springs stay at rest
-    # the muscles' work bounds what the body and water received: drag dissipation >= 0 means
-    # the work over the window exceeds the change of mechanical energy of the body
     assert np.isfinite(k.frequency[0]) and abs(k.frequency[0] - 3.0) < 0.1
 
 
@@ -68,3 +66,7 @@ def test_analyze_command_prints_the_table_and_writes_the_plot(tmp_path, capsys):
     assert (tmp_path / "a" / "envelope.png").stat().st_size > 10_000
     assert (tmp_path / "a" / "kinematics.json").exists()
     assert main(["analyze", str(tmp_path / "missing.npz")]) == 2
+    short = synthetic(2.5, 0.03, 0.12, seconds=0.005)  # 2 frames: nothing to analyse
+    short.save(tmp_path / "short.npz")
+    assert main(["analyze", str(tmp_path / "short.npz")]) == 2
+    assert "at least 3 frames" in capsys.readouterr().err

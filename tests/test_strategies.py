@@ -17,7 +17,7 @@ PARAMS = {
         "islands": 2,
         "interval": 3,
         "migrants": 1,
-    },  # fmt: skip
+    },
 }
 
 
@@ -118,9 +118,7 @@ def test_islands_evolve_apart_until_migrants_arrive():
     m = make_strategy("islands", 5, 32, 0, **{**PARAMS["islands"], "islands": 4})
     for _ in range(2):
         m.tell(sphere(m.ask()))
-    best = [isl.parents[np.argmax(isl.parent_fitness)].copy() for isl in m.islands]
     m.tell(sphere(m.ask()))  # generation 3: migration (interval 3) after the islands' own step
     for i, isl in enumerate(m.islands):
         before = m.islands[i - 1].last_genomes[np.argmax(m.islands[i - 1].last_fitness)]
         assert (isl.parents == before).all(-1).any()
-    assert len(best) == 4
