@@ -21,6 +21,12 @@ def _pyplot():
     return plt
 
 
+def _save(fig, path: str | Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _pyplot().close(fig)
+
+
 def plot_midline(
     traj: Trajectory,
     summary: SwimSummary,
@@ -73,9 +79,7 @@ def plot_midline(
         f"speed {summary.speed_bl[fish]:.3f} BL/s",
         fontsize=10,
     )
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_fitness(rows: list[dict], path: str | Path) -> None:
@@ -97,9 +101,7 @@ def plot_fitness(rows: list[dict], path: str | Path) -> None:
     ax.legend()
     unstable = sum(int(r["unstable"]) for r in rows)
     ax.set_title(f"{len(rows)} generations; {unstable} unstable genome evaluations")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_champion(paths: np.ndarray, lights: np.ndarray, start: np.ndarray, reached: np.ndarray, scene, path) -> None:
@@ -123,9 +125,7 @@ def plot_champion(paths: np.ndarray, lights: np.ndarray, start: np.ndarray, reac
     ax.grid(alpha=0.3)
     ax.legend(loc="lower left")
     ax.set_title(f"champion, {len(lights)} held-out lights: {int(reached.sum())} reached within one body length")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_envelope(traj: Trajectory, kin, path: str | Path, fish: int = 0, snapshots: int = 12) -> None:
@@ -162,6 +162,4 @@ def plot_envelope(traj: Trajectory, kin, path: str | Path, fish: int = 0, snapsh
         f"St {kin.strouhal[fish]:.2f}, stride {kin.stride_bl[fish]:.3f} BL",
         fontsize=9,
     )
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
