@@ -3,6 +3,8 @@ the GPU's fp32 peak that a measured rate reaches.
 
     python benchmarks/flops.py --ncu            # runs itself under ncu and prints the count
     python benchmarks/flops.py --rate 2.0e8     # + fraction of peak at that fish-substeps/s
+    python benchmarks/flops.py --ncu --sections # + Nsight Compute's launch, occupancy, memory
+                                                #   and warp-stall sections for the same launch
 
 One launch of ``simulate_fish`` (``--fish`` fish x ``--substeps`` substeps of the paper's
 open-loop scene) is profiled with the SASS instruction counters
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import glob
 import io
 import os
 import shutil
@@ -31,7 +34,7 @@ METRICS = {
 PEAK_FP32 = {"H100": 66.9e12, "H200": 66.9e12}
 
 
-def run_kernel(fish: int, substeps: int) -> None:
+def run_kernel(fish: int, substeps: int, block_dim: int | None = None) -> None:
     import warp as wp
 
     import warpfish
@@ -41,6 +44,7 @@ def run_kernel(fish: int, substeps: int) -> None:
     scene = warpfish.load_scene("fukumoto2009.toml")
     model = warpfish.build_model(scene, fish, "cuda:0")
     run = OpenLoopRun(model, scene, use_graph=False)
+    run.solver.block_dim = block_dim
     run.advance(substeps)  # compile + warm
     wp.synchronize()
     run.advance(substeps)  # the profiled launch (ncu --launch-skip 1)
@@ -54,14 +58,20 @@ def main() -> None:
     p.add_argument("--ncu", action="store_true", help="profile under Nsight Compute and print the counts")
     p.add_argument("--rate", type=float, default=None, help="a measured fish-substeps/s, for the fraction of peak")
     p.add_argument("--gpu", default="H100", choices=sorted(PEAK_FP32))
+    p.add_argument("--sections", action="store_true", help="with --ncu: also print ncu's profile sections")
+    p.add_argument("--block-dim", type=int, default=None, help="CUDA threads per block (default: Warp's)")
     args = p.parse_args()
     if not args.ncu:
-        run_kernel(args.fish, args.substeps)
+        run_kernel(args.fish, args.substeps, args.block_dim)
         return
-    ncu = shutil.which("ncu") or "/opt/nvidia/nsight-compute/ncu"
-    cmd = [ncu, "--clock-control", "none", "--kernel-name", "regex:simulate_fish", "--launch-skip", "1",
-           "--launch-count", "1", "--metrics", ",".join(METRICS.values()), "--csv", "--page", "raw",
-           sys.executable, __file__, "--fish", str(args.fish), "--substeps", str(args.substeps)]  # fmt: skip
+    found = sorted(glob.glob("/opt/nvidia/nsight-compute/*/ncu") + glob.glob("/usr/local/cuda*/bin/ncu"))
+    ncu = shutil.which("ncu") or (found[-1] if found else "ncu")
+    target = [sys.executable, __file__, "--fish", str(args.fish), "--substeps", str(args.substeps)]
+    if args.block_dim:
+        target += ["--block-dim", str(args.block_dim)]
+    select = ["--clock-control", "none", "--kernel-name", "regex:simulate_fish", "--launch-skip", "1",
+              "--launch-count", "1"]  # fmt: skip
+    cmd = [ncu, *select, "--metrics", ",".join(METRICS.values()), "--csv", "--page", "raw", *target]
     out = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ))
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith('"')]
     if not lines:
@@ -82,6 +92,11 @@ def main() -> None:
     if args.rate:
         print(f"at {args.rate:,.0f} fish-substeps/s: {flops * args.rate / 1e12:.2f} TFLOP/s = "
               f"{flops * args.rate / peak:.1%} of peak")  # fmt: skip
+    if args.sections:
+        names = ["LaunchStats", "Occupancy", "SpeedOfLight", "MemoryWorkloadAnalysis", "WarpStateStats"]
+        cmd = [ncu, *select, *(a for n in names for a in ("--section", n)), "--page", "details", *target]
+        out = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ))
+        print("\n".join(ln for ln in out.stdout.splitlines() if not ln.startswith("==PROF==")) or out.stderr[-3000:])
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ class XPBDSolver:
     plates and ``MUSCLE_CAPACITY`` (16) muscles per fish.
     """
 
-    def __init__(self, model: Model, iterations: int = 1):
+    def __init__(self, model: Model, iterations: int = 1, block_dim: int | None = None):
         if iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {iterations}")
         if model.plate_count > PLATE_CAPACITY or model.muscle_count > MUSCLE_CAPACITY:
@@ -41,6 +41,12 @@ class XPBDSolver:
             )
         self.model = model
         self.iterations = int(iterations)
+        #: CUDA threads per block of the fused launch (None: Warp's default, 256); ignored on
+        #: the CPU. Each value compiles its own module variant (``benchmarks/launch_config.py``).
+        self.block_dim = block_dim
+        #: CUDA blocks of the fused launch (0: enough for one thread per fish; fewer make each
+        #: thread loop over several fish). Ignored on the CPU.
+        self.max_blocks = 0
         d = model.device
         self._no_step = wp.zeros(1, dtype=int, device=d)
         self._no_fish = wp.zeros(1, dtype=float, device=d)
@@ -90,6 +96,8 @@ class XPBDSolver:
             ],
             outputs=[state_out.plate_q, state_out.plate_v, state_out.plate_w],
             device=m.device,
+            block_dim=self.block_dim if m.device.is_cuda else None,
+            max_blocks=self.max_blocks if m.device.is_cuda else 0,
         )
         if drive is not None:
             drive.advance(substeps)

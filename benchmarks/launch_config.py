@@ -1,0 +1,57 @@
+"""Open-loop fish-substeps/s of the fused kernel for several CUDA launch shapes, same run.
+
+    python benchmarks/launch_config.py --fish 65536 --block-dim 64 128 256 --max-blocks 0 264
+
+``--block-dim``: threads per block (each value is its own module variant, compiled once on
+first use). ``--max-blocks``: blocks in the grid (0: one thread per fish; fewer: a smaller,
+persistent grid in which each thread loops over several fish, which keeps fewer fish' local
+arrays resident at a time). The trajectories do not depend on either (one thread per fish):
+the script checks that every variant ends in the same state as the first, bit for bit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+
+import numpy as np
+import warp as wp
+from gpu_peers import timed  # benchmarks/gpu_peers.py
+
+import warpfish
+from warpfish.simulate import OpenLoopRun
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--device", default="cuda:0")
+    p.add_argument("--fish", type=int, nargs="+", default=[65536])
+    p.add_argument("--block-dim", type=int, nargs="+", default=[32, 64, 128, 256])
+    p.add_argument("--max-blocks", type=int, nargs="+", default=[0])
+    p.add_argument("--block", type=int, default=100, help="substeps per launch")
+    p.add_argument("--seconds", type=float, default=1.0)
+    args = p.parse_args()
+    wp.config.quiet = True
+    wp.init()
+    device = wp.get_device(args.device)
+    scene = warpfish.load_scene("fukumoto2009.toml")
+    print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")
+    print("| fish | block_dim | max_blocks | fish-substeps/s | same final state as the first |")
+    print("| ---: | ---: | ---: | ---: | --- |")
+    for n in args.fish:
+        reference = None
+        for bd in args.block_dim:
+            for mb in args.max_blocks:
+                model = warpfish.build_model(scene, n, device)
+                run = OpenLoopRun(model, scene)
+                run.solver.block_dim, run.solver.max_blocks = bd, mb
+                run.advance(args.block)
+                final = run.state.plate_q.numpy().copy()
+                same = "-" if reference is None else str(bool(np.array_equal(final, reference)))
+                reference = final if reference is None else reference
+                rate = n * timed(lambda run=run: run.advance(args.block), args.block, args.seconds, device)
+                print(f"| {n} | {bd} | {mb or '-'} | {rate:,.0f} | {same} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
