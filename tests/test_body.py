@@ -184,6 +184,24 @@ def test_one_launch_of_n_substeps_equals_n_single_substeps(device, make_scene):
     np.testing.assert_array_equal(fused_control.muscle_rest_length.numpy(), control.muscle_rest_length.numpy())
 
 
+def test_launch_shape_leaves_the_state_unchanged(device, make_scene):
+    """The CUDA launch shape (threads per block; a grid smaller than the fish count, in which
+    each thread loops over several fish) changes nothing: one thread still owns one fish at a
+    time. On the CPU both settings are ignored."""
+    scene = make_scene(drive={"waveform": "sine", "frequency": 3.0})
+    model = warpfish.build_model(scene, 300, device)
+    d, dt = scene["drive"], scene["solver"]["dt"]
+    finals = []
+    for block_dim, max_blocks in ((None, 0), (64, 2)):
+        solver = XPBDSolver(model, scene["solver"]["iterations"], block_dim=block_dim)
+        solver.max_blocks = max_blocks
+        state, drive = model.state(), OpenLoopDrive(model, "sine", d["frequency"], d["amplitude"], d["phase_lag"], dt)
+        solver.simulate(state, state, model.control(), dt, 20, drive)
+        finals.append(state.plate_q.numpy())
+    assert np.abs(finals[0] - model.state().plate_q.numpy()).max() > 1e-6  # it moved
+    np.testing.assert_array_equal(finals[0], finals[1])
+
+
 def test_solver_refuses_a_fish_larger_than_its_local_arrays(device):
     b = ModelBuilder()
     ident = np.array([0.0, 0.0, 0.0, 1.0])
