@@ -4,7 +4,7 @@
 
 ``--block-dim``: threads per block (each value is its own module variant, compiled once on
 first use). ``--max-blocks``: blocks in the grid (0: one thread per fish; fewer: a smaller,
-persistent grid in which each thread loops over several fish, which keeps fewer fish' local
+persistent grid in which each thread loops over several fish, which keeps fewer fishes' local
 arrays resident at a time). The trajectories do not depend on either (one thread per fish):
 the script checks that every variant ends in the same state as the first, bit for bit.
 """
@@ -42,8 +42,7 @@ def main() -> None:
         reference = None
         for bd in args.block_dim:
             for mb in args.max_blocks:
-                model = warpfish.build_model(scene, n, device)
-                run = OpenLoopRun(model, scene)
+                run = OpenLoopRun(warpfish.build_model(scene, n, device), scene)
                 run.solver.block_dim, run.solver.max_blocks = bd, mb
                 run.advance(args.block)
                 final = run.state.plate_q.numpy().copy()

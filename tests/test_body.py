@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import warp as wp
 from helpers import run, set_velocity
 
 import warpfish
@@ -184,22 +185,29 @@ def test_one_launch_of_n_substeps_equals_n_single_substeps(device, make_scene):
     np.testing.assert_array_equal(fused_control.muscle_rest_length.numpy(), control.muscle_rest_length.numpy())
 
 
-def test_launch_shape_leaves_the_state_unchanged(device, make_scene):
+@pytest.mark.skipif(wp.get_cuda_device_count() == 0, reason="the launch shape exists only on CUDA")
+def test_launch_shape_leaves_the_state_unchanged(make_scene):
     """The CUDA launch shape (threads per block; a grid smaller than the fish count, in which
     each thread loops over several fish) changes nothing: one thread still owns one fish at a
-    time. On the CPU both settings are ignored."""
+    time. (On the CPU both settings are ignored, so there is nothing to test there.)"""
     scene = make_scene(drive={"waveform": "sine", "frequency": 3.0})
-    model = warpfish.build_model(scene, 300, device)
+    model = warpfish.build_model(scene, 300, "cuda:0")
     d, dt = scene["drive"], scene["solver"]["dt"]
     finals = []
     for block_dim, max_blocks in ((None, 0), (64, 2)):
-        solver = XPBDSolver(model, scene["solver"]["iterations"], block_dim=block_dim)
-        solver.max_blocks = max_blocks
+        solver = XPBDSolver(model, scene["solver"]["iterations"], block_dim=block_dim, max_blocks=max_blocks)
         state, drive = model.state(), OpenLoopDrive(model, "sine", d["frequency"], d["amplitude"], d["phase_lag"], dt)
         solver.simulate(state, state, model.control(), dt, 20, drive)
         finals.append(state.plate_q.numpy())
     assert np.abs(finals[0] - model.state().plate_q.numpy()).max() > 1e-6  # it moved
     np.testing.assert_array_equal(finals[0], finals[1])
+
+
+def test_solver_refuses_a_launch_shape_that_is_not_one(device, make_scene):
+    model = warpfish.build_model(make_scene(), 1, device)
+    for bad in ({"block_dim": 0}, {"max_blocks": -1}):
+        with pytest.raises(ValueError, match="block_dim must be >= 1 and max_blocks >= 0"):
+            XPBDSolver(model, **bad)
 
 
 def test_solver_refuses_a_fish_larger_than_its_local_arrays(device):

@@ -31,9 +31,11 @@ class XPBDSolver:
     plates and ``MUSCLE_CAPACITY`` (16) muscles per fish.
     """
 
-    def __init__(self, model: Model, iterations: int = 1, block_dim: int | None = None):
+    def __init__(self, model: Model, iterations: int = 1, *, block_dim: int | None = None, max_blocks: int = 0):
         if iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {iterations}")
+        if (block_dim is not None and block_dim < 1) or max_blocks < 0:
+            raise ValueError(f"block_dim must be >= 1 and max_blocks >= 0, got {block_dim} and {max_blocks}")
         if model.plate_count > PLATE_CAPACITY or model.muscle_count > MUSCLE_CAPACITY:
             raise ValueError(
                 f"the solver holds at most {PLATE_CAPACITY} plates and {MUSCLE_CAPACITY} muscles per fish; "
@@ -41,12 +43,12 @@ class XPBDSolver:
             )
         self.model = model
         self.iterations = int(iterations)
-        #: CUDA threads per block of the fused launch (None: Warp's default, 256); ignored on
-        #: the CPU. Each value compiles its own module variant (``benchmarks/launch_config.py``).
+        # The CUDA launch shape (benchmarks/launch_config.py), ignored on the CPU; it never
+        # changes the result. block_dim: threads per block (None: Warp's default, 256; each
+        # value compiles its own module variant). max_blocks: blocks in the grid (0: one
+        # thread per fish; fewer: each thread loops over several fish).
         self.block_dim = block_dim
-        #: CUDA blocks of the fused launch (0: enough for one thread per fish; fewer make each
-        #: thread loop over several fish). Ignored on the CPU.
-        self.max_blocks = 0
+        self.max_blocks = int(max_blocks)
         d = model.device
         self._no_step = wp.zeros(1, dtype=int, device=d)
         self._no_fish = wp.zeros(1, dtype=float, device=d)
