@@ -5,6 +5,8 @@ the GPU's fp32 peak that a measured rate reaches.
     python benchmarks/flops.py --rate 2.0e8     # + fraction of peak at that fish-substeps/s
     python benchmarks/flops.py --ncu --sections # + Nsight Compute's launch, occupancy, memory
                                                 #   and warp-stall sections for the same launch
+    python benchmarks/flops.py --ptx            # no GPU needed: the kernel's sm_90 PTX, its
+                                                #   local-memory frame and local loads/stores
 
 One launch of ``simulate_fish`` (``--fish`` fish x ``--substeps`` substeps of the paper's
 open-loop scene) is profiled with the SASS instruction counters
@@ -21,9 +23,11 @@ import csv
 import glob
 import io
 import os
+import re
 import shutil
 import subprocess
 import sys
+import tempfile
 
 METRICS = {
     "fadd": "smsp__sass_thread_inst_executed_op_fadd_pred_on.sum",
@@ -34,7 +38,27 @@ METRICS = {
 PEAK_FP32 = {"H100": 66.9e12, "H200": 66.9e12}
 
 
-def run_kernel(fish: int, substeps: int, block_dim: int | None = None) -> None:
+def ptx_report(arch: int = 90) -> None:
+    """Compile ``warpfish.kernels.substep`` to PTX for ``sm_<arch>`` (Warp's NVRTC, no driver
+    needed) and print the local-memory frame of ``simulate_fish`` and its local loads/stores
+    (static instruction counts: the arrays a run-time index keeps out of registers)."""
+    import warp as wp
+    import warpfish.kernels.substep as substep
+
+    wp.config.quiet = True
+    wp.init()
+    with tempfile.TemporaryDirectory() as tmp:
+        (path,) = wp.compile_aot_module(substep, arch=arch, use_ptx=True, module_dir=tmp)
+        ptx = path.read_text()
+    if ptx.count(".entry") != 1:  # the module holds simulate_fish alone
+        sys.exit(f"expected one kernel in {path.name}, found {ptx.count('.entry')}")
+    frame = re.search(r"__local_depot\d+\[(\d+)\]", ptx)
+    print(f"simulate_fish, sm_{arch} PTX (Warp {wp.__version__}): local-memory frame "
+          f"{int(frame.group(1)) if frame else 0:,} bytes per thread, {ptx.count('ld.local'):,} ld.local and "
+          f"{ptx.count('st.local'):,} st.local instructions")  # fmt: skip
+
+
+def run_kernel(fish: int, substeps: int, block_dim: int | None = None, max_blocks: int = 0) -> None:
     import warp as wp
 
     import warpfish
@@ -44,7 +68,7 @@ def run_kernel(fish: int, substeps: int, block_dim: int | None = None) -> None:
     scene = warpfish.load_scene("fukumoto2009.toml")
     model = warpfish.build_model(scene, fish, "cuda:0")
     run = OpenLoopRun(model, scene, use_graph=False)
-    run.solver.block_dim = block_dim
+    run.solver.block_dim, run.solver.max_blocks = block_dim, max_blocks
     run.advance(substeps)  # compile + warm
     wp.synchronize()
     run.advance(substeps)  # the profiled launch (ncu --launch-skip 1)
@@ -60,15 +84,22 @@ def main() -> None:
     p.add_argument("--gpu", default="H100", choices=sorted(PEAK_FP32))
     p.add_argument("--sections", action="store_true", help="with --ncu: also print ncu's profile sections")
     p.add_argument("--block-dim", type=int, default=None, help="CUDA threads per block (default: Warp's)")
+    p.add_argument("--max-blocks", type=int, default=0, help="CUDA blocks (default 0: one thread per fish)")
+    p.add_argument("--ptx", action="store_true", help="print the kernel's local-memory use from its PTX (no GPU)")
     args = p.parse_args()
+    if args.ptx:
+        ptx_report()
+        return
     if not args.ncu:
-        run_kernel(args.fish, args.substeps, args.block_dim)
+        run_kernel(args.fish, args.substeps, args.block_dim, args.max_blocks)
         return
     found = sorted(glob.glob("/opt/nvidia/nsight-compute/*/ncu") + glob.glob("/usr/local/cuda*/bin/ncu"))
     ncu = shutil.which("ncu") or (found[-1] if found else "ncu")
     target = [sys.executable, __file__, "--fish", str(args.fish), "--substeps", str(args.substeps)]
     if args.block_dim:
         target += ["--block-dim", str(args.block_dim)]
+    if args.max_blocks:
+        target += ["--max-blocks", str(args.max_blocks)]
     select = ["--clock-control", "none", "--kernel-name", "regex:simulate_fish", "--launch-skip", "1",
               "--launch-count", "1"]  # fmt: skip
     cmd = [ncu, *select, "--metrics", ",".join(METRICS.values()), "--csv", "--page", "raw", *target]
