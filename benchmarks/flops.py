@@ -5,8 +5,9 @@ the GPU's fp32 peak that a measured rate reaches.
     python benchmarks/flops.py --rate 2.0e8     # + fraction of peak at that fish-substeps/s
     python benchmarks/flops.py --ncu --sections # + Nsight Compute's launch, occupancy, memory
                                                 #   and warp-stall sections for the same launch
-    python benchmarks/flops.py --ptx            # no GPU needed: the kernel's sm_90 PTX, its
-                                                #   local-memory frame and local loads/stores
+    python benchmarks/flops.py --ptx            # no GPU needed: the kernels' sm_90 PTX, their
+                                                #   local-memory frames and local loads/stores
+    python benchmarks/flops.py --ncu --kernel lanes   # the same count for the lanes kernel
 
 One launch of ``simulate_fish`` (``--fish`` fish x ``--substeps`` substeps of the paper's
 open-loop scene) is profiled with the SASS instruction counters
@@ -39,26 +40,31 @@ PEAK_FP32 = {"H100": 66.9e12, "H200": 66.9e12}
 
 
 def ptx_report(arch: int = 90) -> None:
-    """Compile ``warpfish.kernels.substep`` to PTX for ``sm_<arch>`` (Warp's NVRTC, no driver
-    needed) and print the local-memory frame of ``simulate_fish`` and its local loads/stores
-    (static instruction counts: the arrays a run-time index keeps out of registers)."""
+    """Compile the two substep kernels' modules to PTX for ``sm_<arch>`` (Warp's NVRTC, no
+    driver needed) and print each kernel's local-memory frame, its local loads/stores (static
+    instruction counts: the arrays a run-time index keeps out of registers) and its block
+    barriers."""
     import warp as wp
     import warpfish.kernels.substep as substep
+    import warpfish.kernels.substep_lanes as substep_lanes
 
     wp.config.quiet = True
     wp.init()
-    with tempfile.TemporaryDirectory() as tmp:
-        (path,) = wp.compile_aot_module(substep, arch=arch, use_ptx=True, module_dir=tmp)
-        ptx = path.read_text()
-    if ptx.count(".entry") != 1:  # the module holds simulate_fish alone
-        sys.exit(f"expected one kernel in {path.name}, found {ptx.count('.entry')}")
-    frame = re.search(r"__local_depot\d+\[(\d+)\]", ptx)
-    print(f"simulate_fish, sm_{arch} PTX (Warp {wp.__version__}): local-memory frame "
-          f"{int(frame.group(1)) if frame else 0:,} bytes per thread, {ptx.count('ld.local'):,} ld.local and "
-          f"{ptx.count('st.local'):,} st.local instructions")  # fmt: skip
+    for name, module in (("simulate_fish", substep), ("simulate_fish_lanes", substep_lanes)):
+        with tempfile.TemporaryDirectory() as tmp:
+            (path,) = wp.compile_aot_module(module, arch=arch, use_ptx=True, module_dir=tmp)
+            ptx = path.read_text()
+        if ptx.count(".entry") != 1:  # each module holds its kernel alone
+            sys.exit(f"expected one kernel in {path.name}, found {ptx.count('.entry')}")
+        frame = re.search(r"__local_depot\d+\[(\d+)\]", ptx)
+        print(f"{name}, sm_{arch} PTX (Warp {wp.__version__}): local-memory frame "
+              f"{int(frame.group(1)) if frame else 0:,} bytes per thread, {ptx.count('ld.local'):,} ld.local and "
+              f"{ptx.count('st.local'):,} st.local instructions, {ptx.count('bar.sync'):,} bar.sync")  # fmt: skip
 
 
-def run_kernel(fish: int, substeps: int, block_dim: int | None = None, max_blocks: int = 0) -> None:
+def run_kernel(
+    fish: int, substeps: int, block_dim: int | None = None, max_blocks: int = 0, kernel: str = "fish"
+) -> None:
     import warp as wp
 
     import warpfish
@@ -66,6 +72,8 @@ def run_kernel(fish: int, substeps: int, block_dim: int | None = None, max_block
 
     wp.config.quiet = True
     scene = warpfish.load_scene("fukumoto2009.toml")
+    if kernel == "lanes":
+        scene = scene.replace("solver", kernel="lanes", joint_order="red_black")
     model = warpfish.build_model(scene, fish, "cuda:0")
     run = OpenLoopRun(model, scene, use_graph=False)
     run.solver.block_dim, run.solver.max_blocks = block_dim, max_blocks
@@ -85,13 +93,14 @@ def main() -> None:
     p.add_argument("--sections", action="store_true", help="with --ncu: also print ncu's profile sections")
     p.add_argument("--block-dim", type=int, default=None, help="CUDA threads per block (default: Warp's)")
     p.add_argument("--max-blocks", type=int, default=0, help="CUDA blocks (default 0: one thread per fish)")
-    p.add_argument("--ptx", action="store_true", help="print the kernel's local-memory use from its PTX (no GPU)")
+    p.add_argument("--ptx", action="store_true", help="print the kernels' local-memory use from their PTX (no GPU)")
+    p.add_argument("--kernel", default="fish", choices=("fish", "lanes"), help="the solver kernel to profile")
     args = p.parse_args()
     if args.ptx:
         ptx_report()
         return
     if not args.ncu:
-        run_kernel(args.fish, args.substeps, args.block_dim, args.max_blocks)
+        run_kernel(args.fish, args.substeps, args.block_dim, args.max_blocks, args.kernel)
         return
     found = sorted(glob.glob("/opt/nvidia/nsight-compute/*/ncu") + glob.glob("/usr/local/cuda*/bin/ncu"))
     ncu = shutil.which("ncu") or (found[-1] if found else "ncu")
@@ -100,6 +109,7 @@ def main() -> None:
         target += ["--block-dim", str(args.block_dim)]
     if args.max_blocks:
         target += ["--max-blocks", str(args.max_blocks)]
+    target += ["--kernel", args.kernel]
     select = ["--clock-control", "none", "--kernel-name", "regex:simulate_fish", "--launch-skip", "1",
               "--launch-count", "1"]  # fmt: skip
     cmd = [ncu, *select, "--metrics", ",".join(METRICS.values()), "--csv", "--page", "raw", *target]
@@ -112,7 +122,7 @@ def main() -> None:
     counts = {k: float(str(row[m]).replace(",", "")) for k, m in METRICS.items()}
     n = args.fish * args.substeps
     flops = (counts["fadd"] + counts["fmul"] + 2 * counts["ffma"]) / n
-    print(f"simulate_fish, {args.fish} fish x {args.substeps} substeps (paper scene, 8 passes):")
+    print(f"kernel {args.kernel}, {args.fish} fish x {args.substeps} substeps (paper scene, 8 passes):")
     print("| per fish-substep | fadd | fmul | ffma | FLOPs (fadd + fmul + 2 ffma) | MUFU instructions (warp) |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     print(f"| count | {counts['fadd'] / n:,.0f} | {counts['fmul'] / n:,.0f} | {counts['ffma'] / n:,.0f} | "

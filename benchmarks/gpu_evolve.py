@@ -29,9 +29,13 @@ def main() -> None:
     p.add_argument("--out", default="runs/gpu")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override an [evolution] key, e.g. --set strategy=openai_es --set elite=64")  # fmt: skip
+    p.add_argument("--kernel", default="fish", choices=("fish", "lanes"),
+                   help="the solver kernel; lanes also sets joint_order red_black")  # fmt: skip
     args = p.parse_args()
     wp.config.quiet = True
     scene = warpfish.load_scene(args.scene)
+    if args.kernel == "lanes":
+        scene = scene.replace("solver", kernel="lanes", joint_order="red_black")
     if args.set:
         import json
 

@@ -103,15 +103,21 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=2.0)
     p.add_argument("--no-mujoco-warp", action="store_true")
     p.add_argument("--million", action="store_true", help="also run 2^20 fish and report bytes per fish")
+    p.add_argument("--kernel", default="fish", choices=("fish", "lanes"),
+                   help="warpfish's solver kernel; lanes also sets joint_order red_black")  # fmt: skip
     args = p.parse_args()
     wp.config.quiet = True
     wp.init()
     device = wp.get_device(args.device)
     body = warpfish.load_scene("fukumoto2009.toml")
     evo = warpfish.load_scene("light_seek.toml")
+    if args.kernel == "lanes":
+        body = body.replace("solver", kernel="lanes", joint_order="red_black")
+        evo = evo.replace("solver", kernel="lanes", joint_order="red_black")
     print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")
     print(
-        f"open-loop: {body.path}, dt {body['solver']['dt'] * 1e3:g} ms, {body['solver']['iterations']} passes; "
+        f"kernel {args.kernel}; open-loop: {body.path}, dt {body['solver']['dt'] * 1e3:g} ms, "
+        f"{body['solver']['iterations']} passes; "
         f"brain: {evo.path}, dt {evo['solver']['dt'] * 1e3:g} ms, {evo['solver']['iterations']} passes"
     )
     print("| fish | warpfish open-loop fish-substeps/s | warpfish brain fish-substeps/s | MuJoCo Warp fish-steps/s "

@@ -1,12 +1,14 @@
 """Open-loop fish-substeps/s of the fused kernel for several CUDA launch shapes, same run.
 
     python benchmarks/launch_config.py --fish 65536 --block-dim 64 128 256 --max-blocks 0 264
+    python benchmarks/launch_config.py --fish 65536 --kernel lanes --block-dim 32 64 96 128
 
 ``--block-dim``: threads per block (each value is its own module variant, compiled once on
 first use). ``--max-blocks``: blocks in the grid (0: one thread per fish; fewer: a smaller,
 persistent grid in which each thread loops over several fish, which keeps fewer fishes' local
-arrays resident at a time). The trajectories do not depend on either (one thread per fish):
-the script checks that every variant ends in the same state as the first, bit for bit.
+arrays resident at a time). The trajectories do not depend on either (one thread per fish;
+with ``--kernel lanes``, each item on its own lane): the script checks that every variant
+ends in the same state as the first, bit for bit.
 """
 
 from __future__ import annotations
@@ -30,12 +32,17 @@ def main() -> None:
     p.add_argument("--max-blocks", type=int, nargs="+", default=[0])
     p.add_argument("--block", type=int, default=100, help="substeps per launch")
     p.add_argument("--seconds", type=float, default=1.0)
+    p.add_argument("--kernel", default="fish", choices=("fish", "lanes"),
+                   help="the solver kernel; lanes also sets joint_order red_black (max_blocks: fish only)")  # fmt: skip
     args = p.parse_args()
     wp.config.quiet = True
     wp.init()
     device = wp.get_device(args.device)
     scene = warpfish.load_scene("fukumoto2009.toml")
+    if args.kernel == "lanes":
+        scene = scene.replace("solver", kernel="lanes", joint_order="red_black")
     print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")
+    print(f"kernel {args.kernel}, joint order {scene['solver']['joint_order']}")
     print("| fish | block_dim | max_blocks | fish-substeps/s | same final state as the first |")
     print("| ---: | ---: | ---: | ---: | --- |")
     for n in args.fish:

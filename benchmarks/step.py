@@ -3,6 +3,7 @@
     python benchmarks/step.py --device cpu --fish 1 64 1024
     python benchmarks/step.py --device cpu --fish 1024 --processes 2    # both cores
     python benchmarks/step.py --device cuda --fish 1024 4096 16384 65536 --no-mujoco
+    python benchmarks/step.py --device cuda --fish 65536 --no-mujoco --kernel lanes
 
 Every substep is the full model: open-loop drive of 8 muscles, 12 plates with gravity,
 buoyancy, muscles, hinges and implicit drag at 4 x 2 quadrature points, then the XPBD joint
@@ -64,29 +65,31 @@ def warpfish_rate(scene, fish: int, device: str, min_seconds: float, block: int 
 
 
 def _worker(args) -> float:
-    scene_path, iterations, fish, device, seconds, barrier = args
+    scene_path, iterations, kernel, fish, device, seconds, barrier = args
     wp.config.quiet = True
-    scene = _scene(scene_path, iterations)
+    scene = _scene(scene_path, iterations, kernel)
     barrier.wait()
     return warpfish_rate(scene, fish, device, seconds)[0]
 
 
-def _scene(path: str, iterations: int | None):
+def _scene(path: str, iterations: int | None, kernel: str = "fish"):
     scene = warpfish.load_scene(path)
     if iterations is not None:
-        values = {k: dict(v) for k, v in scene.values.items()}
-        values["solver"]["iterations"] = iterations
-        scene = warpfish.scene_from_dict(values, f"{path} (iterations {iterations})")
+        scene = scene.replace("solver", iterations=iterations)
+    if kernel == "lanes":
+        scene = scene.replace("solver", kernel="lanes", joint_order="red_black")
     return scene
 
 
-def parallel_rate(scene_path: str, iterations, fish: int, device: str, seconds: float, processes: int) -> float:
+def parallel_rate(
+    scene_path: str, iterations, kernel: str, fish: int, device: str, seconds: float, processes: int
+) -> float:
     """Summed fish-substeps/s of ``processes`` processes, each with ``fish // processes`` fish."""
     ctx = mp.get_context("spawn")
     with ctx.Manager() as manager:
         barrier = manager.Barrier(processes)
         with ctx.Pool(processes) as pool:
-            job = (scene_path, iterations, fish // processes, device, seconds, barrier)
+            job = (scene_path, iterations, kernel, fish // processes, device, seconds, barrier)
             return float(sum(pool.map(_worker, [job] * processes)))
 
 
@@ -99,11 +102,13 @@ def main() -> None:
     p.add_argument("--no-mujoco", action="store_true", help="skip the MuJoCo C comparison")
     p.add_argument("--iterations", type=int, default=None, help="XPBD passes per substep (default: the scene's)")
     p.add_argument("--processes", type=int, default=1, help="split the fish over N processes (CPU cores)")
+    p.add_argument("--kernel", default="fish", choices=("fish", "lanes"),
+                   help="the solver kernel; lanes also sets joint_order red_black")  # fmt: skip
     args = p.parse_args()
 
     wp.config.quiet = True
     wp.init()
-    scene = _scene(args.scene, args.iterations)
+    scene = _scene(args.scene, args.iterations, args.kernel)
     dt = scene["solver"]["dt"]
     mj = None
     if not args.no_mujoco:
@@ -118,7 +123,8 @@ def main() -> None:
     print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}")
     print(
         f"device: {args.device} = {device_name(args.device)}; scene {scene.path}, dt {dt * 1e3:g} ms, "
-        f"{scene['solver']['iterations']} joint passes"
+        f"{scene['solver']['iterations']} joint passes ({scene['solver']['joint_order']}), "
+        f"kernel {scene['solver']['kernel']}"
     )
     if mj is not None:
         print(f"MuJoCo C {mujoco_fish.mujoco.__version__} (1 core, implicitfast, dt 1 ms, fluid on): {mj:,.0f} steps/s")
@@ -134,7 +140,8 @@ def main() -> None:
     print(rule)
     for n in args.fish:
         if cores > 1:
-            rate, steps = parallel_rate(args.scene, args.iterations, n, args.device, args.seconds, cores), "-"
+            rate = parallel_rate(args.scene, args.iterations, args.kernel, n, args.device, args.seconds, cores)
+            steps = "-"
         else:
             rate, steps = warpfish_rate(scene, n, args.device, args.seconds)
         row = f"| {n} | {steps} | {rate:,.0f} | {rate * dt:,.1f} |"

@@ -14,6 +14,8 @@ wp.set_module_options({"enable_backward": False})
 
 JOINT_FIXED = wp.constant(0)  # ``joint_type`` values, as in :data:`warpfish.model.JOINT_FIXED`
 JOINT_HINGE = wp.constant(1)
+JOINT_ORDER_LOOP = wp.constant(0)  # Gauss-Seidel order of the joint passes (``[solver] joint_order``)
+JOINT_ORDER_RED_BLACK = wp.constant(1)
 
 
 @wp.struct

@@ -6,7 +6,7 @@
   poses and velocities at its start: gravity at the centre of mass, buoyancy at the centre of
   buoyancy, the spring muscles (equal and opposite on their two anchors), hinge elasticity and
   damping (equal and opposite on the two plates);
-- :func:`predict_plate` applies them over ``dt`` in the plate frame (the plate's mass and
+- :func:`predict_plate` applies them to one plate over ``dt`` in the plate frame (the plate's mass and
   inertia plus the water's added mass and inertia; gyroscopic torque included), then the
   implicit water drag (:mod:`.hydrodynamics`), and predicts the pose ``x' = x + dt v'``, ``q' = q + dt/2 [w', 0] q``.
 
@@ -34,6 +34,50 @@ MuscleScalar = wp.fixedarray(dtype=float, shape=(MUSCLE_CAPACITY,))
 
 
 @wp.func
+def plate_weight(m: FishModel, i: int, qi: wp.quat):
+    """Gravity and buoyancy on plate ``i`` at orientation ``qi``: force (N) and torque about
+    the centre of mass (N m), world frame."""
+    fi = m.gravity * m.plate_mass[i]
+    ti = wp.vec3(0.0)
+    if m.water_enabled != 0:
+        fb = buoyancy_force(m.plate_volume[i], m.water_density, m.gravity)
+        fi += fb
+        ti += wp.cross(wp.quat_rotate(qi, m.plate_cob[i]), fb)
+    return fi, ti
+
+
+@wp.func
+def muscle_load(
+    m: FishModel,
+    mu: int,
+    rest_length: float,
+    xa: wp.vec3,
+    qa: wp.quat,
+    va: wp.vec3,
+    wa: wp.vec3,
+    xb: wp.vec3,
+    qb: wp.quat,
+    vb: wp.vec3,
+    wb: wp.vec3,
+):
+    """Muscle ``mu`` between its plates ``a`` and ``b`` (poses and velocities given): the
+    force ``fa`` (N, world) on its anchor on ``a`` (``b``'s is ``-fa``) and the two world
+    levers ``ra``, ``rb`` (m) from the plates' centres of mass to the anchors."""
+    ra = wp.quat_rotate(qa, m.muscle_anchor_a[mu])
+    rb = wp.quat_rotate(qb, m.muscle_anchor_b[mu])
+    fa = muscle_force(
+        xa + ra,
+        va + wp.cross(wa, ra),
+        xb + rb,
+        vb + wp.cross(wb, rb),
+        rest_length,
+        m.muscle_stiffness[mu],
+        m.muscle_damping[mu],
+    )
+    return fa, ra, rb
+
+
+@wp.func
 def accumulate_loads(
     m: FishModel,
     rest_length: MuscleScalar,
@@ -44,30 +88,18 @@ def accumulate_loads(
     force: PlateVec,
     torque: PlateVec,
 ):
-    """Force (N) and torque about the centre of mass (N m), world frame, on every plate."""
+    """Force (N) and torque about the centre of mass (N m), world frame, on every plate.
+
+    Each plate's sum runs in a fixed order (its weight, then the muscles, then the hinges, each
+    in index order), the order in which :mod:`.substep_lanes` sums a plate's loads too."""
     for i in range(m.plate_mass.shape[0]):
-        fi = m.gravity * m.plate_mass[i]
-        ti = wp.vec3(0.0)
-        if m.water_enabled != 0:
-            fb = buoyancy_force(m.plate_volume[i], m.water_density, m.gravity)
-            fi += fb
-            ti += wp.cross(wp.quat_rotate(q[i], m.plate_cob[i]), fb)
+        fi, ti = plate_weight(m, i, q[i])
         force[i] = fi
         torque[i] = ti
     for mu in range(m.muscle_plate_a.shape[0]):
         a = m.muscle_plate_a[mu]
         b = m.muscle_plate_b[mu]
-        ra = wp.quat_rotate(q[a], m.muscle_anchor_a[mu])
-        rb = wp.quat_rotate(q[b], m.muscle_anchor_b[mu])
-        fa = muscle_force(
-            x[a] + ra,
-            v[a] + wp.cross(w[a], ra),
-            x[b] + rb,
-            v[b] + wp.cross(w[b], rb),
-            rest_length[mu],
-            m.muscle_stiffness[mu],
-            m.muscle_damping[mu],
-        )
+        fa, ra, rb = muscle_load(m, mu, rest_length[mu], x[a], q[a], v[a], w[a], x[b], q[b], v[b], w[b])
         force[a] = force[a] + fa
         torque[a] = torque[a] + wp.cross(ra, fa)
         force[b] = force[b] - fa
@@ -91,33 +123,29 @@ def predict_plate(
     dt: float,
     force: wp.vec3,
     torque: wp.vec3,
-    x: PlateVec,
-    q: PlateQuat,
-    v: PlateVec,
-    w: PlateVec,
+    xi: wp.vec3,
+    qi: wp.quat,
+    vi: wp.vec3,
+    wi: wp.vec3,
 ):
-    """Velocity update of plate ``i`` under ``force`` / ``torque`` and the water, then its
-    predicted pose; overwrites ``x, q, v, w`` [i].
+    """Velocity update of plate ``i`` (pose ``xi, qi``, velocities ``vi, wi``) under ``force``
+    / ``torque`` and the water, then its predicted pose; returns the new ``x, q, v, w``.
 
     ``m.plate_inv_mass`` / ``m.plate_inertia`` / ``m.plate_inv_inertia`` are the body's (added
     mass included): the added mass is part of the mass matrix the update divides by, which is the
     implicit treatment of the reaction ``-m_a dv_n/dt`` (stable however large ``m_a / m``).
     """
-    qi = q[i]
     inv_m = m.plate_inv_mass[i]
     inv_I = m.plate_inv_inertia[i]
-    vi = v[i] + world_inv_mass_mul(qi, inv_m * dt, force)
-    wl = wp.quat_rotate_inv(qi, w[i])
+    vn = vi + world_inv_mass_mul(qi, inv_m * dt, force)
+    wl = wp.quat_rotate_inv(qi, wi)
     tl = wp.quat_rotate_inv(qi, torque)
     wl = wl + inv_I @ (tl - wp.cross(wl, m.plate_inertia[i] @ wl)) * dt
     if m.water_enabled != 0:  # implicit drag in the plate frame, relative to the current
-        vl = wp.quat_rotate_inv(qi, vi - m.water_current)
+        vl = wp.quat_rotate_inv(qi, vn - m.water_current)
         fc = 0.5 * m.water_density * m.water_friction_coefficient * m.plate_friction_area[i]
         pc = 0.5 * m.water_density * m.water_drag_coefficient
         vl, wl = implicit_plate_drag(vl, wl, inv_m, inv_I, m.drag_point, m.drag_area, i, pc, fc, dt)
-        vi = wp.quat_rotate(qi, vl) + m.water_current
-    wi = wp.quat_rotate(qi, wl)
-    x[i] = x[i] + vi * dt
-    q[i] = integrate_rotation(qi, wi, dt)
-    v[i] = vi
-    w[i] = wi
+        vn = wp.quat_rotate(qi, vl) + m.water_current
+    wn = wp.quat_rotate(qi, wl)
+    return xi + vn * dt, integrate_rotation(qi, wn, dt), vn, wn

@@ -9,14 +9,19 @@ Gauss-Seidel pass each, the joint error falls as dt^2 while the cost stays linea
 joint count; compliance is zero (rigid joints); hinge elasticity is an explicit torque
 (:mod:`.hinges`).
 
-:func:`project_joints` walks the joints of one fish in order (Gauss-Seidel round the loop) on
-its thread's local copy of the plates, so no two threads ever touch the same plate and the
-result is deterministic.
+:func:`project_joints` walks the joints of one fish (Gauss-Seidel) on its thread's local copy
+of the plates, so no two threads ever touch the same plate and the result is deterministic.
+Two orders (``[solver] joint_order``): ``loop``, joint by joint round the fish's loop, and
+``red_black``, the even joints first, then the odd ones. The joints are numbered round the
+loop (joint ``j`` and ``j + 1`` share a plate), so on a loop of even length no two even joints
+share a plate, nor do two odd ones: each half-pass is a set of independent projections, which
+:mod:`.substep_lanes` runs in parallel. Both orders are Gauss-Seidel, with the same
+convergence in dt.
 """
 
 import warp as wp
 
-from .fish_model import JOINT_HINGE, FishModel
+from .fish_model import JOINT_HINGE, JOINT_ORDER_RED_BLACK, FishModel
 from .integrate import PLATE_CAPACITY, PlateQuat, PlateVec
 from .rigid import generalized_inv_mass, rotate_by_impulse, world_inv_inertia, world_inv_mass_mul
 
@@ -75,18 +80,75 @@ def rotation_error(qp: wp.quat, qc: wp.quat, joint_type: int, rel_rest: wp.quat,
 
 
 @wp.func
+def project_joint(
+    m: FishModel,
+    j: int,
+    inv_dt: float,
+    xp: wp.vec3,
+    qp: wp.quat,
+    xc: wp.vec3,
+    qc: wp.quat,
+    inv_Ip: wp.mat33,
+    inv_Ic: wp.mat33,
+):
+    """One XPBD projection of joint ``j`` between its parent (pose ``xp, qp``) and child
+    (``xc, qc``), ``inv_I*`` their world inverse inertia tensors: the anchors are brought
+    together, then the orientations (hinge: axes aligned; fixed: relative rotation at rest).
+
+    Returns the corrected poses ``xp, qp, xc, qc`` and the velocity corrections
+    ``dvp, dvc, dwp, dwc`` (m/s, rad/s, world): each correction's displacement / dt."""
+    # anchors coincide
+    rp = wp.quat_rotate(qp, m.joint_anchor_parent[j])
+    rc = wp.quat_rotate(qc, m.joint_anchor_child[j])
+    inv_mp = m.plate_inv_mass[m.joint_parent[j]]
+    inv_mc = m.plate_inv_mass[m.joint_child[j]]
+    p = positional_impulse(xp, qp, xc, qc, rp, rc, inv_mp, inv_mc, inv_Ip, inv_Ic)
+    dxc = world_inv_mass_mul(qc, inv_mc, p)
+    dxp = -world_inv_mass_mul(qp, inv_mp, p)
+    dphic = inv_Ic @ wp.cross(rc, p)
+    dphip = -(inv_Ip @ wp.cross(rp, p))
+    xc = xc + dxc
+    xp = xp + dxp
+    qc = rotate_by_impulse(qc, dphic)
+    qp = rotate_by_impulse(qp, dphip)
+    # orientations
+    dphi = rotation_error(qp, qc, m.joint_type[j], m.joint_rel_rest[j], m.joint_axis_parent[j], m.joint_axis_child[j])
+    pa = angular_impulse(dphi, inv_Ip, inv_Ic)
+    dac = inv_Ic @ pa
+    dap = -(inv_Ip @ pa)
+    qc = rotate_by_impulse(qc, dac)
+    qp = rotate_by_impulse(qp, dap)
+    # XPBD velocity update v = (x - x_prev) / dt, accumulated correction by correction
+    # (the same in exact arithmetic, but free of the float32 rounding of x / dt)
+    return xp, qp, xc, qc, dxp * inv_dt, dxc * inv_dt, (dphip + dap) * inv_dt, (dphic + dac) * inv_dt
+
+
+@wp.func
+def joint_in_order(k: int, n_joints: int, joint_order: int) -> int:
+    """The joint projected ``k``-th in a pass: ``k`` itself (``JOINT_ORDER_LOOP``), or, for
+    ``JOINT_ORDER_RED_BLACK``, the even joints first (0, 2, 4, ...), then the odd ones."""
+    if joint_order == JOINT_ORDER_RED_BLACK:
+        half = (n_joints + 1) // 2
+        if k < half:
+            return 2 * k
+        return 2 * (k - half) + 1
+    return k
+
+
+@wp.func
 def project_joints(
     m: FishModel,
     iterations: int,
+    joint_order: int,
     dt: float,
     x: PlateVec,
     q: PlateQuat,
     v: PlateVec,
     w: PlateVec,
 ):
-    """``iterations`` Gauss-Seidel passes over the joints of one fish: predicted poses
-    ``x, q`` in, projected ones out; each correction also corrects ``v, w`` by its
-    displacement / dt (the XPBD velocity update).
+    """``iterations`` Gauss-Seidel passes over the joints of one fish, in ``joint_order``
+    (:func:`joint_in_order`): predicted poses ``x, q`` in, projected ones out; each correction
+    also corrects ``v, w`` by its displacement / dt (the XPBD velocity update).
 
     The world inverse inertia tensors ``R I^-1 R^T`` are taken at the predicted orientations,
     once per substep, and held through the passes (the corrections turn a plate by far less
@@ -95,48 +157,20 @@ def project_joints(
     inv_I_world = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     for i in range(m.plate_inv_inertia.shape[0]):
         inv_I_world[i] = world_inv_inertia(q[i], m.plate_inv_inertia[i])
+    n_joints = m.joint_type.shape[0]
     for _it in range(iterations):
-        for j in range(m.joint_type.shape[0]):
+        for k in range(n_joints):
+            j = joint_in_order(k, n_joints, joint_order)
             par = m.joint_parent[j]
             chi = m.joint_child[j]
-            xp = x[par]
-            qp = q[par]
-            xc = x[chi]
-            qc = q[chi]
-            inv_mp = m.plate_inv_mass[par]
-            inv_mc = m.plate_inv_mass[chi]
-            inv_Ip = inv_I_world[par]
-            inv_Ic = inv_I_world[chi]
-
-            # anchors coincide
-            rp = wp.quat_rotate(qp, m.joint_anchor_parent[j])
-            rc = wp.quat_rotate(qc, m.joint_anchor_child[j])
-            p = positional_impulse(xp, qp, xc, qc, rp, rc, inv_mp, inv_mc, inv_Ip, inv_Ic)
-            dxc = world_inv_mass_mul(qc, inv_mc, p)
-            dxp = -world_inv_mass_mul(qp, inv_mp, p)
-            dphic = inv_Ic @ wp.cross(rc, p)
-            dphip = -(inv_Ip @ wp.cross(rp, p))
-            xc = xc + dxc
-            xp = xp + dxp
-            qc = rotate_by_impulse(qc, dphic)
-            qp = rotate_by_impulse(qp, dphip)
-            # orientations (hinge: axes aligned; fixed: relative rotation at rest)
-            dphi = rotation_error(
-                qp, qc, m.joint_type[j], m.joint_rel_rest[j], m.joint_axis_parent[j], m.joint_axis_child[j]
+            xp, qp, xc, qc, dvp, dvc, dwp, dwc = project_joint(
+                m, j, inv_dt, x[par], q[par], x[chi], q[chi], inv_I_world[par], inv_I_world[chi]
             )
-            pa = angular_impulse(dphi, inv_Ip, inv_Ic)
-            dac = inv_Ic @ pa
-            dap = -(inv_Ip @ pa)
-            qc = rotate_by_impulse(qc, dac)
-            qp = rotate_by_impulse(qp, dap)
-
-            # XPBD velocity update v = (x - x_prev) / dt, accumulated correction by correction
-            # (the same in exact arithmetic, but free of the float32 rounding of x / dt)
             x[par] = xp
             q[par] = qp
             x[chi] = xc
             q[chi] = qc
-            v[par] = v[par] + dxp * inv_dt
-            v[chi] = v[chi] + dxc * inv_dt
-            w[par] = w[par] + (dphip + dap) * inv_dt
-            w[chi] = w[chi] + (dphic + dac) * inv_dt
+            v[par] = v[par] + dvp
+            v[chi] = v[chi] + dvc
+            w[par] = w[par] + dwp
+            w[chi] = w[chi] + dwc

@@ -35,6 +35,7 @@ def simulate_fish(
     dt: float,
     substeps: int,
     iterations: int,
+    joint_order: int,
     # drive in (drive_waveform < 0: no drive, rest lengths from the control)
     drive_waveform: int,
     drive_step: wp.array(dtype=int),
@@ -91,8 +92,12 @@ def simulate_fish(
                 )
         accumulate_loads(m, rest, x, q, v, w, force, torque)
         for i in range(n_plates):
-            predict_plate(i, m, dt, force[i], torque[i], x, q, v, w)
-        project_joints(m, iterations, dt, x, q, v, w)
+            xi, qi, vi, wi = predict_plate(i, m, dt, force[i], torque[i], x[i], q[i], v[i], w[i])
+            x[i] = xi
+            q[i] = qi
+            v[i] = vi
+            w[i] = wi
+        project_joints(m, iterations, joint_order, dt, x, q, v, w)
 
     for i in range(n_plates):
         plate_q_out[fish_id, i] = wp.transform(x[i], q[i])

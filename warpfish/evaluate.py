@@ -141,7 +141,7 @@ class Evaluator:
         self.config = self.brain.config
         sol = self.scene["solver"]
         self.dt = float(sol["dt"])
-        self.solver = XPBDSolver(self.model, sol["iterations"])
+        self.solver = XPBDSolver.from_scene(self.model, self.scene)
         self.substeps = max(1, int(round(self.brain.control_dt / self.dt)))
         self.control_steps = int(round(self.scene["evolution"]["episode_seconds"] * self.config.control_rate))
         self.initial = self.model.state()

@@ -151,6 +151,22 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "solver": {
         "dt": Field("float", 0.0005, "s", "physics substep (one XPBD substep per dt)", _pos),
         "iterations": Field("int", 8, "-", "XPBD Gauss-Seidel passes over the joints per substep", _at_least_one),
+        "joint_order": Field(
+            "str",
+            "loop",
+            "-",
+            "order of the joints in a pass: loop (round the fish's loop) or red_black (even joints, then odd; "
+            "the same convergence in dt, and each half-pass runs in parallel under kernel lanes)",
+            choices=("loop", "red_black"),
+        ),
+        "kernel": Field(
+            "str",
+            "fish",
+            "-",
+            "fish (one thread per fish) or lanes (a block of threads per 16 fish, plates in shared memory; "
+            "needs joint_order red_black); the result does not depend on it",
+            choices=("fish", "lanes"),
+        ),
     },
     "drive": {
         "waveform": Field(
@@ -300,6 +316,14 @@ class Scene:
     def error(self, section: str, key: str, msg: str) -> SceneError:
         return SceneError(f"{self.path}: [{section}] {key}: {msg}")
 
+    def replace(self, section: str, **values: Any) -> Scene:
+        """A copy with ``[section]`` keys set to ``values``, validated like a file (its path
+        says what changed, e.g. ``fukumoto2009.toml ([solver] kernel = 'lanes')``)."""
+        data = {k: dict(v) for k, v in self.values.items()}
+        data[section].update(values)
+        changes = ", ".join(f"{k} = {v!r}" for k, v in values.items())
+        return scene_from_dict(data, f"{self.path} ([{section}] {changes})")
+
 
 def _coerce(f: Field, v: Any, where: str) -> Any:
     def bad(msg: str) -> SceneError:
@@ -408,6 +432,9 @@ def _cross_checks(scene: Scene) -> None:
             raise scene.error("muscles", "pair_plates", f"plate index {p} out of range (0..{n - 1})")
         if i and p <= pairs[i - 1]:
             raise scene.error("muscles", "pair_plates", "must be strictly increasing (head to tail)")
+    solver = scene["solver"]
+    if solver["kernel"] == "lanes" and solver["joint_order"] != "red_black":
+        raise scene.error("solver", "kernel", f'lanes needs joint_order = "red_black", got {solver["joint_order"]!r}')
 
 
 def load_scene(path: str | Path) -> Scene:

@@ -121,7 +121,7 @@ class OpenLoopRun:
             d["phase_lag"] if phase_lag is None else phase_lag,
             self.dt,
         )
-        self.solver = XPBDSolver(model, scene["solver"]["iterations"])
+        self.solver = XPBDSolver.from_scene(model, scene)
         self.state = model.state() if state is None else state
         self.control = model.control()
         self.graphs = GraphCache(model.device, use_graph)
