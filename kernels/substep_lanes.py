@@ -9,9 +9,10 @@ projected at once, then the odd ones, so the dependency chain of a pass is 2 pro
 instead of 12, and the plates live in shared memory instead of local memory.
 
 Layout: block ``b`` holds fish ``b * FISH_PER_BLOCK + f``; plate ``i`` of its fish ``f`` is
-slot ``f * PLATE_CAPACITY + i`` of four shared tiles: pose (``wp.transform``), velocity
-(``wp.spatial_vector``: linear on top, angular below), load (force on top, torque below) and
-the world inverse inertia (``wp.mat33``). Each phase of a substep is a set of independent
+slot ``f * PLATE_CAPACITY + i`` of three shared tiles: its state (``PlateState``: position,
+orientation, linear and angular velocity, 13 floats, so that an update is one write and one
+barrier), its load (``wp.spatial_vector``: force on top, torque below) and its world inverse
+inertia (``wp.mat33``). Each phase of a substep is a set of independent
 work items, dealt to the lanes in rounds (item ``round * block_dim + lane``):
 
 - loads, one item per plate: its weight, then the muscles, then the hinges that act on it,
@@ -42,10 +43,39 @@ from .rigid import world_inv_inertia
 wp.set_module_options({"enable_backward": False})
 
 FISH_PER_BLOCK = 16
-"""Fish per block (shared memory: 16 x 16 slots x 112 B = 28 KiB a block)."""
+"""Fish per block (shared memory: 16 x 16 slots x (52 + 24 + 36) B = 28 KiB a block)."""
 SLOTS = FISH_PER_BLOCK * PLATE_CAPACITY
 LANES_BLOCK_DIM = 96
 """Default threads per block on CUDA: one per even joint of the block's 16 fish (6 each)."""
+
+
+PlateState = wp.types.vector(length=13, dtype=wp.float32)
+"""One plate in shared memory: x (m), q (x, y, z, w), v (m/s), w (rad/s), world frame."""
+
+
+@wp.func
+def pack_plate(x: wp.vec3, q: wp.quat, v: wp.vec3, w: wp.vec3) -> PlateState:
+    return PlateState(x[0], x[1], x[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2], w[0], w[1], w[2])
+
+
+@wp.func
+def plate_x(s: PlateState) -> wp.vec3:
+    return wp.vec3(s[0], s[1], s[2])
+
+
+@wp.func
+def plate_q(s: PlateState) -> wp.quat:
+    return wp.quat(s[3], s[4], s[5], s[6])
+
+
+@wp.func
+def plate_v(s: PlateState) -> wp.vec3:
+    return wp.vec3(s[7], s[8], s[9])
+
+
+@wp.func
+def plate_w(s: PlateState) -> wp.vec3:
+    return wp.vec3(s[10], s[11], s[12])
 
 
 @wp.func
@@ -108,8 +138,7 @@ def simulate_fish_lanes(
     n_joints = m.joint_type.shape[0]
     fish0 = block_id * FISH_PER_BLOCK
 
-    pose = wp.tile_zeros(shape=SLOTS, dtype=wp.transform, storage="shared")
-    vel = wp.tile_zeros(shape=SLOTS, dtype=wp.spatial_vector, storage="shared")
+    plate = wp.tile_zeros(shape=SLOTS, dtype=PlateState, storage="shared")
     load = wp.tile_zeros(shape=SLOTS, dtype=wp.spatial_vector, storage="shared")
     inv_I = wp.tile_zeros(shape=SLOTS, dtype=wp.mat33, storage="shared")
 
@@ -128,13 +157,13 @@ def simulate_fish_lanes(
         fish = fish0 + f
         active = item < plate_items and fish < fish_count
         slot = wp.min(f * PLATE_CAPACITY + i, SLOTS - 1)
-        X = wp.transform_identity()
-        V = wp.spatial_vector()
+        S = PlateState()
         if active:
             X = plate_q_in[fish, i]
-            V = wp.spatial_vector(plate_v_in[fish, i], plate_w_in[fish, i])
-        wp.tile_scatter_masked(pose, slot, X, active)
-        wp.tile_scatter_masked(vel, slot, V, active)
+            S = pack_plate(
+                wp.transform_get_translation(X), wp.transform_get_rotation(X), plate_v_in[fish, i], plate_w_in[fish, i]
+            )
+        wp.tile_scatter_masked(plate, slot, S, active)
 
     inv_dt = 1.0 / dt
     for s in range(substeps):
@@ -150,7 +179,7 @@ def simulate_fish_lanes(
             fi = wp.vec3(0.0)
             ti = wp.vec3(0.0)
             if active:
-                fi, ti = plate_weight(m, i, wp.transform_get_rotation(pose[slot]))
+                fi, ti = plate_weight(m, i, plate_q(plate[slot]))
                 for mu in range(n_muscles):
                     a = m.muscle_plate_a[mu]
                     b = m.muscle_plate_b[mu]
@@ -166,23 +195,12 @@ def simulate_fish_lanes(
                             drive_phase_lag,
                             muscle_rest_length,
                         )
-                        Xa = pose[base + a]
-                        Va = vel[base + a]
-                        Xb = pose[base + b]
-                        Vb = vel[base + b]
+                        Sa = plate[base + a]
+                        Sb = plate[base + b]
                         fa, ra, rb = muscle_load(
-                            m,
-                            mu,
-                            rest,
-                            wp.transform_get_translation(Xa),
-                            wp.transform_get_rotation(Xa),
-                            wp.spatial_top(Va),
-                            wp.spatial_bottom(Va),
-                            wp.transform_get_translation(Xb),
-                            wp.transform_get_rotation(Xb),
-                            wp.spatial_top(Vb),
-                            wp.spatial_bottom(Vb),
-                        )
+                            m, mu, rest, plate_x(Sa), plate_q(Sa), plate_v(Sa), plate_w(Sa), plate_x(Sb), plate_q(Sb),
+                            plate_v(Sb), plate_w(Sb),
+                        )  # fmt: skip
                         if a == i:
                             fi = fi + fa
                             ti = ti + wp.cross(ra, fa)
@@ -193,11 +211,13 @@ def simulate_fish_lanes(
                     par = m.joint_parent[j]
                     chi = m.joint_child[j]
                     if m.joint_type[j] == JOINT_HINGE and (par == i or chi == i):
+                        Sp = plate[base + par]
+                        Sc = plate[base + chi]
                         tau = hinge_torque(
-                            wp.transform_get_rotation(pose[base + par]),
-                            wp.transform_get_rotation(pose[base + chi]),
-                            wp.spatial_bottom(vel[base + par]),
-                            wp.spatial_bottom(vel[base + chi]),
+                            plate_q(Sp),
+                            plate_q(Sc),
+                            plate_w(Sp),
+                            plate_w(Sc),
                             m.joint_rel_rest[j],
                             m.joint_axis_child[j],
                             m.joint_stiffness[j],
@@ -215,29 +235,17 @@ def simulate_fish_lanes(
             i = item - f * n_plates
             active = item < plate_items and fish0 + f < fish_count
             slot = wp.min(f * PLATE_CAPACITY + i, SLOTS - 1)
-            X = wp.transform_identity()
-            V = wp.spatial_vector()
+            S = PlateState()
             W = wp.mat33()
             if active:
-                Xi = pose[slot]
-                Vi = vel[slot]
+                Si = plate[slot]
                 Li = load[slot]
-                xi, qi, vi, wi = predict_plate(
-                    i,
-                    m,
-                    dt,
-                    wp.spatial_top(Li),
-                    wp.spatial_bottom(Li),
-                    wp.transform_get_translation(Xi),
-                    wp.transform_get_rotation(Xi),
-                    wp.spatial_top(Vi),
-                    wp.spatial_bottom(Vi),
-                )
-                X = wp.transform(xi, qi)
-                V = wp.spatial_vector(vi, wi)
+                fi = wp.spatial_top(Li)
+                ti = wp.spatial_bottom(Li)
+                xi, qi, vi, wi = predict_plate(i, m, dt, fi, ti, plate_x(Si), plate_q(Si), plate_v(Si), plate_w(Si))
+                S = pack_plate(xi, qi, vi, wi)
                 W = world_inv_inertia(qi, m.plate_inv_inertia[i])
-            wp.tile_scatter_masked(pose, slot, X, active)
-            wp.tile_scatter_masked(vel, slot, V, active)
+            wp.tile_scatter_masked(plate, slot, S, active)
             wp.tile_scatter_masked(inv_I, slot, W, active)
 
         for _it in range(iterations):  # joint passes, red-black
@@ -250,37 +258,21 @@ def simulate_fish_lanes(
                     active = per_fish > 0 and item < FISH_PER_BLOCK * per_fish and fish0 + f < fish_count
                     sp = wp.int32(0)
                     sc = wp.int32(0)
-                    Xp = wp.transform_identity()
-                    Xc = wp.transform_identity()
-                    Vp = wp.spatial_vector()
-                    Vc = wp.spatial_vector()
+                    Sp = PlateState()
+                    Sc = PlateState()
                     if active:
                         j = 2 * k + colour
                         sp = f * PLATE_CAPACITY + m.joint_parent[j]
                         sc = f * PLATE_CAPACITY + m.joint_child[j]
-                        Xp = pose[sp]
-                        Xc = pose[sc]
-                        Vp = vel[sp]
-                        Vc = vel[sc]
+                        Sp = plate[sp]
+                        Sc = plate[sc]
                         xp, qp, xc, qc, dvp, dvc, dwp, dwc = project_joint(
-                            m,
-                            j,
-                            inv_dt,
-                            wp.transform_get_translation(Xp),
-                            wp.transform_get_rotation(Xp),
-                            wp.transform_get_translation(Xc),
-                            wp.transform_get_rotation(Xc),
-                            inv_I[sp],
-                            inv_I[sc],
+                            m, j, inv_dt, plate_x(Sp), plate_q(Sp), plate_x(Sc), plate_q(Sc), inv_I[sp], inv_I[sc]
                         )
-                        Xp = wp.transform(xp, qp)
-                        Xc = wp.transform(xc, qc)
-                        Vp = wp.spatial_vector(wp.spatial_top(Vp) + dvp, wp.spatial_bottom(Vp) + dwp)
-                        Vc = wp.spatial_vector(wp.spatial_top(Vc) + dvc, wp.spatial_bottom(Vc) + dwc)
-                    wp.tile_scatter_masked(pose, sp, Xp, active)
-                    wp.tile_scatter_masked(pose, sc, Xc, active)
-                    wp.tile_scatter_masked(vel, sp, Vp, active)
-                    wp.tile_scatter_masked(vel, sc, Vc, active)
+                        Sp = pack_plate(xp, qp, plate_v(Sp) + dvp, plate_w(Sp) + dwp)
+                        Sc = pack_plate(xc, qc, plate_v(Sc) + dvc, plate_w(Sc) + dwc)
+                    wp.tile_scatter_masked(plate, sp, Sp, active)
+                    wp.tile_scatter_masked(plate, sc, Sc, active)
 
     for r in range(plate_rounds):  # write the plates back
         item = r * lanes + lane
@@ -289,10 +281,10 @@ def simulate_fish_lanes(
         fish = fish0 + f
         if item < plate_items and fish < fish_count:
             slot = f * PLATE_CAPACITY + i
-            V = vel[slot]
-            plate_q_out[fish, i] = pose[slot]
-            plate_v_out[fish, i] = wp.spatial_top(V)
-            plate_w_out[fish, i] = wp.spatial_bottom(V)
+            S = plate[slot]
+            plate_q_out[fish, i] = wp.transform(plate_x(S), plate_q(S))
+            plate_v_out[fish, i] = plate_v(S)
+            plate_w_out[fish, i] = plate_w(S)
     if drive_waveform >= 0 and substeps > 0:  # the control shows the rest lengths of the last substep
         time = float(step0 + substeps - 1) * dt
         muscle_items = FISH_PER_BLOCK * n_muscles
