@@ -107,6 +107,8 @@ def test_lanes_needs_the_red_black_order(make_scene):
         XPBDSolver(model, kernel="lanes")
     with pytest.raises(ValueError, match="joint_order must be one of"):
         XPBDSolver(model, joint_order="random")
+    with pytest.raises(ValueError, match="max_blocks applies to kernel 'fish' only"):
+        XPBDSolver(model, joint_order="red_black", kernel="lanes", max_blocks=4)
     with pytest.raises(SceneError, match=r"<test>: \[solver\] kernel: lanes needs joint_order"):
         make_scene(solver={"kernel": "lanes"})
     with pytest.raises(SceneError, match=r"\[solver\] joint_order: must be one of"):

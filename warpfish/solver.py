@@ -81,6 +81,8 @@ class XPBDSolver:
             )
         if kernel == "lanes" and joint_order != "red_black":
             raise ValueError("kernel 'lanes' projects the joints in red-black order: it needs joint_order 'red_black'")
+        if kernel == "lanes" and max_blocks:
+            raise ValueError("max_blocks applies to kernel 'fish' only (the lanes kernel has one block per 16 fish)")
         if model.plate_count > PLATE_CAPACITY or model.muscle_count > MUSCLE_CAPACITY:
             raise ValueError(
                 f"the solver holds at most {PLATE_CAPACITY} plates and {MUSCLE_CAPACITY} muscles per fish; "
