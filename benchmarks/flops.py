@@ -69,14 +69,13 @@ def run_kernel(
 
     import warpfish
     from warpfish.simulate import OpenLoopRun
+    from warpfish.solver import XPBDSolver, scene_for_kernel
 
     wp.config.quiet = True
-    scene = warpfish.load_scene("fukumoto2009.toml")
-    if kernel == "lanes":
-        scene = scene.replace("solver", kernel="lanes", joint_order="red_black")
+    scene = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml"), kernel)
     model = warpfish.build_model(scene, fish, "cuda:0")
     run = OpenLoopRun(model, scene, use_graph=False)
-    run.solver.block_dim, run.solver.max_blocks = block_dim, max_blocks
+    run.solver = XPBDSolver.from_scene(model, scene, block_dim=block_dim, max_blocks=max_blocks)
     run.advance(substeps)  # compile + warm
     wp.synchronize()
     run.advance(substeps)  # the profiled launch (ncu --launch-skip 1)

@@ -17,6 +17,7 @@ import warp as wp
 
 import warpfish
 from warpfish.evolve import evolve
+from warpfish.solver import KERNELS, scene_for_kernel
 
 
 def main() -> None:
@@ -29,13 +30,15 @@ def main() -> None:
     p.add_argument("--out", default="runs/gpu")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override an [evolution] key, e.g. --set strategy=openai_es --set elite=64")  # fmt: skip
-    p.add_argument("--kernel", default="fish", choices=("fish", "lanes"),
-                   help="the solver kernel; lanes also sets joint_order red_black")  # fmt: skip
+    p.add_argument(
+        "--kernel",
+        default="fish",
+        choices=KERNELS,
+        help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black",
+    )
     args = p.parse_args()
     wp.config.quiet = True
-    scene = warpfish.load_scene(args.scene)
-    if args.kernel == "lanes":
-        scene = scene.replace("solver", kernel="lanes", joint_order="red_black")
+    scene = scene_for_kernel(warpfish.load_scene(args.scene), args.kernel)
     if args.set:
         import json
 

@@ -31,6 +31,7 @@ import warp as wp
 import warpfish
 from warpfish.evaluate import Evaluator, trial_lights
 from warpfish.simulate import OpenLoopRun
+from warpfish.solver import KERNELS, scene_for_kernel
 
 
 def timed(run_block, steps_per_block: int, min_seconds: float, device) -> float:
@@ -103,17 +104,18 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=2.0)
     p.add_argument("--no-mujoco-warp", action="store_true")
     p.add_argument("--million", action="store_true", help="also run 2^20 fish and report bytes per fish")
-    p.add_argument("--kernel", default="fish", choices=("fish", "lanes"),
-                   help="warpfish's solver kernel; lanes also sets joint_order red_black")  # fmt: skip
+    p.add_argument(
+        "--kernel",
+        default="fish",
+        choices=KERNELS,
+        help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black",
+    )
     args = p.parse_args()
     wp.config.quiet = True
     wp.init()
     device = wp.get_device(args.device)
-    body = warpfish.load_scene("fukumoto2009.toml")
-    evo = warpfish.load_scene("light_seek.toml")
-    if args.kernel == "lanes":
-        body = body.replace("solver", kernel="lanes", joint_order="red_black")
-        evo = evo.replace("solver", kernel="lanes", joint_order="red_black")
+    body = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml"), args.kernel)
+    evo = scene_for_kernel(warpfish.load_scene("light_seek.toml"), args.kernel)
     print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")
     print(
         f"kernel {args.kernel}; open-loop: {body.path}, dt {body['solver']['dt'] * 1e3:g} ms, "

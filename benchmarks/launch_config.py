@@ -22,6 +22,7 @@ from gpu_peers import timed  # benchmarks/gpu_peers.py
 
 import warpfish
 from warpfish.simulate import OpenLoopRun
+from warpfish.solver import KERNELS, XPBDSolver, scene_for_kernel
 
 
 def main() -> None:
@@ -32,15 +33,17 @@ def main() -> None:
     p.add_argument("--max-blocks", type=int, nargs="+", default=[0])
     p.add_argument("--block", type=int, default=100, help="substeps per launch")
     p.add_argument("--seconds", type=float, default=1.0)
-    p.add_argument("--kernel", default="fish", choices=("fish", "lanes"),
-                   help="the solver kernel; lanes also sets joint_order red_black (max_blocks: fish only)")  # fmt: skip
+    p.add_argument(
+        "--kernel",
+        default="fish",
+        choices=KERNELS,
+        help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black (max_blocks: fish only)",
+    )
     args = p.parse_args()
     wp.config.quiet = True
     wp.init()
     device = wp.get_device(args.device)
-    scene = warpfish.load_scene("fukumoto2009.toml")
-    if args.kernel == "lanes":
-        scene = scene.replace("solver", kernel="lanes", joint_order="red_black")
+    scene = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml"), args.kernel)
     print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")
     print(f"kernel {args.kernel}, joint order {scene['solver']['joint_order']}")
     print("| fish | block_dim | max_blocks | fish-substeps/s | same final state as the first |")
@@ -50,7 +53,7 @@ def main() -> None:
         for bd in args.block_dim:
             for mb in args.max_blocks:
                 run = OpenLoopRun(warpfish.build_model(scene, n, device), scene)
-                run.solver.block_dim, run.solver.max_blocks = bd, mb
+                run.solver = XPBDSolver.from_scene(run.model, scene, block_dim=bd, max_blocks=mb)
                 run.advance(args.block)
                 final = run.state.plate_q.numpy().copy()
                 same = "-" if reference is None else str(bool(np.array_equal(final, reference)))

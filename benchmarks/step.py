@@ -29,6 +29,7 @@ import warp as wp
 
 import warpfish
 from warpfish.simulate import OpenLoopRun
+from warpfish.solver import KERNELS, scene_for_kernel
 
 
 def device_name(device: str) -> str:
@@ -76,9 +77,7 @@ def _scene(path: str, iterations: int | None, kernel: str = "fish"):
     scene = warpfish.load_scene(path)
     if iterations is not None:
         scene = scene.replace("solver", iterations=iterations)
-    if kernel == "lanes":
-        scene = scene.replace("solver", kernel="lanes", joint_order="red_black")
-    return scene
+    return scene_for_kernel(scene, kernel)
 
 
 def parallel_rate(
@@ -102,8 +101,12 @@ def main() -> None:
     p.add_argument("--no-mujoco", action="store_true", help="skip the MuJoCo C comparison")
     p.add_argument("--iterations", type=int, default=None, help="XPBD passes per substep (default: the scene's)")
     p.add_argument("--processes", type=int, default=1, help="split the fish over N processes (CPU cores)")
-    p.add_argument("--kernel", default="fish", choices=("fish", "lanes"),
-                   help="the solver kernel; lanes also sets joint_order red_black")  # fmt: skip
+    p.add_argument(
+        "--kernel",
+        default="fish",
+        choices=KERNELS,
+        help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black",
+    )
     args = p.parse_args()
 
     wp.config.quiet = True

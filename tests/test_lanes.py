@@ -11,6 +11,7 @@ from warpfish import ModelBuilder, XPBDSolver
 from warpfish.analysis import joint_errors
 from warpfish.drive import OpenLoopDrive
 from warpfish.scene import SceneError
+from warpfish.solver import scene_for_kernel
 
 RED_BLACK = {"joint_order": "red_black"}
 LANES = {"joint_order": "red_black", "kernel": "lanes"}
@@ -113,6 +114,11 @@ def test_lanes_needs_the_red_black_order(make_scene):
         make_scene(solver={"kernel": "lanes"})
     with pytest.raises(SceneError, match=r"\[solver\] joint_order: must be one of"):
         make_scene(solver={"joint_order": "even_odd"})
+    scene = make_scene()
+    lanes = scene_for_kernel(scene, "lanes")  # what the benchmarks' --kernel lanes runs
+    assert (lanes["solver"]["kernel"], lanes["solver"]["joint_order"]) == ("lanes", "red_black")
+    assert scene["solver"]["kernel"] == "fish"  # the original is left alone
+    assert scene_for_kernel(scene, "fish") is scene
 
 
 def test_red_black_refuses_joints_of_one_parity_that_share_a_plate():

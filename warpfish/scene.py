@@ -14,6 +14,7 @@ be > 0, got -5.0``.
 
 from __future__ import annotations
 
+import copy
 import math
 import tomllib
 from collections.abc import Callable
@@ -30,6 +31,14 @@ class SceneError(ValueError):
 
 
 _REQUIRED = object()
+
+JOINT_ORDERS = ("loop", "red_black")
+"""``[solver] joint_order``: Gauss-Seidel order of a joint pass, ``loop`` (joint 0, 1, 2, ...
+round the fish's loop) or ``red_black`` (the even joints, then the odd ones); see
+:mod:`warpfish.kernels.joints`."""
+SOLVER_KERNELS = ("fish", "lanes")
+"""``[solver] kernel``: ``fish``, one thread per fish; ``lanes``, a block of threads per 16 fish
+(red-black order only); see :mod:`warpfish.solver`."""
 
 
 @dataclass(frozen=True)
@@ -157,7 +166,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "-",
             "order of the joints in a pass: loop (round the fish's loop) or red_black (even joints, then odd; "
             "the same convergence in dt, and each half-pass runs in parallel under kernel lanes)",
-            choices=("loop", "red_black"),
+            choices=JOINT_ORDERS,
         ),
         "kernel": Field(
             "str",
@@ -165,7 +174,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "-",
             "fish (one thread per fish) or lanes (a block of threads per 16 fish, plates in shared memory; "
             "needs joint_order red_black); the result does not depend on it",
-            choices=("fish", "lanes"),
+            choices=SOLVER_KERNELS,
         ),
     },
     "drive": {
@@ -319,7 +328,7 @@ class Scene:
     def replace(self, section: str, **values: Any) -> Scene:
         """A copy with ``[section]`` keys set to ``values``, validated like a file (its path
         says what changed, e.g. ``fukumoto2009.toml ([solver] kernel = 'lanes')``)."""
-        data = {k: dict(v) for k, v in self.values.items()}
+        data = copy.deepcopy(self.values)
         data[section].update(values)
         changes = ", ".join(f"{k} = {v!r}" for k, v in values.items())
         return scene_from_dict(data, f"{self.path} ([{section}] {changes})")

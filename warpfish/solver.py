@@ -25,18 +25,23 @@ from warpfish.kernels.substep import simulate_fish
 from warpfish.kernels.substep_lanes import FISH_PER_BLOCK, LANES_BLOCK_DIM, simulate_fish_lanes
 
 from .model import Control, Model, State
+from .scene import JOINT_ORDERS, SOLVER_KERNELS, Scene
 
 if TYPE_CHECKING:
     from .drive import OpenLoopDrive
-    from .scene import Scene
 
-__all__ = ["JOINT_ORDERS", "KERNELS", "XPBDSolver"]
+__all__ = ["JOINT_ORDERS", "KERNELS", "XPBDSolver", "scene_for_kernel"]
 
-JOINT_ORDERS = ("loop", "red_black")
-"""Gauss-Seidel orders of a joint pass: ``loop`` (joint 0, 1, 2, ... round the fish's loop) or
-``red_black`` (the even joints, then the odd ones); see :mod:`warpfish.kernels.joints`."""
-KERNELS = ("fish", "lanes")
-"""``fish``: one thread per fish; ``lanes``: a block of threads per 16 fish (red-black only)."""
+KERNELS = SOLVER_KERNELS
+
+
+def scene_for_kernel(scene: Scene, kernel: str) -> Scene:
+    """``scene`` with ``[solver] kernel = kernel`` and the joint order that kernel needs
+    (``lanes``: red-black; ``fish`` keeps the scene's); ``scene`` itself if nothing changes."""
+    order = "red_black" if kernel == "lanes" else scene["solver"]["joint_order"]
+    if (kernel, order) == (scene["solver"]["kernel"], scene["solver"]["joint_order"]):
+        return scene
+    return scene.replace("solver", kernel=kernel, joint_order=order)
 
 
 def red_black_conflict(joint_parent: np.ndarray, joint_child: np.ndarray) -> tuple[int, int] | None:
