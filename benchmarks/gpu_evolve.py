@@ -42,11 +42,11 @@ def main() -> None:
     if args.set:
         import json
 
-        values = json.loads(json.dumps(scene.values))
+        overrides = {}
         for item in args.set:
             key, _, val = item.partition("=")
-            values["evolution"][key] = json.loads(val) if val[:1].isdigit() or val[:1] in "-[" else val
-        scene = warpfish.scene_from_dict(values, f"{args.scene} (+ {' '.join(args.set)})")
+            overrides[key] = json.loads(val) if val[:1].isdigit() or val[:1] in "-[" else val
+        scene = scene.replace("evolution", **overrides)
     t0 = time.perf_counter()
     res = evolve(
         scene, args.out, device=args.device, generations=args.generations, population=args.population,

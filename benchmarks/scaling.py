@@ -47,11 +47,8 @@ def main() -> None:
     args = p.parse_args()
     wp.config.quiet = True
     scene = warpfish.load_scene(args.scene)
-    values = {k: dict(v) for k, v in scene.values.items()}
-    for key in ("population", "trials"):
-        if getattr(args, key) is not None:
-            values["evolution"][key] = getattr(args, key)
-    scene = warpfish.scene_from_dict(values, scene.path)
+    sizes = {key: getattr(args, key) for key in ("population", "trials") if getattr(args, key) is not None}
+    scene = scene.replace("evolution", **sizes) if sizes else scene
     e = scene["evolution"]
     name = wp.get_device(args.device).name if args.device.startswith("cuda") else "CPU"
     print(f"warpfish {warpfish.__version__}, {datetime.date.today().isoformat()}, device {args.device} ({name}), "

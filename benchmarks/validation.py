@@ -19,7 +19,6 @@ Videler 1993; Eloy 2012).
 from __future__ import annotations
 
 import argparse
-import copy
 import datetime
 import json
 
@@ -28,15 +27,12 @@ import warp as wp
 
 import warpfish
 from warpfish.kinematics import analyze
-from warpfish.scene import scene_from_dict
 
 BIOLOGY = "| fish (biology) | cruising | | 0.2 (p-p) | 0.2-0.4 | 0.5-0.8 | |"
 
 
 def regime(scene, added: bool):
-    values = copy.deepcopy(scene.values)
-    values["water"]["added_mass"] = bool(added)
-    return scene_from_dict(values, f"{scene.path} (added_mass = {str(added).lower()})")
+    return scene.replace("water", added_mass=bool(added))
 
 
 def row(name: str, f, lag, k, i) -> str:
