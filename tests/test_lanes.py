@@ -56,8 +56,10 @@ def test_lanes_kernel_is_the_one_thread_kernel_bit_for_bit_on_the_cpu(make_scene
 @pytest.mark.skipif(wp.get_cuda_device_count() == 0, reason="needs a GPU")
 def test_lanes_kernel_matches_the_one_thread_kernel_on_cuda(make_scene):
     """On CUDA the two kernels are compiled apart (ptxas may fuse a multiply-add in one and
-    not the other), so they agree to rounding, not bit for bit; two block sizes of the lanes
-    kernel run the same code per item."""
+    not the other), so they are compared to rounding, not bit for bit, for two block sizes of
+    the lanes kernel (one round per half-pass, and three). The 2e-5 (m, m/s, rad/s after 32
+    substeps) is a first bound, not yet checked on a GPU: no device could be had while this
+    test was written."""
     scene = make_scene(drive={"waveform": "sine"})
     model = warpfish.build_model(scene, 300, "cuda:0")
     reference = _final(model, scene, "fish")
