@@ -115,11 +115,14 @@ def test_paper_drive_swings_the_tail_more_than_the_head(device, make_scene):
     assert still.tail_amplitude[0] < 1e-5
 
 
-def test_halving_dt_changes_distance_by_under_two_percent(device, make_scene):
-    """Travelling-wave drive, 5 s: distance swum at dt and dt/2 agree to 2 %."""
+@pytest.mark.parametrize("joint_order", ["loop", "red_black"])
+def test_halving_dt_changes_distance_by_under_two_percent(device, make_scene, joint_order):
+    """Travelling-wave drive, 5 s: distance swum at dt and dt/2 agree to 2 %, in either
+    Gauss-Seidel order of the joints."""
     dists = []
     for dt in (5e-4, 2.5e-4):
-        scene = make_scene(solver={"dt": dt}, drive={"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15})
+        solver = {"dt": dt, "joint_order": joint_order}
+        scene = make_scene(solver=solver, drive={"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15})
         model, traj = _swim(scene, device, 5.0, fps=20.0)
         mass = model.plate_mass.numpy()
         com = np.einsum("fp,p->f", traj.plate_pos[:, 0, :, 0], mass) / mass.sum()

@@ -13,7 +13,6 @@ from warpfish.drive import OpenLoopDrive
 from warpfish.scene import SceneError
 from warpfish.solver import scene_for_kernel
 
-RED_BLACK = {"joint_order": "red_black"}
 LANES = {"joint_order": "red_black", "kernel": "lanes"}
 
 
@@ -86,22 +85,6 @@ def test_red_black_order_keeps_the_joints_closed_and_swims_like_the_loop_order(d
         dist[name] = np.linalg.norm(com[-1] - com[0])
     assert dist["loop"] > 0.05  # it swam
     assert abs(dist["red_black"] - dist["loop"]) < 0.01 * dist["loop"]
-
-
-def test_red_black_halving_dt_changes_distance_by_under_two_percent(make_scene):
-    """The convergence test of the loop order (tests/test_body.py), in red-black order."""
-    dists = []
-    for dt in (5e-4, 2.5e-4):
-        scene = make_scene(
-            solver={"dt": dt, **RED_BLACK}, drive={"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15}
-        )
-        model = warpfish.build_model(scene, 1, "cpu")
-        traj = warpfish.simulate(model, scene, 5.0, fps=20.0)
-        mass = model.plate_mass.numpy()
-        com = np.einsum("fp,p->f", traj.plate_pos[:, 0, :, 0], mass) / mass.sum()
-        dists.append(com[-1] - com[0])
-    assert dists[0] > 0.1
-    assert abs(dists[0] - dists[1]) < 0.02 * abs(dists[1])
 
 
 def test_lanes_needs_the_red_black_order(make_scene):
