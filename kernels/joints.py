@@ -23,30 +23,34 @@ import warp as wp
 
 from .fish_model import JOINT_HINGE, JOINT_ORDER_RED_BLACK, FishModel
 from .integrate import PLATE_CAPACITY, PlateQuat, PlateVec
-from .rigid import generalized_inv_mass, rotate_by_impulse, world_inv_inertia, world_inv_mass_mul
+from .rigid import inv_mass_quadratic, turn_by_impulse, world_inv_inertia, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
 
 
 @wp.func
-def angular_impulse(dphi: wp.vec3, inv_Ip: wp.mat33, inv_Ic: wp.mat33) -> wp.vec3:
-    """Angular impulse-like correction (world) that removes the child's rotation error ``dphi``
-    (world, rad); the child turns by ``I_c^-1 p``, the parent by ``-I_p^-1 p`` (world inverse
-    inertia tensors)."""
-    theta = wp.length(dphi)
-    if theta < 1.0e-12:
-        return wp.vec3(0.0)
-    n = dphi / theta
-    wp_ = wp.dot(n, inv_Ip @ n)
-    wc = wp.dot(n, inv_Ic @ n)
-    return n * (-theta / (wp_ + wc))
+def angular_correction(dphi: wp.vec3, inv_Ip: wp.mat33, inv_Ic: wp.mat33):
+    """The rotations (world rotation vectors, rad) of the parent and the child that remove the
+    child's rotation error ``dphi`` (world, rad), ``inv_I*`` the world inverse inertia tensors.
+
+    The XPBD angular impulse is ``p = -theta / (n.I_p^-1 n + n.I_c^-1 n) n`` with
+    ``theta = |dphi|``, ``n = dphi / theta``; it turns the child by ``I_c^-1 p`` and the parent by
+    ``-I_p^-1 p``. Written in ``dphi`` itself, ``p = s dphi`` with
+    ``s = -|dphi|^2 / (dphi.I_p^-1 dphi + dphi.I_c^-1 dphi)``: the same impulse without the
+    square root and with one division (the joint loop is a chain of dependent projections)."""
+    dd = wp.dot(dphi, dphi)
+    if dd < 1.0e-24:
+        return wp.vec3(0.0), wp.vec3(0.0)
+    Ip = inv_Ip @ dphi
+    Ic = inv_Ic @ dphi
+    s = -dd / (wp.dot(dphi, Ip) + wp.dot(dphi, Ic))
+    return Ip * (-s), Ic * s
 
 
 @wp.func
-def positional_impulse(
-    xp: wp.vec3,
+def positional_correction(
+    d: wp.vec3,
     qp: wp.quat,
-    xc: wp.vec3,
     qc: wp.quat,
     rp: wp.vec3,
     rc: wp.vec3,
@@ -54,17 +58,28 @@ def positional_impulse(
     inv_mc: wp.vec3,
     inv_Ip: wp.mat33,
     inv_Ic: wp.mat33,
-) -> wp.vec3:
-    """Positional correction (world, kg m) that brings the anchor ``xc + rc`` onto ``xp + rp``
-    (``rp``, ``rc`` world levers, ``inv_I*`` world inverse inertia tensors); the child moves by
-    ``+p``, the parent by ``-p``."""
-    d = (xc + rc) - (xp + rp)
-    c = wp.length(d)
-    if c < 1.0e-12:
-        return wp.vec3(0.0)
-    n = d / c
-    wsum = generalized_inv_mass(qp, inv_mp, inv_Ip, rp, n) + generalized_inv_mass(qc, inv_mc, inv_Ic, rc, n)
-    return n * (-c / wsum)
+):
+    """The positional impulse ``p`` (world, kg m) that closes the anchor gap ``d`` (world, m,
+    child's anchor minus parent's; ``rp``, ``rc`` the world levers, ``inv_I*`` the world inverse
+    inertia tensors), and the rotations (world rotation vectors, rad) it gives the parent and the
+    child: the child moves by ``+p`` and turns by ``I_c^-1 (r_c x p)``, the parent by ``-p`` and
+    ``-I_p^-1 (r_p x p)``.
+
+    The XPBD impulse is ``p = -c / w n`` with ``c = |d|``, ``n = d / c`` and ``w`` the sum of the
+    two generalized inverse masses along ``n``; written in ``d`` itself, ``p = s d`` with
+    ``s = -|d|^2 / (d.M_p^-1 d + (r_p x d).I_p^-1 (r_p x d) + the child's terms)``, the same
+    impulse without the square root and with one division. ``I^-1 (r x d)`` serves both the
+    inverse mass and the rotation."""
+    dd = wp.dot(d, d)
+    if dd < 1.0e-24:
+        return wp.vec3(0.0), wp.vec3(0.0), wp.vec3(0.0)
+    rdp = wp.cross(rp, d)
+    rdc = wp.cross(rc, d)
+    Irp = inv_Ip @ rdp
+    Irc = inv_Ic @ rdc
+    w = inv_mass_quadratic(qp, inv_mp, d) + inv_mass_quadratic(qc, inv_mc, d) + wp.dot(rdp, Irp) + wp.dot(rdc, Irc)
+    s = -dd / w
+    return d * s, Irp * (-s), Irc * s
 
 
 @wp.func
@@ -102,22 +117,18 @@ def project_joint(
     rc = wp.quat_rotate(qc, m.joint_anchor_child[j])
     inv_mp = m.plate_inv_mass[m.joint_parent[j]]
     inv_mc = m.plate_inv_mass[m.joint_child[j]]
-    p = positional_impulse(xp, qp, xc, qc, rp, rc, inv_mp, inv_mc, inv_Ip, inv_Ic)
+    p, dphip, dphic = positional_correction((xc + rc) - (xp + rp), qp, qc, rp, rc, inv_mp, inv_mc, inv_Ip, inv_Ic)
     dxc = world_inv_mass_mul(qc, inv_mc, p)
     dxp = -world_inv_mass_mul(qp, inv_mp, p)
-    dphic = inv_Ic @ wp.cross(rc, p)
-    dphip = -(inv_Ip @ wp.cross(rp, p))
     xc = xc + dxc
     xp = xp + dxp
-    qc = rotate_by_impulse(qc, dphic)
-    qp = rotate_by_impulse(qp, dphip)
+    qc = turn_by_impulse(qc, dphic)
+    qp = turn_by_impulse(qp, dphip)
     # orientations
     dphi = rotation_error(qp, qc, m.joint_type[j], m.joint_rel_rest[j], m.joint_axis_parent[j], m.joint_axis_child[j])
-    pa = angular_impulse(dphi, inv_Ip, inv_Ic)
-    dac = inv_Ic @ pa
-    dap = -(inv_Ip @ pa)
-    qc = rotate_by_impulse(qc, dac)
-    qp = rotate_by_impulse(qp, dap)
+    dap, dac = angular_correction(dphi, inv_Ip, inv_Ic)
+    qc = turn_by_impulse(qc, dac)
+    qp = turn_by_impulse(qp, dap)
     # XPBD velocity update v = (x - x_prev) / dt, accumulated correction by correction
     # (the same in exact arithmetic, but free of the float32 rounding of x / dt)
     return xp, qp, xc, qc, dxp * inv_dt, dxc * inv_dt, (dphip + dap) * inv_dt, (dphic + dac) * inv_dt
@@ -152,7 +163,9 @@ def project_joints(
 
     The world inverse inertia tensors ``R I^-1 R^T`` are taken at the predicted orientations,
     once per substep, and held through the passes (the corrections turn a plate by far less
-    than a degree per substep), which saves 14 of the 18 quaternion rotations of a joint."""
+    than a degree per substep), which saves 14 of the 18 quaternion rotations of a joint. For
+    the same reason the corrections turn the orientations without renormalising them
+    (:func:`.rigid.turn_by_impulse`); they are renormalised once, after the passes."""
     inv_dt = 1.0 / dt
     inv_I_world = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     for i in range(m.plate_inv_inertia.shape[0]):
@@ -174,3 +187,5 @@ def project_joints(
             v[chi] = v[chi] + dvc
             w[par] = w[par] + dwp
             w[chi] = w[chi] + dwc
+    for i in range(m.plate_inv_inertia.shape[0]):  # renormalise (see above)
+        q[i] = wp.normalize(q[i])

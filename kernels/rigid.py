@@ -18,11 +18,26 @@ def integrate_rotation(q: wp.quat, omega: wp.vec3, dt: float) -> wp.quat:
     return wp.normalize(q + dq * (0.5 * dt))
 
 
+TURN_RENORMALISE = wp.constant(1.0e-6)
+"""|dphi|^2 (rad^2) above which :func:`turn_by_impulse` renormalises: ``|q|^2`` grows by
+``|dphi|^2 / 4`` per turn, so below this the growth is under 2.5e-7, about 2 float32 ulps of 1."""
+
+
 @wp.func
-def rotate_by_impulse(q: wp.quat, dphi: wp.vec3) -> wp.quat:
-    """Apply a small world-frame rotation vector dphi (rad) to q (XPBD correction)."""
+def turn_by_impulse(q: wp.quat, dphi: wp.vec3) -> wp.quat:
+    """Apply a small world-frame rotation vector dphi (rad) to q (an XPBD correction):
+    ``q + 1/2 [dphi, 0] q``, renormalised only when ``|dphi|^2 > TURN_RENORMALISE``.
+
+    The joint loop's corrections are far below a degree, so the quaternion drifts off unit
+    length by a few ulps over a substep; :func:`.joints.project_joints` renormalises once,
+    after its passes, instead of after each of its 4 turns per joint (the square root and
+    division of each were ~8 % of a CPU substep, ``benchmarks/NOTES.md``). A large correction
+    (a scene that starts far from closed joints) still renormalises at once."""
     dq = wp.quat(dphi[0], dphi[1], dphi[2], 0.0) * q
-    return wp.normalize(q + dq * 0.5)
+    qn = q + dq * 0.5
+    if wp.dot(dphi, dphi) > TURN_RENORMALISE:
+        qn = wp.normalize(qn)
+    return qn
 
 
 @wp.func
@@ -43,12 +58,10 @@ def world_inv_mass_mul(q: wp.quat, inv_mass: wp.vec3, v: wp.vec3) -> wp.vec3:
 
 
 @wp.func
-def generalized_inv_mass(q: wp.quat, inv_mass: wp.vec3, inv_inertia_world: wp.mat33, r: wp.vec3, n: wp.vec3) -> float:
-    """w = n . M_w^-1 n + (r x n) . I_w^-1 (r x n) for a world lever r and world direction n
-    (``inv_inertia_world`` = R I^-1 R^T)."""
-    rn = wp.cross(r, n)
-    angular = wp.dot(rn, inv_inertia_world @ rn)
+def inv_mass_quadratic(q: wp.quat, inv_mass: wp.vec3, d: wp.vec3) -> float:
+    """d . (R M^-1 R^T) d (m^2/kg) for a world vector d; ``inv_mass`` as in
+    :func:`world_inv_mass_mul` (an isotropic mass skips the rotation)."""
     if inv_mass[0] == inv_mass[1] and inv_mass[1] == inv_mass[2]:
-        return inv_mass[0] + angular
-    nl = wp.quat_rotate_inv(q, n)
-    return wp.dot(nl, wp.cw_mul(inv_mass, nl)) + angular
+        return inv_mass[0] * wp.dot(d, d)
+    dl = wp.quat_rotate_inv(q, d)
+    return wp.dot(dl, wp.cw_mul(inv_mass, dl))

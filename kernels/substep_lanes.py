@@ -18,7 +18,8 @@ work items, dealt to the lanes in rounds (item ``round * block_dim + lane``):
 - loads, one item per plate: its weight, then the muscles, then the hinges that act on it,
   each in index order (the order of :func:`.integrate.accumulate_loads`);
 - predict, one item per plate (:func:`.integrate.predict_plate`, then its world inverse inertia);
-- each half of each joint pass, one item per joint of that colour (:func:`.joints.project_joint`).
+- each half of each joint pass, one item per joint of that colour (:func:`.joints.project_joint`);
+- after the passes, one item per plate: its orientation renormalised.
 
 An item writes only its own slots, with ``wp.tile_scatter_masked``, which ends in a block
 barrier; every lane makes the same calls, so the phases are separated by barriers and no item
@@ -273,6 +274,18 @@ def simulate_fish_lanes(
                         Sc = pack_plate(xc, qc, plate_v(Sc) + dvc, plate_w(Sc) + dwc)
                     wp.tile_scatter_masked(plate, sp, Sp, active)
                     wp.tile_scatter_masked(plate, sc, Sc, active)
+
+        for r in range(plate_rounds):  # renormalise the orientations (as :func:`.joints.project_joints` does)
+            item = r * lanes + lane
+            f = item // n_plates
+            i = item - f * n_plates
+            active = item < plate_items and fish0 + f < fish_count
+            slot = wp.min(f * PLATE_CAPACITY + i, SLOTS - 1)
+            S = PlateState()
+            if active:
+                Si = plate[slot]
+                S = pack_plate(plate_x(Si), wp.normalize(plate_q(Si)), plate_v(Si), plate_w(Si))
+            wp.tile_scatter_masked(plate, slot, S, active)
 
     for r in range(plate_rounds):  # write the plates back
         item = r * lanes + lane

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 import warp as wp
 from helpers import run, set_velocity
+from warpfish.kernels.rigid import TURN_RENORMALISE, turn_by_impulse
 
 import warpfish
 from warpfish import ModelBuilder, XPBDSolver
 from warpfish.analysis import joint_errors, summarize
 from warpfish.drive import OpenLoopDrive
-from warpfish.geometry import quat_rotate
+from warpfish.geometry import quat_mul, quat_rotate
 
 NO_WATER = {"enabled": False}
 NO_GRAVITY = {"gravity": [0.0, 0.0, 0.0]}
@@ -101,6 +102,63 @@ def test_joints_stay_closed_at_full_drive(device, make_scene):
     # control: the drive bent the hinges a lot
     s = summarize(traj, model)
     assert s.tail_amplitude[0] > 0.03
+
+
+@wp.kernel
+def _turn(q: wp.array(dtype=wp.quat), dphi: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.quat)):
+    i = wp.tid()
+    out[i] = turn_by_impulse(q[i], dphi[i])
+
+
+def test_a_small_turn_stays_unit_to_float32_and_a_large_one_is_renormalised(device):
+    """``turn_by_impulse`` skips the renormalisation of a correction below
+    ``TURN_RENORMALISE`` (|dphi|^2, rad^2): such a turn leaves ``|q|`` within 2 float32 ulps of
+    1 (the joint loop renormalises after its passes); a larger one is renormalised at once. Both
+    represent the rotation ``q + 1/2 [dphi, 0] q`` (float64 reference)."""
+    rng = np.random.default_rng(7)
+    n = 2000
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    size = 10.0 ** rng.uniform(-6, 0, size=n)  # |dphi| from 1 urad to 1 rad
+    dphi = rng.normal(size=(n, 3))
+    dphi *= (size / np.linalg.norm(dphi, axis=1))[:, None]
+    out = wp.zeros(n, dtype=wp.quat, device=device)
+    q_in = wp.array(q, dtype=wp.quat, device=device)
+    wp.launch(_turn, n, [q_in, wp.array(dphi, dtype=wp.vec3, device=device), out], device=device)
+    got = out.numpy().astype(np.float64)
+    ref = q + 0.5 * quat_mul(np.concatenate([dphi, np.zeros((n, 1))], axis=1), q)
+    ref /= np.linalg.norm(ref, axis=1, keepdims=True)
+    norm = np.linalg.norm(got, axis=1)
+    small = size**2 <= float(TURN_RENORMALISE)
+    assert small.sum() > 100 and (~small).sum() > 100
+    assert np.abs(norm[small] - 1.0).max() < 2.5e-7
+    assert np.abs(norm[~small] - 1.0).max() < 2.5e-7
+    np.testing.assert_allclose(got / norm[:, None], ref, atol=3e-7)
+
+
+@pytest.mark.parametrize("joint_order", ["loop", "red_black"])
+def test_joints_pulled_far_apart_close_again(device, make_scene, joint_order):
+    """A plate turned 1 rad and moved 5 mm off its joints, far beyond the small corrections
+    after which a turn skips its renormalisation (``kernels/rigid.py``, ``TURN_RENORMALISE``):
+    the passes close the joints again and every orientation stays a unit quaternion."""
+    scene = make_scene(water={"enabled": False}, drive={"amplitude": 0.0}, solver={"joint_order": joint_order})
+    angle = 1.0  # rad
+    model = warpfish.build_model(scene, 1, device)
+    state = model.state()
+    X = state.plate_q.numpy().copy()  # [1, P, 7]: position, quaternion (x, y, z, w)
+    turn = np.array([0.0, 0.0, np.sin(angle / 2), np.cos(angle / 2)])  # about the world z axis
+    X[0, 3, 3:] = quat_mul(turn, X[0, 3, 3:].astype(np.float64))
+    X[0, 3, :3] += [0.005, 0.0, 0.0]
+    state.plate_q.assign(X)
+    before = joint_errors(model, X[None, 0, :, :3], X[None, 0, :, 3:]).max()
+    solver = XPBDSolver.from_scene(model, scene)
+    out = model.state()
+    solver.simulate(state, out, model.control(), scene["solver"]["dt"], 20)
+    Y = out.plate_q.numpy().astype(np.float64)
+    after = joint_errors(model, Y[None, 0, :, :3], Y[None, 0, :, 3:]).max()
+    assert before > 5e-3
+    assert after < 1e-4
+    np.testing.assert_allclose(np.linalg.norm(Y[0, :, 3:], axis=-1), 1.0, atol=1e-6)
 
 
 def test_paper_drive_swings_the_tail_more_than_the_head(device, make_scene):
