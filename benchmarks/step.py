@@ -15,6 +15,11 @@ second (warpfish's dt is the scene's, 0.5 ms).
 Warp runs a CPU launch on one thread; ``--processes N`` splits the fish over N processes (one
 per core, as the evolution's workers do), started together, and reports their summed rate and
 the ratio to N MuJoCo cores (N x the one-core MuJoCo rate).
+
+``--rounds R`` (default 3) measures MuJoCo and every fish count in turn, R times over, and
+reports the best of the R rounds of each (with the slowest, to show the host's noise): on a
+shared host both peers are slowed by the same windows, and the best round of each is its rate
+undisturbed; the ratio is that of the two bests.
 """
 
 from __future__ import annotations
@@ -101,6 +106,7 @@ def main() -> None:
     p.add_argument("--no-mujoco", action="store_true", help="skip the MuJoCo C comparison")
     p.add_argument("--iterations", type=int, default=None, help="XPBD passes per substep (default: the scene's)")
     p.add_argument("--processes", type=int, default=1, help="split the fish over N processes (CPU cores)")
+    p.add_argument("--rounds", type=int, default=3, help="alternate the measurements R times; report the best")
     p.add_argument(
         "--kernel",
         default="fish",
@@ -113,41 +119,55 @@ def main() -> None:
     wp.init()
     scene = _scene(args.scene, args.iterations, args.kernel)
     dt = scene["solver"]["dt"]
-    mj = None
+    mj_dt = 0.001
+    mj_rate = None
     if not args.no_mujoco:
         try:
             import mujoco_fish  # benchmarks/mujoco_fish.py
 
-            mj_dt = 0.001
-            mj = mujoco_fish.steps_per_second(scene, seconds=args.seconds, dt=mj_dt)
+            def mj_rate() -> float:
+                return mujoco_fish.steps_per_second(scene, seconds=args.seconds, dt=mj_dt)
         except ImportError as exc:
             print(f"(MuJoCo comparison skipped: {exc}; pip install '.[bench]')")
+
+    cores = args.processes
+    mj_rounds: list[float] = []
+    rounds: dict[int, list[tuple[float, int | str]]] = {n: [] for n in args.fish}
+    for _ in range(max(args.rounds, 1)):
+        if mj_rate is not None:
+            mj_rounds.append(mj_rate())
+        for n in args.fish:
+            if cores > 1:
+                rate = parallel_rate(args.scene, args.iterations, args.kernel, n, args.device, args.seconds, cores)
+                rounds[n].append((rate, "-"))
+            else:
+                rounds[n].append(warpfish_rate(scene, n, args.device, args.seconds))
 
     print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}")
     print(
         f"device: {args.device} = {device_name(args.device)}; scene {scene.path}, dt {dt * 1e3:g} ms, "
         f"{scene['solver']['iterations']} joint passes ({scene['solver']['joint_order']}), "
-        f"kernel {scene['solver']['kernel']}"
+        f"kernel {scene['solver']['kernel']}; best of {max(args.rounds, 1)} alternating rounds"
     )
+    mj = max(mj_rounds) if mj_rounds else None
     if mj is not None:
-        print(f"MuJoCo C {mujoco_fish.mujoco.__version__} (1 core, implicitfast, dt 1 ms, fluid on): {mj:,.0f} steps/s")
-    if args.processes > 1:
-        print(f"{args.processes} processes (one per core); ratios against {args.processes} MuJoCo cores")
-    cores = args.processes
-    head = "| fish | substeps timed | fish-substeps/s | simulated fish-s per s |"
-    rule = "| ---: | ---: | ---: | ---: |"
+        print(
+            f"MuJoCo C {mujoco_fish.mujoco.__version__} (1 core, implicitfast, dt 1 ms, fluid on): {mj:,.0f} steps/s "
+            f"(slowest round {min(mj_rounds):,.0f})"
+        )
+    if cores > 1:
+        print(f"{cores} processes (one per core); ratios against {cores} MuJoCo cores")
+    head = "| fish | substeps timed | fish-substeps/s | slowest round | simulated fish-s per s |"
+    rule = "| ---: | ---: | ---: | ---: | ---: |"
     if mj is not None:
         head += " x MuJoCo per step | x MuJoCo per simulated s |"
         rule += " ---: | ---: |"
     print(head)
     print(rule)
     for n in args.fish:
-        if cores > 1:
-            rate = parallel_rate(args.scene, args.iterations, args.kernel, n, args.device, args.seconds, cores)
-            steps = "-"
-        else:
-            rate, steps = warpfish_rate(scene, n, args.device, args.seconds)
-        row = f"| {n} | {steps} | {rate:,.0f} | {rate * dt:,.1f} |"
+        rate, steps = max(rounds[n], key=lambda r: r[0])
+        slowest = min(r[0] for r in rounds[n])
+        row = f"| {n} | {steps} | {rate:,.0f} | {slowest:,.0f} | {rate * dt:,.1f} |"
         if mj is not None:
             row += f" {rate / (cores * mj):.2f} | {rate * dt / (cores * mj * mj_dt):.2f} |"
         print(row, flush=True)
