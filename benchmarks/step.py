@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import multiprocessing as mp
+import os
 import platform
 import time
 
@@ -143,7 +144,10 @@ def main() -> None:
             else:
                 rounds[n].append(warpfish_rate(scene, n, args.device, args.seconds))
 
-    print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}")
+    print(
+        f"warpfish {warpfish.__version__} ({os.path.dirname(warpfish.__file__)}), Warp {wp.__version__}, "
+        f"{datetime.date.today().isoformat()}"
+    )
     print(
         f"device: {args.device} = {device_name(args.device)}; scene {scene.path}, dt {dt * 1e3:g} ms, "
         f"{scene['solver']['iterations']} joint passes ({scene['solver']['joint_order']}), "
