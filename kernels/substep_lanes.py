@@ -80,6 +80,19 @@ def plate_w(s: PlateState) -> wp.vec3:
 
 
 @wp.func
+def plate_item(r: int, lanes: int, lane: int, n_plates: int, fish0: int, fish_count: int):
+    """This lane's work item in round ``r`` of a per-plate phase: the fish ``f`` of the block,
+    its plate ``i``, whether the item exists (``active``) and its slot (clamped into the tiles,
+    so that an inactive lane still names a valid slot for ``wp.tile_scatter_masked``)."""
+    item = r * lanes + lane
+    f = item // n_plates
+    i = item - f * n_plates
+    active = item < FISH_PER_BLOCK * n_plates and fish0 + f < fish_count
+    slot = wp.min(f * PLATE_CAPACITY + i, SLOTS - 1)
+    return f, i, active, slot
+
+
+@wp.func
 def rest_length_of(
     fish: int,
     mu: int,
@@ -152,12 +165,8 @@ def simulate_fish_lanes(
         step0 = drive_step[0]
 
     for r in range(plate_rounds):  # load the plates
-        item = r * lanes + lane
-        f = item // n_plates
-        i = item - f * n_plates
+        f, i, active, slot = plate_item(r, lanes, lane, n_plates, fish0, fish_count)
         fish = fish0 + f
-        active = item < plate_items and fish < fish_count
-        slot = wp.min(f * PLATE_CAPACITY + i, SLOTS - 1)
         S = PlateState()
         if active:
             X = plate_q_in[fish, i]
@@ -170,13 +179,9 @@ def simulate_fish_lanes(
     for s in range(substeps):
         time = float(step0 + s) * dt
         for r in range(plate_rounds):  # loads
-            item = r * lanes + lane
-            f = item // n_plates
-            i = item - f * n_plates
+            f, i, active, slot = plate_item(r, lanes, lane, n_plates, fish0, fish_count)
             fish = fish0 + f
-            active = item < plate_items and fish < fish_count
             base = f * PLATE_CAPACITY
-            slot = wp.min(base + i, SLOTS - 1)
             fi = wp.vec3(0.0)
             ti = wp.vec3(0.0)
             if active:
@@ -231,11 +236,7 @@ def simulate_fish_lanes(
             wp.tile_scatter_masked(load, slot, wp.spatial_vector(fi, ti), active)
 
         for r in range(plate_rounds):  # predict
-            item = r * lanes + lane
-            f = item // n_plates
-            i = item - f * n_plates
-            active = item < plate_items and fish0 + f < fish_count
-            slot = wp.min(f * PLATE_CAPACITY + i, SLOTS - 1)
+            f, i, active, slot = plate_item(r, lanes, lane, n_plates, fish0, fish_count)
             S = PlateState()
             W = wp.mat33()
             if active:
@@ -276,11 +277,7 @@ def simulate_fish_lanes(
                     wp.tile_scatter_masked(plate, sc, Sc, active)
 
         for r in range(plate_rounds):  # renormalise the orientations (as :func:`.joints.project_joints` does)
-            item = r * lanes + lane
-            f = item // n_plates
-            i = item - f * n_plates
-            active = item < plate_items and fish0 + f < fish_count
-            slot = wp.min(f * PLATE_CAPACITY + i, SLOTS - 1)
+            f, i, active, slot = plate_item(r, lanes, lane, n_plates, fish0, fish_count)
             S = PlateState()
             if active:
                 Si = plate[slot]
@@ -288,12 +285,9 @@ def simulate_fish_lanes(
             wp.tile_scatter_masked(plate, slot, S, active)
 
     for r in range(plate_rounds):  # write the plates back
-        item = r * lanes + lane
-        f = item // n_plates
-        i = item - f * n_plates
+        f, i, active, slot = plate_item(r, lanes, lane, n_plates, fish0, fish_count)
         fish = fish0 + f
-        if item < plate_items and fish < fish_count:
-            slot = f * PLATE_CAPACITY + i
+        if active:
             S = plate[slot]
             plate_q_out[fish, i] = wp.transform(plate_x(S), plate_q(S))
             plate_v_out[fish, i] = plate_v(S)
