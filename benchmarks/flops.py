@@ -72,7 +72,7 @@ def run_kernel(
     from warpfish.solver import XPBDSolver, scene_for_kernel
 
     wp.config.quiet = True
-    scene = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml"), kernel)
+    scene = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0), kernel)
     model = warpfish.build_model(scene, fish, "cuda:0")
     run = OpenLoopRun(model, scene, use_graph=False)
     run.solver = XPBDSolver.from_scene(model, scene, block_dim=block_dim, max_blocks=max_blocks)
@@ -118,7 +118,10 @@ def main() -> None:
         sys.exit(f"ncu gave no rows:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}")
     rows = list(csv.DictReader(io.StringIO("\n".join(lines))))
     row = rows[-1]
-    counts = {k: float(str(row[m]).replace(",", "")) for k, m in METRICS.items()}
+    missing = [m for m in METRICS.values() if m not in row]
+    if missing:  # ncu names a metric it cannot collect as no column at all
+        print(f"(ncu gave no column for {', '.join(missing)}; columns: {', '.join(sorted(row))[:2000]})")
+    counts = {k: float(str(row.get(m, "nan")).replace(",", "")) for k, m in METRICS.items()}
     n = args.fish * args.substeps
     flops = (counts["fadd"] + counts["fmul"] + 2 * counts["ffma"]) / n
     print(f"kernel {args.kernel}, {args.fish} fish x {args.substeps} substeps (paper scene, 8 passes):")

@@ -114,7 +114,7 @@ def main() -> None:
     wp.config.quiet = True
     wp.init()
     device = wp.get_device(args.device)
-    body = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml"), args.kernel)
+    body = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0), args.kernel)
     evo = scene_for_kernel(warpfish.load_scene("light_seek.toml"), args.kernel)
     print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")
     print(

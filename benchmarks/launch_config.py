@@ -43,7 +43,7 @@ def main() -> None:
     wp.config.quiet = True
     wp.init()
     device = wp.get_device(args.device)
-    scene = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml"), args.kernel)
+    scene = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0), args.kernel)
     print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")
     print(f"kernel {args.kernel}, joint order {scene['solver']['joint_order']}")
     print("| fish | block_dim | max_blocks | fish-substeps/s | same final state as the first |")

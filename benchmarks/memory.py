@@ -46,7 +46,7 @@ def main() -> None:
     args = p.parse_args()
     wp.config.quiet = True
     n = args.fish
-    body = warpfish.load_scene("fukumoto2009.toml")
+    body = warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0)
     run = OpenLoopRun(warpfish.build_model(body, n, args.device), body)
     ol, ol_shared = per_fish({"model": run.model, "state": run.state, "control": run.control, "drive": run.drive}, n)
     seek = warpfish.load_scene("light_seek.toml")

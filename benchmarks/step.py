@@ -80,7 +80,7 @@ def _worker(args) -> float:
 
 
 def _scene(path: str, iterations: int | None, kernel: str = "fish"):
-    scene = warpfish.load_scene(path)
+    scene = warpfish.load_scene(path).replace("fish", spacing=0.0)  # a large batch at one start
     if iterations is not None:
         scene = scene.replace("solver", iterations=iterations)
     return scene_for_kernel(scene, kernel)

@@ -251,7 +251,7 @@ def test_launch_shape_leaves_the_state_unchanged(make_scene):
     """The CUDA launch shape (threads per block; a grid smaller than the fish count, in which
     each thread loops over several fish) changes nothing: one thread still owns one fish at a
     time. (On the CPU both settings are ignored, so there is nothing to test there.)"""
-    scene = make_scene(drive={"waveform": "sine", "frequency": 3.0})
+    scene = make_scene(drive={"waveform": "sine", "frequency": 3.0}, fish={"spacing": 0.2})  # 300 fish within 64 m
     model = warpfish.build_model(scene, 300, "cuda:0")
     d, dt = scene["drive"], scene["solver"]["dt"]
     finals = []

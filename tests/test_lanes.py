@@ -57,9 +57,10 @@ def test_lanes_kernel_matches_the_one_thread_kernel_on_cuda(make_scene):
     """On CUDA the two kernels are compiled apart (ptxas may fuse a multiply-add in one and
     not the other), so they are compared to rounding, not bit for bit, for two block sizes of
     the lanes kernel (one round per half-pass, and three). The 2e-5 (m, m/s, rad/s after 32
-    substeps) is a first bound, not yet checked on a GPU: no device could be had while this
-    test was written."""
-    scene = make_scene(drive={"waveform": "sine"})
+    substeps) was written before any GPU run; the test passed on an H100 on 2026-12-15, with
+    the fish then 0.5 m apart (the largest difference was not recorded, so how tight the bound
+    is remains to be seen)."""
+    scene = make_scene(drive={"waveform": "sine"}, fish={"spacing": 0.2})  # 300 fish within 64 m
     model = warpfish.build_model(scene, 300, "cuda:0")
     reference = _final(model, scene, "fish")
     for block_dim in (96, 32):

@@ -303,7 +303,13 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "fish": {
         "position": Field("vec3", [0.0, 0.0, -1.0], "m", "nose position of fish 0 at rest (world frame)"),
         "heading": Field("float", 0.0, "rad", "yaw of the body axis (nose direction) about +Z, 0 = +X"),
-        "spacing": Field("float", 0.5, "m", "distance along +Y between successive fish of a batch", _nonneg),
+        "spacing": Field(
+            "float",
+            0.5,
+            "m",
+            "distance along +Y between successive fish of a batch (all within 64 m of the origin)",
+            _nonneg,
+        ),
     },
 }
 
