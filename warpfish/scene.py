@@ -36,6 +36,12 @@ JOINT_ORDERS = ("loop", "red_black")
 """``[solver] joint_order``: Gauss-Seidel order of a joint pass, ``loop`` (joint 0, 1, 2, ...
 round the fish's loop) or ``red_black`` (the even joints, then the odd ones); see
 :mod:`warpfish.kernels.joints`."""
+FLOAT32_REACH = 64.0
+"""m: the farthest any coordinate of a fish's start may lie from the origin (``[fish]
+position`` and ``spacing``; checked by :func:`warpfish.fish.fish_origins`). Positions are
+float32, whose resolution at 64 m is 7.6 um, a sixth of the joints' separation at the default
+accuracy (~0.05 mm); 65,536 fish 0.5 m apart would put the last one 33 km out, where float32
+resolves 4 mm and the body falls apart."""
 SOLVER_KERNELS = ("fish", "lanes")
 """``[solver] kernel``: ``fish``, one thread per fish; ``lanes``, a block of threads per 16 fish
 (red-black order only); see :mod:`warpfish.solver`."""
@@ -307,7 +313,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "float",
             0.5,
             "m",
-            "distance along +Y between successive fish of a batch (all within 64 m of the origin)",
+            f"distance along +Y between successive fish of a batch (all within {FLOAT32_REACH:g} m of the origin)",
             _nonneg,
         ),
     },
