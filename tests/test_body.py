@@ -138,9 +138,11 @@ def test_a_small_turn_stays_unit_to_float32_and_a_large_one_is_renormalised(devi
 
 @pytest.mark.parametrize("joint_order", ["loop", "red_black"])
 def test_joints_pulled_far_apart_close_again(device, make_scene, joint_order):
-    """A plate turned 1 rad and moved 5 mm off its joints, far beyond the small corrections
-    after which a turn skips its renormalisation (``kernels/rigid.py``, ``TURN_RENORMALISE``):
-    the passes close the joints again and every orientation stays a unit quaternion."""
+    """A plate turned 1 rad and moved 5 mm off its joints: the square-root-free impulses of
+    ``kernels/joints.py`` close the joints again from far outside the small corrections of a
+    swim, in either order, and the orientations leave the passes as unit quaternions. (The
+    renormalisation of large turns, ``TURN_RENORMALISE``, is not what this pins: without it the
+    joints still close, by another path; the turn test above pins it.)"""
     scene = make_scene(water={"enabled": False}, drive={"amplitude": 0.0}, solver={"joint_order": joint_order})
     angle = 1.0  # rad
     model = warpfish.build_model(scene, 1, device)
