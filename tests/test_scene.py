@@ -116,9 +116,9 @@ def test_schema_documents_every_key():
                 assert math.isfinite(field.default)
 
 
-def test_readme_scene_table_matches_the_schema():
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    table = readme.split("<!-- scene-table -->")[1].split("<!-- /scene-table -->")[0].strip()
+def test_docs_scene_table_matches_the_schema():
+    page = (Path(__file__).resolve().parents[1] / "docs" / "scene.md").read_text()
+    table = page.split("<!-- scene-table -->")[1].split("<!-- /scene-table -->")[0].strip()
     assert table == warpfish.scene.schema_markdown()
 
 
