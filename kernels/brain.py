@@ -11,6 +11,11 @@ Layers: dense, hidden activation tanh (0) or relu (1), output tanh; Elman recurr
 ``R h0(t - 1)`` to the first hidden layer. Output ``u_k`` in [-1, 1] drives pair ``k``:
 rest length of a-b = L0 (1 + alpha u_k), of c-d = L0 (1 - alpha u_k).
 
+The light of fish ``f`` is at ``fish_light[f] + fish_light_velocity[f] t`` (m, world; ``t`` the
+episode time of the control step, s): a still light has velocity 0. Every evaluation adds the
+eye-to-light distance to ``distance_sum`` (for the time-averaged fitness) and keeps the
+smallest in ``min_distance``.
+
 A fish whose state is non-finite (or has left a 1 km box) is flagged ``unstable`` for good and
 its muscles relax; it never affects other fish.
 """
@@ -72,6 +77,7 @@ def brain_control(
     trials: int,
     genomes: wp.array2d(dtype=float),
     fish_light: wp.array(dtype=wp.vec3),
+    fish_light_velocity: wp.array(dtype=wp.vec3),
     fish_seed: wp.array(dtype=int),
     control_step: wp.array(dtype=int),
     # state in
@@ -80,6 +86,7 @@ def brain_control(
     context: wp.array2d(dtype=float),
     activations: wp.array3d(dtype=float),
     min_distance: wp.array(dtype=float),
+    distance_sum: wp.array(dtype=float),
     unstable: wp.array(dtype=int),
     # out
     distance: wp.array(dtype=float),
@@ -101,9 +108,11 @@ def brain_control(
     # -- photosensor
     nose, heading, left, up = head_frame(plate_q[fish, head_left], plate_q[fish, head_right], head_half_length)
     eye = nose - heading * eye_offset
-    intensity, bearing, elevation, dist = photosensor(eye, heading, left, up, fish_light[fish], field_of_view, falloff)
+    light = fish_light[fish] + fish_light_velocity[fish] * (float(step) * control_dt)
+    intensity, bearing, elevation, dist = photosensor(eye, heading, left, up, light, field_of_view, falloff)
     distance[fish] = dist
     min_distance[fish] = wp.min(min_distance[fish], dist)
+    distance_sum[fish] = distance_sum[fish] + dist
     seen = wp.where(intensity > 0.0, 1.0, 0.0)
     rng = wp.rand_init(fish_seed[fish], step * 64)
     activations[fish, 0, 0] = intensity + noise * wp.randn(rng)

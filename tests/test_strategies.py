@@ -10,6 +10,8 @@ from warpfish.strategies import STRATEGIES, make_strategy
 PARAMS = {
     "ga": {"mutation_scale": 0.1, "mutation_rate": 0.2, "init_scale": 1.0},
     "openai_es": {"sigma": 0.1, "learning_rate": 0.05, "weight_decay": 0.0, "init_scale": 1.0},
+    "cma_es": {"sigma": 0.5, "init_scale": 1.0},
+    "sep_cma_es": {"sigma": 0.5, "init_scale": 1.0, "separable": True},
     "islands": {
         "mutation_scale": 0.1,
         "mutation_rate": 0.2,
@@ -30,8 +32,13 @@ def rastrigin(x: np.ndarray) -> np.ndarray:
     return -(10 * z.shape[-1] + np.sum(z * z - 10 * np.cos(2 * np.pi * z), axis=-1))
 
 
+def build(name: str, dim: int, population: int, seed: int):
+    """``name`` is a strategy of STRATEGIES, or "sep_cma_es" (cma_es with ``separable``)."""
+    return make_strategy("cma_es" if name == "sep_cma_es" else name, dim, population, seed, **PARAMS[name])
+
+
 def optimise(name: str, fn, dim: int, generations: int, population: int = 32, seed: int = 0):
-    s = make_strategy(name, dim, population, seed, **PARAMS[name])
+    s = build(name, dim, population, seed)
     first = None
     for _ in range(generations):
         x = s.ask()
@@ -41,7 +48,7 @@ def optimise(name: str, fn, dim: int, generations: int, population: int = 32, se
     return s, first
 
 
-@pytest.fixture(params=sorted(STRATEGIES))
+@pytest.fixture(params=sorted([*STRATEGIES, "sep_cma_es"]))
 def name(request) -> str:
     return request.param
 
@@ -59,14 +66,14 @@ def test_improves_on_rastrigin(name):
 
 
 def test_state_round_trip_continues_exactly(name, tmp_path):
-    a = make_strategy(name, 6, 16, 3, **PARAMS[name])
+    a = build(name, 6, 16, 3)
     for _ in range(4):
         a.tell(sphere(a.ask()))
     a.ask()  # a generation asked but not told is saved too
     np.savez(tmp_path / "s.npz", **{k: np.asarray(v) for k, v in a.state_dict().items()})
     with np.load(tmp_path / "s.npz", allow_pickle=False) as z:
         state = {k: (z[k].item() if z[k].ndim == 0 else z[k]) for k in z.files}
-    b = make_strategy(name, 6, 16, 999, **PARAMS[name])  # other seed: everything must come from the state
+    b = build(name, 6, 16, 999)  # other seed: everything must come from the state
     b.load_state_dict(state)
     for _ in range(3):
         xa, xb = a.ask(), b.ask()
@@ -78,7 +85,7 @@ def test_state_round_trip_continues_exactly(name, tmp_path):
 
 
 def test_non_finite_fitness_is_worst_and_never_best(name):
-    s = make_strategy(name, 4, 8, 0, **PARAMS[name])
+    s = build(name, 4, 8, 0)
     x = s.ask()
     f = sphere(x)
     f[0] = np.nan
@@ -90,16 +97,16 @@ def test_non_finite_fitness_is_worst_and_never_best(name):
 
 
 def test_ask_is_stable_until_tell_and_seeded(name):
-    a = make_strategy(name, 5, 10, 42, **PARAMS[name])
-    b = make_strategy(name, 5, 10, 42, **PARAMS[name])
+    a = build(name, 5, 10, 42)
+    b = build(name, 5, 10, 42)
     np.testing.assert_array_equal(a.ask(), a.ask())
     np.testing.assert_array_equal(a.ask(), b.ask())
-    c = make_strategy(name, 5, 10, 43, **PARAMS[name])
+    c = build(name, 5, 10, 43)
     assert not np.array_equal(a.ask(), c.ask())
 
 
 def test_bad_fitness_shape_is_refused(name):
-    s = make_strategy(name, 3, 6, 0, **PARAMS[name])
+    s = build(name, 3, 6, 0)
     s.ask()
     with pytest.raises(ValueError, match="shape"):
         s.tell(np.zeros(5))

@@ -172,12 +172,14 @@ class Brain:
         self.clock_gene = named.get("clock", -1)
         self.genomes = wp.zeros((F // trials, c.genome_size), dtype=float, device=dev)
         self.fish_light = wp.zeros(F, dtype=wp.vec3, device=dev)
+        self.fish_light_velocity = wp.zeros(F, dtype=wp.vec3, device=dev)
         self.fish_seed = wp.zeros(F, dtype=int, device=dev)
         self.control_step = wp.zeros(1, dtype=int, device=dev)
         width = max(c.layer_sizes)
         self.context = wp.zeros((F, c.hidden[0] if c.hidden else 1), dtype=float, device=dev)
         self.activations = wp.zeros((F, 3, width), dtype=float, device=dev)
         self.min_distance = wp.zeros(F, dtype=float, device=dev)
+        self.distance_sum = wp.zeros(F, dtype=float, device=dev)
         self.unstable = wp.zeros(F, dtype=int, device=dev)
         self.distance = wp.zeros(F, dtype=float, device=dev)
         n = model.plate_count // 2
@@ -191,9 +193,15 @@ class Brain:
             raise GenomeError(f"expected {self.genomes.shape[0]} genomes, got {g.shape[0]}")
         self.genomes.assign(g)
 
-    def reset(self, lights: np.ndarray, seeds: np.ndarray) -> None:
-        """Start an episode: lights [F, 3] (m, world), noise seeds [F] (int)."""
+    def reset(self, lights: np.ndarray, seeds: np.ndarray, velocities: np.ndarray | None = None) -> None:
+        """Start an episode: lights [F, 3] (m, world, at time 0), noise seeds [F] (int), light
+        velocities [F, 3] (m/s, world; None: still lights)."""
         self.fish_light.assign(np.asarray(lights, np.float32).reshape(-1, 3))
+        if velocities is None:
+            self.fish_light_velocity.zero_()
+        else:
+            self.fish_light_velocity.assign(np.asarray(velocities, np.float32).reshape(-1, 3))
+        self.distance_sum.zero_()
         self.fish_seed.assign(np.asarray(seeds, np.int64).astype(np.int32))
         self.control_step.zero_()
         self.context.zero_()
@@ -240,12 +248,14 @@ class Brain:
                 self.trials,
                 self.genomes,
                 self.fish_light,
+                self.fish_light_velocity,
                 self.fish_seed,
                 self.control_step,
                 state.plate_q,
                 self.context,
                 self.activations,
                 self.min_distance,
+                self.distance_sum,
                 self.unstable,
             ],
             outputs=[self.distance, control.muscle_rest_length],

@@ -68,8 +68,9 @@ def _read(path: Path, required: list[str]) -> dict[str, np.ndarray]:
 
 
 def save_checkpoint(path: str | Path, *, generation: int, seed: int, scene_json: str, log_rows: list[dict],
-                    strategy_state: dict[str, Any]) -> None:  # fmt: skip
-    """Write the run's state after ``generation`` generations."""
+                    strategy_state: dict[str, Any], history: np.ndarray | None = None) -> None:  # fmt: skip
+    """Write the run's state after ``generation`` generations; ``history`` [generation, G]: each
+    generation's best genome (for learning curves, :mod:`benchmarks.learning`)."""
     arrays: dict[str, Any] = {
         "format": np.asarray(CHECKPOINT_FORMAT),
         "generation": np.asarray(generation),
@@ -77,6 +78,8 @@ def save_checkpoint(path: str | Path, *, generation: int, seed: int, scene_json:
         "scene": np.asarray(scene_json),
         "log": np.asarray(json.dumps(log_rows)),
     }
+    if history is not None:
+        arrays["history"] = np.asarray(history, dtype=np.float32)
     for k, v in strategy_state.items():
         arrays[f"strategy.{k}"] = np.asarray(v)
     atomic_write_npz(path, **arrays)
@@ -107,7 +110,11 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
             f"{path}: field generation: {generation} disagrees with the strategy ({state.get('generation')}) "
             f"or the log ({len(log)} rows)"
         )
-    return {"generation": generation, "seed": int(d["seed"]), "scene": scene, "log": log, "strategy": state}
+    history = d.get("history")
+    if history is not None and (history.ndim != 2 or len(history) != generation or not np.isfinite(history).all()):
+        raise CheckpointError(f"{path}: field history: expected {generation} finite genomes, got shape {history.shape}")
+    return {"generation": generation, "seed": int(d["seed"]), "scene": scene, "log": log, "strategy": state,
+            "history": history}  # fmt: skip
 
 
 def save_genome(path: str | Path, genome: np.ndarray, fitness: float, layout: list, scene_json: str) -> None:

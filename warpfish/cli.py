@@ -87,7 +87,7 @@ def _evolve(args: argparse.Namespace) -> int:
         f"champion fitness {res.best_fitness:.3f} on the validation lights after {len(res.log)} generations "
         f"(last generation: best {last.get('best', float('nan')):.3f}, mean {last.get('mean', float('nan')):.3f}); "
         f"champion reached {res.success_rate * 100:.0f}% of the held-out lights within one body length "
-        f"[{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png]"
+        f"[{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png, champion.gif]"
     )
     if args.usd:
         _export_run(res.out, args.usd, device, args.layout, None, None, args.physics)
@@ -161,6 +161,21 @@ def _analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _movie(args: argparse.Namespace) -> int:
+    from .checkpoint import CheckpointError
+    from .evolve import champion_held_out
+    from .movie import write_movie
+
+    run = Path(args.run)
+    if not (run / "best.npz").is_file():
+        raise CheckpointError(f"{run}: a run directory needs best.npz (the run has not finished)")
+    _, held = champion_held_out(run, args.device or default_device())
+    out = write_movie(held, args.out if args.out else run / "champion.gif", fps=args.fps)
+    print(f"wrote {out}: the champion of {run} swimming to {held.lights.shape[0]} held-out lights, "
+          f"{int(held.reached[0].sum())} reached")  # fmt: skip
+    return 0
+
+
 def _schema(args: argparse.Namespace) -> int:
     from .scene import schema_markdown
 
@@ -191,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     _usd_arguments(s, "also write the trajectory to this USD file (.usdc/.usda)")
     s.set_defaults(func=_simulate)
 
-    e = sub.add_parser("evolve", help="evolve brains that swim to the light (GA or ES over network genomes)")
+    e = sub.add_parser("evolve", help="evolve brains that swim to the light (CMA-ES, GA or ES over network genomes)")
     e.add_argument("scene", help="scene TOML file, e.g. scenes/light_seek.toml")
     e.add_argument("--out", required=True, help="run directory (log.csv, checkpoint.npz, best.npz, *.png)")
     e.add_argument("--generations", type=int, default=None, help="default [evolution] generations")
@@ -225,6 +240,13 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--plot-fish", type=int, default=0, help="fish drawn in envelope.png")
     a.set_defaults(func=_analyze)
 
+    m = sub.add_parser("movie", help="an animated top view (GIF or MP4) of a run's champion swimming to the lights")
+    m.add_argument("run", help="an evolve run directory (its best.npz is replayed)")
+    m.add_argument("--out", default=None, help="the movie file, .gif or .mp4 (default: RUN/champion.gif)")
+    m.add_argument("--fps", type=float, default=12.5, help="frames per second of simulated time (real-time playback)")
+    m.add_argument("--device", default=None, help="Warp device for the replay; default: cuda if present")
+    m.set_defaults(func=_movie)
+
     c = sub.add_parser("schema", help="print every scene key, its unit and default (the README's table)")
     c.set_defaults(func=_schema)
     return p
@@ -233,6 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from .brain import GenomeError
     from .checkpoint import CheckpointError
+    from .movie import MovieError
     from .scene import SceneError
     from .usd import ExportError
     from .workers import WorkerError
@@ -243,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     wp.config.quiet = True  # no per-module load messages on the command line
     try:
         return args.func(args)
-    except (SceneError, CheckpointError, GenomeError, ExportError, WorkerError) as exc:
+    except (SceneError, CheckpointError, GenomeError, ExportError, MovieError, WorkerError) as exc:
         print(f"warpfish: {exc}", file=sys.stderr)
         return 2
 

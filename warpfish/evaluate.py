@@ -1,14 +1,21 @@
 """Episodes of brain-driven fish: every genome x trial fish of a generation in one batched run.
 
-Fitness of a genome, averaged over its ``K`` trials (each with its own light):
+Fitness of a genome, averaged over its ``K`` trials (each with its own light), with ``d`` the
+distance from the eye to that trial's light (``[evolution] fitness``):
 
-    fitness = (1/K) sum_k (d_k(0) - d_k(T)) / d_k(0)
+- ``final``:   (d(0) - d(T)) / d(0): 1 = ended at the light, 0 = as far as it started;
+- ``closest``: (d(0) - min_t d(t)) / d(0): the closest approach;
+- ``mean``:    (d(0) - mean_t d(t)) / d(0), ``d`` averaged over every control step: rewards
+  getting close early and staying close (the moving light's fitness, as Sims 1994 scored
+  following).
 
-with ``d`` the distance from the eye to that trial's light: 1 means the fish ended at the
-light, 0 that it ended as far as it started, negative that it swam away. A genome any of whose
-trial fish became non-finite gets the worst fitness (-inf: never selected, never the best)
-and is counted as unstable. Success (for held-out evaluations): the eye came within one body
-length of the light at some control step of the episode.
+A genome any of whose trial fish became non-finite gets the worst fitness (-inf: never
+selected, never the best) and is counted as unstable. Success (for held-out evaluations): the
+eye came within one body length of the light at some control step of the episode.
+
+A light moves (``[light] speed`` > 0) at constant velocity along the horizontal line through
+its start perpendicular to the eye's start line of sight, away from the start heading (so a
+mirrored light moves mirrored): :func:`light_velocities`.
 """
 
 from __future__ import annotations
@@ -29,20 +36,31 @@ from .graphs import GraphCache
 from .scene import Scene, scene_from_dict
 from .solver import XPBDSolver
 
-__all__ = ["EpisodeResult", "Evaluator", "eye_at_rest", "fish_seeds", "fitness_from", "held_out_lights", "trial_lights"]
+__all__ = [
+    "FITNESS_KINDS",
+    "EpisodeResult",
+    "Evaluator",
+    "eye_at_rest",
+    "fish_seeds",
+    "fitness_from",
+    "held_out_lights",
+    "light_velocities",
+    "trial_lights",
+]
 
 
 @dataclass
 class EpisodeResult:
-    """Per fish [F]: distances (m) at the start, the end and the closest approach; whether the
-    fish became unstable. ``path`` [T, F, 3] (m): the eye at every control step, ``poses``
-    [T + 1, F, plates, 7]: every plate's pose at the start and after every control step,
-    ``rest_lengths`` [T + 1, F, muscles] (m): the natural lengths, then the brain's rest lengths
+    """Per fish [F]: distances (m) at the start, the end, the closest approach and the mean over
+    the episode's control steps; whether the fish became unstable. ``path`` [T, F, 3] (m): the
+    eye at every control step, ``poses`` [T + 1, F, plates, 7]: every plate's pose at the start
+    and after every control step, ``rest_lengths`` [T + 1, F, muscles] (m): the natural lengths, then the brain's rest lengths
     of every control step (all three only if recorded)."""
 
     start_distance: np.ndarray
     final_distance: np.ndarray
     min_distance: np.ndarray
+    mean_distance: np.ndarray
     unstable: np.ndarray
     fish_substeps: int
     wall_seconds: float
@@ -51,9 +69,14 @@ class EpisodeResult:
     rest_lengths: np.ndarray | None = None
 
 
-def fitness_from(result: EpisodeResult, trials: int) -> tuple[np.ndarray, np.ndarray]:
-    """(fitness [P], unstable [P]) from an episode of P x trials fish (see the module doc)."""
-    progress = (result.start_distance - result.final_distance) / result.start_distance
+FITNESS_KINDS = ("final", "closest", "mean")
+
+
+def fitness_from(result: EpisodeResult, trials: int, kind: str = "final") -> tuple[np.ndarray, np.ndarray]:
+    """(fitness [P], unstable [P]) from an episode of P x trials fish; ``kind`` one of
+    :data:`FITNESS_KINDS` (see the module doc)."""
+    reached = {"final": result.final_distance, "closest": result.min_distance, "mean": result.mean_distance}[kind]
+    progress = (result.start_distance - reached) / result.start_distance
     progress = progress.reshape(-1, trials)
     unstable = result.unstable.reshape(-1, trials).any(axis=1) | ~np.isfinite(progress).all(axis=1)
     fitness = np.where(unstable, -np.inf, progress.mean(axis=1))
@@ -106,6 +129,20 @@ def trial_lights(scene: Scene, seed: int, generation: int, trials: int, stream: 
     if mirror:  # each light and its mirror image across the start heading
         offsets = np.stack([offsets, offsets * [1.0, -1.0, 1.0]], axis=1).reshape(-1, 3)[:trials]
     return _to_world(scene, offsets)
+
+
+def light_velocities(scene: Scene, lights: np.ndarray) -> np.ndarray:
+    """Velocities [F, 3] (m/s, world) of lights that start at ``lights`` [F, 3] (see the module
+    doc): ``[light] speed`` along the horizontal perpendicular to the eye's start line of
+    sight, on the side away from the start heading (a light dead ahead moves to the left)."""
+    eye, heading = eye_at_rest(scene)
+    d = np.asarray(lights, dtype=np.float64).reshape(-1, 3) - eye
+    d[:, 2] = 0.0
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    perp = np.stack([-d[:, 1], d[:, 0], np.zeros(len(d))], axis=1)  # d turned 90 degrees left
+    left = np.array([-heading[1], heading[0], 0.0])
+    side = np.where(d @ left < -1e-9, -1.0, 1.0)  # away from the heading: a light on the right turns right
+    return scene["light"]["speed"] * side[:, None] * perp
 
 
 def held_out_lights(scene: Scene) -> np.ndarray:
@@ -168,7 +205,7 @@ class Evaluator:
         t0 = time.perf_counter()
         self.brain.set_genomes(genomes)
         lights = np.asarray(lights, dtype=np.float64).reshape(self.fish_count, 3)
-        self.brain.reset(lights, seeds)
+        self.brain.reset(lights, seeds, light_velocities(self.scene, lights))
         self.state.assign(self.initial)
         path, poses = [], [self.state.plate_q.numpy().copy()] if record else []
         rests = [np.tile(self.model.muscle_natural_length.numpy(), (self.fish_count, 1))] if record else []
@@ -185,6 +222,7 @@ class Evaluator:
             start_distance=start,
             final_distance=self.brain.distance.numpy().astype(np.float64).copy(),
             min_distance=np.minimum(self.brain.min_distance.numpy().astype(np.float64), start),
+            mean_distance=self.brain.distance_sum.numpy().astype(np.float64) / (self.control_steps + 1),
             unstable=self.brain.unstable.numpy().astype(bool).copy(),
             fish_substeps=self.fish_count * self.control_steps * self.substeps,
             wall_seconds=time.perf_counter() - t0,

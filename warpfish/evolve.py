@@ -25,12 +25,22 @@ import numpy as np
 
 from .brain import BrainConfig
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint, save_genome
-from .evaluate import Evaluator, fitness_from, held_out_lights, trial_lights
+from .evaluate import Evaluator, fitness_from, trial_lights
+from .fish import build_model
+from .heldout import evaluate_held_out
 from .scene import Scene, scene_from_dict
 from .strategies import Strategy, make_strategy
 from .workers import GenerationEvaluator
 
-__all__ = ["EvolutionResult", "evolve", "make_scene_strategy", "champion_success", "replay_champion", "select_champion"]
+__all__ = [
+    "EvolutionResult",
+    "champion_held_out",
+    "evolve",
+    "make_scene_strategy",
+    "replay_champion",
+    "scene_for_device",
+    "select_champion",
+]
 
 VALIDATION_LIGHTS = 8  # lights (4 mirrored pairs) on which the champion is chosen
 CANDIDATES = 8  # best genomes of the last generation considered, besides the best ever
@@ -41,25 +51,29 @@ LOG_FIELDS = ["generation", "best", "mean", "median", "unstable", "validation", 
 _GA_KEYS = ("tournament", "crossover", "crossover_rate", "blx_alpha", "mutation_rate", "mutation_scale",
             "init_scale")  # fmt: skip
 _ES_KEYS = ("sigma", "learning_rate", "weight_decay", "init_scale")
+_CMA_KEYS = ("sigma", "init_scale", "separable")
 
 
 @dataclass
 class EvolutionResult:
     """``best_genome`` [G] and ``best_fitness``: the champion and its validation fitness when
     ``finish``, else the best genome ever and its generation fitness; ``log`` the rows of
-    ``log.csv``; ``success_rate`` of the champion on the held-out lights (None if not run)."""
+    ``log.csv``; ``success_rate`` of the champion on the held-out lights and ``follow``, the
+    median over those lights of its mean distance to the light over the second half of the
+    episode (body lengths; None if not run)."""
 
     best_genome: np.ndarray
     best_fitness: float
     log: list[dict]
     success_rate: float | None
     out: Path
+    follow: float | None = None
 
 
 def make_scene_strategy(scene: Scene, genome_size: int) -> Strategy:
     """The strategy of the scene's ``[evolution]`` table."""
     e = scene["evolution"]
-    keys = _GA_KEYS if e["strategy"] == "ga" else _ES_KEYS
+    keys = {"ga": _GA_KEYS, "openai_es": _ES_KEYS, "cma_es": _CMA_KEYS}[e["strategy"]]
     if e["strategy"] == "openai_es" and e["population"] % 2:
         raise scene.error("evolution", "population", "openai_es needs an even population")
     params = {k: e[k] for k in keys}
@@ -77,6 +91,21 @@ def make_scene_strategy(scene: Scene, genome_size: int) -> Strategy:
         isl = {"islands": e["islands"], "interval": e["migration_interval"], "migrants": e["migrants"]}
         return make_strategy("islands", genome_size, e["population"], e["seed"], **params, **isl)
     return make_strategy(e["strategy"], genome_size, e["population"], e["seed"], **params)
+
+
+def scene_for_device(scene: Scene, device: str) -> Scene:
+    """The scene an evolution on ``device`` runs: on a GPU the ``[gpu]`` table's population,
+    trials, generations (where not 0) and solver kernel replace the scene's; on the CPU the
+    scene itself. A GPU evaluates thousands of fish in the time a CPU core takes for a few
+    dozen, so a GPU run spends that width on more genomes and more lights per genome."""
+    if not device.startswith("cuda"):
+        return scene
+    from .solver import scene_for_kernel
+
+    gpu = scene["gpu"]
+    changes = {k: gpu[k] for k in ("population", "trials", "generations") if gpu[k]}
+    out = scene.replace("evolution", **changes) if changes else scene
+    return scene_for_kernel(out, gpu["kernel"])
 
 
 def _default_workers(device: str) -> int:
@@ -123,6 +152,7 @@ def evolve(
     resume: bool = False,
     progress: bool = True,
     finish: bool = True,
+    movie: bool = True,
 ) -> EvolutionResult:
     """Run (or resume) an evolution into ``out``; see the module docstring.
 
@@ -130,10 +160,11 @@ def evolve(
     ``[evolution]`` table; ``ray`` ("auto" or a cluster address) evaluates on Ray actors (one
     per GPU, or per CPU, of the cluster unless ``workers`` says otherwise). The log and the
     champion do not depend on the number of workers or on the failures they survive.
-    ``finish`` writes best.npz and the figures at the end.
+    ``finish`` writes best.npz and the figures at the end (``movie``: champion.gif too).
     """
     out = Path(out)
     ckpt_path = out / "checkpoint.npz"
+    scene = scene_for_device(scene, device)
     values = json.loads(json.dumps(scene.values))
     ev = values["evolution"]
     for key, val in (("generations", generations), ("population", population), ("seed", seed)):
@@ -157,17 +188,18 @@ def evolve(
     ev = scene["evolution"]
     out.mkdir(parents=True, exist_ok=True)
 
-    from .fish import build_model
-
     config = BrainConfig.from_scene(scene, build_model(scene, 1, "cpu"))
     strategy = make_scene_strategy(scene, config.genome_size)
     rows: list[dict] = []
+    history: list[np.ndarray] = []  # each generation's best genome
     if resume:
         try:
             strategy.load_state_dict(ck["strategy"])
         except (KeyError, ValueError) as exc:
             raise CheckpointError(f"{ckpt_path}: strategy state does not fit the scene: {exc}") from exc
         rows = ck["log"]
+        if ck["history"] is not None:
+            history = list(ck["history"])
     scene_json = json.dumps(scene.values)
     (out / "scene.json").write_text(json.dumps(scene.values, indent=1))
 
@@ -187,9 +219,11 @@ def evolve(
                 result = evaluation.result
                 for msg in evaluation.failures:
                     print(f"\ngeneration {g}: {msg}", file=sys.stderr)
-                fitness, unstable = fitness_from(result, K)
+                fitness, unstable = fitness_from(result, K, ev["fitness"])
                 strategy.tell(fitness)
-                validation = float(validator.fitness(genomes[int(np.argmax(fitness))][None])[0])
+                best = genomes[int(np.argmax(fitness))]
+                history.append(best.copy())
+                validation = float(validator.fitness(best[None])[0])
                 wall = time.perf_counter() - t0
                 ok = fitness[np.isfinite(fitness)]
                 row = {
@@ -211,27 +245,32 @@ def evolve(
                 rows.append(row)
                 _write_log(out / "log.csv", rows)
                 save_checkpoint(ckpt_path, generation=strategy.generation, seed=ev["seed"], scene_json=scene_json,
-                                log_rows=rows, strategy_state=strategy.state_dict())  # fmt: skip
+                                log_rows=rows, strategy_state=strategy.state_dict(),
+                                history=np.asarray(history) if len(history) == len(rows) else None)  # fmt: skip
                 if progress:
                     _progress(strategy.generation, total, row, t_start)
         if progress:
             sys.stderr.write("\n")
     _write_log(out / "log.csv", rows)
-    success = None
+    success = follow = None
     champion, champion_fitness = strategy.best_genome, strategy.best_fitness
     if finish:
         champion, champion_fitness = select_champion(scene, strategy.candidates(CANDIDATES), device)
         save_genome(out / "best.npz", champion, champion_fitness, config.layout(), scene_json)
-        success, paths, lights, start = champion_success(scene, champion, device)
+        held = evaluate_held_out(scene, champion, device, record=True)
         try:
+            from .movie import write_movie
             from .plots import plot_champion, plot_fitness
         except ImportError as exc:  # a stripped machine: the run's results matter more than its figures
             print(f"warpfish: no figures ({exc}); best.npz and log.csv are written", file=sys.stderr)
         else:
             plot_fitness(rows, out / "fitness.png")
-            plot_champion(paths, lights, start, success, scene, out / "champion.png")
-        success = float(np.mean(success))
-    return EvolutionResult(champion, champion_fitness, rows, success, out)
+            plot_champion(held.paths[:, 0], held.lights, held.start, held.reached[0], scene, out / "champion.png")
+            if movie:
+                write_movie(held, out / "champion.gif")
+        success = float(held.success[0])
+        follow = float(np.median(held.follow[0]))
+    return EvolutionResult(champion, champion_fitness, rows, success, out, follow)
 
 
 class Validator:
@@ -247,7 +286,7 @@ class Validator:
 
     def fitness(self, genomes: np.ndarray) -> np.ndarray:
         r = self.evaluator.run(genomes, self.lights, np.arange(self.n * self.V))
-        return fitness_from(r, self.V)[0]
+        return fitness_from(r, self.V, self.evaluator.scene["evolution"]["fitness"])[0]
 
 
 def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -> tuple[np.ndarray, float]:
@@ -258,41 +297,21 @@ def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -
     return np.asarray(candidates[i], dtype=np.float32), float(fitness[i])
 
 
-def replay_champion(run_dir: str | Path, device: str = "cpu"):
-    """Replay the champion of a run directory (``best.npz`` + ``scene.json``) to every held-out
-    light, deterministically. Returns (Trajectory of H fish, lights [H, 3])."""
+def champion_held_out(run_dir: str | Path, device: str = "cpu"):
+    """The champion of a run directory (``best.npz``, with its scene) replayed to every
+    held-out light, deterministically, recorded: (scene, :class:`~warpfish.heldout.HeldOut`)."""
     from .checkpoint import load_genome
-    from .simulate import Trajectory
 
     run_dir = Path(run_dir)
     best = load_genome(run_dir / "best.npz")
     scene = scene_from_dict(best["scene"], str(run_dir / "best.npz"))
-    lights = held_out_lights(scene)
-    H = len(lights)
-    ev = Evaluator(scene, H, 1, device)
-    genome = ev.config.check_genomes(best["genome"], str(run_dir / "best.npz"))[0]
-    r = ev.run(np.repeat(genome[None], H, 0), lights, np.arange(H), record=True)
-    q = r.poses.astype(np.float64)
-    traj = Trajectory(
-        time=np.arange(len(q)) * ev.brain.control_dt,
-        plate_pos=q[..., :3],
-        plate_quat=q[..., 3:],
-        plate_names=list(ev.model.plate_names),
-        plate_size=np.asarray(ev.model.plate_size),
-        body_length=ev.model.body_length,
-        dt=ev.dt,
-        scene_json=json.dumps(ev.scene.values),
-        muscle_rest_length=r.rest_lengths,
-    )
-    return traj, lights
+    config = BrainConfig.from_scene(scene, build_model(scene, 1, "cpu"))
+    genome = config.check_genomes(best["genome"], str(run_dir / "best.npz"))[0]
+    return scene, evaluate_held_out(scene, genome, device, record=True)
 
 
-def champion_success(scene: Scene, genome: np.ndarray, device: str = "cpu"):
-    """Replay ``genome`` to every held-out light. Returns (reached [H] bool: the eye came
-    within one body length, eye paths [T, H, 3], lights [H, 3], start eye [3])."""
-    lights = held_out_lights(scene)
-    H = len(lights)
-    ev = Evaluator(scene, H, 1, device)
-    r = ev.run(np.repeat(np.asarray(genome)[None], H, 0), lights, np.arange(H), record=True)
-    reached = (r.min_distance <= ev.model.body_length) & ~r.unstable
-    return reached, r.path, lights, ev.eye0
+def replay_champion(run_dir: str | Path, device: str = "cpu"):
+    """Replay the champion of a run directory to every held-out light. Returns (Trajectory of
+    H fish, lights [H, 3] (m, world, at time 0))."""
+    _, held = champion_held_out(run_dir, device)
+    return held.trajectory(0), held.lights

@@ -270,15 +270,37 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "side only cannot score; needs an even number of trials",
         ),
         "held_out": Field("int", 20, "-", "held-out lights for the champion's success rate", _at_least_one),
+        "speed": Field(
+            "float",
+            0.0,
+            "m/s",
+            "the light moves at this speed along the horizontal perpendicular to the eye's start line of sight, "
+            "away from the start heading (mirrored lights mirror it); 0 = a still light",
+            _nonneg,
+        ),
     },
     "evolution": {
-        "strategy": Field("str", "ga", "-", "ga or openai_es", choices=("ga", "openai_es")),
+        "strategy": Field(
+            "str",
+            "ga",
+            "-",
+            "ga, openai_es or cma_es (CMA-ES, from the cmaes library)",
+            choices=("ga", "openai_es", "cma_es"),
+        ),
         "population": Field("int", 48, "-", "genomes per generation", _at_least_one),
         "generations": Field("int", 30, "-", "generations to run", _at_least_one),
         "trials": Field(
             "int", 2, "-", "episodes per genome, each with its own light (drawn per generation)", _at_least_one
         ),
         "episode_seconds": Field("float", 5.0, "s", "simulated time per episode", _pos),
+        "fitness": Field(
+            "str",
+            "final",
+            "-",
+            "per trial: final (d0 - d(T)) / d0, closest (d0 - min d) / d0, or mean (d0 - mean d) / d0, "
+            "d the eye-to-light distance",
+            choices=("final", "closest", "mean"),
+        ),
         "seed": Field("int", 0, "-", "seed of every random stream of the run"),
         "workers": Field(
             "int", 0, "-", "evaluation workers; 0 = one per CPU core on CPU, one per GPU on CUDA", _nonneg
@@ -302,9 +324,24 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "mutation_rate": Field("float", 0.1, "-", "GA: per-gene mutation probability", _nonneg),
         "mutation_scale": Field("float", 0.1, "-", "GA: standard deviation of a mutation", _nonneg),
         "init_scale": Field("float", 0.5, "-", "standard deviation of the initial genomes (ES: of the mean)", _nonneg),
-        "sigma": Field("float", 0.1, "-", "ES: perturbation standard deviation", _pos),
+        "sigma": Field("float", 0.1, "-", "ES: perturbation standard deviation; CMA-ES: initial step size", _pos),
+        "separable": Field("bool", False, "-", "CMA-ES: diagonal covariance (sep-CMA-ES), for large genomes"),
         "learning_rate": Field("float", 0.03, "-", "ES: Adam step size", _pos),
         "weight_decay": Field("float", 0.005, "-", "ES: L2 decay of the mean", _nonneg),
+    },
+    "gpu": {
+        "population": Field(
+            "int", 1024, "-", "genomes per generation when the evolution runs on a GPU (0 = as [evolution])", _nonneg
+        ),
+        "trials": Field("int", 16, "-", "episodes per genome on a GPU (0 = as [evolution])", _nonneg),
+        "generations": Field("int", 0, "-", "generations on a GPU (0 = as [evolution])", _nonneg),
+        "kernel": Field(
+            "str",
+            "lanes",
+            "-",
+            "[solver] kernel on a GPU (lanes also sets joint_order red_black)",
+            choices=SOLVER_KERNELS,
+        ),
     },
     "fish": {
         "position": Field("vec3", [0.0, 0.0, -1.0], "m", "nose position of fish 0 at rest (world frame)"),

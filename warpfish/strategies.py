@@ -9,6 +9,9 @@ Non-finite fitness is treated as the worst possible and never becomes the best.
   Gaussian mutation (per-gene rate and scale).
 - :class:`OpenAIES`: OpenAI-ES (Salimans et al. 2017): antithetic Gaussian perturbations,
   centred-rank fitness shaping, Adam on the mean.
+- :class:`CMAES`: CMA-ES (Hansen 2016), or its separable variant sep-CMA-ES (Ros & Hansen
+  2008, a diagonal covariance for large genomes), from the ``cmaes`` library; its whole state,
+  the library's random generator included, is kept in plain arrays.
 - :class:`IslandModel`: ``K`` GA sub-populations (islands) side by side, each with its own
   random stream; every ``interval`` generations each island sends copies of its ``migrants``
   best genomes to the next island of a ring, where they replace the worst (Whitley et al.
@@ -31,6 +34,8 @@ __all__ = [
     "IslandModel",
     "OpenAIES",
     "Strategy",
+    "CMAES",
+    "CMAParams",
     "make_strategy",
     "STRATEGIES",
 ]
@@ -276,6 +281,77 @@ class OpenAIES(Strategy):
         self.mean = self.mean + p.learning_rate * mhat / (np.sqrt(vhat) + 1e-8)
 
 
+@dataclass(frozen=True)
+class CMAParams:
+    """CMA-ES: initial step size ``sigma`` (the search distribution's standard deviation per
+    gene), initial mean N(0, ``init_scale``^2), ``separable`` for sep-CMA-ES (diagonal
+    covariance: O(G) per sample instead of O(G^2), for genomes of thousands of genes)."""
+
+    sigma: float = 0.5
+    init_scale: float = 0.1
+    separable: bool = False
+
+
+class CMAES(Strategy):
+    """CMA-ES through the ``cmaes`` library (a dependency of warpfish).
+
+    The library minimises, so it is told ``-fitness``; a non-finite fitness (an unstable
+    genome) is told as ``+inf`` and ranks last. The optimiser's attributes (mean, step size,
+    covariance, evolution paths, its ``RandomState``) are written to :meth:`state_dict` as
+    arrays and one JSON string, so a resumed run asks for exactly the same genomes.
+    """
+
+    name = "cma_es"
+
+    def __init__(self, genome_size: int, population: int, seed: int, params: CMAParams = CMAParams()):
+        super().__init__(genome_size, population, seed)
+        import cmaes
+
+        if not params.sigma > 0:
+            raise ValueError(f"sigma must be > 0, got {params.sigma}")
+        self.params = params
+        mean = self.rng.normal(0.0, params.init_scale, genome_size)
+        cls = cmaes.SepCMA if params.separable else cmaes.CMA
+        lib_seed = int(self.rng.integers(0, 2**31 - 1))
+        self.opt = cls(mean=mean, sigma=params.sigma, seed=lib_seed, population_size=population)
+        self.opt._funhist_values[:] = 0.0  # np.empty in the library: make the state deterministic
+        self.samples = np.zeros((0, genome_size))
+
+    def _ask(self) -> np.ndarray:
+        self.samples = np.stack([self.opt.ask() for _ in range(self.population)])
+        return self.samples
+
+    def _tell(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
+        values = np.where(np.isfinite(fitness), -fitness, np.inf)
+        self.opt.tell([(x, float(v)) for x, v in zip(self.samples, values, strict=True)])
+
+    def _extra_candidates(self) -> np.ndarray:
+        return self.opt.mean[None].astype(np.float32)
+
+    def _state(self) -> dict[str, Any]:
+        arrays, scalars = {}, {}
+        for k, v in self.opt.__dict__.items():
+            if k == "_rng":
+                name, keys, pos, has_gauss, cached = v.get_state()
+                scalars[k] = [name, keys.tolist(), int(pos), int(has_gauss), float(cached)]
+            elif isinstance(v, np.ndarray) and v.ndim > 0:
+                arrays[f"cma{k}"] = v
+            else:
+                scalars[k] = v.item() if isinstance(v, np.generic | np.ndarray) else v
+        return {"samples": self.samples, "cma_scalars": json.dumps(scalars), **arrays}
+
+    def _load(self, d: dict[str, Any]) -> None:
+        self.samples = np.asarray(d["samples"], dtype=np.float64).reshape(-1, self.genome_size).copy()
+        scalars = json.loads(str(d["cma_scalars"]))
+        name, keys, pos, has_gauss, cached = scalars.pop("_rng")
+        self.opt._rng.set_state((name, np.asarray(keys, dtype=np.uint32), pos, has_gauss, cached))
+        for k, v in scalars.items():
+            setattr(self.opt, k, v)
+        for k, v in d.items():
+            if k.startswith("cma_") and k != "cma_scalars":
+                setattr(self.opt, k[3:], np.asarray(v, dtype=np.float64).copy())
+
+
 class IslandModel(Strategy):
     """``islands`` GAs of ``population / islands`` genomes each (seeds ``[seed, island]``),
     with ring migration of ``migrants`` genomes every ``interval`` generations."""
@@ -333,15 +409,18 @@ class IslandModel(Strategy):
             isl.load_state_dict(sub)
 
 
-STRATEGIES = {"ga": GeneticAlgorithm, "openai_es": OpenAIES, "islands": IslandModel}
+STRATEGIES = {"ga": GeneticAlgorithm, "openai_es": OpenAIES, "cma_es": CMAES, "islands": IslandModel}
 
 
 def make_strategy(name: str, genome_size: int, population: int, seed: int, **params: Any) -> Strategy:
-    """Strategy ``name`` ("ga" or "openai_es") with its parameters (``GAParams``/``ESParams``)."""
+    """Strategy ``name`` ("ga", "openai_es", "cma_es" or "islands") with its parameters
+    (``GAParams``, ``ESParams``, ``CMAParams``; islands: ``islands``, ``interval``, ``migrants``)."""
     if name == "ga":
         return GeneticAlgorithm(genome_size, population, seed, GAParams(**params))
     if name == "openai_es":
         return OpenAIES(genome_size, population, seed, ESParams(**params))
+    if name == "cma_es":
+        return CMAES(genome_size, population, seed, CMAParams(**params))
     if name == "islands":
         isl = {k: params.pop(k) for k in ("islands", "interval", "migrants")}
         return IslandModel(genome_size, population, seed, params=GAParams(**params), **isl)

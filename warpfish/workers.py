@@ -64,7 +64,7 @@ class Evaluation:
 
 def _merge(parts: list[EpisodeResult], keep: int) -> EpisodeResult:
     cat = {k: np.concatenate([getattr(p, k) for p in parts])[:keep] for k in
-           ("start_distance", "final_distance", "min_distance", "unstable")}  # fmt: skip
+           ("start_distance", "final_distance", "min_distance", "mean_distance", "unstable")}  # fmt: skip
     per_fish = parts[0].fish_substeps // len(parts[0].unstable)  # every fish runs the same episode
     return EpisodeResult(**cat, fish_substeps=per_fish * keep, wall_seconds=max(p.wall_seconds for p in parts))
 

@@ -1,0 +1,228 @@
+"""Learning to swim to the light, over seeds and against baselines, per scene and device.
+
+    python benchmarks/learning.py --scenes light_seek.toml --seeds 0 1 2 3 4 --out runs/learning
+    python benchmarks/learning.py --scenes light_seek.toml light_around.toml light_moving.toml \\
+        --seeds 0 1 2 3 4 --device cuda --out runs/learning_gpu --figure docs/learning_gpu.png
+
+For every scene: one ``warpfish evolve`` per seed (the scene as shipped; on CUDA with the
+scene's ``[gpu]`` settings, as the ``evolve`` command runs it), then
+
+- a table row per seed: the champion's held-out success (share of the 20 held-out lights its
+  eye came within one body length of), its median follow distance (mean eye-to-light distance
+  over the episode's second half, body lengths: how closely it follows a moving light), its
+  validation fitness, generations, wall time of the whole run and of its generations alone
+  (the difference is start-up, kernel compilation or loading, champion choice and figures);
+  then the median and the range over seeds;
+- the baselines on the same held-out lights: the brainless straight swimmer (the gait that
+  swims farthest straight ahead, no steering), random genomes of the scene's network (median
+  and best of ``--random``), and the hand-written reactive controller (the gait biased by the
+  light's bearing, tuned on the validation lights): :mod:`warpfish.baselines`;
+- learning curves (``--figure``): held-out success of every ``--curve-every``-th generation's
+  best genome against generations and against wall time, the seeds as a band (range) around
+  their median, the baselines as lines.
+
+A run directory that already holds a finished run (``best.npz``) is reused, not run again
+(``--fresh`` runs it again). Results: ``OUT/learning.md`` (the tables) and ``OUT/learning.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+import warpfish
+from warpfish.baselines import best_straight_gait, controller_scene, gait_genome, random_genomes, tune_reactive
+from warpfish.brain import BrainConfig
+from warpfish.checkpoint import load_checkpoint, load_genome
+from warpfish.evolve import evolve, scene_for_device
+from warpfish.fish import build_model
+from warpfish.heldout import evaluate_held_out
+
+
+def run_seed(scene, seed: int, device: str, out: Path, workers: int | None, fresh: bool) -> dict:
+    """One evolution (or the finished one already in ``out``): its figures, as a dict."""
+    if fresh and out.exists():
+        shutil.rmtree(out)
+    t0 = time.perf_counter()
+    if not (out / "best.npz").exists():
+        if out.exists():
+            shutil.rmtree(out)  # an unfinished run of an earlier call
+        evolve(scene, out, device=device, seed=seed, workers=workers, progress=False)
+    wall = time.perf_counter() - t0
+    ck = load_checkpoint(out / "checkpoint.npz")
+    rows = ck["log"]
+    best = load_genome(out / "best.npz")
+    run_scene = warpfish.scene_from_dict(best["scene"], str(out / "best.npz"))
+    held = evaluate_held_out(run_scene, best["genome"], device)
+    timing = json.loads((out / "timing.json").read_text()) if (out / "timing.json").exists() else None
+    if timing is None:  # this call ran it: keep the wall time beside the run
+        timing = {"wall_s": wall}
+        (out / "timing.json").write_text(json.dumps(timing))
+    return {
+        "seed": seed,
+        "success": float(held.success[0]),
+        "follow": float(np.median(held.follow[0])),
+        "validation": float(best["fitness"]),
+        "generations": len(rows),
+        "wall_s": float(timing["wall_s"]),
+        "generations_s": float(sum(r["wall_s"] for r in rows)),
+        "history": ck["history"],
+        "gen_wall": np.cumsum([r["wall_s"] for r in rows]).tolist(),
+        "run_scene": run_scene,
+    }
+
+
+def curve(run: dict, device: str, every: int) -> tuple[list[int], list[float]]:
+    """Held-out success of every ``every``-th generation's best genome (and the last's)."""
+    hist = run["history"]
+    gens = sorted(set(range(0, len(hist), every)) | {len(hist) - 1})
+    held = evaluate_held_out(run["run_scene"], hist[gens], device)
+    return gens, held.success.tolist()
+
+
+def baselines(scene, device: str, n_random: int) -> dict:
+    """The three baselines on the held-out lights (see the module doc)."""
+    ctrl = controller_scene(scene)
+    config = BrainConfig.from_scene(ctrl, build_model(ctrl, 1, "cpu"))
+    straight, dist = best_straight_gait(scene, device)
+    reactive, fit = tune_reactive(scene, device)
+    designed = evaluate_held_out(ctrl, np.stack([gait_genome(config, straight), gait_genome(config, reactive)]), device)
+    rand = evaluate_held_out(scene, random_genomes(scene, n_random), device)
+    return {
+        "straight": {"gait": straight.__dict__, "distance_m": dist, "success": float(designed.success[0]),
+                     "follow": float(np.median(designed.follow[0]))},
+        "reactive": {"gait": reactive.__dict__, "validation": fit, "success": float(designed.success[1]),
+                     "follow": float(np.median(designed.follow[1]))},
+        "random": {"n": n_random, "success_median": float(np.median(rand.success)),
+                   "success_best": float(rand.success.max()),
+                   "follow_median": float(np.median(np.median(rand.follow, axis=1)))},
+    }  # fmt: skip
+
+
+def table(name: str, runs: list[dict], base: dict, device: str) -> str:
+    """The markdown table of one scene: seeds, their median and range, the baselines."""
+    pct = lambda x: f"{100 * x:.0f} %"  # noqa: E731
+    lines = [
+        f"**{name}** ({device})",
+        "",
+        "| run | held-out success | follow (BL) | validation fitness | generations | wall (s) | generations (s) |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in runs:
+        lines.append(f"| seed {r['seed']} | {pct(r['success'])} | {r['follow']:.2f} | {r['validation']:.3f} | "
+                     f"{r['generations']} | {r['wall_s']:.0f} | {r['generations_s']:.0f} |")  # fmt: skip
+    for label, fn in (("median", np.median), ("min", np.min), ("max", np.max)):
+        v = {k: fn([r[k] for r in runs]) for k in ("success", "follow", "validation", "wall_s", "generations_s")}
+        lines.append(f"| **{label}** over {len(runs)} seeds | {pct(v['success'])} | {v['follow']:.2f} | "
+                     f"{v['validation']:.3f} | | {v['wall_s']:.0f} | {v['generations_s']:.0f} |")  # fmt: skip
+    s, rc, rn = base["straight"], base["reactive"], base["random"]
+
+    def gait(g: dict) -> str:
+        return f"{g['frequency']:g} Hz, lag {g['phase_lag']:g}, gain {g['gain']:g}"
+
+    lines += [
+        f"| baseline: straight swimmer ({gait(s['gait'])}; {s['distance_m']:.2f} m in one episode) "
+        f"| {pct(s['success'])} | {s['follow']:.2f} | | | | |",
+        f"| baseline: {rn['n']} random genomes, median / best | {pct(rn['success_median'])} / "
+        f"{pct(rn['success_best'])} | {rn['follow_median']:.2f} | | | | |",
+        f"| baseline: reactive controller ({gait(rc['gait'])}, steer {rc['gait']['steer']:g}) "
+        f"| {pct(rc['success'])} | {rc['follow']:.2f} | {rc['validation']:.3f} | | | |",
+    ]
+    return "\n".join(lines)
+
+
+def figure(results: dict, path: Path, device: str) -> None:
+    """Held-out success against generations and wall time, per scene (rows)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(results)
+    fig, axes = plt.subplots(len(names), 2, figsize=(11, 3.6 * len(names)), squeeze=False)
+    for row, name in zip(axes, names, strict=True):
+        res = results[name]
+        gens = res["curves"][0]["generations"]
+        succ = np.array([c["success"] for c in res["curves"]]) * 100
+        walls = np.array([[r["gen_wall"][g] for g in gens] for r in res["runs"]])
+        axes_x = ((row[0], np.asarray(gens) + 1, "generations"),
+                  (row[1], np.median(walls, axis=0), "wall time, generations (s, median)"))  # fmt: skip
+        for ax, x, label in axes_x:
+            ax.fill_between(x, succ.min(axis=0), succ.max(axis=0), alpha=0.25, label=f"{len(succ)} seeds (range)")
+            ax.plot(x, np.median(succ, axis=0), lw=2, label="median over seeds")
+            b = res["baselines"]
+            for key, style, text in (("reactive", "--", "reactive controller (designed)"),
+                                     ("straight", ":", "straight swimmer (no brain)")):  # fmt: skip
+                ax.axhline(100 * b[key]["success"], ls=style, color="k", lw=1, label=text)
+            ax.axhline(
+                100 * b["random"]["success_median"], ls="-.", color="grey", lw=1, label="random genomes (median)"
+            )
+            ax.set_xlabel(label)
+            ax.set_ylabel("held-out lights reached (%)")
+            ax.set_ylim(0, 102)
+            ax.grid(alpha=0.3)
+            ax.set_title(f"{name}, {device}")
+        row[0].legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenes", nargs="+", default=["light_seek.toml"])
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--workers", type=int, default=None, help="evaluation workers (default: as warpfish evolve)")
+    p.add_argument("--out", default="runs/learning")
+    p.add_argument("--random", type=int, default=32, help="random genomes of the baseline")
+    p.add_argument("--curve-every", type=int, default=3, help="held-out success of every N-th generation's best")
+    p.add_argument("--figure", default=None, help="write the learning curves here (PNG)")
+    p.add_argument("--fresh", action="store_true", help="run every seed again, even if its run is there")
+    p.add_argument("--replot", metavar="JSON", help="only draw --figure from an earlier run's learning.json")
+    args = p.parse_args()
+    if args.replot:
+        data = json.loads(Path(args.replot).read_text())
+        figure(data["scenes"], Path(args.figure), data["date"].split(", ", 1)[1])
+        print(f"wrote {args.figure}")
+        return
+    wp.config.quiet = True
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    device_name = wp.get_device(args.device).name if args.device.startswith("cuda") else "cpu"
+    stamp = f"{datetime.date.today().isoformat()}, {device_name}"
+    results, texts = {}, []
+    for scene_name in args.scenes:
+        scene = scene_for_device(warpfish.load_scene(scene_name), args.device)
+        stem = Path(scene_name).stem
+        runs = [run_seed(scene, s, args.device, out / stem / f"seed{s}", args.workers, args.fresh) for s in args.seeds]
+        curves = []
+        for r in runs:
+            gens, succ = curve(r, args.device, args.curve_every)
+            curves.append({"seed": r["seed"], "generations": gens, "success": succ})
+        base = baselines(scene, args.device, args.random)
+        e = scene["evolution"]
+        name = (f"{stem}: {e['strategy']}, {e['population']} x {e['trials']}, {e['generations']} generations, "
+                f"fitness {e['fitness']}")  # fmt: skip
+        texts.append(table(name, runs, base, stamp))
+        print(texts[-1], "\n", flush=True)
+        for r in runs:
+            r.pop("history")
+            r.pop("run_scene")
+        results[stem] = {"runs": runs, "curves": curves, "baselines": base, "title": name}
+    (out / "learning.md").write_text("\n\n".join(texts) + "\n")
+    (out / "learning.json").write_text(json.dumps({"date": stamp, "device": args.device, "scenes": results}, indent=1))
+    if args.figure:
+        figure(results, Path(args.figure), device_name)
+        print(f"wrote {args.figure}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,112 @@
+"""Held-out evaluation: any set of genomes swimming to the scene's held-out lights.
+
+The held-out lights (:func:`warpfish.evaluate.held_out_lights`, 20 by default) are never drawn
+in training. For every genome and light, one deterministic episode (noise seed = the light's
+index) gives
+
+- ``reached`` [N, H]: the eye came within one body length of the light at some control step
+  (the success rule, for still and moving lights alike);
+- ``follow`` [N, H]: the mean eye-to-light distance over the episode's second half, in body
+  lengths (how closely the fish follows a moving light; Sims 1994 scored following so).
+
+:func:`evaluate_held_out` runs all N x H fish as one batch; with ``record`` it keeps the eye
+paths and plate poses for figures, movies and USD export.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from .evaluate import Evaluator, held_out_lights, light_velocities
+from .scene import Scene
+
+__all__ = ["HeldOut", "evaluate_held_out"]
+
+
+@dataclass
+class HeldOut:
+    """Results of N genomes on H held-out lights (see the module doc). ``lights`` [H, 3] (m,
+    world, at time 0) and ``light_velocity`` [H, 3] (m/s); ``start`` [3] the eye at rest (m);
+    ``time`` [T + 1] (s) the control steps; with ``record``: ``paths`` [T + 1, N, H, 3] (m) the
+    eye, ``poses`` [T + 1, N, H, plates, 7] the plates (position, quaternion xyzw)."""
+
+    reached: np.ndarray
+    follow: np.ndarray
+    unstable: np.ndarray
+    lights: np.ndarray
+    light_velocity: np.ndarray
+    start: np.ndarray
+    time: np.ndarray
+    body_length: float
+    paths: np.ndarray | None = None
+    poses: np.ndarray | None = None
+    rest_lengths: np.ndarray | None = None
+    trajectory_info: dict | None = None
+
+    @property
+    def success(self) -> np.ndarray:
+        """Share of the held-out lights reached [N]."""
+        return self.reached.mean(axis=1)
+
+    def light_path(self) -> np.ndarray:
+        """Light positions [T + 1, H, 3] (m) at every control step."""
+        return self.lights[None] + self.time[:, None, None] * self.light_velocity[None]
+
+    def reached_at(self) -> np.ndarray:
+        """First control step [N, H] at which the eye was within one body length (-1: never);
+        needs ``record``."""
+        d = np.linalg.norm(self.paths - self.light_path()[:, None], axis=-1) <= self.body_length  # [T + 1, N, H]
+        return np.where(d.any(axis=0), d.argmax(axis=0), -1)
+
+    def trajectory(self, n: int = 0):
+        """Genome ``n``'s swims to the H lights as a :class:`~warpfish.simulate.Trajectory` of H
+        fish, one frame per control step (needs ``record``)."""
+        from .simulate import Trajectory
+
+        q = self.poses[:, n].astype(np.float64)
+        return Trajectory(
+            time=self.time.copy(),
+            plate_pos=q[..., :3],
+            plate_quat=q[..., 3:],
+            muscle_rest_length=self.rest_lengths[:, n],
+            **self.trajectory_info,
+        )
+
+
+def evaluate_held_out(scene: Scene, genomes: np.ndarray, device: str = "cpu", record: bool = False) -> HeldOut:
+    """Every genome of ``genomes`` [N, G] (or [G]) to every held-out light of ``scene``."""
+    genomes = np.asarray(genomes, dtype=np.float32)
+    genomes = genomes[None] if genomes.ndim == 1 else genomes
+    lights = held_out_lights(scene)
+    N, H = len(genomes), len(lights)
+    ev = Evaluator(scene, N * H, 1, device)
+    genomes = ev.config.check_genomes(genomes)
+    fish_lights = np.tile(lights, (N, 1))
+    r = ev.run(np.repeat(genomes, H, axis=0), fish_lights, np.tile(np.arange(H), N), record=True)
+    steps = ev.control_steps
+    time = np.arange(steps + 1) * ev.brain.control_dt
+    eye = np.concatenate([np.broadcast_to(ev.eye0, (1, N * H, 3)), r.path], axis=0)  # [T + 1, N H, 3]
+    velocity = light_velocities(ev.scene, lights)
+    light_at = fish_lights[None] + time[:, None, None] * np.tile(velocity, (N, 1))[None]
+    dist = np.linalg.norm(eye - light_at, axis=2)  # [T + 1, N H]
+    bl = ev.model.body_length
+    unstable = r.unstable.reshape(N, H)
+    reached = (r.min_distance <= bl).reshape(N, H) & ~unstable
+    follow = dist[steps // 2 :].mean(axis=0).reshape(N, H) / bl
+    follow = np.where(unstable, np.inf, follow)
+    out = HeldOut(reached, follow, unstable, lights, velocity, ev.eye0.copy(), time, bl)
+    if record:
+        out.paths = eye.reshape(steps + 1, N, H, 3)
+        out.poses = r.poses.reshape(steps + 1, N, H, *r.poses.shape[2:])
+        out.rest_lengths = r.rest_lengths.reshape(steps + 1, N, H, -1)
+        out.trajectory_info = {
+            "plate_names": list(ev.model.plate_names),
+            "plate_size": np.asarray(ev.model.plate_size),
+            "body_length": bl,
+            "dt": ev.dt,
+            "scene_json": json.dumps(ev.scene.values),
+        }
+    return out

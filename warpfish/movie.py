@@ -1,0 +1,94 @@
+"""``champion.gif``: an animated top view of a genome swimming to the held-out lights.
+
+Every held-out light has its own fish, all starting from the same place; the movie overlays
+them, each in its light's colour: the body outline (from the plate poses), the eye's trail so
+far, the light (where it is at that instant, for a moving light), and a circle of one body
+length around it. A light turns filled once its fish's eye has come within that circle.
+Written with matplotlib's Pillow writer (GIF), or its ffmpeg writer (MP4) where ffmpeg exists.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import outline_nodes
+from .heldout import HeldOut
+
+__all__ = ["MovieError", "write_movie"]
+
+
+class MovieError(ValueError):
+    """The movie cannot be written (an unknown format, no ffmpeg for MP4)."""
+
+
+def write_movie(held: HeldOut, path: str | Path, n: int = 0, fps: float = 12.5, size: float = 4.5) -> Path:
+    """Write the movie of genome ``n`` of a recorded :class:`HeldOut` to ``path`` (.gif or
+    .mp4) at ``fps`` frames per second of simulated time (played in real time); ``size``
+    inches square at 80 dpi. Returns the path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FFMpegWriter, PillowWriter
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise MovieError(f"{path}: a movie is .gif or .mp4, got {path.suffix or 'no suffix'!r}")
+    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise MovieError(f"{path}: MP4 needs ffmpeg on the PATH; write a .gif instead")
+    if held.poses is None:
+        raise MovieError("the held-out evaluation was not recorded (record=True)")
+    traj = held.trajectory(n)
+    outline = outline_nodes(traj)[..., :2]  # [T + 1, H, K, 2]
+    eye = held.paths[:, n, :, :2]  # [T + 1, H, 2]
+    light = held.light_path()[..., :2]  # [T + 1, H, 2]
+    first = held.reached_at()[n]  # [H]
+    bl = held.body_length
+    control_dt = float(held.time[1] - held.time[0])
+    stride = max(1, int(round(1.0 / (fps * control_dt))))
+    frames = np.arange(0, len(held.time), stride)
+    if frames[-1] != len(held.time) - 1:
+        frames = np.append(frames, len(held.time) - 1)
+
+    pts = np.concatenate([outline.reshape(-1, 2), light.reshape(-1, 2)])
+    lo, hi = pts.min(axis=0) - bl, pts.max(axis=0) + bl
+    fig, ax = plt.subplots(figsize=(size, size))
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(alpha=0.25)
+    cmap = plt.get_cmap("tab20")
+    H = eye.shape[1]
+    colours = [cmap(h % 20) for h in range(H)]
+    bodies = [ax.plot([], [], color=colours[h], lw=1.4)[0] for h in range(H)]
+    trails = [ax.plot([], [], color=colours[h], lw=0.7, alpha=0.6)[0] for h in range(H)]
+    lamps = [ax.plot([], [], "o", color=colours[h], ms=7, mfc="white")[0] for h in range(H)]
+    rings = [plt.Circle(light[0, h], bl, color=colours[h], fill=False, lw=0.5, ls=":") for h in range(H)]
+    for r in rings:
+        ax.add_patch(r)
+    ax.plot(*held.start[:2], "k^", ms=8)
+    title = ax.set_title(f"t = 0.00 s: 0 of {H} lights reached", fontsize=10)
+    fig.tight_layout()
+
+    writer = PillowWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps)
+    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    with writer.saving(fig, str(tmp), dpi=80):
+        for i in frames:
+            done = (first >= 0) & (first <= i)
+            for h in range(H):
+                bodies[h].set_data(outline[i, h, :, 0], outline[i, h, :, 1])
+                trails[h].set_data(eye[: i + 1, h, 0], eye[: i + 1, h, 1])
+                lamps[h].set_data([light[i, h, 0]], [light[i, h, 1]])
+                lamps[h].set_markerfacecolor(colours[h] if done[h] else "white")
+                rings[h].center = tuple(light[i, h])
+            title.set_text(f"t = {held.time[i]:4.2f} s: {int(done.sum())} of {H} lights reached")
+            writer.grab_frame()
+    plt.close(fig)
+    tmp.replace(path)
+    return path
