@@ -54,8 +54,8 @@ class EpisodeResult:
     """Per fish [F]: distances (m) at the start, the end, the closest approach and the mean over
     the episode's control steps; whether the fish became unstable. ``path`` [T, F, 3] (m): the
     eye at every control step, ``poses`` [T + 1, F, plates, 7]: every plate's pose at the start
-    and after every control step, ``rest_lengths`` [T + 1, F, muscles] (m): the natural lengths, then the brain's rest lengths
-    of every control step (all three only if recorded)."""
+    and after every control step, ``rest_lengths`` [T + 1, F, muscles] (m): the natural
+    lengths, then the brain's rest lengths of every control step (all three only if recorded)."""
 
     start_distance: np.ndarray
     final_distance: np.ndarray
