@@ -15,8 +15,11 @@ from warpfish.simulate import OpenLoopRun
 @pytest.fixture
 def seek(make_scene):
     def make(**tables):
+        """light_seek.toml with a hidden layer and hinge proprioception (every input and layer
+        kind of the kernel in use; the shipped scene has neither), then ``tables``."""
         base = warpfish.load_scene("light_seek.toml").raw
         merged = {k: dict(v) for k, v in base.items()}
+        merged["brain"].update(hidden=[12], proprioception="hinges")
         for t, v in tables.items():
             merged.setdefault(t, {}).update(v)
         return warpfish.scene_from_dict(merged, "<test>")

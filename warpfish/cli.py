@@ -86,8 +86,9 @@ def _evolve(args: argparse.Namespace) -> int:
     print(
         f"champion fitness {res.best_fitness:.3f} on the validation lights after {len(res.log)} generations "
         f"(last generation: best {last.get('best', float('nan')):.3f}, mean {last.get('mean', float('nan')):.3f}); "
-        f"champion reached {res.success_rate * 100:.0f}% of the held-out lights within one body length "
-        f"[{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png, champion.gif]"
+        f"champion reached {res.success_rate * 100:.0f}% of the held-out lights within one body length"
+        + (f", following them at {res.follow:.2f} body lengths (median)" if scene["light"]["speed"] > 0 else "")
+        + f" [{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png, champion.gif]"
     )
     if args.usd:
         _export_run(res.out, args.usd, device, args.layout, None, None, args.physics)

@@ -264,8 +264,10 @@ def evolve(
         except ImportError as exc:  # a stripped machine: the run's results matter more than its figures
             print(f"warpfish: no figures ({exc}); best.npz and log.csv are written", file=sys.stderr)
         else:
-            plot_fitness(rows, out / "fitness.png")
-            plot_champion(held.paths[:, 0], held.lights, held.start, held.reached[0], scene, out / "champion.png")
+            plot_fitness(rows, out / "fitness.png", ev["fitness"])
+            moving = held.light_path() if held.light_velocity.any() else None
+            plot_champion(held.paths[:, 0], held.lights, held.start, held.reached[0], scene, out / "champion.png",
+                          light_paths=moving)  # fmt: skip
             if movie:
                 write_movie(held, out / "champion.gif")
         success = float(held.success[0])
@@ -304,10 +306,9 @@ def champion_held_out(run_dir: str | Path, device: str = "cpu"):
 
     run_dir = Path(run_dir)
     best = load_genome(run_dir / "best.npz")
-    scene = scene_from_dict(best["scene"], str(run_dir / "best.npz"))
-    config = BrainConfig.from_scene(scene, build_model(scene, 1, "cpu"))
-    genome = config.check_genomes(best["genome"], str(run_dir / "best.npz"))[0]
-    return scene, evaluate_held_out(scene, genome, device, record=True)
+    where = str(run_dir / "best.npz")
+    scene = scene_from_dict(best["scene"], where)
+    return scene, evaluate_held_out(scene, best["genome"], device, record=True, where=where)
 
 
 def replay_champion(run_dir: str | Path, device: str = "cpu"):

@@ -76,14 +76,18 @@ class HeldOut:
         )
 
 
-def evaluate_held_out(scene: Scene, genomes: np.ndarray, device: str = "cpu", record: bool = False) -> HeldOut:
-    """Every genome of ``genomes`` [N, G] (or [G]) to every held-out light of ``scene``."""
+def evaluate_held_out(
+    scene: Scene, genomes: np.ndarray, device: str = "cpu", record: bool = False, where: str = "genomes"
+) -> HeldOut:
+    """Every genome of ``genomes`` [N, G] (or [G]) to every held-out light of ``scene``; a genome
+    that does not fit the scene's brain raises :class:`~warpfish.brain.GenomeError` naming
+    ``where``."""
     genomes = np.asarray(genomes, dtype=np.float32)
     genomes = genomes[None] if genomes.ndim == 1 else genomes
     lights = held_out_lights(scene)
     N, H = len(genomes), len(lights)
     ev = Evaluator(scene, N * H, 1, device)
-    genomes = ev.config.check_genomes(genomes)
+    genomes = ev.config.check_genomes(genomes, where)
     fish_lights = np.tile(lights, (N, 1))
     r = ev.run(np.repeat(genomes, H, axis=0), fish_lights, np.tile(np.arange(H), N), record=True)
     steps = ev.control_steps

@@ -82,9 +82,17 @@ def plot_midline(
     _save(fig, path)
 
 
-def plot_fitness(rows: list[dict], path: str | Path) -> None:
+FITNESS_LABELS = {
+    "final": "fitness: mean progress to the light, (d0 - dT) / d0",
+    "closest": "fitness: mean closest approach, (d0 - min d) / d0",
+    "mean": "fitness: mean of (d0 - mean_t d) / d0",
+}
+
+
+def plot_fitness(rows: list[dict], path: str | Path, kind: str = "final") -> None:
     """``fitness.png``: best and median fitness per generation (on that generation's lights),
-    and the generation's best genome on the fixed validation lights (a steady yardstick)."""
+    and the generation's best genome on the fixed validation lights (a steady yardstick);
+    ``kind`` the scene's ``[evolution] fitness``."""
     plt = _pyplot()
     g = [r["generation"] for r in rows]
     fig, ax = plt.subplots(figsize=(7, 4.2))
@@ -96,7 +104,7 @@ def plot_fitness(rows: list[dict], path: str | Path) -> None:
     for key, style, lw in (("best", "-", 1.0), ("median", "--", 1.0), ("validation", "-", 2.5)):
         ax.plot(g, [r[key] for r in rows], style, lw=lw, label=labels[key])
     ax.set_xlabel("generation")
-    ax.set_ylabel("fitness: mean progress to the light, (d0 - dT) / d0")
+    ax.set_ylabel(FITNESS_LABELS[kind])
     ax.grid(alpha=0.3)
     ax.legend()
     unstable = sum(int(r["unstable"]) for r in rows)
@@ -104,9 +112,18 @@ def plot_fitness(rows: list[dict], path: str | Path) -> None:
     _save(fig, path)
 
 
-def plot_champion(paths: np.ndarray, lights: np.ndarray, start: np.ndarray, reached: np.ndarray, scene, path) -> None:
-    """``champion.png``: the champion's eye paths [T, H, 3] to the held-out lights [H, 3],
-    seen from above; reached lights are filled, circles of one body length around each."""
+def plot_champion(
+    paths: np.ndarray,
+    lights: np.ndarray,
+    start: np.ndarray,
+    reached: np.ndarray,
+    scene,
+    path,
+    light_paths: np.ndarray | None = None,
+) -> None:
+    """``champion.png``: the champion's eye paths [T, H, 3] to the held-out lights [H, 3] (at
+    time 0), seen from above; reached lights are filled, circles of one body length around
+    each; moving lights' paths [T, H, 3] (``light_paths``) drawn dashed to where they end."""
     plt = _pyplot()
     from .fish import scene_outline
 
@@ -116,6 +133,9 @@ def plot_champion(paths: np.ndarray, lights: np.ndarray, start: np.ndarray, reac
     for h in range(len(lights)):
         c = cmap(h % 20)
         ax.plot(paths[:, h, 0], paths[:, h, 1], color=c, lw=1.2)
+        if light_paths is not None:
+            ax.plot(light_paths[:, h, 0], light_paths[:, h, 1], "--", color=c, lw=0.8)
+            ax.plot(*light_paths[-1, h, :2], "x", color=c, ms=6)
         ax.plot(*lights[h, :2], "o", color=c, ms=7, mfc=c if reached[h] else "white")
         ax.add_patch(plt.Circle(lights[h, :2], bl, color=c, fill=False, lw=0.5, ls=":"))
     ax.plot(*start[:2], "k^", ms=9, label="start (eye)")
