@@ -217,8 +217,9 @@ def main() -> None:
             r.pop("history")
             r.pop("run_scene")
         results[stem] = {"runs": runs, "curves": curves, "baselines": base, "title": name}
-    (out / "learning.md").write_text("\n\n".join(texts) + "\n")
-    (out / "learning.json").write_text(json.dumps({"date": stamp, "device": args.device, "scenes": results}, indent=1))
+        (out / "learning.md").write_text("\n\n".join(texts) + "\n")  # after every scene: a cut-off call keeps it
+        data = {"date": stamp, "device": args.device, "scenes": results}
+        (out / "learning.json").write_text(json.dumps(data, indent=1))
     if args.figure:
         figure(results, Path(args.figure), device_name)
         print(f"wrote {args.figure}")
