@@ -48,8 +48,9 @@ def ptx_report(arch: int = 90) -> None:
     import warpfish.kernels.substep as substep
     import warpfish.kernels.substep_lanes as substep_lanes
 
-    wp.config.quiet = True
-    wp.init()
+    from warpfish.warp_init import init_warp
+
+    init_warp()
     for name, module in (("simulate_fish", substep), ("simulate_fish_lanes", substep_lanes)):
         with tempfile.TemporaryDirectory() as tmp:
             (path,) = wp.compile_aot_module(module, arch=arch, use_ptx=True, module_dir=tmp)
@@ -70,8 +71,9 @@ def run_kernel(
     import warpfish
     from warpfish.simulate import OpenLoopRun
     from warpfish.solver import XPBDSolver, scene_for_kernel
+    from warpfish.warp_init import init_warp
 
-    wp.config.quiet = True
+    init_warp()
     scene = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0), kernel)
     model = warpfish.build_model(scene, fish, "cuda:0")
     run = OpenLoopRun(model, scene, use_graph=False)

@@ -18,6 +18,7 @@ import warp as wp
 import warpfish
 from warpfish.evolve import evolve
 from warpfish.solver import KERNELS, scene_for_kernel
+from warpfish.warp_init import init_warp
 
 
 def main() -> None:
@@ -37,7 +38,7 @@ def main() -> None:
         help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black",
     )
     args = p.parse_args()
-    wp.config.quiet = True
+    init_warp()
     scene = scene_for_kernel(warpfish.load_scene(args.scene), args.kernel)
     if args.set:
         import json

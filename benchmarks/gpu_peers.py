@@ -32,6 +32,7 @@ import warpfish
 from warpfish.evaluate import Evaluator, trial_lights
 from warpfish.simulate import OpenLoopRun
 from warpfish.solver import KERNELS, scene_for_kernel
+from warpfish.warp_init import init_warp
 
 
 def timed(run_block, steps_per_block: int, min_seconds: float, device) -> float:
@@ -111,8 +112,7 @@ def main() -> None:
         help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black",
     )
     args = p.parse_args()
-    wp.config.quiet = True
-    wp.init()
+    init_warp()
     device = wp.get_device(args.device)
     body = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0), args.kernel)
     evo = scene_for_kernel(warpfish.load_scene("light_seek.toml"), args.kernel)

@@ -23,6 +23,7 @@ from gpu_peers import timed  # benchmarks/gpu_peers.py
 import warpfish
 from warpfish.simulate import OpenLoopRun
 from warpfish.solver import KERNELS, XPBDSolver, scene_for_kernel
+from warpfish.warp_init import init_warp
 
 
 def main() -> None:
@@ -40,8 +41,7 @@ def main() -> None:
         help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black (max_blocks: fish only)",
     )
     args = p.parse_args()
-    wp.config.quiet = True
-    wp.init()
+    init_warp()
     device = wp.get_device(args.device)
     scene = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0), args.kernel)
     print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")

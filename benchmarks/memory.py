@@ -19,6 +19,7 @@ import warp as wp
 import warpfish
 from warpfish.evaluate import Evaluator
 from warpfish.simulate import OpenLoopRun
+from warpfish.warp_init import init_warp
 
 
 def arrays(obj) -> list[tuple[str, wp.array]]:
@@ -44,7 +45,7 @@ def main() -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--fish", type=int, default=4096)
     args = p.parse_args()
-    wp.config.quiet = True
+    init_warp()
     n = args.fish
     body = warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0)
     run = OpenLoopRun(warpfish.build_model(body, n, args.device), body)

@@ -25,6 +25,7 @@ import warp as wp
 
 import warpfish
 from warpfish.evolve import evolve
+from warpfish.warp_init import init_warp
 
 
 def rate(scene, out: Path, device: str, workers: int, ray: bool, generations: int) -> tuple[float, np.ndarray]:
@@ -45,7 +46,7 @@ def main() -> None:
     p.add_argument("--generations", type=int, default=4)
     p.add_argument("--ray", action="store_true", help="Ray actors instead of local processes")
     args = p.parse_args()
-    wp.config.quiet = True
+    init_warp()
     scene = warpfish.load_scene(args.scene)
     sizes = {key: getattr(args, key) for key in ("population", "trials") if getattr(args, key) is not None}
     scene = scene.replace("evolution", **sizes) if sizes else scene

@@ -36,6 +36,7 @@ import warp as wp
 import warpfish
 from warpfish.simulate import OpenLoopRun
 from warpfish.solver import KERNELS, scene_for_kernel
+from warpfish.warp_init import init_warp
 
 
 def device_name(device: str) -> str:
@@ -73,7 +74,7 @@ def warpfish_rate(scene, fish: int, device: str, min_seconds: float, block: int 
 
 def _worker(args) -> float:
     scene_path, iterations, kernel, fish, device, seconds, barrier = args
-    wp.config.quiet = True
+    init_warp()
     scene = _scene(scene_path, iterations, kernel)
     barrier.wait()
     return warpfish_rate(scene, fish, device, seconds)[0]
@@ -116,8 +117,7 @@ def main() -> None:
     )
     args = p.parse_args()
 
-    wp.config.quiet = True
-    wp.init()
+    init_warp()
     scene = _scene(args.scene, args.iterations, args.kernel)
     dt = scene["solver"]["dt"]
     mj_dt = 0.001

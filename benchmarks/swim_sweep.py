@@ -13,10 +13,10 @@ import argparse
 import datetime
 
 import numpy as np
-import warp as wp
 
 import warpfish
 from warpfish.scene import JOINT_ORDERS
+from warpfish.warp_init import init_warp
 
 
 def main() -> None:
@@ -30,7 +30,7 @@ def main() -> None:
     p.add_argument("--lags", type=float, nargs="+", default=[-0.5, 0.0, 0.5, 1.0, 1.5, 2.0])
     p.add_argument("--joint-order", default=None, choices=JOINT_ORDERS, help="default: the scene's")
     args = p.parse_args()
-    wp.config.quiet = True
+    init_warp()
     scene = warpfish.load_scene(args.scene)
     if args.joint_order is not None:
         scene = scene.replace("solver", joint_order=args.joint_order)

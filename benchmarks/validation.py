@@ -23,10 +23,10 @@ import datetime
 import json
 
 import numpy as np
-import warp as wp
 
 import warpfish
 from warpfish.kinematics import analyze
+from warpfish.warp_init import init_warp
 
 BIOLOGY = "| fish (biology) | cruising | | 0.2 (p-p) | 0.2-0.4 | 0.5-0.8 | |"
 
@@ -51,7 +51,7 @@ def main() -> None:
     p.add_argument("--lags", type=float, nargs="+", default=[0.5, 1.0, 1.5])
     p.add_argument("--champions", nargs="*", default=[], help="evolve run directories: also analyse their champions")
     args = p.parse_args()
-    wp.config.quiet = True
+    init_warp()
     base = warpfish.load_scene(args.scene)
     f, lag = np.meshgrid(args.frequencies, args.lags, indexing="ij")
     amp = base["drive"]["amplitude"]

@@ -8,9 +8,9 @@ import pytest
 import warp as wp
 
 from warpfish.scene import load_scene, scene_from_dict
+from warpfish.warp_init import init_warp
 
-wp.config.quiet = True
-wp.init()
+init_warp()
 
 DEVICES = ["cpu"] + (["cuda:0"] if wp.get_cuda_device_count() > 0 else [])
 

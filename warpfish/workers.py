@@ -79,9 +79,9 @@ def _kill_target() -> tuple[int, int] | None:
 
 # -- local processes ---------------------------------------------------------------------------
 def _process_main(conn, scene_values: dict, path: str, genomes: int, trials: int, device: str) -> None:
-    import warp as wp
+    from .warp_init import init_warp
 
-    wp.config.quiet = True
+    init_warp()
     try:
         ev = Evaluator(scene_from_dict(scene_values, path), genomes, trials, device)
         conn.send(("ready", os.getpid()))
@@ -199,9 +199,9 @@ class _ShardActor:
     """A Ray actor holding one warm evaluator."""
 
     def __init__(self, scene_values: dict, path: str, genomes: int, trials: int, device: str):
-        import warp as wp
+        from .warp_init import init_warp
 
-        wp.config.quiet = True
+        init_warp()
         self.evaluator = Evaluator(scene_from_dict(scene_values, path), genomes, trials, device)
 
     def where(self) -> tuple[int, str]:
