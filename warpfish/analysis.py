@@ -106,8 +106,8 @@ class SwimSummary:
     ``head_amplitude`` / ``tail_amplitude`` (m): peak-to-peak lateral excursion of the nose
     and of the tail tip relative to the centre of mass, across the swimming direction;
     ``speed`` (m/s) and ``speed_bl`` (body lengths/s): mean centre-of-mass speed along the
-    initial heading; ``joint_error`` (m): largest joint separation over the whole run.
-    """
+    initial heading; ``joint_error`` (m): largest joint separation over the recorded frames
+    (the substeps between them are not looked at)."""
 
     head_amplitude: np.ndarray
     tail_amplitude: np.ndarray

@@ -22,6 +22,7 @@ density). Body length and plate sizes come from the trajectory file.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -48,9 +49,13 @@ class SwimKinematics:
     window: tuple[float, float]
 
     def rows(self) -> list[dict]:
-        """One dict per fish (for tables and JSON)."""
+        """One dict per fish (for tables); a figure that is undefined is NaN or infinite."""
         names = [f.name for f in fields(self) if f.name != "window"]
         return [{k: float(getattr(self, k)[i]) for k in names} for i in range(len(self.speed))]
+
+    def json_rows(self) -> list[dict]:
+        """:meth:`rows` for JSON: an undefined figure (NaN, infinite) is ``None`` (``null``)."""
+        return [{k: v if math.isfinite(v) else None for k, v in row.items()} for row in self.rows()]
 
 
 def midline(traj: Trajectory) -> np.ndarray:
@@ -121,8 +126,12 @@ def analyze(traj: Trajectory, window: float | None = None) -> SwimKinematics:
     t = traj.time
     if len(t) < 3:
         raise ValueError("a trajectory needs at least 3 frames to analyze")
+    if window is not None and not (math.isfinite(window) and window > 0):
+        raise ValueError(f"window {window!r}: must be a finite number of seconds > 0")
     window = 0.5 * (t[-1] - t[0]) if window is None else float(window)
     sel = t >= t[-1] - window - 1e-12
+    if sel.sum() < 3:
+        raise ValueError(f"window {window:g} s holds {int(sel.sum())} frame(s) of the trajectory; it needs at least 3")
     path, vel, head, lateral = swimming_frame(traj, sel)
     tail = midline(traj)[sel][:, :, -1]
     y = np.einsum("tnc,nc->tn", tail - path, lateral)

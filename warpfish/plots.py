@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import matplotlib
 import numpy as np
 
 from .analysis import SwimSummary, outline_nodes
+from .outputs import temp_path
 from .simulate import Trajectory
 
 matplotlib.use("Agg")  # files only, no display
@@ -22,9 +24,17 @@ def _pyplot():
 
 
 def _save(fig, path: str | Path) -> None:
+    """Write the figure atomically (a hidden temporary file beside ``path``, then a rename)."""
+    path = Path(path)
+    tmp = temp_path(path)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    _pyplot().close(fig)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        _pyplot().close(fig)
+        if tmp.exists():
+            tmp.unlink()
 
 
 def plot_midline(

@@ -17,6 +17,8 @@ Trajectory file (``trajectory.npz``, plain arrays, no pickles):
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,12 +26,14 @@ import numpy as np
 import warp as wp
 
 from .drive import OpenLoopDrive
+from .errors import UsageError, check_positive
 from .graphs import GraphCache
 from .model import Model
+from .outputs import temp_path
 from .scene import Scene
 from .solver import XPBDSolver
 
-__all__ = ["OpenLoopRun", "Trajectory", "simulate"]
+__all__ = ["OpenLoopRun", "Recording", "Trajectory", "available_memory", "simulate"]
 
 
 @dataclass
@@ -51,9 +55,17 @@ class Trajectory:
         return self.plate_pos.shape[1]
 
     def save(self, path: str | Path) -> None:
-        """Write ``path`` (npz) atomically (temporary file, then rename)."""
+        """Write ``path`` (npz) atomically (a hidden temporary file beside it, then a rename)."""
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp.npz")
+        tmp = temp_path(path)
+        try:
+            self._write(tmp)
+            os.replace(tmp, path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+
+    def _write(self, tmp: Path) -> None:
         np.savez_compressed(
             tmp,
             time=self.time,
@@ -66,7 +78,6 @@ class Trajectory:
             scene=np.asarray(self.scene_json),
             **({} if self.muscle_rest_length is None else {"muscle_rest_length": self.muscle_rest_length}),
         )
-        tmp.replace(path)
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
@@ -110,9 +121,11 @@ class OpenLoopRun:
         state=None,
         use_graph: bool | None = None,
     ):
+        if dt is not None and float(dt) != scene["solver"]["dt"]:
+            scene = scene.replace("solver", dt=float(dt))  # checked as [solver] dt would be
         d = scene["drive"]
         self.model = model
-        self.dt = float(scene["solver"]["dt"] if dt is None else dt)
+        self.dt = float(scene["solver"]["dt"])
         self.drive = OpenLoopDrive(
             model,
             d["waveform"] if waveform is None else waveform,
@@ -133,6 +146,77 @@ class OpenLoopRun:
             self.graphs.run(n, lambda: self.solver.simulate(s, s, self.control, self.dt, n, self.drive))
 
 
+RECORDING_PEAK = 5.0
+"""Peak memory of ``warpfish simulate`` per byte of the recorded trajectory (float64 poses and
+rest lengths): the frames as read (float32), stacked, widened to float64, then the summary's
+outline and joint arrays and the figure. Measured with tracemalloc (simulate, save, summarize,
+plot_midline; 1 s at 100 frames/s): 4.86 at 64 and at 256 fish; rounded up."""
+
+
+@dataclass(frozen=True)
+class Recording:
+    """The frames ``simulate`` records: ``steps`` substeps, a frame every ``every`` of them
+    (the nearest whole number to ``1 / (fps dt)``), ``frames`` in all (frame 0 included)."""
+
+    steps: int
+    every: int
+    frames: int
+
+    @classmethod
+    def plan(cls, seconds: float, dt: float, fps: float, prefix: str = "") -> Recording:
+        """The recording of ``seconds`` (s) at ``fps`` frames/s of substeps ``dt`` (s); a
+        :class:`~warpfish.errors.UsageError` naming ``seconds`` or ``fps`` (after ``prefix``,
+        "--" for the command line) if either cannot be recorded: not finite and > 0, shorter
+        than a substep, or more frames per second than substeps."""
+        sec_name, fps_name = f"{prefix}seconds", f"{prefix}fps"
+        seconds, fps = check_positive(sec_name, seconds), check_positive(fps_name, fps)
+        if seconds < dt:
+            raise UsageError(f"{sec_name} {seconds!r}: shorter than one substep ([solver] dt = {dt:g} s)")
+        if fps > 1.0 / dt * (1 + 1e-9):
+            raise UsageError(f"{fps_name} {fps!r}: faster than the substeps (1 / dt = {1.0 / dt:g} frames/s at most)")
+        steps = int(round(seconds / dt))
+        every = max(1, int(round(1.0 / (fps * dt))))
+        return cls(steps, every, 1 + -(-steps // every))
+
+    def bytes(self, fish: int, plates: int, muscles: int) -> int:
+        """Bytes of the recorded trajectory (float64 poses and rest lengths)."""
+        return self.frames * fish * (7 * plates + muscles) * 8
+
+    def check_memory(self, fish: int, plates: int, muscles: int, prefix: str = "") -> None:
+        """Refuse (:class:`~warpfish.errors.UsageError`) a recording whose peak memory
+        (:data:`RECORDING_PEAK` times its size) exceeds what this machine has available."""
+        need = RECORDING_PEAK * self.bytes(fish, plates, muscles)
+        have = available_memory()
+        if have is not None and need > have:
+            raise UsageError(
+                f"recording {self.frames:,} frames of {fish:,} fish needs about {need / 1e9:,.1f} GB of memory "
+                f"({self.bytes(fish, plates, muscles) / 1e9:,.1f} GB of trajectory), more than the "
+                f"{have / 1e9:,.1f} GB available: record fewer frames ({prefix}fps), fewer fish ({prefix}fish) or "
+                f"fewer {prefix}seconds"
+            )
+
+
+def available_memory() -> int | None:
+    """Bytes of memory this process may still take: the kernel's MemAvailable, or less where
+    a cgroup (a container) limits it; None where neither can be read."""
+    have = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                have = int(line.split()[1]) * 1024
+    except (OSError, ValueError):
+        pass
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        used = int(Path("/sys/fs/cgroup/memory.current").read_text())
+        if limit != "max":
+            room = max(0, int(limit) - used)
+            have = room if have is None else min(have, room)
+    except (OSError, ValueError):
+        pass
+    return have
+
+
 def simulate(
     model: Model,
     scene: Scene,
@@ -145,18 +229,24 @@ def simulate(
     dt: float | None = None,
     fps: float = 100.0,
     state=None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Trajectory:
     """Drive every fish of ``model`` open-loop for ``seconds`` (s) and record ``fps`` frames/s.
 
     Drive parameters default to the scene's ``[drive]`` table; each may be a scalar or an
-    array [fish_count]. ``dt`` defaults to ``[solver] dt``. Frame 0 is the initial state.
+    array [fish_count]. ``dt`` defaults to ``[solver] dt`` (another is checked as that key
+    would be). Frame 0 is the initial state. ``seconds`` and ``fps`` are checked first
+    (:meth:`Recording.plan`), then that the recording fits in memory
+    (:meth:`Recording.check_memory`). ``progress(done, total)`` is called with the substeps
+    done after every frame.
     """
     run = OpenLoopRun(
         model, scene, waveform=waveform, frequency=frequency, amplitude=amplitude, phase_lag=phase_lag, dt=dt,
         state=state,
     )  # fmt: skip
-    steps = int(round(seconds / run.dt))
-    every = max(1, int(round(1.0 / (fps * run.dt))))
+    plan = Recording.plan(seconds, run.dt, fps)
+    plan.check_memory(model.fish_count, model.plate_count, model.muscle_count)
+    steps, every = plan.steps, plan.every
     frames_q = [run.state.plate_q.numpy().copy()]
     frames_rest = [run.control.muscle_rest_length.numpy().copy()]
     times = [0.0]
@@ -168,6 +258,8 @@ def simulate(
         frames_q.append(run.state.plate_q.numpy().copy())
         frames_rest.append(run.control.muscle_rest_length.numpy().copy())
         times.append(done * run.dt)
+        if progress is not None:
+            progress(done, steps)
     wp.synchronize_device(model.device)
     q = np.stack(frames_q).astype(np.float64)
     return Trajectory(

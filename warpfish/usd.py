@@ -90,7 +90,7 @@ def _colours(n_fish: int, n_plates: int) -> np.ndarray:
 def _frame_indices(time: np.ndarray, fps: float | None) -> tuple[np.ndarray, float]:
     if len(time) < 2:
         return np.arange(len(time)), float(fps or 30.0)
-    src = 1.0 / float(np.median(np.diff(time)))
+    src = float(f"{1.0 / float(np.median(np.diff(time))):.9g}")  # 100, not 99.99999999999991 (float noise)
     if fps is None:
         return np.arange(len(time)), src
     if fps <= 0 or not np.isfinite(fps):
