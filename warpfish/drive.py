@@ -40,6 +40,12 @@ class OpenLoopDrive:
         self.frequency = per_fish(frequency, "frequency")
         self.amplitude = per_fish(amplitude, "amplitude")
         self.phase_lag = per_fish(phase_lag, "phase_lag")
+        # the rules of the scene's [drive] keys, for values given per fish
+        amp, freq = self.amplitude.numpy(), np.abs(self.frequency.numpy())
+        if not ((amp >= 0.0) & (amp < 1.0)).all():
+            raise ValueError(f"drive amplitude must be in [0, 1) (rest lengths > 0), got {amp.min():g}..{amp.max():g}")
+        if not (freq < 0.5 / dt).all():
+            raise ValueError(f"drive frequency {freq.max():g} Hz is not below the substeps' Nyquist {0.5 / dt:g} Hz")
 
         self.dt = float(dt)
         self.step = wp.zeros(1, dtype=int, device=model.device)

@@ -15,6 +15,7 @@ be > 0, got -5.0``.
 from __future__ import annotations
 
 import copy
+import json
 import math
 import tomllib
 from collections.abc import Callable
@@ -42,6 +43,14 @@ position`` and ``spacing``; checked by :func:`warpfish.fish.fish_origins`). Posi
 float32, whose resolution at 64 m is 7.6 um, a sixth of the joints' separation at the default
 accuracy (~0.05 mm); 65,536 fish 0.5 m apart would put the last one 33 km out, where float32
 resolves 4 mm and the body falls apart."""
+MAX_ITERATIONS = 256
+"""``[solver] iterations``: the most joint passes per substep. On the paper's fish (dt 0.5 ms,
+travelling-wave drive, 0.5 s) the largest joint separation falls from 45 um at 8 passes to
+0.18 um at 128, then grows again as float32 rounding accumulates (0.78 um at 512, 3.4 um at
+2048) while the cost grows with every pass: beyond 256 a pass buys nothing."""
+MAX_QUADRATURE = 16
+"""``[water] quadrature``: the most Gauss-Legendre points per axis (exact for polynomials of
+degree 31; every point is evaluated for every plate at every substep)."""
 SOLVER_KERNELS = ("fish", "lanes")
 """``[solver] kernel``: ``fish``, one thread per fish; ``lanes``, a block of threads per 16 fish
 (red-black order only); see :mod:`warpfish.solver`."""
@@ -84,13 +93,32 @@ def _at_least_one(v: Any) -> str | None:
     return None if all(x >= 1 for x in vals) else "must be >= 1"
 
 
+def _at_least_two(v: Any) -> str | None:
+    return None if v >= 2 else "must be >= 2"
+
+
+def _iterations(v: Any) -> str | None:
+    if v < 1:
+        return "must be >= 1"
+    return None if v <= MAX_ITERATIONS else f"must be <= {MAX_ITERATIONS} (more passes no longer close the joints)"
+
+
+def _quadrature(v: Any) -> str | None:
+    return None if all(1 <= x <= MAX_QUADRATURE for x in v) else f"each must be in 1..{MAX_QUADRATURE}"
+
+
+def _seed(v: Any) -> str | None:
+    return None if 0 <= v < 2**63 else "must be in 0..2^63-1"
+
+
 SCHEMA: dict[str, dict[str, Field]] = {
     "body": {
         "plate_widths": Field(
             "floats",
             _REQUIRED,
             "m",
-            "length of each plate along the body surface, head to tail (one side; the other side mirrors it)",
+            "length of each plate along the body surface, head to tail (one side; the other side mirrors it; "
+            "2 to 8 plates, the solver's capacity)",
             _pos,
         ),
         "plate_height": Field("float", 0.100, "m", "plate extent along the hinge (dorso-ventral) axis", _pos),
@@ -155,8 +183,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "ints",
             [4, 2],
             "-",
-            "Gauss-Legendre points along the plate length and along its height for the pressure drag",
-            _at_least_one,
+            f"Gauss-Legendre points along the plate length and along its height for the pressure drag "
+            f"(1..{MAX_QUADRATURE} each)",
+            _quadrature,
             length=2,
         ),
     },
@@ -164,8 +193,17 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "gravity": Field("vec3", [0.0, 0.0, -9.81], "m/s^2", "gravitational acceleration (Z up)"),
     },
     "solver": {
-        "dt": Field("float", 0.0005, "s", "physics substep (one XPBD substep per dt)", _pos),
-        "iterations": Field("int", 8, "-", "XPBD Gauss-Seidel passes over the joints per substep", _at_least_one),
+        "dt": Field(
+            "float",
+            0.0005,
+            "s",
+            "physics substep (one XPBD substep per dt); refused where the muscles' and hinges' explicit step would "
+            "be unstable (warpfish.stability: 4.1 ms for the paper's fish)",
+            _pos,
+        ),
+        "iterations": Field(
+            "int", 8, "-", f"XPBD Gauss-Seidel passes over the joints per substep (1..{MAX_ITERATIONS})", _iterations
+        ),
         "joint_order": Field(
             "str",
             "loop",
@@ -187,7 +225,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "waveform": Field(
             "str", "square", "-", "open-loop muscle drive: square (the paper's) or sine", choices=("square", "sine")
         ),
-        "frequency": Field("float", 2.0, "Hz", "drive (tail-beat) frequency", _pos),
+        "frequency": Field(
+            "float", 2.0, "Hz", "drive (tail-beat) frequency, below 1 / (2 dt) (the substeps' Nyquist frequency)", _pos
+        ),
         "amplitude": Field(
             "float",
             0.1,
@@ -241,8 +281,17 @@ SCHEMA: dict[str, dict[str, Field]] = {
             choices=("hinges", "muscles", "none"),
         ),
         "clock": Field("bool", True, "-", "inputs sin and cos of 2 pi f t, f an evolvable frequency"),
-        "clock_frequency": Field("floats", [0.5, 4.0], "Hz", "range of the evolvable clock frequency", _pos, length=2),
-        "control_rate": Field("float", 50.0, "Hz", "network evaluations per second (between physics substeps)", _pos),
+        "clock_frequency": Field(
+            "floats",
+            [0.5, 4.0],
+            "Hz",
+            "range of the evolvable clock frequency (low < high < control_rate / 2)",
+            _pos,
+            length=2,
+        ),
+        "control_rate": Field(
+            "float", 50.0, "Hz", "network evaluations per second (between physics substeps; at most 1 / dt)", _pos
+        ),
         "amplitude": Field(
             "float", 0.2, "-", "alpha: rest lengths L0 (1 +- alpha u), u the network output", _unit_interval
         ),
@@ -273,15 +322,19 @@ SCHEMA: dict[str, dict[str, Field]] = {
     },
     "evolution": {
         "strategy": Field("str", "ga", "-", "ga or openai_es", choices=("ga", "openai_es")),
-        "population": Field("int", 48, "-", "genomes per generation", _at_least_one),
+        "population": Field("int", 48, "-", "genomes per generation (at least 2; even for openai_es)", _at_least_two),
         "generations": Field("int", 30, "-", "generations to run", _at_least_one),
         "trials": Field(
             "int", 2, "-", "episodes per genome, each with its own light (drawn per generation)", _at_least_one
         ),
         "episode_seconds": Field("float", 5.0, "s", "simulated time per episode", _pos),
-        "seed": Field("int", 0, "-", "seed of every random stream of the run"),
+        "seed": Field("int", 0, "-", "seed of every random stream of the run (0..2^63-1)", _seed),
         "workers": Field(
-            "int", 0, "-", "evaluation workers; 0 = one per CPU core on CPU, one per GPU on CUDA", _nonneg
+            "int",
+            0,
+            "-",
+            "evaluation workers (--workers overrides it); 0 = one per CPU core on CPU, one per GPU on CUDA",
+            _nonneg,
         ),
         "islands": Field(
             "int",
@@ -336,6 +389,17 @@ class Scene:
 
     def error(self, section: str, key: str, msg: str) -> SceneError:
         return SceneError(f"{self.path}: [{section}] {key}: {msg}")
+
+    def override(self, flag: str, section: str, key: str, value: Any) -> Scene:
+        """A copy with ``[section] key`` set to ``value`` by the command-line flag ``flag``,
+        validated like a scene file; a refusal names the flag and the key, e.g.
+        ``--amplitude 5.0: [drive] amplitude: must be in [0, 1), got 5.0``."""
+        data = copy.deepcopy(self.values)
+        data[section][key] = value
+        shown = f"{flag} {value!r}"
+        scene = scene_from_dict(data, shown)
+        scene.path = f"{self.path} ({shown})"
+        return scene
 
     def replace(self, section: str, **values: Any) -> Scene:
         """A copy with ``[section]`` keys set to ``values``, validated like a file (its path
@@ -453,14 +517,47 @@ def _cross_checks(scene: Scene) -> None:
             raise scene.error("muscles", "pair_plates", f"plate index {p} out of range (0..{n - 1})")
         if i and p <= pairs[i - 1]:
             raise scene.error("muscles", "pair_plates", "must be strictly increasing (head to tail)")
+    from warpfish.kernels.integrate import PLATE_CAPACITY
+
+    if 2 * n > PLATE_CAPACITY:
+        raise scene.error(
+            "body", "plate_widths", f"{n} plates per side; the solver holds at most {PLATE_CAPACITY // 2} per side"
+        )
     solver = scene["solver"]
     if solver["kernel"] == "lanes" and solver["joint_order"] != "red_black":
         raise scene.error("solver", "kernel", f'lanes needs joint_order = "red_black", got {solver["joint_order"]!r}')
+    from .stability import check_springs
+
+    check_springs(scene)
+    _rate_checks(scene)
+
+
+def _rate_checks(scene: Scene) -> None:
+    """Frequencies against the rates that sample them: the drive at every substep, the brain's
+    clock at every control step, the control steps between substeps."""
+    dt = scene["solver"]["dt"]
+    nyquist = 0.5 / dt
+    f = scene["drive"]["frequency"]
+    if f >= nyquist:
+        raise scene.error(
+            "drive", "frequency", f"{f:g} Hz is not below {nyquist:g} Hz, the substeps' Nyquist frequency (dt {dt:g} s)"
+        )
+    brain = scene["brain"]
+    rate = brain["control_rate"]
+    if rate > 1.0 / dt:
+        raise scene.error("brain", "control_rate", f"{rate:g} Hz is faster than the substeps (1 / dt = {1 / dt:g} Hz)")
+    hi = brain["clock_frequency"][1]
+    if hi >= 0.5 * rate:
+        raise scene.error(
+            "brain",
+            "clock_frequency",
+            f"{hi:g} Hz is not below {0.5 * rate:g} Hz, the Nyquist frequency of [brain] control_rate",
+        )
 
 
 def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene TOML file. Bare names (``fukumoto2009.toml``) are also
-    looked up among the scenes installed with the package."""
+    """Read and validate a scene TOML file (or the ``scene.json`` a run directory keeps). Bare
+    names (``fukumoto2009.toml``) are also looked up among the scenes installed with the package."""
     p = Path(path)
     if not p.exists():
         packaged = resources.files("warpfish.scenes").joinpath(p.name)
@@ -468,11 +565,22 @@ def load_scene(path: str | Path) -> Scene:
             p = Path(str(packaged))
         else:
             raise SceneError(f"{path}: no such scene file")
+    if p.is_dir():
+        raise SceneError(f"{path}: is a directory, not a scene file")
     try:
-        data = tomllib.loads(p.read_text())
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"{path}: cannot read it ({exc})") from exc
+    try:
+        data = json.loads(text) if p.suffix == ".json" else tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: not valid TOML: {exc}") from exc
-    meshes = data.get("body", {}).get("plate_meshes")
+    except json.JSONDecodeError as exc:
+        raise SceneError(f"{path}: not valid JSON: {exc}") from exc
+    if not isinstance(data, dict):
+        raise SceneError(f"{path}: expected tables, got {type(data).__name__}")
+    body = data.get("body")
+    meshes = body.get("plate_meshes") if isinstance(body, dict) else None
     if isinstance(meshes, list):  # relative to the scene file, kept absolute from here on
         data["body"]["plate_meshes"] = [
             str((p.parent / m).resolve()) if isinstance(m, str) and m else m for m in meshes

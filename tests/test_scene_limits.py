@@ -1,0 +1,78 @@
+"""The scene check's limits: the solver's capacity, iteration and quadrature caps, sampling
+rates, seeds and populations; a flag goes through the same check as its key."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import warpfish
+from warpfish.scene import MAX_ITERATIONS, MAX_QUADRATURE, SceneError, load_scene
+
+PAPER_WIDTHS = [0.060, 0.090, 0.050, 0.030, 0.020, 0.050]
+
+
+@pytest.mark.parametrize(
+    "tables, ok, field, words",
+    [
+        ({"body": {"plate_widths": PAPER_WIDTHS + [0.02, 0.02]}}, True, "", ""),
+        ({"body": {"plate_widths": PAPER_WIDTHS + [0.02, 0.02, 0.02]}}, False, "[body] plate_widths", "at most 8"),
+        ({"solver": {"iterations": MAX_ITERATIONS}}, True, "", ""),
+        ({"solver": {"iterations": MAX_ITERATIONS + 1}}, False, "[solver] iterations", "<= 256"),
+        ({"solver": {"iterations": 1_000_000_000}}, False, "[solver] iterations", "no longer close"),
+        ({"water": {"quadrature": [MAX_QUADRATURE, 1]}}, True, "", ""),
+        ({"water": {"quadrature": [MAX_QUADRATURE + 1, 2]}}, False, "[water] quadrature", "1..16"),
+        ({"drive": {"frequency": 999.0}}, True, "", ""),
+        ({"drive": {"frequency": 1000.0}}, False, "[drive] frequency", "Nyquist"),
+        ({"brain": {"control_rate": 2000.0, "clock_frequency": [0.5, 999.0]}}, True, "", ""),
+        ({"brain": {"control_rate": 2001.0}}, False, "[brain] control_rate", "faster than the substeps"),
+        ({"brain": {"clock_frequency": [0.5, 25.0]}}, False, "[brain] clock_frequency", "Nyquist"),
+        ({"evolution": {"seed": 2**63 - 1}}, True, "", ""),
+        ({"evolution": {"seed": -1}}, False, "[evolution] seed", "0..2^63-1"),
+        ({"evolution": {"population": 2}}, True, "", ""),
+        ({"evolution": {"population": 1}}, False, "[evolution] population", ">= 2"),
+        ({"drive": {"amplitude": 5.0}}, False, "[drive] amplitude", "must be in [0, 1), got 5.0"),
+    ],
+)
+def test_limits(make_scene, tables, ok, field, words):
+    if ok:
+        make_scene(**tables)
+        return
+    with pytest.raises(SceneError) as info:
+        make_scene(**tables)
+    assert f"<test>: {field}: " in str(info.value) and words in str(info.value), info.value
+
+
+def test_a_flag_is_checked_as_its_key_and_named(make_scene):
+    scene = make_scene()
+    with pytest.raises(SceneError) as from_file:
+        make_scene(drive={"amplitude": 5.0})
+    with pytest.raises(SceneError) as from_flag:
+        scene.override("--amplitude", "drive", "amplitude", 5.0)
+    assert str(from_flag.value) == "--amplitude 5.0: [drive] amplitude: must be in [0, 1), got 5.0"
+    assert str(from_file.value).split(": ", 1)[1] == str(from_flag.value).split(": ", 1)[1]  # the same check
+    fast = scene.override("--frequency", "drive", "frequency", 3.0)
+    assert fast["drive"]["frequency"] == 3.0 and fast.path == "<test> (--frequency 3.0)"
+    assert scene["drive"]["frequency"] == 2.0  # a copy
+
+
+def test_the_api_drive_arrays_follow_the_same_rules(make_scene):
+    scene = make_scene()
+    model = warpfish.build_model(scene, 2, "cpu")
+    with pytest.raises(ValueError, match=r"amplitude must be in \[0, 1\)"):
+        warpfish.simulate(model, scene, 0.01, amplitude=np.array([0.1, 1.5]))
+    with pytest.raises(ValueError, match="Nyquist"):
+        warpfish.simulate(model, scene, 0.01, frequency=np.array([2.0, 1000.0]))
+
+
+def test_a_runs_scene_json_loads_as_its_scene(tmp_path):
+    scene = load_scene("light_seek.toml")
+    (tmp_path / "scene.json").write_text(json.dumps(scene.values, indent=1))
+    assert load_scene(tmp_path / "scene.json").values == scene.values
+    (tmp_path / "bad.json").write_text("{nope")
+    with pytest.raises(SceneError, match="not valid JSON"):
+        load_scene(tmp_path / "bad.json")
+    with pytest.raises(SceneError, match="is a directory"):
+        load_scene(tmp_path)
