@@ -23,9 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from . import progress as progress_line
 from .brain import BrainConfig
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint, save_genome
+from .errors import UnstableError
 from .evaluate import Evaluator, fitness_from, held_out_lights, trial_lights
+from .lock import RunLock
+from .outputs import CreatedDirs, atomic_write_text, remove_stale_temp_files
 from .scene import Scene, scene_from_dict
 from .strategies import Strategy, make_strategy
 from .workers import GenerationEvaluator
@@ -41,6 +45,8 @@ LOG_FIELDS = ["generation", "best", "mean", "median", "unstable", "validation", 
 _GA_KEYS = ("tournament", "crossover", "crossover_rate", "blx_alpha", "mutation_rate", "mutation_scale",
             "init_scale")  # fmt: skip
 _ES_KEYS = ("sigma", "learning_rate", "weight_decay", "init_scale")
+RESUME_MAY_CHANGE = ("generations", "workers")
+"""``[evolution]`` keys in which a resumed run may differ from the run it continues."""
 
 
 @dataclass
@@ -92,12 +98,17 @@ def _progress(gen: int, total: int, row: dict, t0: float) -> None:
     width = 24
     done = int(width * gen / total)
     eta = (time.perf_counter() - t0) / max(gen, 1) * (total - gen)
-    sys.stderr.write(
-        f"\r[{'#' * done}{'.' * (width - done)}] gen {gen}/{total} best {row['best']:+.3f} "
+    progress_line.show(
+        f"[{'#' * done}{'.' * (width - done)}] gen {gen}/{total} best {row['best']:+.3f} "
         f"mean {row['mean']:+.3f} unstable {row['unstable']} {row['fish_steps_per_s']:,.0f} fish-steps/s "
         f"eta {eta:5.0f}s "
     )
-    sys.stderr.flush()
+
+
+def _note(message: str) -> None:
+    """A line on stderr below the progress line."""
+    progress_line.end_line()
+    print(message, file=sys.stderr)
 
 
 def _write_log(path: Path, rows: list[dict]) -> None:
@@ -105,9 +116,34 @@ def _write_log(path: Path, rows: list[dict]) -> None:
     w = csv.DictWriter(buf, fieldnames=LOG_FIELDS, lineterminator="\n")
     w.writeheader()
     w.writerows(rows)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, path)
+    atomic_write_text(path, buf.getvalue())
+
+
+def _run_scene(scene: Scene, overrides: dict[str, int | None]) -> Scene:
+    """``scene`` with the ``[evolution]`` overrides given (None: keep), each validated as the
+    command-line flag ``--KEY`` would be."""
+    for key, val in overrides.items():
+        if val is not None:
+            scene = scene.override(f"--{key}", "evolution", key, val)
+    return scene
+
+
+def _comparable(values: dict) -> dict:
+    """A run's scene as compared on resume: the keys a resumed run may change left out."""
+    v = json.loads(json.dumps(values))
+    for key in RESUME_MAY_CHANGE:
+        v["evolution"].pop(key, None)
+    return v
+
+
+def _differences(given: dict, saved: dict) -> list[str]:
+    out = []
+    for section in sorted(set(given) | set(saved)):
+        a, b = given.get(section, {}), saved.get(section, {})
+        for key in sorted(set(a) | set(b)):
+            if a.get(key) != b.get(key):
+                out.append(f"[{section}] {key} {b.get(key)!r} in the run, {a.get(key)!r} given")
+    return out
 
 
 def evolve(
@@ -127,35 +163,77 @@ def evolve(
     """Run (or resume) an evolution into ``out``; see the module docstring.
 
     ``generations``, ``population``, ``seed`` and ``workers`` override the scene's
-    ``[evolution]`` table; ``ray`` ("auto" or a cluster address) evaluates on Ray actors (one
+    ``[evolution]`` keys of those names, checked like them (``workers`` 0: one per CPU core,
+    one per GPU on CUDA); ``ray`` ("auto" or a cluster address) evaluates on Ray actors (one
     per GPU, or per CPU, of the cluster unless ``workers`` says otherwise). The log and the
     champion do not depend on the number of workers or on the failures they survive.
     ``finish`` writes best.npz and the figures at the end.
+
+    ``out`` is locked for the run (:class:`~warpfish.lock.RunLock`: a second run into it is
+    refused while this one lives). On resume the scene given must be the run's own (its
+    ``generations`` and ``workers`` may change), else :class:`CheckpointError` lists the
+    differences. A fresh run that fails before its first checkpoint takes away what it wrote
+    (and ``out``, if it made it). :class:`~warpfish.errors.UnstableError` when every genome of
+    a generation went unstable and none ever was stable, or when every champion candidate is
+    unstable on the validation lights: no ``best.npz`` is written.
     """
     out = Path(out)
+    scene = _run_scene(scene, {"generations": generations, "population": population, "seed": seed,
+                               "workers": workers})  # fmt: skip
+    created = CreatedDirs()
+    created.make(out)
+    lock = RunLock(out)
+    try:
+        lock.acquire()
+    except BaseException:
+        created.remove_empty()
+        raise
+    fresh = not resume
+    wrote: list[Path] = []
+    try:
+        remove_stale_temp_files(out)
+        flags = {"population": population, "seed": seed}
+        return _evolve_locked(scene, out, device, ray, resume, progress, finish, flags, wrote)
+    except BaseException:
+        if fresh and not (out / "checkpoint.npz").exists():
+            for p in wrote:
+                p.unlink(missing_ok=True)
+        raise
+    finally:
+        lock.release()
+        created.remove_empty()
+
+
+def _evolve_locked(scene: Scene, out: Path, device: str, ray: str | None, resume: bool, progress: bool, finish: bool,
+                   flags: dict[str, int | None], wrote: list[Path]) -> EvolutionResult:  # fmt: skip
     ckpt_path = out / "checkpoint.npz"
-    values = json.loads(json.dumps(scene.values))
-    ev = values["evolution"]
-    for key, val in (("generations", generations), ("population", population), ("seed", seed)):
-        if val is not None:
-            ev[key] = int(val)
     if resume:
         if not ckpt_path.exists():
             raise CheckpointError(f"{ckpt_path}: no checkpoint to resume from")
         ck = load_checkpoint(ckpt_path)
         saved = ck["scene"]
-        for key, val in (("population", population), ("seed", seed)):
+        given = scene["evolution"]
+        for key, val in flags.items():
             if val is not None and int(val) != saved["evolution"][key]:
                 raise CheckpointError(
                     f"{ckpt_path}: the run has {key} {saved['evolution'][key]}; --{key} {val} cannot change on resume"
                 )
-        saved["evolution"]["generations"] = ev["generations"]  # a resumed run may be extended
+        diff = _differences(_comparable(scene.values), _comparable(saved))
+        if diff:
+            more = f" and {len(diff) - 3} more" if len(diff) > 3 else ""
+            raise CheckpointError(
+                f"{ckpt_path}: the scene given is not the run's: {'; '.join(diff[:3])}{more}; "
+                f"resume with the run's own scene, {out / 'scene.json'}"
+            )
+        for key in RESUME_MAY_CHANGE:  # a resumed run may be extended, and run on other workers
+            saved["evolution"][key] = given[key]
         values = saved
     elif ckpt_path.exists():
         raise CheckpointError(f"{ckpt_path}: a run is already there; pass --resume or choose another --out")
+    else:
+        values = json.loads(json.dumps(scene.values))
     scene = scene_from_dict(values, scene.path)
     ev = scene["evolution"]
-    out.mkdir(parents=True, exist_ok=True)
 
     from .fish import build_model
 
@@ -169,10 +247,11 @@ def evolve(
             raise CheckpointError(f"{ckpt_path}: strategy state does not fit the scene: {exc}") from exc
         rows = ck["log"]
     scene_json = json.dumps(scene.values)
-    (out / "scene.json").write_text(json.dumps(scene.values, indent=1))
+    wrote += [out / "scene.json", out / "log.csv"]
+    atomic_write_text(out / "scene.json", json.dumps(scene.values, indent=1))
 
     P, K, total = ev["population"], ev["trials"], ev["generations"]
-    n_workers = workers if workers is not None else (ev["workers"] or None)
+    n_workers = ev["workers"] or None
     if n_workers is None and not ray:
         n_workers = _default_workers(device)
     t_start = time.perf_counter()
@@ -186,8 +265,14 @@ def evolve(
                 evaluation = gen_eval.evaluate(genomes, trial_lights(scene, ev["seed"], g, K), ev["seed"], g)
                 result = evaluation.result
                 for msg in evaluation.failures:
-                    print(f"\ngeneration {g}: {msg}", file=sys.stderr)
+                    _note(f"generation {g}: {msg}")
                 fitness, unstable = fitness_from(result, K)
+                if unstable.all() and not np.isfinite(strategy.best_fitness):
+                    raise UnstableError(
+                        f"{out}: every genome of generation {g} became unstable (non-finite) and none ever was "
+                        f"stable: the scene cannot be simulated as it is ([solver] dt {scene['solver']['dt']:g} s, "
+                        f"[solver] iterations {scene['solver']['iterations']}); no champion written"
+                    )
                 strategy.tell(fitness)
                 validation = float(validator.fitness(genomes[int(np.argmax(fitness))][None])[0])
                 wall = time.perf_counter() - t0
@@ -206,27 +291,30 @@ def evolve(
                     "worker_failures": len(evaluation.failures),
                 }
                 if row["unstable"]:
-                    print(f"\ngeneration {g}: {row['unstable']} genome(s) unstable, given the worst fitness",
-                          file=sys.stderr)  # fmt: skip
+                    _note(f"generation {g}: {row['unstable']} genome(s) unstable, given the worst fitness")
                 rows.append(row)
                 _write_log(out / "log.csv", rows)
                 save_checkpoint(ckpt_path, generation=strategy.generation, seed=ev["seed"], scene_json=scene_json,
                                 log_rows=rows, strategy_state=strategy.state_dict())  # fmt: skip
                 if progress:
                     _progress(strategy.generation, total, row, t_start)
-        if progress:
-            sys.stderr.write("\n")
+        progress_line.end_line()
     _write_log(out / "log.csv", rows)
     success = None
     champion, champion_fitness = strategy.best_genome, strategy.best_fitness
     if finish:
         champion, champion_fitness = select_champion(scene, strategy.candidates(CANDIDATES), device)
+        if not np.isfinite(champion_fitness):
+            raise UnstableError(
+                f"{out}: every champion candidate became unstable (non-finite) on the validation lights; no champion "
+                f"written (the checkpoint is kept)"
+            )
         save_genome(out / "best.npz", champion, champion_fitness, config.layout(), scene_json)
         success, paths, lights, start = champion_success(scene, champion, device)
         try:
             from .plots import plot_champion, plot_fitness
         except ImportError as exc:  # a stripped machine: the run's results matter more than its figures
-            print(f"warpfish: no figures ({exc}); best.npz and log.csv are written", file=sys.stderr)
+            _note(f"warpfish: no figures ({exc}); best.npz and log.csv are written")
         else:
             plot_fitness(rows, out / "fitness.png")
             plot_champion(paths, lights, start, success, scene, out / "champion.png")
