@@ -1,12 +1,42 @@
-"""The ``warpfish`` command line: ``warpfish simulate SCENE --out DIR``, ``warpfish evolve SCENE --out DIR``."""
+"""The ``warpfish`` command line: ``warpfish simulate SCENE --out DIR``, ``warpfish evolve SCENE --out DIR``.
+
+Every value is checked before the work starts: a flag that sets a scene key (``--amplitude``
+sets ``[drive] amplitude``, ``--population`` ``[evolution] population``, ...) goes through the
+scene's own check, and the output places (``--out``, ``--usd``) are tried for writing. A
+refusal is one line, ``warpfish: ...``, on stderr, naming the flag or the key, with exit
+status 2; a simulation that becomes unstable (non-finite) exits with 1 and writes no result;
+Ctrl-C stops with 130 and one line saying what was saved. ``--debug`` (or ``WARPFISH_DEBUG=1``)
+also prints the traceback, and Warp's own start-up and module-load lines.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import traceback
 from pathlib import Path
 
-__all__ = ["main"]
+__all__ = ["EXIT_ERROR", "EXIT_INTERRUPTED", "EXIT_UNSTABLE", "build_parser", "main", "resolve_device"]
+
+EXIT_UNSTABLE = 1
+EXIT_ERROR = 2
+EXIT_INTERRUPTED = 130
+USD_SUFFIXES = (".usd", ".usda", ".usdc")
+
+
+class Interrupted(Exception):
+    """Ctrl-C, with a sentence saying what was saved."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """Argument errors as one ``warpfish: ...`` line (argparse prints the usage and exits)."""
+
+    def error(self, message: str):
+        from .errors import UsageError
+
+        command = self.prog.removeprefix("warpfish").strip()
+        raise UsageError(f"{command + ': ' if command else ''}{message} (see {self.prog} --help)")
 
 
 def default_device() -> str:
@@ -16,43 +46,104 @@ def default_device() -> str:
     return "cuda" if wp.get_cuda_device_count() > 0 else "cpu"
 
 
+def resolve_device(name: str | None) -> str:
+    """The Warp device ``--device name`` asks for (None: :func:`default_device`), refused with
+    a :class:`~warpfish.errors.UsageError` if this machine has no such device."""
+    import warp as wp
+
+    from .errors import UsageError
+
+    if name is None:
+        return default_device()
+    gpus = wp.get_cuda_device_count()
+    known = ["cpu"] + (["cuda"] + [f"cuda:{i}" for i in range(gpus)] if gpus else [])
+    if name in known:
+        return name
+    if name.startswith("cuda"):
+        seen = "Warp sees no GPU on this machine" if not gpus else f"Warp sees {gpus} GPU(s): cuda:0..cuda:{gpus - 1}"
+        raise UsageError(f"--device {name}: no such CUDA device ({seen}); use --device cpu")
+    raise UsageError(f"--device {name!r}: not a Warp device (this machine has: {', '.join(known)})")
+
+
+def _drive_scene(args: argparse.Namespace):
+    """The scene with the simulate command's drive flags applied, each checked as its key."""
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    for flag, key, value in (
+        ("--drive", "waveform", args.drive),
+        ("--frequency", "frequency", args.frequency),
+        ("--amplitude", "amplitude", args.amplitude),
+        ("--phase-lag", "phase_lag", args.phase_lag),
+    ):
+        if value is not None:
+            scene = scene.override(flag, "drive", key, value)
+    return scene
+
+
+def _unstable_fish(traj) -> tuple[list[int], float] | None:
+    """(fish whose state became non-finite, the first time it happened) or None."""
+    import numpy as np
+
+    ok = np.isfinite(traj.plate_pos).all(axis=(2, 3)) & np.isfinite(traj.plate_quat).all(axis=(2, 3))
+    if ok.all():
+        return None
+    bad = np.flatnonzero(~ok.all(axis=0))
+    first = int(np.flatnonzero(~ok.all(axis=1))[0])
+    return [int(f) for f in bad], float(traj.time[first])
+
+
 def _simulate(args: argparse.Namespace) -> int:
     import warp as wp
 
     from .analysis import summarize
+    from .errors import UnstableError, UsageError
     from .fish import build_model
+    from .outputs import CreatedDirs, check_dir, check_file, remove_stale_temp_files
     from .plots import plot_midline
-    from .scene import SceneError, load_scene
-    from .simulate import simulate
+    from .progress import SimulationProgress
+    from .simulate import Recording, simulate
 
+    scene = _drive_scene(args)
     if args.fish < 1:
-        raise SceneError(f"--fish must be >= 1, got {args.fish}")
-    scene = load_scene(args.scene)
-    device = args.device or default_device()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    model = build_model(scene, args.fish, device)
-    d = scene["drive"]
-    freq = d["frequency"] if args.frequency is None else args.frequency
-    traj = simulate(
-        model,
-        scene,
-        args.seconds,
-        waveform=args.drive,
-        frequency=freq,
-        amplitude=args.amplitude,
-        phase_lag=args.phase_lag,
-        fps=args.fps,
-    )
-    wp.synchronize()
-    traj.save(out / "trajectory.npz")
-    summary = summarize(traj, model)
-    plot_midline(traj, summary, out / "midline.png", freq)
-    if args.usd:
-        from .usd import export_usd
+        raise UsageError(f"--fish {args.fish}: must be >= 1")
+    plan = Recording.plan(args.seconds, scene["solver"]["dt"], args.fps, prefix="--")
+    n_plates, n_muscles = 2 * len(scene["body"]["plate_widths"]), 2 * len(scene["muscles"]["pair_plates"])
+    plan.check_memory(args.fish, n_plates, n_muscles, prefix="--")
+    device = resolve_device(args.device)
+    out = check_dir(args.out, "--out")
+    usd = check_file(args.usd, "--usd", USD_SUFFIXES) if args.usd else None
+    written: list[Path] = []
+    try:
+        with CreatedDirs() as made:
+            for folder in [out] + ([usd.parent] if usd else []):
+                made.make(folder)
+                remove_stale_temp_files(folder)
+            model = build_model(scene, args.fish, device)
+            progress = None if args.quiet else SimulationProgress(args.fish)
+            traj = simulate(model, scene, args.seconds, fps=args.fps, progress=progress)
+            wp.synchronize()
+            bad = _unstable_fish(traj)
+            if bad is not None:
+                fish, t = bad
+                names = ", ".join(map(str, fish[:8])) + (f" and {len(fish) - 8} more" if len(fish) > 8 else "")
+                raise UnstableError(
+                    f"fish {names} became unstable (non-finite) at t = {t:.4g} s; nothing written "
+                    f"([solver] dt {scene['solver']['dt']:g} s, iterations {scene['solver']['iterations']})"
+                )
+            traj.save(out / "trajectory.npz")
+            written.append(out / "trajectory.npz")
+            summary = summarize(traj, model)
+            plot_midline(traj, summary, out / "midline.png", scene["drive"]["frequency"])
+            written.append(out / "midline.png")
+            if usd:
+                from .usd import export_usd
 
-        info = export_usd(traj, args.usd, layout=args.layout, physics=args.physics)
-        print(f"wrote {info.path} ({info.layout} layout, {info.frames} frames, {info.fish} fish)")
+                info = export_usd(traj, usd, layout=args.layout, physics=args.physics)
+                written.append(info.path)
+                print(f"wrote {info.path} ({info.layout} layout, {info.frames} frames, {info.fish} fish)")
+    except KeyboardInterrupt:
+        raise Interrupted(f"wrote {', '.join(map(str, written))}" if written else "nothing was written") from None
     f = 0
     print(
         f"tail/head amplitude ratio {summary.amplitude_ratio[f]:.2f} "
@@ -64,24 +155,43 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupted_evolution(out: Path, scene_arg: str) -> str:
+    from .checkpoint import CheckpointError, load_checkpoint
+
+    ckpt = out / "checkpoint.npz"
+    try:
+        ck = load_checkpoint(ckpt)
+    except CheckpointError:
+        return "no generation had finished: nothing was saved"
+    total = ck["scene"]["evolution"]["generations"]
+    return (f"the checkpoint {ckpt} holds generation {ck['generation']} of {total}; continue with: "
+            f"warpfish evolve {scene_arg} --out {out} --resume --generations {total}")  # fmt: skip
+
+
 def _evolve(args: argparse.Namespace) -> int:
     from .evolve import evolve
+    from .outputs import check_dir, check_file
     from .scene import load_scene
 
     scene = load_scene(args.scene)
-    device = args.device or default_device()
-    res = evolve(
-        scene,
-        args.out,
-        device=device,
-        generations=args.generations,
-        population=args.population,
-        seed=args.seed,
-        workers=args.workers,
-        ray=args.ray,
-        resume=args.resume,
-        progress=not args.quiet,
-    )
+    device = resolve_device(args.device)
+    out = check_dir(args.out, "--out")
+    usd = check_file(args.usd, "--usd", USD_SUFFIXES) if args.usd else None
+    try:
+        res = evolve(
+            scene,
+            out,
+            device=device,
+            generations=args.generations,
+            population=args.population,
+            seed=args.seed,
+            workers=args.workers,
+            ray=args.ray,
+            resume=args.resume,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:
+        raise Interrupted(_interrupted_evolution(out, args.scene)) from None
     last = res.log[-1] if res.log else {}
     print(
         f"champion fitness {res.best_fitness:.3f} on the validation lights after {len(res.log)} generations "
@@ -89,39 +199,62 @@ def _evolve(args: argparse.Namespace) -> int:
         f"champion reached {res.success_rate * 100:.0f}% of the held-out lights within one body length "
         f"[{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png]"
     )
-    if args.usd:
-        _export_run(res.out, args.usd, device, args.layout, None, None, args.physics)
+    if usd:
+        try:
+            _export_run(res.out, usd, device, args.layout, None, None, args.physics)
+        except KeyboardInterrupt:
+            raise Interrupted(f"the run in {res.out} is complete; {usd} was not written") from None
     return 0
 
 
-def _export_run(run_dir, usd, device, layout, fps, fish, physics) -> None:
+def _export_run(run_dir: Path, usd: Path, device: str, layout: str, fps: float | None, fish: str | None,
+                physics: bool) -> None:  # fmt: skip
+    from .checkpoint import load_genome
     from .evolve import replay_champion
-    from .usd import export_usd, parse_fish_selection
+    from .outputs import CreatedDirs, remove_stale_temp_files
+    from .scene import scene_from_dict
+    from .selection import parse_fish_selection
+    from .usd import export_usd
 
-    traj, lights = replay_champion(run_dir, device)
-    sel = parse_fish_selection(fish, traj.fish_count)
-    info = export_usd(traj, usd, fps=fps, layout=layout, fish=sel, lights=lights[sel], physics=physics)
+    best = load_genome(run_dir / "best.npz")
+    held_out = scene_from_dict(best["scene"], str(run_dir / "best.npz"))["light"]["held_out"]
+    sel = parse_fish_selection(fish, held_out)
+    with CreatedDirs() as made:
+        made.make(usd.parent)
+        remove_stale_temp_files(usd.parent)
+        traj, lights = replay_champion(run_dir, device)
+        info = export_usd(traj, usd, fps=fps, layout=layout, fish=sel, lights=lights[sel], physics=physics)
     print(f"wrote {info.path}: the champion of {run_dir} swimming to {info.fish} held-out lights "
           f"({info.layout} layout, {info.frames} frames)")  # fmt: skip
 
 
 def _export(args: argparse.Namespace) -> int:
+    from .errors import check_positive
+    from .outputs import CreatedDirs, check_file, remove_stale_temp_files
+    from .selection import parse_fish_selection
     from .simulate import Trajectory
-    from .usd import ExportError, export_usd, parse_fish_selection
+    from .usd import ExportError, export_usd
 
     src = Path(args.source)
-    device = args.device or default_device()
-    if src.is_dir():
-        if not (src / "best.npz").exists():
-            raise ExportError(f"{src}: a run directory needs best.npz (the run has not finished)")
-        _export_run(src, args.usd, device, args.layout, args.fps, args.fish, args.physics)
-        return 0
+    usd = check_file(args.usd, "--usd", USD_SUFFIXES)
+    fps = None if args.fps is None else check_positive("--fps", args.fps)
     try:
-        traj = Trajectory.load(src)
-    except (OSError, ValueError) as exc:
-        raise ExportError(f"{src}: not a readable trajectory ({exc})") from exc
-    sel = parse_fish_selection(args.fish, traj.fish_count)
-    info = export_usd(traj, args.usd, fps=args.fps, layout=args.layout, fish=sel, physics=args.physics)
+        if src.is_dir():
+            if not (src / "best.npz").exists():
+                raise ExportError(f"{src}: a run directory needs best.npz (the run has not finished)")
+            _export_run(src, usd, resolve_device(args.device), args.layout, fps, args.fish, args.physics)
+            return 0
+        try:
+            traj = Trajectory.load(src)
+        except (OSError, ValueError) as exc:
+            raise ExportError(f"{src}: not a readable trajectory ({exc})") from exc
+        sel = parse_fish_selection(args.fish, traj.fish_count)
+        with CreatedDirs() as made:
+            made.make(usd.parent)
+            remove_stale_temp_files(usd.parent)
+            info = export_usd(traj, usd, fps=fps, layout=args.layout, fish=sel, physics=args.physics)
+    except KeyboardInterrupt:
+        raise Interrupted(f"nothing was written ({usd} not begun or its temporary file removed)") from None
     print(f"wrote {info.path} ({info.layout} layout, {info.frames} frames, {info.fish} fish)")
     return 0
 
@@ -129,19 +262,27 @@ def _export(args: argparse.Namespace) -> int:
 def _analyze(args: argparse.Namespace) -> int:
     import json
 
+    from .errors import UsageError, check_positive
     from .kinematics import analyze
+    from .outputs import CreatedDirs, atomic_write_text, check_dir, remove_stale_temp_files
     from .plots import plot_envelope
     from .simulate import Trajectory
     from .usd import ExportError
 
     src = Path(args.trajectory)
+    window = None if args.window is None else check_positive("--window", args.window)
+    out = check_dir(args.out if args.out else src.parent, "--out")
     try:
         traj = Trajectory.load(src)
     except (OSError, ValueError) as exc:
         raise ExportError(f"{src}: not a readable trajectory ({exc})") from exc
+    if not 0 <= args.plot_fish < traj.fish_count:
+        raise UsageError(f"--plot-fish {args.plot_fish}: {src} holds fish 0..{traj.fish_count - 1}")
     try:
-        kin = analyze(traj, args.window)
+        kin = analyze(traj, window)
     except ValueError as exc:
+        if window is not None and str(exc).startswith("window"):
+            raise UsageError(f"--window {args.window!r}: {exc}") from exc
         raise ExportError(f"{src}: {exc}") from exc
     rows = kin.rows()
     print(f"{src}: {traj.fish_count} fish, window {kin.window[0]:.2f}-{kin.window[1]:.2f} s, "
@@ -151,12 +292,15 @@ def _analyze(args: argparse.Namespace) -> int:
     for i, r in enumerate(rows):
         print(f"| {i} | {r['speed_bl']:.3f} | {r['frequency']:.2f} | {r['amplitude_bl']:.3f} | {r['strouhal']:.2f} "
               f"| {r['stride_bl']:.3f} | {r['muscle_work']:.4f} | {r['cost_of_transport']:.2f} |")  # fmt: skip
-    out = Path(args.out) if args.out else src.parent
-    out.mkdir(parents=True, exist_ok=True)
-    plot_envelope(traj, kin, out / "envelope.png", fish=args.plot_fish)
-    tmp = out / "kinematics.json.tmp"
-    tmp.write_text(json.dumps({"source": str(src), "window": kin.window, "fish": rows}, indent=1))
-    tmp.replace(out / "kinematics.json")
+    try:
+        with CreatedDirs() as made:
+            made.make(out)
+            remove_stale_temp_files(out)
+            plot_envelope(traj, kin, out / "envelope.png", fish=args.plot_fish)
+            doc = {"source": str(src), "window": list(kin.window), "fish": kin.json_rows()}
+            atomic_write_text(out / "kinematics.json", json.dumps(doc, indent=1, allow_nan=False))
+    except KeyboardInterrupt:
+        raise Interrupted(f"{out}/kinematics.json was not written") from None
     print(f"wrote {out}/envelope.png (fish {args.plot_fish}), {out}/kinematics.json")
     return 0
 
@@ -174,31 +318,43 @@ def _usd_arguments(p: argparse.ArgumentParser, usd_help: str) -> None:
     p.add_argument("--physics", action="store_true", help="also write the UsdPhysics layer beside --usd")
 
 
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="on an error, also print the traceback (or WARPFISH_DEBUG=1); show Warp's own log")  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="warpfish", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="warpfish", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--debug", action="store_true", help="on an error, also print the traceback")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     s = sub.add_parser("simulate", help="the paper's open-loop experiment: drive the muscles, record the swim")
     s.add_argument("scene", help="scene TOML file (a bare name is looked up among the installed scenes)")
     s.add_argument("--out", required=True, help="output directory (trajectory.npz, midline.png)")
     s.add_argument("--seconds", type=float, default=4.0, help="simulated time (s), default 4")
-    s.add_argument("--frequency", type=float, default=None, help="drive frequency (Hz), default [drive] frequency")
-    s.add_argument("--phase-lag", type=float, default=None, help="phase lag between pairs (rad); 0 = synchronous")
-    s.add_argument("--amplitude", type=float, default=None, help="alpha, fraction of the natural length")
-    s.add_argument("--drive", choices=("square", "sine"), default=None, help="drive waveform")
+    s.add_argument("--frequency", type=float, default=None, help="drive frequency (Hz); sets [drive] frequency")
+    s.add_argument("--phase-lag", type=float, default=None,
+                   help="phase lag between pairs (rad), 0 = synchronous; sets [drive] phase_lag")  # fmt: skip
+    s.add_argument("--amplitude", type=float, default=None,
+                   help="alpha, fraction of the natural length, in [0, 1); sets [drive] amplitude")  # fmt: skip
+    s.add_argument("--drive", choices=("square", "sine"), default=None, help="drive waveform; sets [drive] waveform")
     s.add_argument("--fish", type=int, default=1, help="number of fish simulated together (same drive)")
-    s.add_argument("--fps", type=float, default=100.0, help="recorded frames per second")
+    s.add_argument("--fps", type=float, default=100.0,
+                   help="recorded frames per second (at most 1 / [solver] dt), default 100")  # fmt: skip
     s.add_argument("--device", default=None, help="Warp device (cpu, cuda, cuda:0); default: cuda if present")
+    s.add_argument("--quiet", action="store_true", help="no progress line")
     _usd_arguments(s, "also write the trajectory to this USD file (.usdc/.usda)")
+    _common(s)
     s.set_defaults(func=_simulate)
 
     e = sub.add_parser("evolve", help="evolve brains that swim to the light (GA or ES over network genomes)")
-    e.add_argument("scene", help="scene TOML file, e.g. scenes/light_seek.toml")
+    e.add_argument("scene", help="scene TOML file, e.g. scenes/light_seek.toml (or a run's scene.json)")
     e.add_argument("--out", required=True, help="run directory (log.csv, checkpoint.npz, best.npz, *.png)")
-    e.add_argument("--generations", type=int, default=None, help="default [evolution] generations")
-    e.add_argument("--population", type=int, default=None, help="default [evolution] population")
-    e.add_argument("--seed", type=int, default=None, help="default [evolution] seed")
+    e.add_argument("--generations", type=int, default=None, help="sets [evolution] generations")
+    e.add_argument("--population", type=int, default=None, help="sets [evolution] population")
+    e.add_argument("--seed", type=int, default=None, help="sets [evolution] seed")
     e.add_argument("--workers", type=int, default=None,
-                   help="evaluation workers (default: one per GPU on CUDA, one per core on the CPU)")  # fmt: skip
+                   help="evaluation workers; sets [evolution] workers (0: one per GPU on CUDA, one per core on the "
+                        "CPU, the default)")  # fmt: skip
     e.add_argument("--ray", default=None, metavar="auto|ADDRESS",
                    help="evaluate on Ray actors: auto (a running cluster, else a local one) or a cluster address; "
                         "pip install 'warpfish[ray]'")  # fmt: skip
@@ -206,16 +362,19 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--device", default=None, help="Warp device; default: cuda if present")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     _usd_arguments(e, "at the end, export the champion's replay to this USD file")
+    _common(e)
     e.set_defaults(func=_evolve)
 
     x = sub.add_parser("export", help="write a trajectory.npz, or a run's champion replay, to USD")
     x.add_argument("source", help="trajectory.npz, or an evolve run directory (its champion is replayed)")
     x.add_argument("--usd", required=True, help="output file (.usdc binary, .usda text, .usd)")
     x.add_argument("--fps", type=float, default=None, help="export frame rate (default: the trajectory's)")
-    x.add_argument("--layout", default="auto", help="auto (prims up to 16 fish, else instancer), prims, instancer")
+    x.add_argument("--layout", choices=("auto", "prims", "instancer"), default="auto",
+                   help="auto (prims up to 16 fish, else instancer), prims, instancer")  # fmt: skip
     x.add_argument("--fish", default=None, help="fish to export, e.g. 0,2,5-9 (default all)")
     x.add_argument("--physics", action="store_true", help="also write the UsdPhysics layer <name>.physics.usda")
     x.add_argument("--device", default=None, help="Warp device for a champion replay")
+    _common(x)
     x.set_defaults(func=_export)
 
     a = sub.add_parser("analyze", help="swimming kinematics of a trajectory: speed, tail beat, Strouhal, stride, CoT")
@@ -223,29 +382,77 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--window", type=float, default=None, help="analyse the last S seconds (default: half the run)")
     a.add_argument("--out", default=None, help="directory for envelope.png and kinematics.json (default: beside it)")
     a.add_argument("--plot-fish", type=int, default=0, help="fish drawn in envelope.png")
+    _common(a)
     a.set_defaults(func=_analyze)
 
     c = sub.add_parser("schema", help="print every scene key, its unit and default (the README's table)")
+    _common(c)
     c.set_defaults(func=_schema)
     return p
 
 
+def _one_line(exc: BaseException, debug: bool) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    first, _, rest = text.partition("\n")
+    if rest and not debug:
+        first += " (more with --debug)"
+    return first
+
+
+def _report(message: str) -> None:
+    from . import progress
+
+    progress.end_line()
+    print(f"warpfish: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status (see the module docstring)."""
     from .brain import GenomeError
     from .checkpoint import CheckpointError
+    from .errors import UnstableError, UsageError
+    from .lock import RunLockedError
+    from .outputs import OutputError
     from .scene import SceneError
     from .usd import ExportError
+    from .warp_init import init_warp
     from .workers import WorkerError
 
-    args = build_parser().parse_args(argv)
-    import warp as wp
-
-    wp.config.quiet = True  # no per-module load messages on the command line
+    debug = os.environ.get("WARPFISH_DEBUG", "").strip() not in ("", "0")
     try:
+        args = build_parser().parse_args(argv)
+    except UsageError as exc:
+        _report(str(exc))
+        return EXIT_ERROR
+    debug = debug or getattr(args, "debug", False)
+    refusals = (SceneError, CheckpointError, GenomeError, ExportError, WorkerError, UsageError, OutputError,
+                RunLockedError)  # fmt: skip
+    try:
+        init_warp(quiet=not debug)
         return args.func(args)
-    except (SceneError, CheckpointError, GenomeError, ExportError, WorkerError) as exc:
-        print(f"warpfish: {exc}", file=sys.stderr)
-        return 2
+    except (Interrupted, KeyboardInterrupt) as exc:
+        if debug:
+            traceback.print_exc()
+        said = str(exc) if isinstance(exc, Interrupted) else "nothing was written"
+        _report(f"interrupted; {said}")
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # noqa: BLE001 -- every failure becomes one line (the traceback with --debug)
+        if debug:
+            traceback.print_exc()
+        if isinstance(exc, UnstableError):
+            _report(f"unstable: {_one_line(exc, debug)}")
+            return EXIT_UNSTABLE
+        if isinstance(exc, refusals):
+            _report(_one_line(exc, debug))
+        elif isinstance(exc, OSError):
+            where = f"{exc.filename}: " if exc.filename else ""
+            _report(f"{where}{exc.strerror or exc}")
+        elif isinstance(exc, MemoryError):
+            _report("out of memory (ask for fewer fish, frames or genomes)")
+        else:
+            _report(f"unexpected error ({type(exc).__name__}: {_one_line(exc, debug)}); "
+                    f"run again with --debug (or WARPFISH_DEBUG=1) for the traceback")  # fmt: skip
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,481 @@
+"""Every subcommand with bad values: exit status 2 (1 for an unstable run, 130 for Ctrl-C), one
+``warpfish: ...`` line on stderr naming the flag or the key, no traceback, nothing left behind."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import warp as wp
+
+import warpfish
+import warpfish.cli
+from warpfish.evolve import evolve
+from warpfish.scene import resources
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
+ENV.pop("WARPFISH_DEBUG", None)
+TINY = {"population": 4, "generations": 2, "trials": 2, "episode_seconds": 0.2, "workers": 1}
+
+
+def seek_text(**evolution) -> str:
+    """light_seek.toml with a small [evolution] table."""
+    text = Path(resources.files("warpfish.scenes").joinpath("light_seek.toml")).read_text()
+    head, _, tail = text.partition("[evolution]")
+    body = "\n".join(f"{k} = {v!r}" for k, v in {**TINY, **evolution}.items())
+    return f"{head}[evolution]\n{body}\n\n{tail[tail.index('[fish]') :]}"
+
+
+def paper_text() -> str:
+    return warpfish.scene.default_scene_path().read_text()
+
+
+def listing(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+
+
+@pytest.fixture(scope="module")
+def place(tmp_path_factory):
+    """A folder with the inputs the bad commands need: scenes, a 5-fish trajectory, a finished
+    tiny run, a plain file where a directory would be expected."""
+    d = tmp_path_factory.mktemp("inputs")
+    (d / "seek.toml").write_text(seek_text())
+    paper = paper_text()
+    (d / "dt.toml").write_text(paper.replace("dt = 0.0005", "dt = 0.1"))
+    (d / "seek_dt.toml").write_text(seek_text().replace("dt = 0.001", "dt = 0.1"))
+    (d / "stiff.toml").write_text(paper.replace("stiffness = 100.0", "stiffness = 1e12"))
+    (d / "passes.toml").write_text(paper.replace("iterations = 8", "iterations = 1000000000"))
+    nine = "plate_widths = [0.060, 0.090, 0.050, 0.030, 0.020, 0.020, 0.020, 0.020, 0.050]"
+    (d / "nine.toml").write_text(paper.replace("plate_widths = [0.060, 0.090, 0.050, 0.030, 0.020, 0.050]", nine))
+    (d / "a_file").write_text("not a directory")
+    scene = warpfish.load_scene("fukumoto2009.toml")
+    traj = warpfish.simulate(warpfish.build_model(scene, 5, "cpu"), scene, 0.3, fps=50.0)
+    traj.save(d / "traj.npz")
+    evolve(warpfish.load_scene(d / "seek.toml"), d / "run", progress=False)
+    (d / "unfinished").mkdir()
+    return d
+
+
+def run_cli(args: list[str], cwd: Path, capsys, monkeypatch) -> tuple[int, str, str]:
+    monkeypatch.chdir(cwd)
+    rc = warpfish.cli.main(args)
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def assert_one_line(err: str, *words: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("warpfish: "), err
+    assert "Traceback" not in err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+def _can_write(folder: str) -> bool:
+    import tempfile
+
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
+
+
+CUDA_MISSING = "cuda:99" if wp.get_cuda_device_count() else "cuda"
+SYS_WRITABLE = _can_write("/sys")  # /sys refuses new files even to root: the unwritable place
+
+SIMULATE = [
+    (["--amplitude", "5"], ["--amplitude 5.0", "[drive] amplitude", "[0, 1)"]),
+    (["--amplitude", "-5"], ["--amplitude -5.0", "[drive] amplitude"]),
+    (["--seconds", "-1"], ["--seconds -1.0", "> 0"]),
+    (["--seconds", "0"], ["--seconds 0.0"]),
+    (["--seconds", "nan"], ["--seconds nan"]),
+    (["--seconds", "inf"], ["--seconds inf"]),
+    (["--seconds", "0.0001"], ["--seconds", "shorter than one substep"]),
+    (["--fps", "0"], ["--fps 0.0"]),
+    (["--fps", "-10"], ["--fps -10.0"]),
+    (["--fps", "1e6"], ["--fps", "faster than the substeps", "2000"]),
+    (["--frequency", "1e6"], ["--frequency", "[drive] frequency", "Nyquist", "1000 Hz"]),
+    (["--frequency", "nan"], ["--frequency nan", "[drive] frequency", "finite"]),
+    (["--phase-lag", "nan"], ["--phase-lag nan", "[drive] phase_lag", "finite"]),
+    (["--drive", "triangle"], ["--drive", "invalid choice"]),
+    (["--fish", "0"], ["--fish 0", ">= 1"]),
+    (["--fish", "x"], ["--fish", "invalid int"]),
+    (["--fish", "100000", "--seconds", "1000"], ["needs about", "GB of memory", "--fps", "--fish", "--seconds"]),
+    (["--device", "bogus"], ["--device 'bogus'", "not a Warp device"]),
+    (["--device", CUDA_MISSING], [f"--device {CUDA_MISSING}", "no such CUDA device"]),
+    (["--usd", "fish.txt"], ["--usd fish.txt", ".usd, .usda or .usdc"]),
+    (["--usd", "a_file/fish.usdc"], ["--usd a_file/fish.usdc", "is a file"]),
+]
+
+
+@pytest.mark.parametrize("extra, words", SIMULATE, ids=[" ".join(a) for a, _ in SIMULATE])
+def test_simulate_refuses_bad_flags(place, tmp_path, capsys, monkeypatch, extra, words):
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "a_file").write_text("x")
+    before = listing(work)
+    rc, out, err = run_cli(["simulate", "fukumoto2009.toml", "--out", "o/deep", *extra], work, capsys, monkeypatch)
+    assert rc == 2 and out == ""
+    assert_one_line(err, *words)
+    assert listing(work) == before  # no partial file, no directory made
+
+
+SCENES = [
+    ("dt.toml", ["dt.toml", "[solver] dt", "0.1 s", "stable only for dt < 4.12 ms"]),
+    ("stiff.toml", ["[muscles] stiffness", "1e+12 N/m", "cannot be integrated"]),
+    ("passes.toml", ["[solver] iterations", "<= 256"]),
+    ("nine.toml", ["[body] plate_widths", "9 plates per side", "at most 8"]),
+    ("missing.toml", ["missing.toml", "no such scene file"]),
+    (".", ["is a directory, not a scene file"]),
+]
+
+
+@pytest.mark.parametrize("scene, words", SCENES, ids=[s for s, _ in SCENES])
+def test_simulate_refuses_scenes_the_solver_cannot_run(place, capsys, monkeypatch, scene, words):
+    before = listing(place)
+    rc, _, err = run_cli(["simulate", scene, "--out", "new_out"], place, capsys, monkeypatch)
+    assert rc == 2
+    assert_one_line(err, *words)
+    assert listing(place) == before
+
+
+def test_output_places_are_checked_before_the_work(place, tmp_path, capsys, monkeypatch):
+    """--out that is a file, --out below a file, an unwritable --out / --usd: refused at once
+    (the scene is not even simulated: a 1000 s run would take minutes)."""
+    cases = [
+        (["simulate", "fukumoto2009.toml", "--out", "a_file", "--seconds", "1000"], ["--out a_file", "is a file"]),
+        (["simulate", "fukumoto2009.toml", "--out", "a_file/o"], ["--out a_file/o", "is a file"]),
+        (["evolve", "seek.toml", "--out", "a_file"], ["--out a_file", "is a file"]),
+        (["evolve", "seek.toml", "--out", "r", "--usd", "r/champion.txt"], ["--usd r/champion.txt", ".usdc"]),
+        (["analyze", "traj.npz", "--out", "a_file"], ["--out a_file", "is a file"]),
+        (["export", "traj.npz", "--usd", "a_file/x.usda"], ["--usd a_file/x.usda", "is a file"]),
+        (["export", "traj.npz", "--usd", "run"], ["--usd run", ".usd, .usda or .usdc"]),
+    ]
+    if not SYS_WRITABLE:
+        cases += [
+            (["simulate", "fukumoto2009.toml", "--out", "/sys/wf"], ["--out /sys/wf", "cannot write"]),
+            (["evolve", "seek.toml", "--out", "r", "--usd", "/sys/wf/c.usdc"], ["--usd /sys/wf/c.usdc", "cannot"]),
+            (["analyze", "traj.npz", "--out", "/sys/wf"], ["--out /sys/wf", "cannot write"]),
+            (["export", "traj.npz", "--usd", "/sys/wf.usdc"], ["--usd /sys/wf.usdc", "cannot write"]),
+        ]
+    before = listing(place)
+    for args, words in cases:
+        rc, _, err = run_cli(args, place, capsys, monkeypatch)
+        assert rc == 2, args
+        assert_one_line(err, *words)
+        assert listing(place) == before, args
+
+
+EVOLVE = [
+    (["--population", "1"], ["--population 1", "[evolution] population", ">= 2"]),
+    (["--seed", "-1"], ["--seed -1", "[evolution] seed"]),
+    (["--generations", "0"], ["--generations 0", "[evolution] generations"]),
+    (["--workers", "-2"], ["--workers -2", "[evolution] workers", ">= 0"]),
+    (["--device", "bogus"], ["--device 'bogus'"]),
+    (["--resume"], ["no checkpoint to resume from"]),
+    (["--population", "many"], ["--population", "invalid int"]),
+]
+
+
+@pytest.mark.parametrize("extra, words", EVOLVE, ids=[" ".join(a) for a, _ in EVOLVE])
+def test_evolve_refuses_bad_flags(place, capsys, monkeypatch, extra, words):
+    before = listing(place)
+    rc, out, err = run_cli(["evolve", "seek.toml", "--out", "fresh/run", "--quiet", *extra], place, capsys, monkeypatch)
+    assert rc == 2 and out == ""
+    assert_one_line(err, *words)
+    assert listing(place) == before  # no run directory, no lock, no scene.json
+
+
+def test_evolve_refuses_a_scene_that_would_make_every_genome_unstable(place, capsys, monkeypatch):
+    rc, _, err = run_cli(["evolve", "seek_dt.toml", "--out", "fresh"], place, capsys, monkeypatch)
+    assert rc == 2
+    assert_one_line(err, "[solver] dt", "0.1 s")
+    assert not (place / "fresh").exists()
+
+
+EXPORT = [
+    (["traj.npz", "--usd", "o/x.usda", "--fish", "4-2"], ["--fish '4-2'", "runs backwards", "2-4"]),
+    (["traj.npz", "--usd", "o/x.usda", "--fish", "0-99999999999"], ["--fish", "outside", "0..4"]),
+    (["traj.npz", "--usd", "o/x.usda", "--fish", "7"], ["--fish '7'", "0..4"]),
+    (["traj.npz", "--usd", "o/x.usda", "--fish", "two"], ["--fish 'two'", "not an index"]),
+    (["traj.npz", "--usd", "o/x.usda", "--fps", "0"], ["--fps 0.0"]),
+    (["traj.npz", "--usd", "o/x.usda", "--fps", "nan"], ["--fps nan"]),
+    (["traj.npz", "--usd", "o/x.usda", "--layout", "voxels"], ["--layout", "invalid choice"]),
+    (["traj.npz", "--usd", "o/x.obj"], ["--usd o/x.obj", ".usdc"]),
+    (["nowhere.npz", "--usd", "o/x.usda"], ["nowhere.npz", "not a readable trajectory"]),
+    (["a_file", "--usd", "o/x.usda"], ["a_file", "not a readable trajectory"]),
+    (["unfinished", "--usd", "o/x.usda"], ["unfinished", "needs best.npz"]),
+    (["run", "--usd", "o/x.usda", "--fish", "0-30"], ["--fish '0-30'", "0..19"]),
+    (["run", "--usd", "o/x.usda", "--device", "bogus"], ["--device 'bogus'"]),
+]
+
+
+@pytest.mark.parametrize("args, words", EXPORT, ids=[" ".join(a) for a, _ in EXPORT])
+def test_export_refuses_bad_values(place, capsys, monkeypatch, args, words):
+    before = listing(place)
+    rc, out, err = run_cli(["export", *args], place, capsys, monkeypatch)
+    assert rc == 2 and out == ""
+    assert_one_line(err, *words)
+    assert listing(place) == before
+
+
+ANALYZE = [
+    (["--window", "0"], ["--window 0.0", "> 0"]),
+    (["--window", "-1"], ["--window -1.0"]),
+    (["--window", "nan"], ["--window nan"]),
+    (["--window", "0.001"], ["--window 0.001", "at least 3"]),
+    (["--plot-fish", "-1"], ["--plot-fish -1", "0..4"]),
+    (["--plot-fish", "99"], ["--plot-fish 99", "0..4"]),
+]
+
+
+@pytest.mark.parametrize("extra, words", ANALYZE, ids=[" ".join(a) for a, _ in ANALYZE])
+def test_analyze_refuses_bad_values(place, capsys, monkeypatch, extra, words):
+    before = listing(place)
+    rc, out, err = run_cli(["analyze", "traj.npz", "--out", "kin", *extra], place, capsys, monkeypatch)
+    assert rc == 2 and out == ""
+    assert_one_line(err, *words)
+    assert listing(place) == before
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["schema", "--bogus"], ["unrecognized arguments: --bogus"]),
+        ([], ["required: command"]),
+        (["swim"], ["invalid choice: 'swim'"]),
+        (["analyze", "nowhere.npz"], ["nowhere.npz", "not a readable trajectory"]),
+    ],
+)
+def test_other_usage_errors_are_one_line(place, capsys, monkeypatch, args, words):
+    rc, out, err = run_cli(args, place, capsys, monkeypatch)
+    assert rc == 2 and out == ""
+    assert_one_line(err, *words)
+
+
+def test_debug_shows_the_traceback(place, capsys, monkeypatch):
+    monkeypatch.setattr(wp.config, "log_level", wp.config.log_level)  # --debug turns Warp's log on
+    rc, _, err = run_cli(["simulate", "dt.toml", "--out", "o", "--debug"], place, capsys, monkeypatch)
+    assert rc == 2 and "Traceback" in err and "SceneError" in err
+    assert err.strip().splitlines()[-1].startswith("warpfish: dt.toml: [solver] dt")
+    monkeypatch.setenv("WARPFISH_DEBUG", "1")
+    rc, _, err = run_cli(["simulate", "dt.toml", "--out", "o"], place, capsys, monkeypatch)
+    assert rc == 2 and "Traceback" in err
+    assert not (place / "o").exists()
+
+
+def test_a_run_whose_every_genome_is_unstable_fails_loudly(place, tmp_path, capsys, monkeypatch):
+    """Every genome non-finite (forced: no valid scene gets there any more): exit 1, one line
+    saying so, no best.npz, and the run directory it made is gone again."""
+    from warpfish import evolve as evolve_module
+
+    def all_unstable(result, trials):
+        n = len(result.unstable) // trials
+        return np.full(n, -np.inf), np.ones(n, bool)
+
+    monkeypatch.setattr(evolve_module, "fitness_from", all_unstable)
+    (tmp_path / "seek.toml").write_text(seek_text())
+    rc, out, err = run_cli(["evolve", "seek.toml", "--out", "runs/bad", "--quiet"], tmp_path, capsys, monkeypatch)
+    assert rc == 1 and out == ""
+    assert_one_line(err, "warpfish: unstable:", "every genome of generation 0", "no champion written")
+    assert listing(tmp_path) == ["seek.toml"]
+
+
+def test_an_unstable_simulation_writes_nothing_and_exits_1(tmp_path, capsys, monkeypatch):
+    sim = importlib.import_module("warpfish.simulate")  # (warpfish.simulate is also the function)
+
+    real = sim.simulate
+
+    def blows_up(*args, **kw):
+        traj = real(*args, **kw)
+        traj.plate_pos[5:, 1] = np.nan  # fish 1 from frame 5 on
+        return traj
+
+    monkeypatch.setattr(sim, "simulate", blows_up)
+    args = ["simulate", "fukumoto2009.toml", "--out", "o", "--fish", "2", "--seconds", "0.1"]
+    rc, out, err = run_cli(args, tmp_path, capsys, monkeypatch)
+    assert rc == 1 and out == ""
+    assert_one_line(err, "unstable", "fish 1 became unstable", "t = 0.05 s", "nothing written")
+    assert listing(tmp_path) == []
+
+
+def test_ctrl_c_in_simulate_says_nothing_was_written(tmp_path, capsys, monkeypatch):
+    sim = importlib.import_module("warpfish.simulate")  # (warpfish.simulate is also the function)
+
+    def interrupted(*args, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sim, "simulate", interrupted)
+    rc, _, err = run_cli(["simulate", "fukumoto2009.toml", "--out", "o"], tmp_path, capsys, monkeypatch)
+    assert rc == 130
+    assert_one_line(err, "interrupted; nothing was written")
+    assert listing(tmp_path) == []
+
+
+def test_ctrl_c_stops_evolve_with_the_checkpoint_saved_and_resumable(tmp_path):
+    """SIGINT to a running evolution: exit 130, one line naming the checkpoint and how to resume
+    (no traceback), the lock released; the resume then finishes the run."""
+    import signal
+    import time
+
+    from warpfish.checkpoint import CheckpointError, load_checkpoint
+
+    (tmp_path / "seek.toml").write_text(seek_text(generations=400))
+    cmd = [sys.executable, "-m", "warpfish", "evolve", "seek.toml", "--out", "run", "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ckpt = tmp_path / "run" / "checkpoint.npz"
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            if ckpt.exists() and load_checkpoint(ckpt)["generation"] >= 2:
+                break
+        except CheckpointError:
+            pass
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    done = load_checkpoint(ckpt)["generation"]
+    line = assert_one_line(err, "interrupted;", str(ckpt.relative_to(tmp_path)), f"generation {done} of 400")
+    assert line.endswith("warpfish evolve seek.toml --out run --resume --generations 400")
+    assert out == "" and not (tmp_path / "run" / ".warpfish.lock").exists()
+    resumed = subprocess.run([*cmd, "--resume", "--generations", str(done + 1)], cwd=tmp_path, env=ENV,
+                             capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
+    assert load_checkpoint(ckpt)["generation"] == done + 1 and (tmp_path / "run" / "best.npz").exists()
+
+
+def test_resume_with_another_scene_is_refused(place, tmp_path, capsys, monkeypatch):
+    import shutil
+
+    shutil.copytree(place / "run", tmp_path / "run")
+    (tmp_path / "other.toml").write_text(seek_text().replace("noise = 0.02", "noise = 0.05"))
+    before = {p: p.read_bytes() for p in (tmp_path / "run").iterdir()}
+    rc, _, err = run_cli(["evolve", "other.toml", "--out", "run", "--resume", "--quiet"], tmp_path, capsys, monkeypatch)
+    assert rc == 2
+    assert_one_line(err, "the scene given is not the run's", "[sensor] noise 0.02 in the run, 0.05 given", "scene.json")
+    assert {p: p.read_bytes() for p in (tmp_path / "run").iterdir()} == before
+    # the run's own scene.json resumes it (and may extend it)
+    args = ["evolve", "run/scene.json", "--out", "run", "--resume", "--quiet", "--generations", "3"]
+    rc, out, _ = run_cli(args, tmp_path, capsys, monkeypatch)
+    assert rc == 0 and "after 3 generations" in out
+
+
+def test_cli_workers_zero_means_what_the_scene_key_means(place, tmp_path, capsys, monkeypatch):
+    """--workers 0 and [evolution] workers = 0 both ask for the default (one per CPU core on the
+    CPU); --workers N overrides the scene's key."""
+    from warpfish import evolve as evolve_module
+
+    seen = []
+    real = evolve_module.GenerationEvaluator
+
+    def recording(scene, population, trials, device, workers=1, ray=None):
+        seen.append(workers)
+        return real(scene, population, trials, device, 1, ray)
+
+    monkeypatch.setattr(evolve_module, "GenerationEvaluator", recording)
+    (tmp_path / "seek.toml").write_text(seek_text(generations=1, workers=0))
+    cores = max(1, os.cpu_count() or 1)
+    for i, extra in enumerate([[], ["--workers", "0"], ["--workers", "3"]]):
+        args = ["evolve", "seek.toml", "--out", f"r{i}", "--quiet", *extra]
+        rc, _, err = run_cli(args, tmp_path, capsys, monkeypatch)
+        assert rc == 0, err
+    assert seen == [cores, cores, 3]
+    assert json.loads((tmp_path / "r2" / "scene.json").read_text())["evolution"]["workers"] == 3
+
+
+def test_a_killed_exports_temporary_file_is_cleaned_up(place, tmp_path, capsys, monkeypatch):
+    """A SIGKILLed export leaves .NAME.PID.tmp.SUFFIX beside its target: the next export into
+    that folder removes those of dead processes (and of its own, reused, id), not live ones."""
+    out = tmp_path / "usd"
+    out.mkdir()
+    dead = out / ".fish.4194999.tmp.usda"  # beyond Linux's pid_max: no such process
+    reused = out / f".fish.{os.getpid()}.tmp.usdc"
+    live = out / f".fish.{os.getppid()}.tmp.usdc"
+    for p in (dead, reused, live):
+        p.write_text("#usda 1.0\n(partial")
+    rc, _, err = run_cli(["export", str(place / "traj.npz"), "--usd", "usd/fish.usda"], tmp_path, capsys, monkeypatch)
+    assert rc == 0, err
+    assert sorted(p.name for p in out.iterdir()) == sorted(["fish.usda", live.name])
+
+
+def test_kinematics_json_is_strict_json(place, tmp_path, capsys, monkeypatch):
+    """A fish that does not beat has no stride and an undefined Strouhal number: null, not NaN."""
+    scene = warpfish.load_scene("fukumoto2009.toml")
+    traj = warpfish.simulate(warpfish.build_model(scene, 2, "cpu"), scene, 0.3, amplitude=np.array([0.0, 0.1]))
+    traj.save(tmp_path / "t.npz")
+    rc, _, err = run_cli(["analyze", "t.npz", "--out", "k"], tmp_path, capsys, monkeypatch)
+    assert rc == 0, err
+    text = (tmp_path / "k" / "kinematics.json").read_text()
+
+    def refuse(name):
+        raise AssertionError(f"{name} in kinematics.json")
+
+    doc = json.loads(text, parse_constant=refuse)
+    still = doc["fish"][0]
+    assert still["stride_bl"] is None and still["frequency"] == 0.0
+    assert all(v is None or math.isfinite(v) for row in doc["fish"] for v in row.values())
+
+
+def test_usd_time_codes_are_the_frame_rate_exactly(place, tmp_path, capsys, monkeypatch):
+    from pxr import Usd
+
+    scene = warpfish.load_scene("fukumoto2009.toml")
+    traj = warpfish.simulate(warpfish.build_model(scene, 1, "cpu"), scene, 0.5, fps=100.0)
+    assert 1.0 / np.median(np.diff(traj.time)) == 99.99999999999991  # the float noise this is about
+    traj.save(tmp_path / "t.npz")
+    rc, _, err = run_cli(["export", "t.npz", "--usd", "t.usda"], tmp_path, capsys, monkeypatch)
+    assert rc == 0, err
+    stage = Usd.Stage.Open(str(tmp_path / "t.usda"))
+    assert stage.GetTimeCodesPerSecond() == 100.0 == stage.GetFramesPerSecond()
+
+
+def test_progress_shows_on_stderr_unless_quiet(tmp_path, capsys, monkeypatch):
+    from warpfish.progress import SimulationProgress
+
+    monkeypatch.setattr(SimulationProgress, "DELAY", 0.0)
+    monkeypatch.setattr(SimulationProgress, "INTERVAL", 0.0)
+    args = ["simulate", "fukumoto2009.toml", "--seconds", "0.05", "--fps", "100"]
+    rc, out, err = run_cli([*args, "--out", "a"], tmp_path, capsys, monkeypatch)
+    assert rc == 0 and "substep 100/100" in err and "fish-substeps/s" in err and err.endswith("\n")
+    assert len(out.strip().splitlines()) == 1
+    rc, out, err = run_cli([*args, "--out", "b", "--quiet"], tmp_path, capsys, monkeypatch)
+    assert rc == 0 and err == ""
+
+
+def test_commands_print_only_their_summary(tmp_path):
+    """No Warp banner, no module-load lines, no driver notice: simulate prints its one summary
+    line (a fresh process: the first Warp start-up is the one that talks)."""
+    cmd = [sys.executable, "-m", "warpfish", "simulate", "fukumoto2009.toml", "--seconds", "0.05", "--out", "o"]
+    run = subprocess.run(cmd, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stderr == ""
+    assert len(run.stdout.splitlines()) == 1 and run.stdout.startswith("tail/head amplitude ratio")
+    debug = subprocess.run([sys.executable, "-m", "warpfish", "schema", "--debug"], cwd=tmp_path, env=ENV,
+                           capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert debug.returncode == 0 and "Warp 1.19.0 initialized" in debug.stdout  # --debug: Warp's own log
+
+
+def test_the_usd_docs_examples_run_on_what_the_step_before_writes(tmp_path, capsys, monkeypatch):
+    """docs/usd.md: the simulate line, then the export of its trajectory with --fish 0,2-4 (run
+    as written, simulating 0.2 s instead of 4)."""
+    block = (ROOT / "docs" / "usd.md").read_text().split("```bash")[1].split("```")[0]
+    lines = [ln.split("#")[0].split() for ln in block.splitlines() if ln.startswith("warpfish ")]
+    simulate = next(ln for ln in lines if ln[1] == "simulate")
+    export = next(ln for ln in lines if ln[1] == "export" and "--fish" in ln)
+    monkeypatch.chdir(tmp_path)  # scenes/fukumoto2009.toml is not here: the installed one is found
+    assert warpfish.cli.main([*simulate[1:], "--seconds", "0.2"]) == 0
+    assert warpfish.cli.main(export[1:]) == 0, capsys.readouterr().err
+    assert "4 fish" in capsys.readouterr().out
