@@ -44,6 +44,7 @@ from warpfish.checkpoint import load_checkpoint, load_genome
 from warpfish.evolve import evolve, scene_for_device
 from warpfish.fish import build_model
 from warpfish.heldout import evaluate_held_out
+from warpfish.warp_init import init_warp
 
 
 def run_seed(scene, seed: int, device: str, out: Path, workers: int | None, fresh: bool) -> dict:
@@ -193,7 +194,7 @@ def main() -> None:
         figure(data["scenes"], Path(args.figure), data["date"].split(", ", 1)[1])
         print(f"wrote {args.figure}")
         return
-    wp.config.quiet = True
+    init_warp()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     device_name = wp.get_device(args.device).name if args.device.startswith("cuda") else "cpu"

@@ -16,6 +16,7 @@ import numpy as np
 
 from .analysis import outline_nodes
 from .heldout import HeldOut
+from .outputs import temp_path
 
 __all__ = ["MovieError", "write_movie"]
 
@@ -77,18 +78,23 @@ def write_movie(held: HeldOut, path: str | Path, n: int = 0, fps: float = 12.5, 
     fig.tight_layout()
 
     writer = PillowWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps)
-    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
-    with writer.saving(fig, str(tmp), dpi=80):
-        for i in frames:
-            done = (first >= 0) & (first <= i)
-            for h in range(H):
-                bodies[h].set_data(outline[i, h, :, 0], outline[i, h, :, 1])
-                trails[h].set_data(eye[: i + 1, h, 0], eye[: i + 1, h, 1])
-                lamps[h].set_data([light[i, h, 0]], [light[i, h, 1]])
-                lamps[h].set_markerfacecolor(colours[h] if done[h] else "white")
-                rings[h].center = tuple(light[i, h])
-            title.set_text(f"t = {held.time[i]:4.2f} s: {int(done.sum())} of {H} lights reached")
-            writer.grab_frame()
-    plt.close(fig)
-    tmp.replace(path)
+    tmp = temp_path(path)
+    try:
+        with writer.saving(fig, str(tmp), dpi=80):
+            for i in frames:
+                done = (first >= 0) & (first <= i)
+                for h in range(H):
+                    bodies[h].set_data(outline[i, h, :, 0], outline[i, h, :, 1])
+                    trails[h].set_data(eye[: i + 1, h, 0], eye[: i + 1, h, 1])
+                    lamps[h].set_data([light[i, h, 0]], [light[i, h, 1]])
+                    lamps[h].set_markerfacecolor(colours[h] if done[h] else "white")
+                    rings[h].center = tuple(light[i, h])
+                title.set_text(f"t = {held.time[i]:4.2f} s: {int(done.sum())} of {H} lights reached")
+                writer.grab_frame()
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
     return path
