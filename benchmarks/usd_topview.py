@@ -27,9 +27,9 @@ def plates_at(stage: Usd.Stage, t: float) -> list[tuple[np.ndarray, np.ndarray]]
         for m in inst.ComputeInstanceTransformsAtTime(t, t):
             out.append((np.array(m.ExtractTranslation()), np.array(m.TransformDir(Gf.Vec3d(1, 0, 0)))))
         return out
-    for prim in stage.Traverse():
-        if prim.GetName() == "geom" and UsdGeom.Imageable(prim).ComputeVisibility(t) != UsdGeom.Tokens.invisible:
-            m = UsdGeom.Xformable(prim.GetParent()).ComputeLocalToWorldTransform(t)
+    for prim in stage.Traverse():  # prims layout: the plate meshes /World/Fish_000/L1 ...
+        if prim.IsA(UsdGeom.Mesh) and UsdGeom.Imageable(prim).ComputeVisibility(t) != UsdGeom.Tokens.invisible:
+            m = UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t)
             out.append((np.array(m.ExtractTranslation()), np.array(m.TransformDir(Gf.Vec3d(1, 0, 0)))))
     return out
 

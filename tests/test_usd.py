@@ -1,14 +1,17 @@
-"""USD export: validators, metadata, transforms read back, hidden non-finite fish, errors."""
+"""USD export: validators, metadata, transforms read back, hidden non-finite fish, errors; what
+viewers need beyond validity (both orientation attributes, extent, materials, flat normals,
+plate names, exact rates)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from pxr import Usd, UsdGeom, UsdLux, UsdPhysics, UsdValidation
+from pxr import Usd, UsdGeom, UsdLux, UsdPhysics, UsdShade, UsdValidation
 
 import warpfish
 import warpfish.cli
-from warpfish.usd import ExportError, export_usd
+from warpfish.simulate import Trajectory
+from warpfish.usd import MAX_COLOUR_GROUPS, ExportError, export_usd, fish_colours, frame_rate
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +70,7 @@ def test_export_validates_and_reads_back(traj, tmp_path, layout):
     assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
     assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
     assert UsdPhysics.GetStageKilogramsPerUnit(stage) == 1.0
-    assert stage.GetTimeCodesPerSecond() == pytest.approx(50.0) == stage.GetFramesPerSecond()
+    assert stage.GetTimeCodesPerSecond() == 50.0 == stage.GetFramesPerSecond()  # exactly, not 49.99999999999996
     assert stage.GetStartTimeCode() == 0 and stage.GetEndTimeCode() == len(traj.time) - 1
     assert stage.GetDefaultPrim().GetPath() == "/World"
     light = UsdLux.SphereLight(stage.GetPrimAtPath("/World/Lights/Light_000"))
@@ -142,10 +145,132 @@ def test_plate_given_as_a_mesh_file_is_simulated_and_exported_as_that_mesh(tmp_p
         export_usd(traj, path, layout=layout)
         assert _errors(path) == []
         stage = Usd.Stage.Open(str(path))
-        where = "/World/Fish_000/L6/geom" if layout == "prims" else "/World/Fish/Prototypes/L6"
+        where = "/World/Fish_000/L6" if layout == "prims" else "/World/Fish/Prototypes/Colour_000/L6"
         points = UsdGeom.Mesh(stage.GetPrimAtPath(where)).GetPointsAttr().Get()
         assert len(points) == len(fin.vertices) and len(points) != 8
+        if layout == "prims":  # normals: flat across the 90-degree rim, smooth round the sides
+            mesh = UsdGeom.Mesh(stage.GetPrimAtPath(where))
+            pts = np.array(points)
+            tri = pts[np.array(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)]
+            face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            face /= np.linalg.norm(face, axis=1, keepdims=True)
+            nrm = np.array(mesh.GetNormalsAttr().Get()).reshape(-1, 3, 3)
+            cap = np.abs(face[:, 2]) > 0.99
+            np.testing.assert_allclose(nrm[cap], np.repeat(face[cap, None], 3, 1), atol=1e-6)
+            side = nrm[~cap]
+            assert np.abs(side[..., 2]).max() < 1e-6  # no cap normal mixed in
+            assert np.degrees(np.arccos(np.clip(np.sum(side * face[~cap, None], -1), -1, 1))).max() > 3
     bad = text.replace('"fin.stl"', '"nowhere.stl"', 1)
     scene_path.write_text(bad)
     with pytest.raises(warpfish.SceneError, match=r"\[body\] plate_meshes: entry 5: no such file"):
         warpfish.load_scene(scene_path)
+
+
+def test_frame_rate_is_the_exact_rational_rate():
+    """Rates from frame times come out exact where the frames are a simple rational rate apart
+    (accumulated steps and float32 times included), else as measured."""
+    assert frame_rate(np.arange(401) * 0.01) == 100.0
+    assert frame_rate(np.cumsum(np.full(250, 0.02)) - 0.02) == 50.0  # 49.99999999999996 as 1 / median(diff)
+    assert frame_rate((np.arange(300) / 50.0).astype(np.float32)) == 50.0
+    assert frame_rate(np.arange(100) * 1001 / 30000) == 30000 / 1001  # NTSC 29.97
+    assert frame_rate(np.arange(100) / 24.0 + 3.0) == 24.0  # not starting at 0
+    assert frame_rate(np.arange(100) * 0.0123456) == pytest.approx(1 / 0.0123456, rel=1e-12)  # no near fraction
+    dropped = np.delete(np.arange(200) * 0.02, [50, 120, 121])  # uneven: the median step
+    assert frame_rate(dropped) == 50.0
+    assert frame_rate(np.array([0.0])) == 30.0
+
+
+def test_instancer_carries_what_viewers_read(traj, tmp_path):
+    """Half-precision ``orientations`` beside ``orientationsf`` (usd-core keeps using the float
+    ones: its poses agree with the simulation to 0.001 degree, finer than half precision
+    allows), an authored extent per frame equal to usd-core's own computation, one prototype set
+    and material pair per fish, flat box plates named after the plates."""
+    path = tmp_path / "inst.usdc"
+    export_usd(traj, path, layout="instancer")
+    stage = Usd.Stage.Open(str(path))
+    inst = UsdGeom.PointInstancer(stage.GetPrimAtPath("/World/Fish"))
+    for t in (0, 13, 30):
+        half = np.array([[*q.GetImaginary(), q.GetReal()] for q in inst.GetOrientationsAttr().Get(t)])
+        full = np.array([[*q.GetImaginary(), q.GetReal()] for q in inst.GetOrientationsfAttr().Get(t)])
+        alive = [0, 2] if t >= 20 else [0, 1, 2]
+        want = traj.plate_quat[t][alive].reshape(-1, 4)
+        rows = np.concatenate([np.arange(12) + 12 * f for f in alive])
+        assert _quat_angle_deg(half[rows], want).max() < 0.1  # half precision: ~0.03 degree
+        assert _quat_angle_deg(full[rows], want).max() < 1e-3
+        _, quat = _read_back(stage, "instancer", t, 3, traj.plate_names)
+        assert _quat_angle_deg(quat[alive].reshape(-1, 4), want).max() < 1e-3  # read from orientationsf
+        ext = np.array(inst.GetExtentAttr().Get(t))
+        np.testing.assert_allclose(ext, np.array(inst.ComputeExtentAtTime(t, t)), atol=1e-5)
+    assert len(inst.GetExtentAttr().GetTimeSamples()) == 31
+    assert len(inst.GetPrototypesRel().GetTargets()) == 3 * 12
+    colours = fish_colours(3, 12)
+    for f in range(3):
+        for p, name in enumerate(traj.plate_names):
+            mesh = UsdGeom.Mesh(stage.GetPrimAtPath(f"/World/Fish/Prototypes/Colour_{f:03d}/{name}"))
+            mat, _ = UsdShade.MaterialBindingAPI(mesh.GetPrim()).ComputeBoundMaterial()
+            assert mat.GetPath() == f"/World/Looks/Colour_{f:03d}_{name[0]}"
+            shader = mat.ComputeSurfaceSource()[0]
+            np.testing.assert_allclose(shader.GetInput("diffuseColor").Get(), colours[f, p], atol=1e-6)
+            assert len(mesh.GetPointsAttr().Get()) == 24 and list(mesh.GetFaceVertexCountsAttr().Get()) == [4] * 6
+            assert mesh.GetNormalsInterpolation() == UsdGeom.Tokens.faceVarying
+    idx = np.array(inst.GetProtoIndicesAttr().Get())
+    assert list(idx[:12]) == list(range(12)) and list(idx[24:]) == list(range(24, 36))
+
+
+def _flat_box_check(mesh) -> None:
+    """Each face's normals point out of the box, perpendicular to the face."""
+    pts = np.array(mesh.GetPointsAttr().Get())
+    idx = np.array(mesh.GetFaceVertexIndicesAttr().Get()).reshape(6, 4)
+    nrm = np.array(mesh.GetNormalsAttr().Get()).reshape(6, 4, 3)
+    for face, n in zip(idx, nrm, strict=True):
+        corners = pts[face]
+        geo = np.cross(corners[1] - corners[0], corners[2] - corners[0])
+        geo /= np.linalg.norm(geo)
+        np.testing.assert_allclose(n, np.repeat(geo[None], 4, 0), atol=1e-6)  # counter-clockwise from outside
+        assert np.dot(geo, corners.mean(0)) > 0  # outward
+
+
+def test_prims_plates_are_named_flat_meshes_with_their_fish_colour(traj, tmp_path):
+    """The plate meshes themselves are /World/Fish_00k/L1 ... (readers that merge a lone child
+    into its transform keep the name), flat-shaded boxes bound to their fish's side material."""
+    path = tmp_path / "prims.usda"
+    export_usd(traj, path, layout="prims")
+    stage = Usd.Stage.Open(str(path))
+    colours = fish_colours(3, 12)
+    for f in range(3):
+        kids = stage.GetPrimAtPath(f"/World/Fish_{f:03d}").GetChildren()
+        assert [k.GetName() for k in kids] == traj.plate_names and all(k.IsA(UsdGeom.Mesh) for k in kids)
+        for p, k in enumerate(kids):
+            assert not k.GetChildren()
+            _flat_box_check(UsdGeom.Mesh(k))
+            mat, _ = UsdShade.MaterialBindingAPI(k).ComputeBoundMaterial()
+            side = "L" if p < 6 else "R"
+            assert mat.GetPath() == f"/World/Looks/Fish_{f:03d}_{side}"
+            np.testing.assert_allclose(mat.ComputeSurfaceSource()[0].GetInput("diffuseColor").Get(), colours[f, p])
+    distinct = {tuple(np.round(colours[f, p], 6)) for f in range(3) for p in (0, 6)}
+    assert len(distinct) == 6
+
+
+def test_many_fish_share_colour_groups(traj, tmp_path):
+    """Beyond MAX_COLOUR_GROUPS fish the instancer's prototype sets are shared: fish k uses set
+    k % 64, so the file holds 64 x 12 prototypes, not one set per fish."""
+    n = MAX_COLOUR_GROUPS + 6
+    many = Trajectory(
+        time=traj.time[:3],
+        plate_pos=np.tile(traj.plate_pos[:3, :1], (1, n, 1, 1)),
+        plate_quat=np.tile(traj.plate_quat[:3, :1], (1, n, 1, 1)),
+        plate_names=traj.plate_names,
+        plate_size=traj.plate_size,
+        body_length=traj.body_length,
+        dt=traj.dt,
+        scene_json=traj.scene_json,
+    )
+    path = tmp_path / "many.usdc"
+    export_usd(many, path)
+    assert _errors(path) == []
+    stage = Usd.Stage.Open(str(path))
+    inst = UsdGeom.PointInstancer(stage.GetPrimAtPath("/World/Fish"))
+    assert len(inst.GetPrototypesRel().GetTargets()) == MAX_COLOUR_GROUPS * 12
+    idx = np.array(inst.GetProtoIndicesAttr().Get()).reshape(n, 12)
+    np.testing.assert_array_equal(idx[MAX_COLOUR_GROUPS + 2], idx[2])
+    assert len(set(idx[:, 0])) == MAX_COLOUR_GROUPS

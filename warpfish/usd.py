@@ -1,20 +1,30 @@
 """USD export of trajectories, for usdview, Omniverse, Blender and Houdini.
 
-Stage: upAxis Z, metersPerUnit 1, kilogramsPerUnit 1, timeCodesPerSecond = framesPerSecond =
-the export fps, time codes 0 .. frames-1, defaultPrim ``/World``. Plates are meshes built with
-trimesh from the trajectory's plate shapes; display colours tell fish from fish (hue) and left
-from right (left lighter). Lights are ``UsdLux.SphereLight`` prims (``/World/Lights``),
-animated when they move.
+Stage: upAxis Z, metersPerUnit 1, kilogramsPerUnit 1, time code = frame index (0 ..
+frames-1), timeCodesPerSecond = framesPerSecond = the export fps exactly (a trajectory's rate
+is snapped to a simple fraction where it is one to 1e-6: 100, 50, 12.5, 30000/1001),
+defaultPrim ``/World``. Plates are meshes in the plate frame (centred on the centre of mass):
+a box plate is 6 quads on 24 vertices with face-varying normals, so that viewers shade it flat;
+a plate from a mesh file keeps its vertices, with face-varying normals smoothed only across
+edges under 30 degrees. Colours tell fish from fish (hue) and left from right (left lighter):
+one ``UsdPreviewSurface`` material per fish and side (``/World/Looks``) bound to the plate
+meshes with ``UsdShade.MaterialBindingAPI``, and the same colour as ``displayColor``. Lights
+are ``UsdLux.SphereLight`` prims (``/World/Lights``), animated when they move.
 
 Two layouts (``auto`` picks ``prims`` up to 16 fish, else ``instancer``):
 
-- ``prims``: ``/World/Fish_000/L1`` ... one Xform per plate with time-sampled ``translate`` and
-  ``orient``, for small exports edited plate by plate; a fish whose state turns non-finite is
-  made invisible from that frame on (its last finite pose is held).
-- ``instancer``: one ``UsdGeom.PointInstancer`` ``/World/Fish`` with the 12 plate meshes as
-  prototypes and time-sampled ``positions`` / ``orientationsf`` authored from numpy arrays in
-  bulk (``Vt.*Array.FromNumpy``, one frame at a time, so that no second copy of the whole
-  trajectory is made), ``invisibleIds`` listing the instances of fish that are non-finite.
+- ``prims``: ``/World/Fish_000/L1`` ... one Mesh per plate, named after the plate, with
+  time-sampled ``translate`` and ``orient``, for small exports edited plate by plate; a fish
+  whose state turns non-finite is made invisible from that frame on (its last finite pose is
+  held).
+- ``instancer``: one ``UsdGeom.PointInstancer`` ``/World/Fish`` with time-sampled
+  ``positions``, ``orientations`` (half precision, the attribute Blender and other readers use)
+  and ``orientationsf`` (float, which usd-core prefers when both are there) and ``extent``
+  authored from numpy arrays in bulk (``Vt.*Array.FromNumpy``, one frame at a time, so that no
+  second copy of the whole trajectory is made), ``invisibleIds`` listing the instances of fish
+  that are non-finite. Blender ignores per-instance primvars, so colour lives in the prototypes:
+  one set of 12 plate prototypes per colour group (``Prototypes/Colour_000/L1`` ...), one group
+  per fish up to :data:`MAX_COLOUR_GROUPS`, beyond that fish ``k`` shares group ``k % 64``.
 
 An optional physics layer (``<name>.physics.usda`` beside the file) describes one fish with
 UsdPhysics (RigidBodyAPI, MassAPI, RevoluteJoint, FixedJoint) for inspection; it is never
@@ -36,10 +46,22 @@ import trimesh
 
 from .simulate import Trajectory
 
-__all__ = ["ExportError", "ExportInfo", "LAYOUTS", "export_usd", "parse_fish_selection"]
+__all__ = [
+    "ExportError",
+    "ExportInfo",
+    "LAYOUTS",
+    "MAX_COLOUR_GROUPS",
+    "export_usd",
+    "fish_colours",
+    "frame_rate",
+    "parse_fish_selection",
+]
 
 LAYOUTS = ("auto", "prims", "instancer")
 AUTO_PRIMS_MAX_FISH = 16
+MAX_COLOUR_GROUPS = 64  # instancer: prototype sets (12 meshes, 2 materials each) with a colour of their own
+RATE_DENOMINATORS = (1, 2, 3, 4, 5, 6, 8, 10, 1001)  # frame_rate snaps to n / d for these d
+SMOOTH_ANGLE_DEG = 30.0  # mesh-file plates: corner normals average across gentler edges only
 
 
 class ExportError(ValueError):
@@ -76,8 +98,10 @@ def parse_fish_selection(text: str | None, fish_count: int) -> np.ndarray:
     return sel
 
 
-def _colours(n_fish: int, n_plates: int) -> np.ndarray:
-    """[n_fish, n_plates, 3]: a hue per fish, left plates lighter than right ones."""
+def fish_colours(n_fish: int, n_plates: int) -> np.ndarray:
+    """[n_fish, n_plates, 3] linear RGB in 0..1: a hue per fish (golden-ratio steps, fish ``k``
+    of the export gets hue ``0.618 k mod 1``), left plates (the first half) lighter than right
+    ones. These are the materials' ``diffuseColor`` and the meshes' ``displayColor``."""
     out = np.zeros((n_fish, n_plates, 3))
     half = n_plates // 2
     for f in range(n_fish):
@@ -87,15 +111,38 @@ def _colours(n_fish: int, n_plates: int) -> np.ndarray:
     return out
 
 
+def frame_rate(time: np.ndarray) -> float:
+    """Frames per second of frame times ``time`` [F] (s): ``(F - 1) / (t[-1] - t[0])`` when the
+    frames are evenly spaced (else ``1 / median(diff(t))``), snapped to the nearest rate
+    ``n / d`` with ``d`` in :data:`RATE_DENOMINATORS` (whole rates first, then halves ...,
+    then NTSC's n / 1001) that is within 1e-6 of it: 100.0, 50.0 and 30000 / 1001 come out
+    exactly, not 99.99999999999991. 30.0 for fewer than two frames."""
+    t = np.asarray(time, dtype=np.float64)
+    if len(t) < 2:
+        return 30.0
+    dt = np.diff(t)
+    med = float(np.median(dt))
+    if not np.isfinite(med) or med <= 0:
+        raise ExportError(f"frame times must increase (median step {med} s)")
+    even = np.all(np.abs(dt - med) <= 1e-3 * med)
+    est = (len(t) - 1) / (t[-1] - t[0]) if even else 1.0 / med
+    for d in RATE_DENOMINATORS:
+        n = round(est * d)
+        if n > 0 and abs(n / d - est) <= 1e-6 * est:
+            return n / d
+    return float(est)
+
+
 def _frame_indices(time: np.ndarray, fps: float | None) -> tuple[np.ndarray, float]:
+    """Trajectory frame index of each exported frame, and the export rate (frames/s)."""
     if len(time) < 2:
         return np.arange(len(time)), float(fps or 30.0)
-    src = 1.0 / float(np.median(np.diff(time)))
+    src = frame_rate(time)
     if fps is None:
         return np.arange(len(time)), src
     if fps <= 0 or not np.isfinite(fps):
         raise ExportError(f"--fps must be > 0, got {fps}")
-    t = np.arange(0.0, time[-1] + 1e-9, 1.0 / fps)
+    t = np.arange(0.0, time[-1] - time[0] + 1e-9, 1.0 / fps)
     return np.clip(np.round(t * src).astype(int), 0, len(time) - 1), float(fps)
 
 
@@ -120,7 +167,56 @@ def _new_stage(path: Path, root: str):
             tmp.unlink()
 
 
-def _plate_meshes(traj: Trajectory) -> list[trimesh.Trimesh]:
+@dataclass
+class _PlateGeometry:
+    """A plate's mesh in the plate frame (m): ``points`` [V, 3], ``counts`` [faces] (vertices
+    per face), ``indices`` [sum(counts)] and face-varying ``normals`` [sum(counts), 3]."""
+
+    points: np.ndarray
+    counts: np.ndarray
+    indices: np.ndarray
+    normals: np.ndarray
+
+
+def _box_geometry(size: np.ndarray) -> _PlateGeometry:
+    """A box of extents ``size`` [3] (m) centred on the origin: 6 outward quads on 24 vertices
+    (4 per face, none shared), each corner carrying its face's normal."""
+    h = 0.5 * np.asarray(size, dtype=np.float64)
+    points, normals = [], []
+    for axis in range(3):
+        u, v = (axis + 1) % 3, (axis + 2) % 3
+        for sign in (1.0, -1.0):
+            n = np.zeros(3)
+            n[axis] = sign
+            # (u, v) corners counter-clockwise seen from outside: u x v = +axis
+            corners = [(-1, -1), (1, -1), (1, 1), (-1, 1)] if sign > 0 else [(-1, -1), (-1, 1), (1, 1), (1, -1)]
+            for cu, cv in corners:
+                p = np.zeros(3)
+                p[axis], p[u], p[v] = sign * h[axis], cu * h[u], cv * h[v]
+                points.append(p)
+                normals.append(n)
+    return _PlateGeometry(np.array(points), np.full(6, 4), np.arange(24), np.array(normals))
+
+
+def _mesh_geometry(mesh: trimesh.Trimesh) -> _PlateGeometry:
+    """A mesh file's triangles with its own vertices; each corner's normal is the area-weighted
+    mean of the normals of the faces at that vertex within :data:`SMOOTH_ANGLE_DEG` of the
+    corner's face (flat across sharp edges, smooth across gentle ones)."""
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    fn = np.asarray(mesh.face_normals, dtype=np.float64)
+    area = np.asarray(mesh.area_faces, dtype=np.float64)
+    vf = np.asarray(mesh.vertex_faces, dtype=np.int64)  # [V, max faces per vertex], -1 padded
+    around = vf[faces]  # [F, 3, k] faces at each corner's vertex
+    valid = around >= 0
+    nb = fn[np.where(valid, around, 0)]  # [F, 3, k, 3]
+    close = valid & (np.einsum("fckd,fd->fck", nb, fn) >= np.cos(np.radians(SMOOTH_ANGLE_DEG)))
+    w = np.where(close, area[np.where(valid, around, 0)], 0.0)
+    n = np.einsum("fck,fckd->fcd", w, nb)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-30)
+    return _PlateGeometry(np.asarray(mesh.vertices), np.full(len(faces), 3), faces.ravel(), n.reshape(-1, 3))
+
+
+def _plate_meshes(traj: Trajectory) -> list[_PlateGeometry]:
     """Each plate's mesh: the scene's mesh file where one is given, else the plate's box (both
     centred on the centre of mass, as the simulation's plate frame)."""
     from .fish import plate_mesh
@@ -134,26 +230,57 @@ def _plate_meshes(traj: Trajectory) -> list[trimesh.Trimesh]:
     for p in range(len(traj.plate_names)):
         mesh = plate_mesh(scene, p) if scene is not None else None
         if mesh is None:
-            mesh = trimesh.creation.box(extents=traj.plate_size[p])
+            out.append(_box_geometry(traj.plate_size[p]))
         else:
             mesh = mesh.copy()
             mesh.apply_translation(-np.asarray(mesh.center_mass))
-        out.append(mesh)
+            out.append(_mesh_geometry(mesh))
     return out
 
 
-def _define_mesh(stage, path: str, box: trimesh.Trimesh, colour=None):
-    from pxr import UsdGeom, Vt
+def _define_mesh(stage, path: str, geo: _PlateGeometry, colour=None, material=None):
+    """A ``UsdGeom.Mesh`` at ``path`` (no subdivision, face-varying normals, extent), with
+    ``displayColor`` ``colour`` [3] and bound to ``material`` (a ``UsdShade.Material``) if given."""
+    from pxr import UsdGeom, UsdShade, Vt
 
     mesh = UsdGeom.Mesh.Define(stage, path)
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(box.vertices, dtype=np.float32)))
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(box.faces), 3, dtype=np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.asarray(box.faces, dtype=np.int32).ravel()))
-    mesh.CreateSubdivisionSchemeAttr("none")
-    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.asarray(box.bounds, dtype=np.float32)))
+    pts = np.asarray(geo.points, dtype=np.float32)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.asarray(geo.counts, dtype=np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.asarray(geo.indices, dtype=np.int32)))
+    mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(geo.normals, dtype=np.float32)))
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.faceVarying)
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateExtentAttr(Vt.Vec3fArray.FromNumpy(np.stack([pts.min(axis=0), pts.max(axis=0)])))
     if colour is not None:
         mesh.CreateDisplayColorAttr(Vt.Vec3fArray.FromNumpy(np.asarray([colour], dtype=np.float32)))
+    if material is not None:
+        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
     return mesh
+
+
+def _define_material(stage, path: str, colour: np.ndarray):
+    """A ``UsdShade.Material`` at ``path`` whose surface is a ``UsdPreviewSurface`` of
+    ``diffuseColor`` ``colour`` [3] (linear RGB), roughness 0.45, not metallic."""
+    from pxr import Gf, Sdf, UsdShade
+
+    mat = UsdShade.Material.Define(stage, path)
+    shader = UsdShade.Shader.Define(stage, f"{path}/PreviewSurface")
+    shader.CreateIdAttr("UsdPreviewSurface")
+    shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*(float(c) for c in colour)))
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.45)
+    shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
+    return mat
+
+
+def _side_materials(stage, name: str, colours: np.ndarray) -> list:
+    """The materials of one fish (or colour group) ``name``, one per plate: ``/World/Looks/
+    <name>_L`` for the left half of ``colours`` [plates, 3], ``<name>_R`` for the right."""
+    half = len(colours) // 2
+    left = _define_material(stage, f"/World/Looks/{name}_L", colours[0])
+    right = _define_material(stage, f"/World/Looks/{name}_R", colours[half])
+    return [left if p < half else right for p in range(len(colours))]
 
 
 def _finite_frames(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
@@ -172,7 +299,8 @@ def export_usd(
     lights: np.ndarray | None = None,
     physics: bool = False,
 ) -> ExportInfo:
-    """Write ``traj`` to ``path`` (.usd, .usda or .usdc). ``fish``: indices to export (default
+    """Write ``traj`` to ``path`` (.usd, .usda or .usdc). ``fps``: export rate (frames/s;
+    default the trajectory's own, :func:`frame_rate`); ``fish``: indices to export (default
     all); ``lights`` [L, 3] or [frames_of_traj, L, 3] (m, world); ``physics``: also write the
     UsdPhysics layer ``<stem>.physics.usda``. Returns what was written."""
     from pxr import Gf, UsdLux
@@ -189,7 +317,10 @@ def export_usd(
     n_fish, n_plates, n_frames = len(sel), len(traj.plate_names), len(idx)
     if layout == "auto":
         layout = "prims" if n_fish <= AUTO_PRIMS_MAX_FISH else "instancer"
-    alive = _finite_frames(traj.plate_pos[:, sel], traj.plate_quat[:, sel])[idx]  # [frames, fish]
+    if np.array_equal(sel, np.arange(traj.fish_count)):  # every fish: no copy of the trajectory
+        alive = _finite_frames(traj.plate_pos, traj.plate_quat)[idx]  # [frames, fish]
+    else:
+        alive = _finite_frames(traj.plate_pos[:, sel], traj.plate_quat[:, sel])[idx]
 
     with _new_stage(path, "/World") as stage:
         stage.SetTimeCodesPerSecond(fps)
@@ -197,7 +328,7 @@ def export_usd(
         stage.SetStartTimeCode(0)
         stage.SetEndTimeCode(max(0, n_frames - 1))
         stage.GetDefaultPrim().SetCustomDataByKey("warpfish:scene", traj.scene_json)
-        colours = _colours(n_fish, n_plates)
+        colours = fish_colours(n_fish, n_plates)
         if layout == "prims":
             _author_prims(stage, traj, sel, idx, alive, colours)
         else:
@@ -229,11 +360,13 @@ def _author_prims(stage, traj, sel, idx, alive, colours) -> None:
         vis.Set(UsdGeom.Tokens.inherited, 0)
         if dead.size:
             vis.Set(UsdGeom.Tokens.invisible, int(dead[0]))
+        mats = _side_materials(stage, f"Fish_{f:03d}", colours[j])
         for p, name in enumerate(traj.plate_names):
-            x = UsdGeom.Xform.Define(stage, f"/World/Fish_{f:03d}/{name}")
+            # the mesh itself carries the plate's name and pose: readers that merge a
+            # transform into its only child (Blender) would otherwise lose the name
+            x = _define_mesh(stage, f"/World/Fish_{f:03d}/{name}", meshes[p], colours[j, p], mats[p])
             t_op = x.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble)
             q_op = x.AddOrientOp(UsdGeom.XformOp.PrecisionFloat)
-            _define_mesh(stage, f"/World/Fish_{f:03d}/{name}/geom", meshes[p], colours[j, p])
             last = 0
             for t, i in enumerate(idx):
                 if alive[t, j]:
@@ -243,22 +376,61 @@ def _author_prims(stage, traj, sel, idx, alive, colours) -> None:
                 q_op.Set(Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2])), t)
 
 
+def _instances_extent(pos: np.ndarray, quat: np.ndarray, box_c: np.ndarray, box_h: np.ndarray) -> np.ndarray:
+    """[2, 3] (min, max) world box (m) of instances at ``pos`` [N, 3] turned by ``quat`` [N, 4]
+    (x, y, z, w) whose prototypes' boxes have centres ``box_c`` [N, 3] and half extents
+    ``box_h`` [N, 3] in the plate frame: per axis i, centre ``pos_i + R_i . c`` and half extent
+    ``|R_i| . h``, the exact box of the turned boxes (as ``ComputeExtentAtTime``), row by row of
+    the rotation matrix R (no [N, 3, 3] array)."""
+    x, y, z, w = quat.T
+    s = 2.0 / (x * x + y * y + z * z + w * w)
+    xx, yy, zz = s * x * x, s * y * y, s * z * z
+    xy, xz, yz, wx, wy, wz = s * x * y, s * x * z, s * y * z, s * w * x, s * w * y, s * w * z
+    rows = (
+        (1 - yy - zz, xy - wz, xz + wy),
+        (xy + wz, 1 - xx - zz, yz - wx),
+        (xz - wy, yz + wx, 1 - xx - yy),
+    )
+    out = np.empty((2, 3), dtype=np.float64)
+    centred = not box_c.any()  # box plates: the prototype box is centred on the plate frame
+    for i, (r0, r1, r2) in enumerate(rows):
+        centre = pos[:, i] if centred else pos[:, i] + r0 * box_c[:, 0] + r1 * box_c[:, 1] + r2 * box_c[:, 2]
+        half = np.abs(r0) * box_h[:, 0] + np.abs(r1) * box_h[:, 1] + np.abs(r2) * box_h[:, 2]
+        out[0, i], out[1, i] = (centre - half).min(), (centre + half).max()
+    return out
+
+
 def _author_instancer(stage, traj, sel, idx, alive, colours) -> None:
     from pxr import Sdf, UsdGeom, Vt
 
     n_fish, n_plates = len(sel), len(traj.plate_names)
+    n_groups = min(n_fish, MAX_COLOUR_GROUPS)
     inst = UsdGeom.PointInstancer.Define(stage, "/World/Fish")
+    meshes = _plate_meshes(traj)
     protos = []
-    for name, mesh in zip(traj.plate_names, _plate_meshes(traj), strict=True):
-        # no prototype colour: the per-instance colours below tell fish and sides apart
-        protos.append(_define_mesh(stage, f"/World/Fish/Prototypes/{name}", mesh).GetPath())
+    for g in range(n_groups):
+        mats = _side_materials(stage, f"Colour_{g:03d}", colours[g])
+        for p, name in enumerate(traj.plate_names):
+            path = f"/World/Fish/Prototypes/Colour_{g:03d}/{name}"
+            protos.append(_define_mesh(stage, path, meshes[p], colours[g, p], mats[p]).GetPath())
     inst.CreatePrototypesRel().SetTargets(protos)
-    inst.CreateProtoIndicesAttr(Vt.IntArray.FromNumpy(np.tile(np.arange(n_plates, dtype=np.int32), n_fish)))
+    group = np.arange(n_fish, dtype=np.int32) % n_groups
+    proto_idx = (group[:, None] * n_plates + np.arange(n_plates, dtype=np.int32)[None, :]).ravel()
+    inst.CreateProtoIndicesAttr(Vt.IntArray.FromNumpy(proto_idx.astype(np.int32)))
     inst.CreateIdsAttr(Vt.Int64Array.FromNumpy(np.arange(n_fish * n_plates, dtype=np.int64)))
+    # the exact per-fish colour, for readers that take instance primvars (Hydra); the bound
+    # prototype materials carry it (to MAX_COLOUR_GROUPS fish) for the readers that do not
     pv = UsdGeom.PrimvarsAPI(inst).CreatePrimvar("displayColor", Sdf.ValueTypeNames.Color3fArray, UsdGeom.Tokens.vertex)
     pv.Set(Vt.Vec3fArray.FromNumpy(colours.reshape(-1, 3).astype(np.float32)))
+    # each instance's prototype box (centre and half extents in the plate frame) for the extent
+    lo = np.array([np.asarray(m.points).min(axis=0) for m in meshes])
+    hi = np.array([np.asarray(m.points).max(axis=0) for m in meshes])
+    box_c = np.tile(0.5 * (lo + hi), (n_fish, 1)).astype(np.float32)
+    box_h = np.tile(0.5 * (hi - lo), (n_fish, 1)).astype(np.float32)
     pos_attr = inst.CreatePositionsAttr()
-    rot_attr = inst.CreateOrientationsfAttr()
+    rot_attr = inst.CreateOrientationsAttr()
+    rotf_attr = inst.CreateOrientationsfAttr()
+    ext_attr = inst.CreateExtentAttr()
     inv_attr = inst.CreateInvisibleIdsAttr()
     ids = np.arange(n_fish * n_plates, dtype=np.int64).reshape(n_fish, n_plates)
     last_dead = None
@@ -266,12 +438,21 @@ def _author_instancer(stage, traj, sel, idx, alive, colours) -> None:
         pos = np.asarray(traj.plate_pos[i, sel], dtype=np.float32).reshape(-1, 3)
         quat = np.asarray(traj.plate_quat[i, sel], dtype=np.float32).reshape(-1, 4)
         dead = ~alive[t]
+        bad = np.repeat(dead, n_plates)
         if dead.any():  # hidden instances still need finite values
-            bad = np.repeat(dead, n_plates)
             pos[bad] = 0.0
             quat[bad] = (0.0, 0.0, 0.0, 1.0)
         pos_attr.Set(Vt.Vec3fArray.FromNumpy(pos), t)
-        rot_attr.Set(Vt.QuatfArray.FromNumpy(quat), t)
+        rotf_attr.Set(Vt.QuatfArray.FromNumpy(quat), t)
+        rot_attr.Set(Vt.QuathArray.FromNumpy(quat.astype(np.float16)), t)
+        if not dead.any():
+            ext = _instances_extent(pos, quat, box_c, box_h)
+        elif not dead.all():
+            ok = ~bad
+            ext = _instances_extent(pos[ok], quat[ok], box_c[ok], box_h[ok])
+        else:
+            ext = np.zeros((2, 3))
+        ext_attr.Set(Vt.Vec3fArray.FromNumpy(ext.astype(np.float32)), t)
         key = tuple(np.where(dead)[0])
         if key != last_dead:
             inv_attr.Set(Vt.Int64Array.FromNumpy(ids[dead].ravel()), t)
