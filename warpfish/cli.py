@@ -225,6 +225,13 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--plot-fish", type=int, default=0, help="fish drawn in envelope.png")
     a.set_defaults(func=_analyze)
 
+    from .render import add_arguments as render_arguments
+    from .render import run_command as render_command
+
+    r = sub.add_parser("render", help="render a run's champion or a USD file with Blender (bpy; Cycles on the CPU)")
+    render_arguments(r)
+    r.set_defaults(func=render_command)
+
     c = sub.add_parser("schema", help="print every scene key, its unit and default (the README's table)")
     c.set_defaults(func=_schema)
     return p
