@@ -198,6 +198,19 @@ def _box_geometry(size: np.ndarray) -> _PlateGeometry:
     return _PlateGeometry(np.array(points), np.full(6, 4), np.arange(24), np.array(normals))
 
 
+def _vertex_faces(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """[n_vertices, k] the faces at each vertex of triangles ``faces`` [F, 3], padded with -1
+    (numpy only: trimesh's ``vertex_faces`` needs scipy)."""
+    v = faces.ravel()
+    order = np.argsort(v, kind="stable")
+    counts = np.bincount(v, minlength=n_vertices)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    out = np.full((n_vertices, max(int(counts.max(initial=0)), 1)), -1, dtype=np.int64)
+    vs = v[order]
+    out[vs, np.arange(len(v)) - start[vs]] = order // 3
+    return out
+
+
 def _mesh_geometry(mesh: trimesh.Trimesh) -> _PlateGeometry:
     """A mesh file's triangles with its own vertices; each corner's normal is the area-weighted
     mean of the normals of the faces at that vertex within :data:`SMOOTH_ANGLE_DEG` of the
@@ -205,7 +218,7 @@ def _mesh_geometry(mesh: trimesh.Trimesh) -> _PlateGeometry:
     faces = np.asarray(mesh.faces, dtype=np.int64)
     fn = np.asarray(mesh.face_normals, dtype=np.float64)
     area = np.asarray(mesh.area_faces, dtype=np.float64)
-    vf = np.asarray(mesh.vertex_faces, dtype=np.int64)  # [V, max faces per vertex], -1 padded
+    vf = _vertex_faces(faces, len(mesh.vertices))  # [V, max faces per vertex], -1 padded
     around = vf[faces]  # [F, 3, k] faces at each corner's vertex
     valid = around >= 0
     nb = fn[np.where(valid, around, 0)]  # [F, 3, k, 3]
