@@ -416,6 +416,14 @@ def build_parser() -> argparse.ArgumentParser:
     _common(m)
     m.set_defaults(func=_movie)
 
+    from .render import add_arguments as render_arguments
+    from .render import run_command as render_command
+
+    r = sub.add_parser("render", help="render a run's champion or a USD file with Blender (bpy; Cycles on the CPU)")
+    render_arguments(r)
+    _common(r)
+    r.set_defaults(func=render_command)
+
     c = sub.add_parser("schema", help="print every scene key, its unit and default (the README's table)")
     _common(c)
     c.set_defaults(func=_schema)
