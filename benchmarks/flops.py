@@ -45,9 +45,9 @@ def ptx_report(arch: int = 90) -> None:
     instruction counts: the arrays a run-time index keeps out of registers) and its block
     barriers."""
     import warp as wp
+
     import warpfish.kernels.substep as substep
     import warpfish.kernels.substep_lanes as substep_lanes
-
     from warpfish.warp_init import init_warp
 
     init_warp()

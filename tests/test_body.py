@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import warp as wp
 from helpers import run, set_velocity
-from warpfish.kernels.rigid import TURN_RENORMALISE, turn_by_impulse
 
 import warpfish
 from warpfish import ModelBuilder, XPBDSolver
 from warpfish.analysis import joint_errors, summarize
 from warpfish.drive import OpenLoopDrive
 from warpfish.geometry import quat_mul, quat_rotate
+from warpfish.kernels.rigid import TURN_RENORMALISE, turn_by_impulse
 
 NO_WATER = {"enabled": False}
 NO_GRAVITY = {"gravity": [0.0, 0.0, 0.0]}
