@@ -33,7 +33,7 @@ from .brain import Brain
 from .fish import build_model
 from .geometry import quat_rotate
 from .graphs import GraphCache
-from .scene import Scene, scene_from_dict
+from .scene import FITNESS_KINDS, Scene, scene_from_dict
 from .solver import XPBDSolver
 
 __all__ = [
@@ -67,9 +67,6 @@ class EpisodeResult:
     path: np.ndarray | None = None
     poses: np.ndarray | None = None
     rest_lengths: np.ndarray | None = None
-
-
-FITNESS_KINDS = ("final", "closest", "mean")
 
 
 def fitness_from(result: EpisodeResult, trials: int, kind: str = "final") -> tuple[np.ndarray, np.ndarray]:

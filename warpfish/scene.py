@@ -51,6 +51,8 @@ travelling-wave drive, 0.5 s) the largest joint separation falls from 45 um at 8
 MAX_QUADRATURE = 16
 """``[water] quadrature``: the most Gauss-Legendre points per axis (exact for polynomials of
 degree 31; every point is evaluated for every plate at every substep)."""
+FITNESS_KINDS = ("final", "closest", "mean")
+"""``[evolution] fitness``: the distance a trial is scored by (see :mod:`warpfish.evaluate`)."""
 SOLVER_KERNELS = ("fish", "lanes")
 """``[solver] kernel``: ``fish``, one thread per fish; ``lanes``, a block of threads per 16 fish
 (red-black order only); see :mod:`warpfish.solver`."""
@@ -348,7 +350,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "-",
             "per trial: final (d0 - d(T)) / d0, closest (d0 - min d) / d0, or mean (d0 - mean d) / d0, "
             "d the eye-to-light distance",
-            choices=("final", "closest", "mean"),
+            choices=FITNESS_KINDS,
         ),
         "seed": Field("int", 0, "-", "seed of every random stream of the run (0..2^63-1)", _seed),
         "workers": Field(
