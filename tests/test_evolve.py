@@ -34,21 +34,24 @@ def seek_scene(tmp_path: Path, **evolution) -> Path:
 
 
 def test_evolution_beats_random_search_of_the_same_budget(tmp_path):
-    """32 genomes x 20 generations x 4 trials. Random search gets the same budget: the GA's own
-    generation 0, then 19 more batches from the same initial distribution, each batch evaluated
-    on that generation's lights. Both champions are chosen the same way (the best ever and the
-    best of the rest, on the validation lights). The evolved one must be better on the
-    validation lights by a margin (measured: +0.08 for seed 1, +0.04 for seed 2), and the GA's
-    validation curve must rise. The body is made cheaper for this test (dt 2 ms, 4 joint passes)."""
+    """32 genomes x 20 generations x 4 trials of the shipped strategy (CMA-ES, initial mean 0,
+    step size 1). Random search gets the same budget: the strategy's own generation 0, then 19
+    more batches from the same initial distribution N(0, 1), each batch evaluated on that
+    generation's lights. Both champions are chosen the same way (the best ever and the best of
+    the rest, on the validation lights). The evolved one must be better on the validation
+    lights by a margin, and its validation curve must rise (measured 2026-12-15: 0.552 against
+    0.126, validation 0.124 -> 0.547). The body is made cheaper for this test (dt 2 ms, 4 joint
+    passes)."""
     P, G, K = 32, 20, 4
-    path = seek_scene(tmp_path, population=P, generations=G, trials=K, episode_seconds=5.0, workers=2, seed=1)
+    path = seek_scene(tmp_path, population=P, generations=G, trials=K, episode_seconds=5.0, workers=2, seed=1,
+                      strategy="cma_es", sigma=1.0, init_scale=0.0)  # fmt: skip
     path.write_text(path.read_text().replace("dt = 0.001", "dt = 0.002").replace("iterations = 8", "iterations = 4"))
     scene = warpfish.load_scene(path)
-    res = evolve(scene, tmp_path / "run", progress=False)
+    res = evolve(scene, tmp_path / "run", progress=False, movie=False)
     strategy = make_scene_strategy(scene, res.best_genome.shape[0])
     rng = np.random.default_rng(123)
     batches = [strategy.ask()] + [
-        rng.normal(0.0, scene["evolution"]["init_scale"], (P, res.best_genome.shape[0])).astype(np.float32)
+        rng.normal(0.0, scene["evolution"]["sigma"], (P, res.best_genome.shape[0])).astype(np.float32)
         for _ in range(G - 1)
     ]
     with GenerationEvaluator(scene, P, K, "cpu", workers=2) as gen_eval:
@@ -56,8 +59,8 @@ def test_evolution_beats_random_search_of_the_same_budget(tmp_path):
                for g, x in enumerate(batches)]  # fmt: skip
     allx, allf = np.concatenate(batches), np.concatenate(fit)
     _, random_val = select_champion(scene, allx[np.argsort(-allf)[:9]])
-    assert res.best_fitness > random_val + 0.04, (res.best_fitness, random_val)
-    assert res.log[-1]["validation"] > res.log[0]["validation"] + 0.05
+    assert res.best_fitness > random_val + 0.1, (res.best_fitness, random_val)
+    assert res.log[-1]["validation"] > res.log[0]["validation"] + 0.1
 
 
 def _run_cli(args, cwd, **kw):
