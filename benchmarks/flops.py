@@ -67,14 +67,15 @@ def run_kernel(
     fish: int, substeps: int, block_dim: int | None = None, max_blocks: int = 0, kernel: str = "fish"
 ) -> None:
     import warp as wp
+    from common import batch_scene  # benchmarks/common.py
 
     import warpfish
     from warpfish.simulate import OpenLoopRun
-    from warpfish.solver import XPBDSolver, scene_for_kernel
+    from warpfish.solver import XPBDSolver
     from warpfish.warp_init import init_warp
 
     init_warp()
-    scene = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0), kernel)
+    scene = batch_scene(kernel)
     model = warpfish.build_model(scene, fish, "cuda:0")
     run = OpenLoopRun(model, scene, use_graph=False)
     run.solver = XPBDSolver.from_scene(model, scene, block_dim=block_dim, max_blocks=max_blocks)

@@ -14,10 +14,11 @@ import time
 
 import numpy as np
 import warp as wp
+from common import add_kernel_argument  # benchmarks/common.py
 
 import warpfish
 from warpfish.evolve import evolve
-from warpfish.solver import KERNELS, scene_for_kernel
+from warpfish.solver import scene_for_kernel
 from warpfish.warp_init import init_warp
 
 
@@ -31,12 +32,7 @@ def main() -> None:
     p.add_argument("--out", default="runs/gpu")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override an [evolution] key, e.g. --set strategy=openai_es --set elite=64")  # fmt: skip
-    p.add_argument(
-        "--kernel",
-        default="fish",
-        choices=KERNELS,
-        help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black",
-    )
+    add_kernel_argument(p)
     args = p.parse_args()
     init_warp()
     scene = scene_for_kernel(warpfish.load_scene(args.scene), args.kernel)

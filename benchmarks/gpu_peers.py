@@ -22,31 +22,16 @@ Ratios are per step and per simulated second (warpfish 0.5 ms vs MuJoCo Warp 1 m
 from __future__ import annotations
 
 import argparse
-import datetime
-import time
 
 import numpy as np
 import warp as wp
+from common import add_kernel_argument, batch_scene, timed, version_line  # benchmarks/common.py
 
 import warpfish
 from warpfish.evaluate import Evaluator, trial_lights
 from warpfish.simulate import OpenLoopRun
-from warpfish.solver import KERNELS, scene_for_kernel
+from warpfish.solver import scene_for_kernel
 from warpfish.warp_init import init_warp
-
-
-def timed(run_block, steps_per_block: int, min_seconds: float, device) -> float:
-    """Steps per second of ``run_block`` (one warm-up call first)."""
-    run_block()
-    wp.synchronize_device(device)
-    steps, t0 = 0, time.perf_counter()
-    while True:
-        for _ in range(4):
-            run_block()
-        steps += 4 * steps_per_block
-        wp.synchronize_device(device)
-        if time.perf_counter() - t0 >= min_seconds:
-            return steps / (time.perf_counter() - t0)
 
 
 def warpfish_open_loop(scene, fish: int, device, block: int, seconds: float) -> float:
@@ -105,18 +90,13 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=2.0)
     p.add_argument("--no-mujoco-warp", action="store_true")
     p.add_argument("--million", action="store_true", help="also run 2^20 fish and report bytes per fish")
-    p.add_argument(
-        "--kernel",
-        default="fish",
-        choices=KERNELS,
-        help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black",
-    )
+    add_kernel_argument(p)
     args = p.parse_args()
     init_warp()
     device = wp.get_device(args.device)
-    body = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0), args.kernel)
+    body = batch_scene(args.kernel)
     evo = scene_for_kernel(warpfish.load_scene("light_seek.toml"), args.kernel)
-    print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")
+    print(version_line(device))
     print(
         f"kernel {args.kernel}; open-loop: {body.path}, dt {body['solver']['dt'] * 1e3:g} ms, "
         f"{body['solver']['iterations']} passes; "

@@ -14,15 +14,14 @@ ends in the same state as the first, bit for bit.
 from __future__ import annotations
 
 import argparse
-import datetime
 
 import numpy as np
 import warp as wp
-from gpu_peers import timed  # benchmarks/gpu_peers.py
+from common import add_kernel_argument, batch_scene, timed, version_line  # benchmarks/common.py
 
 import warpfish
 from warpfish.simulate import OpenLoopRun
-from warpfish.solver import KERNELS, XPBDSolver, scene_for_kernel
+from warpfish.solver import XPBDSolver
 from warpfish.warp_init import init_warp
 
 
@@ -34,17 +33,12 @@ def main() -> None:
     p.add_argument("--max-blocks", type=int, nargs="+", default=[0])
     p.add_argument("--block", type=int, default=100, help="substeps per launch")
     p.add_argument("--seconds", type=float, default=1.0)
-    p.add_argument(
-        "--kernel",
-        default="fish",
-        choices=KERNELS,
-        help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black (max_blocks: fish only)",
-    )
+    add_kernel_argument(p, " (max_blocks: fish only)")
     args = p.parse_args()
     init_warp()
     device = wp.get_device(args.device)
-    scene = scene_for_kernel(warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0), args.kernel)
-    print(f"warpfish {warpfish.__version__}, Warp {wp.__version__}, {datetime.date.today().isoformat()}, {device.name}")
+    scene = batch_scene(args.kernel)
+    print(version_line(device))
     print(f"kernel {args.kernel}, joint order {scene['solver']['joint_order']}")
     print("| fish | block_dim | max_blocks | fish-substeps/s | same final state as the first |")
     print("| ---: | ---: | ---: | ---: | --- |")

@@ -32,10 +32,11 @@ import platform
 import time
 
 import warp as wp
+from common import add_kernel_argument  # benchmarks/common.py
 
 import warpfish
 from warpfish.simulate import OpenLoopRun
-from warpfish.solver import KERNELS, scene_for_kernel
+from warpfish.solver import scene_for_kernel
 from warpfish.warp_init import init_warp
 
 
@@ -109,12 +110,7 @@ def main() -> None:
     p.add_argument("--iterations", type=int, default=None, help="XPBD passes per substep (default: the scene's)")
     p.add_argument("--processes", type=int, default=1, help="split the fish over N processes (CPU cores)")
     p.add_argument("--rounds", type=int, default=3, help="alternate the measurements R times; report the best")
-    p.add_argument(
-        "--kernel",
-        default="fish",
-        choices=KERNELS,
-        help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black",
-    )
+    add_kernel_argument(p)
     args = p.parse_args()
 
     init_warp()

@@ -27,8 +27,7 @@ from .sensor import head_frame, photosensor
 
 wp.set_module_options({"enable_backward": False})
 
-ACT_TANH = wp.constant(0)
-ACT_RELU = wp.constant(1)
+ACT_RELU = wp.constant(1)  # any other activation ``kind`` is tanh
 PROP_HINGES = wp.constant(1)
 PROP_MUSCLES = wp.constant(2)
 

@@ -11,8 +11,7 @@ import warp as wp
 
 wp.set_module_options({"enable_backward": False})
 
-WAVE_SQUARE = wp.constant(0)
-WAVE_SINE = wp.constant(1)
+WAVE_SQUARE = wp.constant(0)  # any other ``waveform`` is the sine
 
 
 @wp.kernel

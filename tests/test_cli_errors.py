@@ -411,6 +411,26 @@ def test_a_killed_exports_temporary_file_is_cleaned_up(place, tmp_path, capsys, 
     assert sorted(p.name for p in out.iterdir()) == sorted(["fish.usda", live.name])
 
 
+def test_a_failed_atomic_write_keeps_the_old_file_and_no_temporary_one(tmp_path):
+    """Every writer goes through atomic_write: the temporary file has the target's suffix, and a
+    writer that fails leaves the old file as it was and nothing beside it."""
+    from warpfish.outputs import atomic_write
+
+    target = tmp_path / "t.npz"
+    atomic_write(target, lambda tmp: np.savez(tmp, a=np.arange(3)), durable=True)
+    assert np.array_equal(np.load(target)["a"], np.arange(3))
+
+    def fail(tmp):
+        assert tmp.suffix == ".npz" and tmp.parent == tmp_path
+        tmp.write_bytes(b"partial")
+        raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError, match="disk full"):
+        atomic_write(target, fail)
+    assert np.array_equal(np.load(target)["a"], np.arange(3))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.npz"]
+
+
 def test_kinematics_json_is_strict_json(place, tmp_path, capsys, monkeypatch):
     """A fish that does not beat has no stride and an undefined Strouhal number: null, not NaN."""
     scene = warpfish.load_scene("fukumoto2009.toml")

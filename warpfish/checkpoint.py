@@ -13,12 +13,13 @@ atomically (temporary file in the same folder, fsync, rename), validated on load
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .outputs import atomic_write
 
 __all__ = ["CheckpointError", "atomic_write_npz", "load_checkpoint", "save_checkpoint", "load_genome", "save_genome"]
 
@@ -31,26 +32,14 @@ class CheckpointError(ValueError):
 
 
 def atomic_write_npz(path: str | Path, **arrays: Any) -> None:
-    """Write ``path`` so that it is either the old file or the complete new one."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as fh:
+    """Write ``path`` so that it is either the old file or the complete new one, durably
+    (:func:`warpfish.outputs.atomic_path` with ``durable``)."""
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:  # a file object: numpy appends no ".npz"
             np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    try:  # make the rename itself durable
-        fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    except OSError:
-        pass
+
+    atomic_write(path, write, durable=True)
 
 
 def _read(path: Path, required: list[str]) -> dict[str, np.ndarray]:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .analysis import outline_nodes
 from .heldout import HeldOut
-from .outputs import temp_path
+from .outputs import atomic_path
 
 __all__ = ["MovieError", "write_movie"]
 
@@ -78,9 +78,8 @@ def write_movie(held: HeldOut, path: str | Path, n: int = 0, fps: float = 12.5, 
     fig.tight_layout()
 
     writer = PillowWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps)
-    tmp = temp_path(path)
     try:
-        with writer.saving(fig, str(tmp), dpi=80):
+        with atomic_path(path) as tmp, writer.saving(fig, str(tmp), dpi=80):
             for i in frames:
                 done = (first >= 0) & (first <= i)
                 for h in range(H):
@@ -91,10 +90,6 @@ def write_movie(held: HeldOut, path: str | Path, n: int = 0, fps: float = 12.5, 
                     rings[h].center = tuple(light[i, h])
                 title.set_text(f"t = {held.time[i]:4.2f} s: {int(done.sum())} of {H} lights reached")
                 writer.grab_frame()
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     finally:
         plt.close(fig)
     return path

@@ -6,10 +6,12 @@
   :class:`OutputError` naming the flag.
 - :class:`CreatedDirs`: directories made for a command, removed again (deepest first, only
   if still empty) when the command fails, so that a failed run leaves no empty directory.
-- :func:`remove_stale_temp_files`: warpfish writes every file through a hidden temporary
-  ``.NAME.PID.tmp[.SUFFIX]`` beside it, renamed onto the file when complete and deleted on any
-  error; only a killed process leaves one behind. Those of processes that are gone (or of this
-  process id, reused) are deleted before a command writes into the folder again.
+- :func:`atomic_path` / :func:`atomic_write` / :func:`atomic_write_text`: warpfish writes every
+  file through a hidden temporary ``.NAME.PID.tmp[.SUFFIX]`` beside it (:func:`temp_path`),
+  renamed onto the file when complete and deleted on any error.
+- :func:`remove_stale_temp_files`: only a killed process leaves a temporary file behind. Those
+  of processes that are gone (or of this process id, reused) are deleted before a command
+  writes into the folder again.
 """
 
 from __future__ import annotations
@@ -17,11 +19,15 @@ from __future__ import annotations
 import os
 import re
 import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 __all__ = [
     "CreatedDirs",
     "OutputError",
+    "atomic_path",
+    "atomic_write",
     "atomic_write_text",
     "check_dir",
     "check_file",
@@ -45,16 +51,47 @@ def temp_path(path: str | Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.tmp{path.suffix}")
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write ``path`` so that it is either the old file or the complete new one."""
+@contextmanager
+def atomic_path(path: str | Path, *, durable: bool = False) -> Iterator[Path]:
+    """The one atomic write: the block writes the temporary file :func:`temp_path` yields,
+    which is renamed onto ``path`` when the block ends without an error and deleted on any
+    error, so ``path`` is either the old file or the complete new one. ``durable`` also
+    fsyncs the file before the rename and the folder after it."""
     path = Path(path)
     tmp = temp_path(path)
     try:
-        tmp.write_text(text)
+        yield tmp
+        if durable:
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
+    if durable:
+        try:  # make the rename itself durable
+            fd = os.open(path.parent, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        except OSError:
+            pass
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], object], *, durable: bool = False) -> None:
+    """Write ``path`` atomically: ``write(tmp)`` writes the temporary file (its name ends in
+    ``path``'s suffix, so numpy adds no ``.npz``), then :func:`atomic_path` renames it."""
+    with atomic_path(path, durable=durable) as tmp:
+        write(tmp)
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``path`` so that it is either the old file or the complete new one."""
+    atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
 def _nearest_existing(path: Path) -> Path:

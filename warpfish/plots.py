@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib
 import numpy as np
 
 from .analysis import SwimSummary, outline_nodes
-from .outputs import temp_path
+from .outputs import atomic_write
 from .simulate import Trajectory
 
 matplotlib.use("Agg")  # files only, no display
@@ -25,16 +24,11 @@ def _pyplot():
 
 def _save(fig, path: str | Path) -> None:
     """Write the figure atomically (a hidden temporary file beside ``path``, then a rename)."""
-    path = Path(path)
-    tmp = temp_path(path)
     fig.tight_layout()
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110))
     finally:
         _pyplot().close(fig)
-        if tmp.exists():
-            tmp.unlink()
 
 
 def plot_midline(

@@ -17,7 +17,6 @@ Trajectory file (``trajectory.npz``, plain arrays, no pickles):
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +28,7 @@ from .drive import OpenLoopDrive
 from .errors import UsageError, check_positive
 from .graphs import GraphCache
 from .model import Model
-from .outputs import temp_path
+from .outputs import atomic_write
 from .scene import Scene
 from .solver import XPBDSolver
 
@@ -56,14 +55,7 @@ class Trajectory:
 
     def save(self, path: str | Path) -> None:
         """Write ``path`` (npz) atomically (a hidden temporary file beside it, then a rename)."""
-        path = Path(path)
-        tmp = temp_path(path)
-        try:
-            self._write(tmp)
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        atomic_write(path, self._write)
 
     def _write(self, tmp: Path) -> None:
         np.savez_compressed(

@@ -30,9 +30,7 @@ from .scene import JOINT_ORDERS, SOLVER_KERNELS, Scene
 if TYPE_CHECKING:
     from .drive import OpenLoopDrive
 
-__all__ = ["JOINT_ORDERS", "KERNELS", "XPBDSolver", "scene_for_kernel"]
-
-KERNELS = SOLVER_KERNELS
+__all__ = ["JOINT_ORDERS", "XPBDSolver", "scene_for_kernel"]
 
 
 def scene_for_kernel(scene: Scene, kernel: str) -> Scene:
@@ -59,7 +57,7 @@ def red_black_conflict(joint_parent: np.ndarray, joint_child: np.ndarray) -> tup
 
 class XPBDSolver:
     """Substepped XPBD: ``iterations`` Gauss-Seidel passes over the joints per substep, in
-    ``joint_order`` (:data:`JOINT_ORDERS`), computed by ``kernel`` (:data:`KERNELS`).
+    ``joint_order`` (:data:`JOINT_ORDERS`), computed by ``kernel`` (:data:`warpfish.scene.SOLVER_KERNELS`).
 
     Both kernels hold at most ``PLATE_CAPACITY`` (16) plates and ``MUSCLE_CAPACITY`` (16)
     muscles per fish.
@@ -79,9 +77,9 @@ class XPBDSolver:
             raise ValueError(f"iterations must be >= 1, got {iterations}")
         if (block_dim is not None and block_dim < 1) or max_blocks < 0:
             raise ValueError(f"block_dim must be >= 1 and max_blocks >= 0, got {block_dim} and {max_blocks}")
-        if joint_order not in JOINT_ORDERS or kernel not in KERNELS:
+        if joint_order not in JOINT_ORDERS or kernel not in SOLVER_KERNELS:
             raise ValueError(
-                f"joint_order must be one of {JOINT_ORDERS} and kernel one of {KERNELS}, "
+                f"joint_order must be one of {JOINT_ORDERS} and kernel one of {SOLVER_KERNELS}, "
                 f"got {joint_order!r} and {kernel!r}"
             )
         if kernel == "lanes" and joint_order != "red_black":

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from .outputs import atomic_path
 from .simulate import Trajectory
 
 __all__ = [
@@ -152,8 +153,7 @@ def _new_stage(path: Path, root: str):
     ``path`` and renamed onto it when the block ends without an error."""
     from pxr import Usd, UsdGeom, UsdPhysics
 
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    try:
+    with atomic_path(path) as tmp:
         stage = Usd.Stage.CreateNew(str(tmp))
         UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
         UsdGeom.SetStageMetersPerUnit(stage, 1.0)
@@ -161,10 +161,6 @@ def _new_stage(path: Path, root: str):
         stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, root).GetPrim())
         yield stage
         stage.GetRootLayer().Save()
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 @dataclass
