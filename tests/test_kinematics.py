@@ -8,7 +8,7 @@ import pytest
 
 import warpfish
 from warpfish.cli import main
-from warpfish.kinematics import analyze
+from warpfish.kinematics import AnalysisError, analyze
 from warpfish.simulate import Trajectory
 
 BL = 0.3  # body length (m)
@@ -70,3 +70,5 @@ def test_analyze_command_prints_the_table_and_writes_the_plot(tmp_path, capsys):
     short.save(tmp_path / "short.npz")
     assert main(["analyze", str(tmp_path / "short.npz")]) == 2
     assert "at least 3 frames" in capsys.readouterr().err
+    with pytest.raises(AnalysisError, match="at least 3 frames"):
+        analyze(short)

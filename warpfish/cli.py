@@ -265,11 +265,10 @@ def _analyze(args: argparse.Namespace) -> int:
     import json
 
     from .errors import UsageError, check_positive
-    from .kinematics import analyze
+    from .kinematics import AnalysisError, analyze
     from .outputs import CreatedDirs, atomic_write_text, check_dir, remove_stale_temp_files
     from .plots import plot_envelope
     from .simulate import Trajectory
-    from .usd import ExportError
 
     src = Path(args.trajectory)
     window = None if args.window is None else check_positive("--window", args.window)
@@ -277,7 +276,7 @@ def _analyze(args: argparse.Namespace) -> int:
     try:
         traj = Trajectory.load(src)
     except (OSError, ValueError) as exc:
-        raise ExportError(f"{src}: not a readable trajectory ({exc})") from exc
+        raise AnalysisError(f"{src}: not a readable trajectory ({exc})") from exc
     if not 0 <= args.plot_fish < traj.fish_count:
         raise UsageError(f"--plot-fish {args.plot_fish}: {src} holds fish 0..{traj.fish_count - 1}")
     try:
@@ -285,7 +284,7 @@ def _analyze(args: argparse.Namespace) -> int:
     except ValueError as exc:
         if window is not None and str(exc).startswith("window"):
             raise UsageError(f"--window {args.window!r}: {exc}") from exc
-        raise ExportError(f"{src}: {exc}") from exc
+        raise AnalysisError(f"{src}: {exc}") from exc
     rows = kin.rows()
     print(f"{src}: {traj.fish_count} fish, window {kin.window[0]:.2f}-{kin.window[1]:.2f} s, "
           f"body length {traj.body_length * 1000:.0f} mm")  # fmt: skip
@@ -450,6 +449,7 @@ def main(argv: list[str] | None = None) -> int:
     from .brain import GenomeError
     from .checkpoint import CheckpointError
     from .errors import UnstableError, UsageError
+    from .kinematics import AnalysisError
     from .lock import RunLockedError
     from .movie import MovieError
     from .outputs import OutputError
@@ -465,8 +465,8 @@ def main(argv: list[str] | None = None) -> int:
         _report(str(exc))
         return EXIT_ERROR
     debug = debug or getattr(args, "debug", False)
-    refusals = (SceneError, CheckpointError, GenomeError, ExportError, MovieError, WorkerError, UsageError,
-                OutputError, RunLockedError)  # fmt: skip
+    refusals = (SceneError, CheckpointError, GenomeError, ExportError, AnalysisError, MovieError, WorkerError,
+                UsageError, OutputError, RunLockedError)  # fmt: skip
     try:
         init_warp(quiet=not debug)
         return args.func(args)

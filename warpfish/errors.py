@@ -1,9 +1,9 @@
 """Errors that the command line reports as one ``warpfish: ...`` line (see :mod:`warpfish.cli`).
 
 The modules' own errors (``SceneError``, ``CheckpointError``, ``GenomeError``, ``ExportError``,
-``WorkerError``, ``OutputError``, ``RunLockedError``) are refusals of what was asked, exit
-status 2, as is :class:`UsageError`, a bad command-line value; :class:`UnstableError`, a
-simulation that went non-finite, exits with 1.
+``AnalysisError``, ``MovieError``, ``WorkerError``, ``OutputError``, ``RunLockedError``) are
+refusals of what was asked, exit status 2, as is :class:`UsageError`, a bad command-line
+value; :class:`UnstableError`, a simulation that went non-finite, exits with 1.
 """
 
 from __future__ import annotations

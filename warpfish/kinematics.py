@@ -30,7 +30,12 @@ import numpy as np
 from .analysis import muscle_lengths, outline_nodes
 from .simulate import Trajectory
 
-__all__ = ["SwimKinematics", "analyze", "midline", "swimming_frame"]
+__all__ = ["AnalysisError", "SwimKinematics", "analyze", "midline", "swimming_frame"]
+
+
+class AnalysisError(ValueError):
+    """A trajectory cannot be analyzed (unreadable, too short, or a bad window); the message
+    names the file or the value."""
 
 
 @dataclass
@@ -125,13 +130,14 @@ def analyze(traj: Trajectory, window: float | None = None) -> SwimKinematics:
     """Kinematics of every fish over the last ``window`` seconds (default: half the run)."""
     t = traj.time
     if len(t) < 3:
-        raise ValueError("a trajectory needs at least 3 frames to analyze")
+        raise AnalysisError("a trajectory needs at least 3 frames to analyze")
     if window is not None and not (math.isfinite(window) and window > 0):
-        raise ValueError(f"window {window!r}: must be a finite number of seconds > 0")
+        raise AnalysisError(f"window {window!r}: must be a finite number of seconds > 0")
     window = 0.5 * (t[-1] - t[0]) if window is None else float(window)
     sel = t >= t[-1] - window - 1e-12
     if sel.sum() < 3:
-        raise ValueError(f"window {window:g} s holds {int(sel.sum())} frame(s) of the trajectory; it needs at least 3")
+        held = f"window {window:g} s holds {int(sel.sum())} frame(s) of the trajectory"
+        raise AnalysisError(f"{held}; it needs at least 3")
     path, vel, head, lateral = swimming_frame(traj, sel)
     tail = midline(traj)[sel][:, :, -1]
     y = np.einsum("tnc,nc->tn", tail - path, lateral)
