@@ -231,16 +231,18 @@ def test_render_of_a_run_directory_exports_its_champion_first(bpy, tmp_path, cap
     (tmp_path / "seek.toml").write_text(text)
     evolve(warpfish.load_scene(tmp_path / "seek.toml"), tmp_path / "run", progress=False)
     out = tmp_path / "champion.png"
-    args = ["render", str(tmp_path / "run"), "--out", str(out), "--size", "160x90", "--samples", "4"]
+    args = ["render", str(tmp_path / "run"), "--out", str(out), "--size", "320x180", "--samples", "4"]
     assert warpfish.cli.main(args) == 0
     assert re.search(r"wrote .*champion\.png \(time code 20 of ", capsys.readouterr().out)  # 0.4 s at 50 fps
     img = matplotlib.image.imread(str(out))[..., :3]
-    assert img.shape == (90, 160, 3)
+    assert img.shape == (180, 320, 3)
     marker = np.array([1.0, 0.62, 0.12])  # the lights' orange-yellow markers (hue 0.1)
     assert _hue_pixels(out, marker) > 20
     # the 20 fish start together (their pile is small here): several of their hues show, counting
-    # only hues far from the markers'
+    # only hues far from the markers'. Cycles' noise moves a hue's count by a pixel or two from
+    # run to run (at 160 x 90 a hue of 4 pixels came and went), so 320 x 180 and 10 pixels: the
+    # hues that show have 20-55 (measured 2026-12-15, six renders), the others at most 4
     colours = fish_colours(20, 12)[:, 6]
     far = [c for c in colours if abs((colorsys.rgb_to_hsv(*c)[0] - 0.1 + 0.5) % 1.0 - 0.5) > 0.15]
-    assert sum(_hue_pixels(out, c) >= 4 for c in far) >= 4
+    assert sum(_hue_pixels(out, c) >= 10 for c in far) >= 4
     assert not (tmp_path / "run" / "champion.usdc").exists()  # the export was temporary
