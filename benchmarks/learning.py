@@ -51,21 +51,19 @@ def run_seed(scene, seed: int, device: str, out: Path, workers: int | None, fres
     """One evolution (or the finished one already in ``out``): its figures, as a dict."""
     if fresh and out.exists():
         shutil.rmtree(out)
-    t0 = time.perf_counter()
     if not (out / "best.npz").exists():
         if out.exists():
             shutil.rmtree(out)  # an unfinished run of an earlier call
+        t0 = time.perf_counter()
         evolve(scene, out, device=device, seed=seed, workers=workers, progress=False)
-    wall = time.perf_counter() - t0
+        (out / "timing.json").write_text(json.dumps({"wall_s": time.perf_counter() - t0}))
     ck = load_checkpoint(out / "checkpoint.npz")
     rows = ck["log"]
     best = load_genome(out / "best.npz")
     run_scene = warpfish.scene_from_dict(best["scene"], str(out / "best.npz"))
     held = evaluate_held_out(run_scene, best["genome"], device)
-    timing = json.loads((out / "timing.json").read_text()) if (out / "timing.json").exists() else None
-    if timing is None:  # this call ran it: keep the wall time beside the run
-        timing = {"wall_s": wall}
-        (out / "timing.json").write_text(json.dumps(timing))
+    # the wall time of the call that ran it (nan for a run made otherwise, with no timing.json)
+    timing = json.loads((out / "timing.json").read_text()) if (out / "timing.json").exists() else {"wall_s": np.nan}
     return {
         "seed": seed,
         "success": float(held.success[0]),

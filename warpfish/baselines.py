@@ -26,14 +26,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .brain import BrainConfig
-from .evaluate import Evaluator, eye_at_rest, fitness_from, trial_lights
+from .evaluate import VALIDATION_LIGHTS, Evaluator, eye_at_rest, fitness_from, validation_lights
 from .fish import build_model
 from .scene import Scene
 
 __all__ = ["Gait", "best_straight_gait", "controller_scene", "gait_genome", "random_genomes", "tune_reactive"]
 
 CONTROLLER_BRAIN = {"hidden": [], "proprioception": "none", "recurrence": "none", "clock": True}
-VALIDATION_LIGHTS = 8  # as warpfish.evolve.VALIDATION_LIGHTS: the same lights evolution validates on
 
 
 @dataclass(frozen=True)
@@ -109,7 +108,7 @@ def tune_reactive(scene: Scene, device: str = "cpu") -> tuple[Gait, float]:
     gaits = _grid(**REACTIVE_GRID)
     V = VALIDATION_LIGHTS
     ev = Evaluator(ctrl, len(gaits), V, device)
-    lights = np.tile(trial_lights(ctrl, ctrl["evolution"]["seed"], 0, V, stream=1), (len(gaits), 1))
+    lights = np.tile(validation_lights(ctrl), (len(gaits), 1))
     genomes = np.stack([gait_genome(ev.config, g) for g in gaits])
     r = ev.run(genomes, lights, np.arange(len(gaits) * V))
     fitness = fitness_from(r, V, ctrl["evolution"]["fitness"])[0]

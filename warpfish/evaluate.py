@@ -46,6 +46,8 @@ __all__ = [
     "held_out_lights",
     "light_velocities",
     "trial_lights",
+    "validation_lights",
+    "VALIDATION_LIGHTS",
 ]
 
 
@@ -142,6 +144,16 @@ def light_velocities(scene: Scene, lights: np.ndarray) -> np.ndarray:
     return scene["light"]["speed"] * side[:, None] * perp
 
 
+VALIDATION_LIGHTS = 8
+"""Lights (4 mirrored pairs) of :func:`validation_lights`, on which the champion is chosen."""
+
+
+def validation_lights(scene: Scene) -> np.ndarray:
+    """World positions [VALIDATION_LIGHTS, 3] (m) of the fixed validation lights: drawn like
+    the training lights but from their own stream, the same every generation."""
+    return trial_lights(scene, scene["evolution"]["seed"], 0, VALIDATION_LIGHTS, stream=1)
+
+
 def held_out_lights(scene: Scene) -> np.ndarray:
     """World positions [H, 3] of the held-out lights: bearings evenly over [-b, b], distances
     spread evenly over [d_lo, d_hi] in a fixed shuffled order, at the eye's height; never
@@ -196,20 +208,25 @@ class Evaluator:
     def _advance(self) -> None:
         self.graphs.run("period", self._period)
 
-    def run(self, genomes: np.ndarray, lights: np.ndarray, seeds: np.ndarray, record: bool = False) -> EpisodeResult:
+    def run(
+        self, genomes: np.ndarray, lights: np.ndarray, seeds: np.ndarray, record: bool | str = False
+    ) -> EpisodeResult:
         """One episode. ``genomes`` [P, G]; ``lights`` [F, 3] (m, world); ``seeds`` [F];
-        ``record``: keep the eye path and the plate poses of every control step."""
+        ``record``: True keeps the eye path, the plate poses and the rest lengths of every
+        control step; ``"path"`` the eye path alone (no copies of the whole state kept)."""
         t0 = time.perf_counter()
         self.brain.set_genomes(genomes)
         lights = np.asarray(lights, dtype=np.float64).reshape(self.fish_count, 3)
         self.brain.reset(lights, seeds, light_velocities(self.scene, lights))
         self.state.assign(self.initial)
-        path, poses = [], [self.state.plate_q.numpy().copy()] if record else []
-        rests = [np.tile(self.model.muscle_natural_length.numpy(), (self.fish_count, 1))] if record else []
+        keep_all = record is True
+        path, poses = [], [self.state.plate_q.numpy().copy()] if keep_all else []
+        rests = [np.tile(self.model.muscle_natural_length.numpy(), (self.fish_count, 1))] if keep_all else []
         for _ in range(self.control_steps):
             self._advance()
             if record:
                 path.append(self.eye_positions())
+            if keep_all:
                 poses.append(self.state.plate_q.numpy().copy())
                 rests.append(self.control.muscle_rest_length.numpy().copy())
         self.brain.apply(self.state, self.control)  # final sensor reading
@@ -224,8 +241,8 @@ class Evaluator:
             fish_substeps=self.fish_count * self.control_steps * self.substeps,
             wall_seconds=time.perf_counter() - t0,
             path=np.stack(path) if record else None,
-            poses=np.stack(poses) if record else None,
-            rest_lengths=np.stack(rests).astype(np.float64) if record else None,
+            poses=np.stack(poses) if keep_all else None,
+            rest_lengths=np.stack(rests).astype(np.float64) if keep_all else None,
         )
 
     def eye_positions(self) -> np.ndarray:

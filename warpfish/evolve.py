@@ -27,7 +27,7 @@ from . import progress as progress_line
 from .brain import BrainConfig
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint, save_genome
 from .errors import UnstableError
-from .evaluate import Evaluator, fitness_from, trial_lights
+from .evaluate import VALIDATION_LIGHTS, Evaluator, fitness_from, trial_lights, validation_lights
 from .fish import build_model
 from .heldout import evaluate_held_out
 from .lock import RunLock
@@ -46,7 +46,6 @@ __all__ = [
     "select_champion",
 ]
 
-VALIDATION_LIGHTS = 8  # lights (4 mirrored pairs) on which the champion is chosen
 CANDIDATES = 8  # best genomes of the last generation considered, besides the best ever
 
 LOG_FIELDS = ["generation", "best", "mean", "median", "unstable", "validation", "wall_s", "fish_steps_per_s",
@@ -373,7 +372,7 @@ class Validator:
     def __init__(self, scene: Scene, n: int, device: str):
         self.n, self.V = int(n), VALIDATION_LIGHTS
         self.evaluator = Evaluator(scene, self.n, self.V, device)
-        self.lights = np.tile(trial_lights(scene, scene["evolution"]["seed"], 0, self.V, stream=1), (self.n, 1))
+        self.lights = np.tile(validation_lights(scene), (self.n, 1))
 
     def fitness(self, genomes: np.ndarray) -> np.ndarray:
         r = self.evaluator.run(genomes, self.lights, np.arange(self.n * self.V))

@@ -89,7 +89,8 @@ def evaluate_held_out(
     ev = Evaluator(scene, N * H, 1, device)
     genomes = ev.config.check_genomes(genomes, where)
     fish_lights = np.tile(lights, (N, 1))
-    r = ev.run(np.repeat(genomes, H, axis=0), fish_lights, np.tile(np.arange(H), N), record=True)
+    # the eye path is needed for the follow distance; the whole state only for ``record``
+    r = ev.run(np.repeat(genomes, H, axis=0), fish_lights, np.tile(np.arange(H), N), record=True if record else "path")
     steps = ev.control_steps
     time = np.arange(steps + 1) * ev.brain.control_dt
     eye = np.concatenate([np.broadcast_to(ev.eye0, (1, N * H, 3)), r.path], axis=0)  # [T + 1, N H, 3]
