@@ -37,3 +37,19 @@ def make_scene(paper_raw):
         return scene_from_dict(data, "<test>")
 
     return make
+
+
+@pytest.fixture(scope="module")
+def traj():
+    """3 fish of the paper's scene, 0.6 s at 50 fps (frames 0..30), phase lags 0, 0.6, 1.2
+    rad; fish 1 blows up at frame 20 (plate 5 non-finite): the USD and Blender tests' input."""
+    import numpy as np
+
+    scene = load_scene("fukumoto2009.toml")
+    from warpfish import build_model, simulate
+
+    model = build_model(scene, 3, "cpu")
+    t = simulate(model, scene, 0.6, waveform="sine", phase_lag=[0.0, 0.6, 1.2], fps=50.0)
+    t.plate_pos = t.plate_pos.copy()
+    t.plate_pos[20:, 1, 4] = np.nan
+    return t

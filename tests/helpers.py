@@ -45,3 +45,21 @@ def set_velocity(state, v=None, w=None) -> None:
         state.plate_v.assign(np.asarray(v, dtype=np.float32).reshape(state.plate_v.shape + (3,)))
     if w is not None:
         state.plate_w.assign(np.asarray(w, dtype=np.float32).reshape(state.plate_w.shape + (3,)))
+
+
+def wait_for_generation(proc, ckpt, generation: int, timeout: float = 240.0) -> None:
+    """Wait until the run of process ``proc`` has checkpointed ``generation`` generations into
+    ``ckpt``; assert that the process is still running then (so that it can be stopped)."""
+    import time
+
+    from warpfish.checkpoint import CheckpointError, load_checkpoint
+
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            if ckpt.exists() and load_checkpoint(ckpt)["generation"] >= generation:
+                break
+        except CheckpointError:
+            pass  # being replaced right now: atomic rename, try again
+        time.sleep(0.05)
+    assert proc.poll() is None, f"the run ended before generation {generation}: {proc.communicate()}"

@@ -40,17 +40,6 @@ def bpy():
     return bpy
 
 
-@pytest.fixture(scope="module")
-def traj():
-    """3 fish, 0.6 s at 50 fps (frames 0..30); fish 1 blows up at frame 20."""
-    scene = warpfish.load_scene("fukumoto2009.toml")
-    model = warpfish.build_model(scene, 3, "cpu")
-    t = warpfish.simulate(model, scene, 0.6, waveform="sine", phase_lag=[0.0, 0.6, 1.2], fps=50.0)
-    t.plate_pos = t.plate_pos.copy()
-    t.plate_pos[20:, 1, 4] = np.nan
-    return t
-
-
 def _usd_plates(stage, layout: str, t: int, names: list[str]) -> dict[tuple[int, str], np.ndarray]:
     """(fish, plate name) -> world matrix [4, 4] (column vectors, as Blender's) of every plate
     usd-core draws at time code t (the instancer's hidden instances left out)."""

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import warp as wp
+from helpers import wait_for_generation
 
 import warpfish
 import warpfish.cli
@@ -327,23 +328,14 @@ def test_ctrl_c_stops_evolve_with_the_checkpoint_saved_and_resumable(tmp_path):
     """SIGINT to a running evolution: exit 130, one line naming the checkpoint and how to resume
     (no traceback), the lock released; the resume then finishes the run."""
     import signal
-    import time
 
-    from warpfish.checkpoint import CheckpointError, load_checkpoint
+    from warpfish.checkpoint import load_checkpoint
 
     (tmp_path / "seek.toml").write_text(seek_text(generations=400))
     cmd = [sys.executable, "-m", "warpfish", "evolve", "seek.toml", "--out", "run", "--quiet"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ckpt = tmp_path / "run" / "checkpoint.npz"
-    deadline = time.time() + 240
-    while time.time() < deadline and proc.poll() is None:
-        try:
-            if ckpt.exists() and load_checkpoint(ckpt)["generation"] >= 2:
-                break
-        except CheckpointError:
-            pass
-        time.sleep(0.05)
-    assert proc.poll() is None, proc.communicate()
+    wait_for_generation(proc, ckpt, 2)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err

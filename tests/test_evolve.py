@@ -7,11 +7,11 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import wait_for_generation
 
 import warpfish
 from warpfish.checkpoint import CheckpointError, load_checkpoint, load_genome
@@ -75,15 +75,7 @@ def test_killed_run_resumes_to_the_same_final_genome(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = _run_cli(["evolve", str(path), "--out", str(out), "--device", "cpu", "--quiet"], tmp_path, env=env)
     ckpt = out / "checkpoint.npz"
-    deadline = time.time() + 240
-    while time.time() < deadline and proc.poll() is None:
-        try:
-            if ckpt.exists() and load_checkpoint(ckpt)["generation"] >= 2:
-                break
-        except CheckpointError:
-            pass  # being replaced right now: atomic rename, try again
-        time.sleep(0.05)
-    assert proc.poll() is None, "the run ended before it could be killed"
+    wait_for_generation(proc, ckpt, 2)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done = load_checkpoint(ckpt)["generation"]

@@ -8,13 +8,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
+from helpers import wait_for_generation
 from test_cli_errors import ENV, assert_one_line, seek_text
 
 import warpfish.cli
-from warpfish.checkpoint import CheckpointError, load_checkpoint
+from warpfish.checkpoint import load_checkpoint
 from warpfish.lock import LOCK_NAME, RunLock, RunLockedError
 
 
@@ -57,15 +57,7 @@ def test_two_evolutions_into_one_directory(tmp_path, capsys, monkeypatch):
     cmd = [sys.executable, "-m", "warpfish", "evolve", "seek.toml", "--out", "run", "--quiet"]
     first = subprocess.Popen(cmd, cwd=tmp_path, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     ckpt = tmp_path / "run" / "checkpoint.npz"
-    deadline = time.time() + 240
-    while time.time() < deadline and first.poll() is None:
-        try:
-            if ckpt.exists() and load_checkpoint(ckpt)["generation"] >= 1:
-                break
-        except CheckpointError:
-            pass
-        time.sleep(0.05)
-    assert first.poll() is None, first.communicate()
+    wait_for_generation(first, ckpt, 1)
     monkeypatch.chdir(tmp_path)
     for scene, extra in (("other.toml", []), ("seek.toml", ["--resume"])):
         rc = warpfish.cli.main(["evolve", scene, "--out", "run", "--quiet", *extra])

@@ -14,16 +14,6 @@ from warpfish.simulate import Trajectory
 from warpfish.usd import MAX_COLOUR_GROUPS, ExportError, export_usd, fish_colours, frame_rate
 
 
-@pytest.fixture(scope="module")
-def traj():
-    scene = warpfish.load_scene("fukumoto2009.toml")
-    model = warpfish.build_model(scene, 3, "cpu")
-    t = warpfish.simulate(model, scene, 0.6, waveform="sine", phase_lag=[0.0, 0.6, 1.2], fps=50.0)
-    t.plate_pos = t.plate_pos.copy()
-    t.plate_pos[20:, 1, 4] = np.nan  # fish 1 blows up at frame 20
-    return t
-
-
 def _errors(path) -> list[str]:
     stage = Usd.Stage.Open(str(path))
     validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
