@@ -220,14 +220,14 @@ class Evaluator:
         self.brain.reset(lights, seeds, light_velocities(self.scene, lights))
         self.state.assign(self.initial)
         keep_all = record is True
-        path, poses = [], [self.state.plate_q.numpy().copy()] if keep_all else []
+        path, poses = [], [self.state.world_poses()] if keep_all else []
         rests = [np.tile(self.model.muscle_natural_length.numpy(), (self.fish_count, 1))] if keep_all else []
         for _ in range(self.control_steps):
             self._advance()
             if record:
                 path.append(self.eye_positions())
             if keep_all:
-                poses.append(self.state.plate_q.numpy().copy())
+                poses.append(self.state.world_poses())
                 rests.append(self.control.muscle_rest_length.numpy().copy())
         self.brain.apply(self.state, self.control)  # final sensor reading
         wp.synchronize_device(self.model.device)
@@ -247,7 +247,7 @@ class Evaluator:
 
     def eye_positions(self) -> np.ndarray:
         """Eye positions [F, 3] (m, world) of the current state (host side, numpy)."""
-        q = self.state.plate_q.numpy().astype(np.float64)
+        q = self.state.world_poses()
         n = self.model.plate_count // 2
         half = self.brain.head_half_length
         pos, quat = q[:, [0, n], :3], q[:, [0, n], 3:]

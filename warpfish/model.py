@@ -24,24 +24,38 @@ JOINT_HINGE = 1
 class State:
     """Time-varying state of every plate of every fish.
 
-    - ``plate_q`` [fish, plate] ``wp.transform``: pose of the plate frame (m, world).
+    - ``fish_origin`` [fish] ``wp.vec3d``: the origin of each fish's own frame (m, world,
+      float64); the solver moves it with the fish so that ``plate_q`` stays small.
+    - ``plate_q`` [fish, plate] ``wp.transform``: pose of the plate frame, its translation
+      relative to ``fish_origin`` (m; orientation world).
     - ``plate_v`` [fish, plate] ``wp.vec3``: centre-of-mass velocity (m/s, world).
     - ``plate_w`` [fish, plate] ``wp.vec3``: angular velocity (rad/s, world).
+
+    Use :meth:`world_poses` / :meth:`positions` for world positions: ``plate_q`` alone is
+    relative to the fish's origin.
     """
 
     plate_q: wp.array
     plate_v: wp.array
     plate_w: wp.array
+    fish_origin: wp.array
 
     def assign(self, other: State) -> None:
         """Copy ``other`` into this state (device to device)."""
         self.plate_q.assign(other.plate_q)
         self.plate_v.assign(other.plate_v)
         self.plate_w.assign(other.plate_w)
+        self.fish_origin.assign(other.fish_origin)
+
+    def world_poses(self) -> np.ndarray:
+        """Plate poses [fish, plate, 7] (m, world; quaternion x, y, z, w), float64 host copy."""
+        q = self.plate_q.numpy().astype(np.float64)
+        q[..., :3] += self.fish_origin.numpy()[:, None, :]
+        return q
 
     def positions(self) -> np.ndarray:
-        """Plate centres [fish, plate, 3] (m), host copy."""
-        return self.plate_q.numpy()[..., :3].copy()
+        """Plate centres [fish, plate, 3] (m, world), float64 host copy."""
+        return self.world_poses()[..., :3]
 
     def quaternions(self) -> np.ndarray:
         """Plate orientations [fish, plate, 4] (x, y, z, w), host copy."""
@@ -170,12 +184,14 @@ class Model:
 
     def state(self, plate_q: np.ndarray | None = None) -> State:
         """A new ``State``: the rest pose (or ``plate_q`` [fish, plate, 7]) at rest."""
-        q = self.rest_poses() if plate_q is None else np.asarray(plate_q)
+        q = np.array(self.rest_poses() if plate_q is None else plate_q, dtype=np.float64)
         shape = (self.fish_count, self.plate_count)
+        origin = np.zeros((self.fish_count, 3))
         return State(
             plate_q=wp.array(q.astype(np.float32), dtype=wp.transform, device=self.device),
             plate_v=wp.zeros(shape, dtype=wp.vec3, device=self.device),
             plate_w=wp.zeros(shape, dtype=wp.vec3, device=self.device),
+            fish_origin=wp.array(origin, dtype=wp.vec3d, device=self.device),
         )
 
     def control(self) -> Control:

@@ -239,7 +239,7 @@ def simulate(
     plan = Recording.plan(seconds, run.dt, fps)
     plan.check_memory(model.fish_count, model.plate_count, model.muscle_count)
     steps, every = plan.steps, plan.every
-    frames_q = [run.state.plate_q.numpy().copy()]
+    frames_q = [run.state.world_poses()]
     frames_rest = [run.control.muscle_rest_length.numpy().copy()]
     times = [0.0]
     done = 0
@@ -247,7 +247,7 @@ def simulate(
         n = min(every, steps - done)
         run.advance(n)
         done += n
-        frames_q.append(run.state.plate_q.numpy().copy())
+        frames_q.append(run.state.world_poses())
         frames_rest.append(run.control.muscle_rest_length.numpy().copy())
         times.append(done * run.dt)
         if progress is not None:
