@@ -39,7 +39,7 @@ def timed(run_block, steps_per_block: int, min_seconds: float, device) -> float:
 
 def batch_scene(kernel: str = "fish", path: str = "fukumoto2009.toml") -> Scene:
     """The scene ``path`` with ``[fish] spacing = 0`` (a large batch at one start) and the
-    solver ``kernel`` (:func:`warpfish.solver.scene_for_kernel`: lanes also sets red-black)."""
+    solver ``kernel`` (:func:`warpfish.solver.scene_for_kernel`)."""
     return scene_for_kernel(warpfish.load_scene(path).replace("fish", spacing=0.0), kernel)
 
 
@@ -50,7 +50,7 @@ def add_kernel_argument(p: argparse.ArgumentParser, note: str = "") -> None:
         "--kernel",
         default="fish",
         choices=SOLVER_KERNELS,
-        help="the solver kernel ([solver] kernel); lanes also sets joint_order red_black" + note,
+        help="the solver kernel ([solver] kernel)" + note,
     )
 
 

@@ -7,7 +7,6 @@ the GPU's fp32 peak that a measured rate reaches.
                                                 #   and warp-stall sections for the same launch
     python benchmarks/flops.py --ptx            # no GPU needed: the kernels' sm_90 PTX, their
                                                 #   local-memory frames and local loads/stores
-    python benchmarks/flops.py --ncu --kernel lanes   # the same count for the lanes kernel
 
 One launch of ``simulate_fish`` (``--fish`` fish x ``--substeps`` substeps of the paper's
 open-loop scene) is profiled with the SASS instruction counters
@@ -40,18 +39,17 @@ PEAK_FP32 = {"H100": 66.9e12, "H200": 66.9e12}
 
 
 def ptx_report(arch: int = 90) -> None:
-    """Compile the two substep kernels' modules to PTX for ``sm_<arch>`` (Warp's NVRTC, no
+    """Compile the substep kernel's module to PTX for ``sm_<arch>`` (Warp's NVRTC, no
     driver needed) and print each kernel's local-memory frame, its local loads/stores (static
     instruction counts: the arrays a run-time index keeps out of registers) and its block
     barriers."""
     import warp as wp
 
     import warpfish.kernels.substep as substep
-    import warpfish.kernels.substep_lanes as substep_lanes
     from warpfish.warp_init import init_warp
 
     init_warp()
-    for name, module in (("simulate_fish", substep), ("simulate_fish_lanes", substep_lanes)):
+    for name, module in (("simulate_fish", substep),):
         with tempfile.TemporaryDirectory() as tmp:
             (path,) = wp.compile_aot_module(module, arch=arch, use_ptx=True, module_dir=tmp)
             ptx = path.read_text()
@@ -96,7 +94,7 @@ def main() -> None:
     p.add_argument("--block-dim", type=int, default=None, help="CUDA threads per block (default: Warp's)")
     p.add_argument("--max-blocks", type=int, default=0, help="CUDA blocks (default 0: one thread per fish)")
     p.add_argument("--ptx", action="store_true", help="print the kernels' local-memory use from their PTX (no GPU)")
-    p.add_argument("--kernel", default="fish", choices=("fish", "lanes"), help="the solver kernel to profile")
+    p.add_argument("--kernel", default="fish", choices=("fish",), help="the solver kernel to profile")
     args = p.parse_args()
     if args.ptx:
         ptx_report()
@@ -127,7 +125,7 @@ def main() -> None:
     counts = {k: float(str(row.get(m, "nan")).replace(",", "")) for k, m in METRICS.items()}
     n = args.fish * args.substeps
     flops = (counts["fadd"] + counts["fmul"] + 2 * counts["ffma"]) / n
-    print(f"kernel {args.kernel}, {args.fish} fish x {args.substeps} substeps (paper scene, 8 passes):")
+    print(f"kernel {args.kernel}, {args.fish} fish x {args.substeps} substeps (paper scene, one Newton step):")
     print("| per fish-substep | fadd | fmul | ffma | FLOPs (fadd + fmul + 2 ffma) | MUFU instructions (warp) |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     print(f"| count | {counts['fadd'] / n:,.0f} | {counts['fmul'] / n:,.0f} | {counts['ffma'] / n:,.0f} | "

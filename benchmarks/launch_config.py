@@ -1,14 +1,12 @@
 """Open-loop fish-substeps/s of the fused kernel for several CUDA launch shapes, same run.
 
     python benchmarks/launch_config.py --fish 65536 --block-dim 64 128 256 --max-blocks 0 264
-    python benchmarks/launch_config.py --fish 65536 --kernel lanes --block-dim 32 64 96 128
 
 ``--block-dim``: threads per block (each value is its own module variant, compiled once on
 first use). ``--max-blocks``: blocks in the grid (0: one thread per fish; fewer: a smaller,
 persistent grid in which each thread loops over several fish, which keeps fewer fishes' local
-arrays resident at a time). The trajectories do not depend on either (one thread per fish;
-with ``--kernel lanes``, each item on its own lane): the script checks that every variant
-ends in the same state as the first, bit for bit.
+arrays resident at a time). The trajectories do not depend on either (one thread per fish):
+the script checks that every variant ends in the same state as the first, bit for bit.
 """
 
 from __future__ import annotations
@@ -39,7 +37,7 @@ def main() -> None:
     device = wp.get_device(args.device)
     scene = batch_scene(args.kernel)
     print(version_line(device))
-    print(f"kernel {args.kernel}, joint order {scene['solver']['joint_order']}")
+    print(f"kernel {args.kernel}")
     print("| fish | block_dim | max_blocks | fish-substeps/s | same final state as the first |")
     print("| ---: | ---: | ---: | ---: | --- |")
     for n in args.fish:

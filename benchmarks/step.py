@@ -3,11 +3,10 @@
     python benchmarks/step.py --device cpu --fish 1 64 1024
     python benchmarks/step.py --device cpu --fish 1024 --processes 2    # both cores
     python benchmarks/step.py --device cuda --fish 1024 4096 16384 65536 --no-mujoco
-    python benchmarks/step.py --device cuda --fish 65536 --no-mujoco --kernel lanes
 
 Every substep is the full model: open-loop drive of 8 muscles, 12 plates with gravity,
-buoyancy, muscles, hinges and implicit drag at 4 x 2 quadrature points, then the XPBD joint
-projection (8 passes over the 12 joints). On CUDA each block of substeps is one CUDA graph.
+buoyancy, muscles, hinges and implicit drag at 4 x 2 quadrature points, then the direct joint
+solve (one Newton step of the 12-joint loop). On CUDA each block of substeps is one CUDA graph.
 The MuJoCo model is built from the same scene (``benchmarks/mujoco_fish.py``); it runs its
 own default dt (1 ms) on one core, so the ratio is given both per step and per simulated
 second (warpfish's dt is the scene's, 0.5 ms).
@@ -107,7 +106,9 @@ def main() -> None:
     p.add_argument("--fish", type=int, nargs="+", default=[1, 64, 1024])
     p.add_argument("--seconds", type=float, default=2.0, help="minimum wall time per measurement")
     p.add_argument("--no-mujoco", action="store_true", help="skip the MuJoCo C comparison")
-    p.add_argument("--iterations", type=int, default=None, help="XPBD passes per substep (default: the scene's)")
+    p.add_argument(
+        "--iterations", type=int, default=None, help="Newton steps of the joint solve a substep (default: the scene's)"
+    )
     p.add_argument("--processes", type=int, default=1, help="split the fish over N processes (CPU cores)")
     p.add_argument("--rounds", type=int, default=3, help="alternate the measurements R times; report the best")
     add_kernel_argument(p)
@@ -146,7 +147,7 @@ def main() -> None:
     )
     print(
         f"device: {args.device} = {device_name(args.device)}; scene {scene.path}, dt {dt * 1e3:g} ms, "
-        f"{scene['solver']['iterations']} joint passes ({scene['solver']['joint_order']}), "
+        f"{scene['solver']['iterations']} Newton step(s) of the direct joint solve, "
         f"kernel {scene['solver']['kernel']}; best of {max(args.rounds, 1)} alternating rounds"
     )
     mj = max(mj_rounds) if mj_rounds else None

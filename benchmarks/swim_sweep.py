@@ -1,7 +1,6 @@
 """Forward speed and tail/head amplitude ratio against drive frequency and phase lag.
 
     python benchmarks/swim_sweep.py [--drive sine|square] [--seconds 6] [--device cpu]
-    python benchmarks/swim_sweep.py --joint-order red_black ...   # the other Gauss-Seidel order
 
 All (frequency, phase lag) combinations run as one batch, one fish each; the figures are
 taken over the second half of the run (``warpfish.analysis.summarize``).
@@ -15,7 +14,6 @@ import datetime
 import numpy as np
 
 import warpfish
-from warpfish.scene import JOINT_ORDERS
 from warpfish.warp_init import init_warp
 
 
@@ -28,12 +26,9 @@ def main() -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--frequencies", type=float, nargs="+", default=[1.0, 2.0, 3.0, 4.0])
     p.add_argument("--lags", type=float, nargs="+", default=[-0.5, 0.0, 0.5, 1.0, 1.5, 2.0])
-    p.add_argument("--joint-order", default=None, choices=JOINT_ORDERS, help="default: the scene's")
     args = p.parse_args()
     init_warp()
     scene = warpfish.load_scene(args.scene)
-    if args.joint_order is not None:
-        scene = scene.replace("solver", joint_order=args.joint_order)
     f, lag = np.meshgrid(args.frequencies, args.lags, indexing="ij")
     model = warpfish.build_model(scene, f.size, args.device)
     traj = warpfish.simulate(
@@ -44,8 +39,7 @@ def main() -> None:
     amp = scene["drive"]["amplitude"] if args.amplitude is None else args.amplitude
     print(
         f"{datetime.date.today().isoformat()}, device {args.device}, {args.drive} drive, alpha {amp}, "
-        f"{args.seconds:g} s (figures over the last half); body length {model.body_length * 1000:.1f} mm; "
-        f"joint order {scene['solver']['joint_order']}"
+        f"{args.seconds:g} s (figures over the last half); body length {model.body_length * 1000:.1f} mm"
     )
     for title, values, fmt in (
         ("mean forward speed (body lengths/s)", s.speed_bl, "{:+.3f}"),

@@ -9,16 +9,13 @@ Per-element physics lives in ``wp.func``s, grouped by concern:
 - :mod:`.hydrodynamics`: buoyancy and implicit pressure drag / skin friction;
 - :mod:`.fish_model`: ``FishModel``, the struct of model arrays every kernel reads;
 - :mod:`.integrate`: loads on the plates of one fish and the XPBD predict step;
-- :mod:`.joints`: XPBD positional and angular joint projection (Gauss-Seidel over one fish,
-  in loop or red-black order).
+- :mod:`.joints`: the direct joint solve (Newton steps of the whole joint loop of one fish,
+  block tridiagonal in-plane and out-of-plane systems).
 
 Kernels compose them (each Warp module with a kernel is compiled once, so there are few):
 
 - :mod:`.substep`: ``simulate_fish`` -- any number of whole substeps of one fish per thread,
   in one launch, the fish held in local arrays (threads: ``fish_id``);
-- :mod:`.substep_lanes`: ``simulate_fish_lanes`` -- the same substeps with a block of threads
-  per 16 fish, the plates in shared memory, the joints in red-black order, one thread per
-  joint of a half-pass (threads: ``block_id, lane``);
 - :mod:`.drive`: ``advance_clock`` -- the drive's clock on the device (one thread); the
   drive itself (``drive_rest_length``) is evaluated inside ``simulate_fish``;
 - :mod:`.sensor`, :mod:`.brain`: the photosensor and the neural network (threads: ``fish_id``).

@@ -2,7 +2,8 @@
 ``wp.struct`` (as MuJoCo Warp passes its ``Model``), shared by every fish of the batch.
 
 Fields, SI units, shapes per the model (``P`` plates, ``Q`` drag points, ``M`` muscles, ``J``
-joints); every field is the :class:`warpfish.Model` attribute of the same name, except that
+joints); every field is the :class:`warpfish.Model` attribute of the same name (the ``loop_*`` and
+``plate_axis`` fields: those of ``Model.joint_loop``, :mod:`warpfish.joint_loop`), except that
 ``plate_inv_mass`` / ``plate_inertia`` / ``plate_inv_inertia`` are the body's (the plate plus
 the water's added mass and inertia: ``Model.plate_body_*``), while ``plate_mass`` is the
 plate's own (it feels gravity).
@@ -14,8 +15,6 @@ wp.set_module_options({"enable_backward": False})
 
 JOINT_FIXED = wp.constant(0)  # ``joint_type`` values, as in :data:`warpfish.model.JOINT_FIXED`
 JOINT_HINGE = wp.constant(1)
-JOINT_ORDER_LOOP = wp.constant(0)  # Gauss-Seidel order of the joint passes (``[solver] joint_order``)
-JOINT_ORDER_RED_BLACK = wp.constant(1)
 
 
 @wp.struct
@@ -48,6 +47,12 @@ class FishModel:
     joint_axis_child: wp.array(dtype=wp.vec3)  # [J]
     joint_stiffness: wp.array(dtype=float)  # [J] N m/rad
     joint_damping: wp.array(dtype=float)  # [J] N m s/rad
+    loop_plate: wp.array(dtype=int)  # [J] plate at each loop position (warpfish.joint_loop)
+    loop_joint_type: wp.array(dtype=int)  # [J] type of loop joint k (plate k to plate k + 1)
+    loop_anchor_a: wp.array(dtype=wp.vec3)  # [J] m, frame of plate k
+    loop_anchor_b: wp.array(dtype=wp.vec3)  # [J] m, frame of plate k + 1
+    loop_rel_rest: wp.array(dtype=wp.quat)  # [J] q_a^-1 q_b at rest
+    plate_axis: wp.array(dtype=wp.vec3)  # [P] the hinge axis in each plate's frame
     gravity: wp.vec3  # m/s^2
     water_enabled: int
     water_density: float  # kg/m^3

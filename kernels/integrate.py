@@ -91,7 +91,7 @@ def accumulate_loads(
     """Force (N) and torque about the centre of mass (N m), world frame, on every plate.
 
     Each plate's sum runs in a fixed order (its weight, then the muscles, then the hinges, each
-    in index order), the order in which :mod:`.substep_lanes` sums a plate's loads too."""
+    in index order)."""
     for i in range(m.plate_mass.shape[0]):
         fi, ti = plate_weight(m, i, q[i])
         force[i] = fi

@@ -1,93 +1,59 @@
-"""XPBD joints (Mueller et al. 2020, "Detailed Rigid Body Simulation with Extended Position
-Based Dynamics"): positional and angular constraint projection, then the velocity update.
+"""The joints of one fish, solved directly: Newton steps on the whole closed loop at once.
 
-Why XPBD: the fish is one closed loop of 12 plates (two fixed joints, ten hinges). A reduced-
-coordinate solver must cut the loop and add loop-closure constraints; XPBD works in maximal
-coordinates, where a closed loop is just more constraints, redundant ones included (the ten
-parallel hinge axes over-constrain the out-of-plane motion). With many small substeps and one
-Gauss-Seidel pass each, the joint error falls as dt^2 while the cost stays linear in the
-joint count; compliance is zero (rigid joints); hinge elasticity is an explicit torque
-(:mod:`.hinges`).
+The fish is one closed loop of plates (two fixed joints, ten hinges) whose hinge axes are all
+parallel (:mod:`warpfish.joint_loop` checks). Every substep, after the predict step, the
+plates' poses are brought back onto the joints by Newton steps on the constraint equations
+``C(x) = 0``: with ``J`` the constraint Jacobian and ``W`` the plates' inverse mass,
+``(J W J^T) lam = -C`` and every plate moves by ``W J^T lam``, the mass-weighted smallest
+correction that closes the linearised joints (as XPBD's projection, Mueller et al. 2020, but
+of all joints at once instead of one after another). The velocities are corrected by the
+same displacement / dt (the XPBD velocity update).
 
-:func:`project_joints` walks the joints of one fish (Gauss-Seidel) on its thread's local copy
-of the plates, so no two threads ever touch the same plate and the result is deterministic.
-Two orders (``[solver] joint_order``): ``loop``, joint by joint round the fish's loop, and
-``red_black``, the even joints first, then the odd ones. The joints are numbered round the
-loop (joint ``j`` and ``j + 1`` share a plate), so on a loop of even length no two even joints
-share a plate, nor do two odd ones: each half-pass is a set of independent projections, which
-:mod:`.substep_lanes` runs in parallel. Both orders are Gauss-Seidel, with the same
-convergence in dt.
+Why direct: Gauss-Seidel passes over the loop converge slowly (each joint's correction is
+undone in part by its neighbours'), and what they leave unconverged at the end of a substep
+is removed from the velocities: eight passes at dt 0.5 ms lost 37 % of an undamped fish's
+energy in 1 s (``benchmarks/NOTES.md``). One Newton step of the whole system leaves an error
+of second order in the predict step's drift (~1e-6 m), and costs less than eight passes.
+
+Structure: with parallel hinge axes ``n``, motion splits into the in-plane part (translation
+along ``e1``, ``e2`` perpendicular to ``n``, rotation about ``n``) and the out-of-plane part
+(translation along ``n``, rotation about ``e1``, ``e2``); the joints' in-plane rows (anchors
+together across ``n``; for a fixed joint also the angle about ``n``) involve in-plane motion
+only, their out-of-plane rows (anchors together along ``n``, axes aligned) out-of-plane motion
+only (exactly for plates whose inertia has ``n`` as a principal axis and whose anchors lie at
+the centre of mass's height along ``n``; the Newton steps converge either way). Both systems
+are block tridiagonal over the loop, 3 x 3 blocks (a hinge's in-plane block is padded with a
+unit row). In-plane the loop closes: the last joint couples to the first, a cyclic system,
+solved by block elimination along the chain with the last block as a border (its Schur
+complement). Out of plane the loop's closing joint is redundant (the other joints already make
+every plate's axis the same and put the anchors at one height) and is left out: a plain block
+tridiagonal system. Each step is O(plates) with no iteration inside it.
 """
 
 import warp as wp
 
-from .fish_model import JOINT_HINGE, JOINT_ORDER_RED_BLACK, FishModel
+from .fish_model import JOINT_FIXED, FishModel
 from .integrate import PLATE_CAPACITY, PlateQuat, PlateVec
-from .rigid import inv_mass_quadratic, turn_by_impulse, world_inv_inertia, world_inv_mass_mul
+from .rigid import turn_by_impulse, world_inv_inertia, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
 
+LoopMat = wp.fixedarray(dtype=wp.mat33, shape=(PLATE_CAPACITY,))
+LoopVec = wp.fixedarray(dtype=wp.vec3, shape=(PLATE_CAPACITY,))
+LoopLever = wp.fixedarray(dtype=wp.vec4, shape=(PLATE_CAPACITY,))
 
-@wp.func
-def angular_correction(dphi: wp.vec3, inv_Ip: wp.mat33, inv_Ic: wp.mat33):
-    """The rotations (world rotation vectors, rad) of the parent and the child that remove the
-    child's rotation error ``dphi`` (world, rad), ``inv_I*`` the world inverse inertia tensors.
-
-    The XPBD angular impulse is ``p = -theta / (n.I_p^-1 n + n.I_c^-1 n) n`` with
-    ``theta = |dphi|``, ``n = dphi / theta``; it turns the child by ``I_c^-1 p`` and the parent by
-    ``-I_p^-1 p``. Written in ``dphi`` itself, ``p = s dphi`` with
-    ``s = -|dphi|^2 / (dphi.I_p^-1 dphi + dphi.I_c^-1 dphi)``: the same impulse without the
-    square root and with one division (the joint loop is a chain of dependent projections)."""
-    dd = wp.dot(dphi, dphi)
-    if dd < 1.0e-24:
-        return wp.vec3(0.0), wp.vec3(0.0)
-    Ip = inv_Ip @ dphi
-    Ic = inv_Ic @ dphi
-    s = -dd / (wp.dot(dphi, Ip) + wp.dot(dphi, Ic))
-    return Ip * (-s), Ic * s
+PLANE_IN = wp.constant(0)  # the in-plane rows / motion (cyclic system)
+PLANE_OUT = wp.constant(1)  # the out-of-plane rows / motion (the chain without the closing joint)
 
 
 @wp.func
-def positional_correction(
-    d: wp.vec3,
-    qp: wp.quat,
-    qc: wp.quat,
-    rp: wp.vec3,
-    rc: wp.vec3,
-    inv_mp: wp.vec3,
-    inv_mc: wp.vec3,
-    inv_Ip: wp.mat33,
-    inv_Ic: wp.mat33,
-):
-    """The positional impulse ``p`` (world, kg m) that closes the anchor gap ``d`` (world, m,
-    child's anchor minus parent's; ``rp``, ``rc`` the world levers, ``inv_I*`` the world inverse
-    inertia tensors), and the rotations (world rotation vectors, rad) it gives the parent and the
-    child: the child moves by ``+p`` and turns by ``I_c^-1 (r_c x p)``, the parent by ``-p`` and
-    ``-I_p^-1 (r_p x p)``.
-
-    The XPBD impulse is ``p = -c / w n`` with ``c = |d|``, ``n = d / c`` and ``w`` the sum of the
-    two generalized inverse masses along ``n``; written in ``d`` itself, ``p = s d`` with
-    ``s = -|d|^2 / (d.M_p^-1 d + (r_p x d).I_p^-1 (r_p x d) + the child's terms)``, the same
-    impulse without the square root and with one division. ``I^-1 (r x d)`` serves both the
-    inverse mass and the rotation."""
-    dd = wp.dot(d, d)
-    if dd < 1.0e-24:
-        return wp.vec3(0.0), wp.vec3(0.0), wp.vec3(0.0)
-    rdp = wp.cross(rp, d)
-    rdc = wp.cross(rc, d)
-    Irp = inv_Ip @ rdp
-    Irc = inv_Ic @ rdc
-    w = inv_mass_quadratic(qp, inv_mp, d) + inv_mass_quadratic(qc, inv_mc, d) + wp.dot(rdp, Irp) + wp.dot(rdc, Irc)
-    s = -dd / w
-    return d * s, Irp * (-s), Irc * s
-
-
-@wp.func
-def rotation_error(qp: wp.quat, qc: wp.quat, joint_type: int, rel_rest: wp.quat, axis_p: wp.vec3, axis_c: wp.vec3):
-    """World rotation vector (rad) by which the child is off its constrained orientation."""
-    if joint_type == JOINT_HINGE:
-        return wp.cross(wp.quat_rotate(qp, axis_p), wp.quat_rotate(qc, axis_c))
-    qe = qc * wp.quat_inverse(qp * rel_rest)
+def rotation_error(qa: wp.quat, qb: wp.quat, joint_type: int, rel_rest: wp.quat, axis_a: wp.vec3, axis_b: wp.vec3):
+    """World rotation vector (rad) by which plate ``b`` is off its constrained orientation
+    relative to plate ``a``: for a hinge, ``n_a x n_b`` (the axes' misalignment; its component
+    along the axis is zero); for a fixed joint, the rotation from ``q_a rel_rest`` to ``q_b``."""
+    if joint_type != JOINT_FIXED:
+        return wp.cross(wp.quat_rotate(qa, axis_a), wp.quat_rotate(qb, axis_b))
+    qe = qb * wp.quat_inverse(qa * rel_rest)
     dphi = wp.vec3(qe[0], qe[1], qe[2]) * 2.0
     if qe[3] < 0.0:
         dphi = -dphi
@@ -95,97 +61,268 @@ def rotation_error(qp: wp.quat, qc: wp.quat, joint_type: int, rel_rest: wp.quat,
 
 
 @wp.func
-def project_joint(
+def plane_basis(m: FishModel, q: PlateQuat):
+    """The loop's hinge axis ``n`` (world, the plates' axes averaged) and two unit vectors
+    ``e1``, ``e2`` spanning the plane across it (``e1`` along the first plate's length)."""
+    s = wp.vec3(0.0)
+    for i in range(m.plate_axis.shape[0]):
+        s += wp.quat_rotate(q[i], m.plate_axis[i])
+    n = wp.normalize(s)
+    x0 = wp.quat_rotate(q[m.loop_plate[0]], wp.vec3(1.0, 0.0, 0.0))
+    e1 = wp.normalize(x0 - n * wp.dot(x0, n))
+    return n, e1, wp.cross(n, e1)
+
+
+@wp.func
+def plane_inv_mass(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, plane: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3):
+    """A plate's inverse mass (world ``inv_m`` / ``inv_I`` along the plate axes / in the plate
+    frame) restricted to one plane's three coordinates: in-plane (translation along e1, e2,
+    rotation about n), out-of-plane (translation along n, rotation about e1, e2)."""
+    if plane == PLANE_IN:
+        m1 = world_inv_mass_mul(q, inv_m, e1)
+        a11 = wp.dot(e1, m1)
+        a12 = wp.dot(e2, m1)
+        a22 = wp.dot(e2, world_inv_mass_mul(q, inv_m, e2))
+        r = wp.dot(n, world_inv_inertia(q, inv_I) @ n)
+        return wp.mat33(a11, a12, 0.0, a12, a22, 0.0, 0.0, 0.0, r)
+    t = wp.dot(n, world_inv_mass_mul(q, inv_m, n))
+    Iw = world_inv_inertia(q, inv_I)
+    i1 = Iw @ e1
+    b11 = wp.dot(e1, i1)
+    b12 = wp.dot(e2, i1)
+    b22 = wp.dot(e2, Iw @ e2)
+    return wp.mat33(t, 0.0, 0.0, 0.0, b11, b12, 0.0, b12, b22)
+
+
+@wp.func
+def joint_levers(m: FishModel, k: int, plane: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, q0: PlateQuat):
+    """The four lever terms of loop joint ``k``'s Jacobians in one plane (:func:`jacobians`):
+    in-plane ``(n x ra).e1, (n x ra).e2, (n x rb).e1, (n x rb).e2``, out-of-plane
+    ``(ra x n).e1, (ra x n).e2, (rb x n).e1, (rb x n).e2``, with ``ra``, ``rb`` the anchors'
+    levers from the centres of mass of plates ``a`` (loop position ``k``) and ``b`` (``k + 1``).
+
+    Taken at the orientations ``q0`` of the substep's start, not at the predicted ones: the
+    corrections then act along the constraint gradients of the start of the step, as in SHAKE
+    (Ryckaert et al. 1977), which keeps the scheme free of the energy loss of a projection
+    along the end-of-step gradients (37 % of an undamped fish's energy in 1 s at dt 0.5 ms,
+    against < 1 % so, ``tests/test_accuracy.py``)."""
+    n_loop = m.loop_plate.shape[0]
+    ra = wp.quat_rotate(q0[m.loop_plate[k]], m.loop_anchor_a[k])
+    rb = wp.quat_rotate(q0[m.loop_plate[(k + 1) % n_loop]], m.loop_anchor_b[k])
+    if plane == PLANE_IN:
+        ca = wp.cross(n, ra)
+        cb = wp.cross(n, rb)
+        return wp.vec4(wp.dot(ca, e1), wp.dot(ca, e2), wp.dot(cb, e1), wp.dot(cb, e2))
+    da = wp.cross(ra, n)
+    db = wp.cross(rb, n)
+    return wp.vec4(wp.dot(da, e1), wp.dot(da, e2), wp.dot(db, e1), wp.dot(db, e2))
+
+
+@wp.func
+def row_mask(m: FishModel, k: int, plane: int) -> float:
+    """1 if loop joint ``k`` uses the third row of ``plane`` (a fixed joint's in-plane angle,
+    every joint's out-of-plane tilt), else 0 (a hinge's free in-plane rotation)."""
+    if plane == PLANE_IN and m.loop_joint_type[k] != JOINT_FIXED:
+        return 0.0
+    return 1.0
+
+
+@wp.func
+def jacobians(c: wp.vec4, plane: int, s: float):
+    """Loop joint's Jacobians ``Ja``, ``Jb`` (3 x 3) with respect to the coordinates of one
+    plane (:func:`plane_inv_mass`) of its plates ``a`` and ``b``, from its lever terms ``c``
+    (:func:`joint_levers`) and row mask ``s`` (:func:`row_mask`).
+
+    In-plane rows: the anchor gap ``g`` along e1 and e2, and for a fixed joint the rotation
+    error about n. Out-of-plane rows: ``g`` along n and the rotation error along e1, e2."""
+    if plane == PLANE_IN:
+        Ja = wp.mat33(-1.0, 0.0, -c[0], 0.0, -1.0, -c[1], 0.0, 0.0, -s)
+        Jb = wp.mat33(1.0, 0.0, c[2], 0.0, 1.0, c[3], 0.0, 0.0, s)
+        return Ja, Jb
+    Ja = wp.mat33(-1.0, -c[0], -c[1], 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)
+    Jb = wp.mat33(1.0, c[2], c[3], 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    return Ja, Jb
+
+
+@wp.func
+def joint_error(m: FishModel, k: int, plane: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, x: PlateVec, q: PlateQuat):
+    """Loop joint ``k``'s error in the three rows of one plane (m or rad; see
+    :func:`joint_jacobians`) at the current poses ``x``, ``q``."""
+    a = m.loop_plate[k]
+    b = m.loop_plate[(k + 1) % m.loop_plate.shape[0]]
+    g = (x[b] + wp.quat_rotate(q[b], m.loop_anchor_b[k])) - (x[a] + wp.quat_rotate(q[a], m.loop_anchor_a[k]))
+    jt = m.loop_joint_type[k]
+    dphi = rotation_error(q[a], q[b], jt, m.loop_rel_rest[k], m.plate_axis[a], m.plate_axis[b])
+    if plane == PLANE_IN:
+        s = 0.0
+        if jt == JOINT_FIXED:
+            s = 1.0
+        return wp.vec3(wp.dot(g, e1), wp.dot(g, e2), s * wp.dot(dphi, n))
+    return wp.vec3(wp.dot(g, n), wp.dot(dphi, e1), wp.dot(dphi, e2))
+
+
+@wp.func
+def newton_step(
     m: FishModel,
-    j: int,
+    plane: int,
     inv_dt: float,
-    xp: wp.vec3,
-    qp: wp.quat,
-    xc: wp.vec3,
-    qc: wp.quat,
-    inv_Ip: wp.mat33,
-    inv_Ic: wp.mat33,
+    n: wp.vec3,
+    e1: wp.vec3,
+    e2: wp.vec3,
+    x: PlateVec,
+    q: PlateQuat,
+    v: PlateVec,
+    w: PlateVec,
+    q0: PlateQuat,
+    W: LoopMat,
+    lever: LoopLever,
+    Dinv: LoopMat,
+    B: LoopMat,
+    F: LoopMat,
+    lam: LoopVec,
 ):
-    """One XPBD projection of joint ``j`` between its parent (pose ``xp, qp``) and child
-    (``xc, qc``), ``inv_I*`` their world inverse inertia tensors: the anchors are brought
-    together, then the orientations (hinge: axes aligned; fixed: relative rotation at rest).
+    """One Newton step of one plane's joint rows over the whole loop: solve
+        ``(J W J^T) lam = -C`` and move every plate by ``W J^T lam`` (poses; velocities by that /
+        dt). ``W``, ``lever``, ``Dinv``, ``B``, ``F``, ``lam`` are work space (one fish's, reused
+    every step): ``W[k]`` the inverse mass of the plate at loop position ``k`` in this plane,
+    ``lever[k]`` joint ``k``'s lever terms (:func:`joint_levers`).
 
-    Returns the corrected poses ``xp, qp, xc, qc`` and the velocity corrections
-    ``dvp, dvc, dwp, dwc`` (m/s, rad/s, world): each correction's displacement / dt."""
-    # anchors coincide
-    rp = wp.quat_rotate(qp, m.joint_anchor_parent[j])
-    rc = wp.quat_rotate(qc, m.joint_anchor_child[j])
-    inv_mp = m.plate_inv_mass[m.joint_parent[j]]
-    inv_mc = m.plate_inv_mass[m.joint_child[j]]
-    p, dphip, dphic = positional_correction((xc + rc) - (xp + rp), qp, qc, rp, rc, inv_mp, inv_mc, inv_Ip, inv_Ic)
-    dxc = world_inv_mass_mul(qc, inv_mc, p)
-    dxp = -world_inv_mass_mul(qp, inv_mp, p)
-    xc = xc + dxc
-    xp = xp + dxp
-    qc = turn_by_impulse(qc, dphic)
-    qp = turn_by_impulse(qp, dphip)
-    # orientations
-    dphi = rotation_error(qp, qc, m.joint_type[j], m.joint_rel_rest[j], m.joint_axis_parent[j], m.joint_axis_child[j])
-    dap, dac = angular_correction(dphi, inv_Ip, inv_Ic)
-    qc = turn_by_impulse(qc, dac)
-    qp = turn_by_impulse(qp, dap)
-    # XPBD velocity update v = (x - x_prev) / dt, accumulated correction by correction
-    # (the same in exact arithmetic, but free of the float32 rounding of x / dt)
-    return xp, qp, xc, qc, dxp * inv_dt, dxc * inv_dt, (dphip + dap) * inv_dt, (dphic + dac) * inv_dt
+        ``J W J^T`` is block tridiagonal: diagonal ``D[k] = Ja W_k Ja^T + Jb W_k+1 Jb^T`` and
+        ``A[k, k+1] = B[k] = Jb[k] W_k+1 Ja[k+1]^T`` (joints ``k`` and ``k + 1`` share the plate at
+        position ``k + 1``); a loop's in-plane rows also couple its last joint to its first
+        (``A[last, 0]``), a cyclic system. It is assembled block by block as the elimination runs
+        down the chain ``0 .. mc-1`` (``mc = rows - 1`` if cyclic, else ``rows``), storing only what
+        the back substitution needs: ``Dinv[i]`` (the eliminated diagonal block, inverted),
+        ``B[i]``, ``lam[i]`` (the eliminated right-hand side, then the multiplier) and, if cyclic,
+        ``F[i]`` (row ``i``'s coupling to the last block, which is eliminated as a border: its
+        Schur complement ``S`` is solved last)."""
+    n_loop = m.loop_plate.shape[0]
+    n_joints = m.loop_joint_type.shape[0]
+    # a loop (as many joints as plates) is cyclic in-plane; out of plane its closing joint is
+    # left out (redundant); a chain is a chain in both
+    n_rows = n_joints
+    cyclic = 0
+    if n_joints == n_loop:
+        cyclic = 1
+        if plane == PLANE_OUT:
+            n_rows = n_loop - 1
+            cyclic = 0
+    for k in range(n_loop):
+        i = m.loop_plate[k]
+        W[k] = plane_inv_mass(q0[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], plane, n, e1, e2)
+    for k in range(n_rows):
+        lever[k] = joint_levers(m, k, plane, n, e1, e2, q0)
+    last = n_rows - 1
+    mc = n_rows
+    S = wp.mat33(0.0)
+    s = wp.vec3(0.0)
+    B_last = wp.mat33(0.0)
+    if cyclic != 0:  # the border: the last joint, from position `last` to position 0
+        mc = n_rows - 1
+        sl = row_mask(m, last, plane)
+        Ja, Jb = jacobians(lever[last], plane, sl)
+        S = Ja @ W[last] @ wp.transpose(Ja) + Jb @ W[0] @ wp.transpose(Jb) + wp.diag(wp.vec3(0.0, 0.0, 1.0 - sl))
+        s = -joint_error(m, last, plane, n, e1, e2, x, q)
+        Ja0, Jb0 = jacobians(lever[0], plane, row_mask(m, 0, plane))
+        B_last = Jb @ W[0] @ wp.transpose(Ja0)  # A[last, 0]
+    for i in range(mc):
+        si = row_mask(m, i, plane)
+        Ja, Jb = jacobians(lever[i], plane, si)
+        W_next = W[(i + 1) % n_loop]
+        Di = Ja @ W[i] @ wp.transpose(Ja) + Jb @ W_next @ wp.transpose(Jb) + wp.diag(wp.vec3(0.0, 0.0, 1.0 - si))
+        bi = -joint_error(m, i, plane, n, e1, e2, x, q)
+        Bi = wp.mat33(0.0)
+        if i + 1 < n_rows:
+            Ja_n, Jb_n = jacobians(lever[i + 1], plane, row_mask(m, i + 1, plane))
+            Bi = Jb @ W_next @ wp.transpose(Ja_n)
+        Fi = wp.mat33(0.0)
+        if cyclic != 0:
+            if i == 0:
+                Fi = wp.transpose(B_last)
+            if i == mc - 1:
+                Fi = Fi + Bi  # row mc-1's coupling to the last block
+        if i > 0:
+            G = wp.transpose(B[i - 1]) @ Dinv[i - 1]
+            Di = Di - G @ B[i - 1]
+            bi = bi - G @ lam[i - 1]
+            if cyclic != 0:
+                Fi = Fi - G @ F[i - 1]
+        Dinv[i] = wp.inverse(Di)
+        lam[i] = bi
+        B[i] = Bi
+        if cyclic != 0:
+            F[i] = Fi
+            H = wp.transpose(Fi) @ Dinv[i]
+            S = S - H @ Fi
+            s = s - H @ bi
+    lam_last = wp.vec3(0.0)
+    if cyclic != 0:
+        lam_last = wp.inverse(S) @ s
+        lam[last] = lam_last
+    nxt = wp.vec3(0.0)
+    for r in range(mc):
+        i = mc - 1 - r
+        bi = lam[i]
+        if i < mc - 1:
+            bi = bi - B[i] @ nxt
+        if cyclic != 0:
+            bi = bi - F[i] @ lam_last
+        nxt = Dinv[i] @ bi
+        lam[i] = nxt
+    # every plate moves by W J^T lam: it is plate a of joint k and plate b of joint k - 1
+    for k in range(n_loop):
+        p = wp.vec3(0.0)
+        if k < n_rows:
+            Ja, Jb = jacobians(lever[k], plane, row_mask(m, k, plane))
+            p = wp.transpose(Ja) @ lam[k]
+        kp = (k + n_loop - 1) % n_loop
+        if kp < n_rows:
+            Ja, Jb = jacobians(lever[kp], plane, row_mask(m, kp, plane))
+            p = p + wp.transpose(Jb) @ lam[kp]
+        d = W[k] @ p
+        dx = wp.vec3(0.0)
+        dth = wp.vec3(0.0)
+        if plane == PLANE_IN:
+            dx = e1 * d[0] + e2 * d[1]
+            dth = n * d[2]
+        else:
+            dx = n * d[0]
+            dth = e1 * d[1] + e2 * d[2]
+        i = m.loop_plate[k]
+        x[i] = x[i] + dx
+        q[i] = turn_by_impulse(q[i], dth)
+        v[i] = v[i] + dx * inv_dt
+        w[i] = w[i] + dth * inv_dt
 
 
 @wp.func
-def joint_in_order(k: int, n_joints: int, joint_order: int) -> int:
-    """The joint projected ``k``-th in a pass: ``k`` itself (``JOINT_ORDER_LOOP``), or, for
-    ``JOINT_ORDER_RED_BLACK``, the even joints first (0, 2, 4, ...), then the odd ones."""
-    if joint_order == JOINT_ORDER_RED_BLACK:
-        half = (n_joints + 1) // 2
-        if k < half:
-            return 2 * k
-        return 2 * (k - half) + 1
-    return k
-
-
-@wp.func
-def project_joints(
+def solve_joints(
     m: FishModel,
     iterations: int,
-    joint_order: int,
     dt: float,
     x: PlateVec,
     q: PlateQuat,
     v: PlateVec,
     w: PlateVec,
+    q0: PlateQuat,
+    W: LoopMat,
+    lever: LoopLever,
+    Dinv: LoopMat,
+    B: LoopMat,
+    F: LoopMat,
+    lam: LoopVec,
 ):
-    """``iterations`` Gauss-Seidel passes over the joints of one fish, in ``joint_order``
-    (:func:`joint_in_order`): predicted poses ``x, q`` in, projected ones out; each correction
-    also corrects ``v, w`` by its displacement / dt (the XPBD velocity update).
-
-    The world inverse inertia tensors ``R I^-1 R^T`` are taken at the predicted orientations,
-    once per substep, and held through the passes (the corrections turn a plate by far less
-    than a degree per substep), which saves 14 of the 18 quaternion rotations of a joint. For
-    the same reason the corrections turn the orientations without renormalising them
-    (:func:`.rigid.turn_by_impulse`); they are renormalised once, after the passes."""
+    """``iterations`` Newton steps (each in-plane, then out-of-plane) that bring the predicted
+    poses ``x, q`` of one fish onto its joints, correcting ``v, w`` by the displacement / dt;
+    ``q0`` the orientations at the substep's start (the Jacobians', :func:`joint_jacobians`);
+    ``W``, ``lever``, ``Dinv``, ``B``, ``F``, ``lam`` work space. The plane basis is taken once, at ``q0``; the
+    orientations are renormalised after the steps."""
     inv_dt = 1.0 / dt
-    inv_I_world = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
-    for i in range(m.plate_inv_inertia.shape[0]):
-        inv_I_world[i] = world_inv_inertia(q[i], m.plate_inv_inertia[i])
-    n_joints = m.joint_type.shape[0]
+    n, e1, e2 = plane_basis(m, q0)
+    if m.loop_joint_type.shape[0] == 0:
+        return
     for _it in range(iterations):
-        for k in range(n_joints):
-            j = joint_in_order(k, n_joints, joint_order)
-            par = m.joint_parent[j]
-            chi = m.joint_child[j]
-            xp, qp, xc, qc, dvp, dvc, dwp, dwc = project_joint(
-                m, j, inv_dt, x[par], q[par], x[chi], q[chi], inv_I_world[par], inv_I_world[chi]
-            )
-            x[par] = xp
-            q[par] = qp
-            x[chi] = xc
-            q[chi] = qc
-            v[par] = v[par] + dvp
-            v[chi] = v[chi] + dvc
-            w[par] = w[par] + dwp
-            w[chi] = w[chi] + dwc
-    for i in range(m.plate_inv_inertia.shape[0]):  # renormalise (see above)
+        newton_step(m, PLANE_IN, inv_dt, n, e1, e2, x, q, v, w, q0, W, lever, Dinv, B, F, lam)
+        newton_step(m, PLANE_OUT, inv_dt, n, e1, e2, x, q, v, w, q0, W, lever, Dinv, B, F, lam)
+    for i in range(m.plate_inv_inertia.shape[0]):
         q[i] = wp.normalize(q[i])

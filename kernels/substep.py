@@ -1,4 +1,4 @@
-"""``simulate_fish``: ``substeps`` XPBD substeps of every fish in one launch (threads ``fish_id``).
+"""``simulate_fish``: ``substeps`` substeps of every fish in one launch (threads ``fish_id``).
 
 One thread owns one fish: it loads the fish's plates into fixed-size local arrays
 (``PLATE_CAPACITY``), runs the whole substep loop on them and writes them back once, so that
@@ -13,8 +13,8 @@ A substep of length ``dt``:
 2. explicit loads from the poses at the start of the substep (:func:`.integrate.accumulate_loads`);
 3. velocity update, implicit water drag and the predicted pose of every plate
    (:func:`.integrate.predict_plate`);
-4. ``iterations`` Gauss-Seidel passes of XPBD joint projection with the velocity update
-   (:func:`.joints.project_joints`).
+4. ``iterations`` Newton steps of the direct joint solve over the whole loop, with the
+   velocity update (:func:`.joints.solve_joints`).
 """
 
 import warp as wp
@@ -22,7 +22,7 @@ import warp as wp
 from .drive import drive_rest_length
 from .fish_model import FishModel
 from .integrate import MUSCLE_CAPACITY, PLATE_CAPACITY, accumulate_loads, predict_plate
-from .joints import project_joints
+from .joints import solve_joints
 
 wp.set_module_options({"enable_backward": False})
 
@@ -35,7 +35,6 @@ def simulate_fish(
     dt: float,
     substeps: int,
     iterations: int,
-    joint_order: int,
     # drive in (drive_waveform < 0: no drive, rest lengths from the control)
     drive_waveform: int,
     drive_step: wp.array(dtype=int),
@@ -56,6 +55,14 @@ def simulate_fish(
     fish_id = wp.tid()
     x = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     q = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.quat)
+    q0 = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.quat)  # orientations at the substep's start
+    # work space of the joint solve (kernels/joints.py), one per fish for the whole launch
+    W = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    lever = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec4)
+    Dinv = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    B = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    F = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    lam = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     v = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     w = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     force = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
@@ -92,12 +99,13 @@ def simulate_fish(
                 )
         accumulate_loads(m, rest, x, q, v, w, force, torque)
         for i in range(n_plates):
+            q0[i] = q[i]
             xi, qi, vi, wi = predict_plate(i, m, dt, force[i], torque[i], x[i], q[i], v[i], w[i])
             x[i] = xi
             q[i] = qi
             v[i] = vi
             w[i] = wi
-        project_joints(m, iterations, joint_order, dt, x, q, v, w)
+        solve_joints(m, iterations, dt, x, q, v, w, q0, W, lever, Dinv, B, F, lam)
 
     for i in range(n_plates):
         plate_q_out[fish_id, i] = wp.transform(x[i], q[i])

@@ -136,14 +136,12 @@ def test_a_small_turn_stays_unit_to_float32_and_a_large_one_is_renormalised(devi
     np.testing.assert_allclose(got / norm[:, None], ref, atol=3e-7)
 
 
-@pytest.mark.parametrize("joint_order", ["loop", "red_black"])
-def test_joints_pulled_far_apart_close_again(device, make_scene, joint_order):
-    """A plate turned 1 rad and moved 5 mm off its joints: the square-root-free impulses of
-    ``kernels/joints.py`` close the joints again from far outside the small corrections of a
-    swim, in either order, and the orientations leave the passes as unit quaternions. (The
-    renormalisation of large turns, ``TURN_RENORMALISE``, is not what this pins: without it the
-    joints still close, by another path; the turn test above pins it.)"""
-    scene = make_scene(water={"enabled": False}, drive={"amplitude": 0.0}, solver={"joint_order": joint_order})
+def test_joints_pulled_far_apart_close_again(device, make_scene):
+    """A plate turned 1 rad and moved 5 mm off its joints: the Newton steps of
+    ``kernels/joints.py``, linearised for the small corrections of a swim, still close the
+    joints again from far outside them, and the orientations leave the solve as unit
+    quaternions."""
+    scene = make_scene(water={"enabled": False}, drive={"amplitude": 0.0})
     angle = 1.0  # rad
     model = warpfish.build_model(scene, 1, device)
     state = model.state()
@@ -175,13 +173,11 @@ def test_paper_drive_swings_the_tail_more_than_the_head(device, make_scene):
     assert still.tail_amplitude[0] < 1e-5
 
 
-@pytest.mark.parametrize("joint_order", ["loop", "red_black"])
-def test_halving_dt_changes_distance_by_under_two_percent(device, make_scene, joint_order):
-    """Travelling-wave drive, 5 s: distance swum at dt and dt/2 agree to 2 %, in either
-    Gauss-Seidel order of the joints."""
+def test_halving_dt_changes_distance_by_under_two_percent(device, make_scene):
+    """Travelling-wave drive, 5 s: distance swum at dt and dt/2 agree to 2 %."""
     dists = []
     for dt in (5e-4, 2.5e-4):
-        solver = {"dt": dt, "joint_order": joint_order}
+        solver = {"dt": dt}
         scene = make_scene(solver=solver, drive={"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15})
         model, traj = _swim(scene, device, 5.0, fps=20.0)
         mass = model.plate_mass.numpy()

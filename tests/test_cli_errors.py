@@ -53,7 +53,7 @@ def place(tmp_path_factory):
     (d / "dt.toml").write_text(paper.replace("dt = 0.0005", "dt = 0.1"))
     (d / "seek_dt.toml").write_text(seek_text().replace("dt = 0.001", "dt = 0.1"))
     (d / "stiff.toml").write_text(paper.replace("stiffness = 100.0", "stiffness = 1e12"))
-    (d / "passes.toml").write_text(paper.replace("iterations = 8", "iterations = 1000000000"))
+    (d / "passes.toml").write_text(paper.replace("iterations = 1", "iterations = 1000000000"))
     nine = "plate_widths = [0.060, 0.090, 0.050, 0.030, 0.020, 0.020, 0.020, 0.020, 0.050]"
     (d / "nine.toml").write_text(paper.replace("plate_widths = [0.060, 0.090, 0.050, 0.030, 0.020, 0.050]", nine))
     (d / "a_file").write_text("not a directory")
@@ -135,7 +135,7 @@ def test_simulate_refuses_bad_flags(place, tmp_path, capsys, monkeypatch, extra,
 SCENES = [
     ("dt.toml", ["dt.toml", "[solver] dt", "0.1 s", "stable only for dt < 4.12 ms"]),
     ("stiff.toml", ["[muscles] stiffness", "1e+12 N/m", "cannot be integrated"]),
-    ("passes.toml", ["[solver] iterations", "<= 256"]),
+    ("passes.toml", ["[solver] iterations", "<= 16"]),
     ("nine.toml", ["[body] plate_widths", "9 plates per side", "at most 8"]),
     ("missing.toml", ["missing.toml", "no such scene file"]),
     (".", ["is a directory, not a scene file"]),

@@ -118,8 +118,8 @@ def test_scene_for_device_uses_the_gpu_table_only_on_cuda():
     assert gpu["evolution"]["population"] == scene["gpu"]["population"] == 1024
     assert gpu["evolution"]["trials"] == scene["gpu"]["trials"] == 16
     assert gpu["evolution"]["generations"] == scene["evolution"]["generations"]  # [gpu] generations 0: unchanged
-    assert gpu["solver"]["kernel"] == "lanes" and gpu["solver"]["joint_order"] == "red_black"
-    same = scene_for_device(seek(gpu={"population": 0, "trials": 0, "kernel": "fish"}), "cuda")
+    assert gpu["solver"]["kernel"] == scene["gpu"]["kernel"] == "fish"
+    same = scene_for_device(seek(gpu={"population": 0, "trials": 0}), "cuda")
     assert same["evolution"] == scene["evolution"] and same["solver"] == scene["solver"]
 
 

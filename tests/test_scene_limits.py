@@ -20,7 +20,7 @@ PAPER_WIDTHS = [0.060, 0.090, 0.050, 0.030, 0.020, 0.050]
         ({"body": {"plate_widths": PAPER_WIDTHS + [0.02, 0.02]}}, True, "", ""),
         ({"body": {"plate_widths": PAPER_WIDTHS + [0.02, 0.02, 0.02]}}, False, "[body] plate_widths", "at most 8"),
         ({"solver": {"iterations": MAX_ITERATIONS}}, True, "", ""),
-        ({"solver": {"iterations": MAX_ITERATIONS + 1}}, False, "[solver] iterations", "<= 256"),
+        ({"solver": {"iterations": MAX_ITERATIONS + 1}}, False, "[solver] iterations", "<= 16"),
         ({"solver": {"iterations": 1_000_000_000}}, False, "[solver] iterations", "no longer close"),
         ({"water": {"quadrature": [MAX_QUADRATURE, 1]}}, True, "", ""),
         ({"water": {"quadrature": [MAX_QUADRATURE + 1, 2]}}, False, "[water] quadrature", "1..16"),

@@ -95,9 +95,17 @@ def swimming_frame(traj: Trajectory, sel: np.ndarray) -> tuple[np.ndarray, np.nd
     return path, vel, head, lateral
 
 
+STILL = 1.0e-6
+"""m: the peak-to-peak swing below which a tail does not beat (a still fish's tail moves by
+float32 rounding, ~1e-9 m; the slowest beat of any scene swings by millimetres)."""
+
+
 def _frequency(t: np.ndarray, y: np.ndarray) -> float:
-    """Frequency (Hz) of ``y(t)`` from its upward zero crossings about the mean (0 if < 2)."""
+    """Frequency (Hz) of ``y(t)`` (m) from its upward zero crossings about the mean (0 if < 2,
+    or if ``y`` swings by less than ``STILL`` peak to peak: rounding noise, not a beat)."""
     y = y - y.mean()
+    if np.ptp(y) < STILL:
+        return 0.0
     i = np.where((y[:-1] < 0) & (y[1:] >= 0))[0]
     if len(i) < 2:
         return 0.0

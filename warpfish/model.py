@@ -152,6 +152,24 @@ class Model:
     body_length: float = 0.0
 
     @functools.cached_property
+    def joint_loop(self):
+        """The joints walked round the fish's loop (:class:`warpfish.joint_loop.JointLoop`), the
+        layout of the direct joint solve; ``ValueError`` if the joints are not one loop with
+        parallel axes."""
+        from .joint_loop import joint_loop
+
+        return joint_loop(
+            self.joint_parent.numpy(),
+            self.joint_child.numpy(),
+            self.joint_type.numpy(),
+            self.joint_anchor_parent.numpy().astype(np.float64),
+            self.joint_anchor_child.numpy().astype(np.float64),
+            self.joint_rel_rest.numpy().astype(np.float64),
+            self.joint_axis_parent.numpy().astype(np.float64),
+            np.asarray(self.plate_rest, dtype=np.float64)[:, 3:],
+        )
+
+    @functools.cached_property
     def kernel_model(self):
         """The :class:`warpfish.kernels.fish_model.FishModel` struct the kernels read (built on
         first use; the body's mass and inertia, added mass included, as ``plate_inv_mass``,
@@ -159,8 +177,21 @@ class Model:
         from warpfish.kernels.fish_model import FishModel
 
         k = FishModel()
+        loop = self.joint_loop
+        loop_arrays = {
+            "loop_plate": (loop.plate, int),
+            "loop_joint_type": (loop.joint_type, int),
+            "loop_anchor_a": (loop.anchor_a, wp.vec3),
+            "loop_anchor_b": (loop.anchor_b, wp.vec3),
+            "loop_rel_rest": (loop.rel_rest, wp.quat),
+            "plate_axis": (loop.plate_axis, wp.vec3),
+        }
         for name in FishModel.vars:
-            if name in ("plate_inv_mass", "plate_inertia", "plate_inv_inertia"):
+            if name in loop_arrays:
+                data, dtype = loop_arrays[name]
+                np_dtype = np.int32 if dtype is int else np.float32
+                setattr(k, name, wp.array(data.astype(np_dtype), dtype=dtype, device=self.device))
+            elif name in ("plate_inv_mass", "plate_inertia", "plate_inv_inertia"):
                 setattr(k, name, getattr(self, name.replace("plate_", "plate_body_")))
             elif name in ("gravity", "water_current"):
                 setattr(k, name, wp.vec3(*getattr(self, name)))

@@ -33,29 +33,24 @@ class SceneError(ValueError):
 
 _REQUIRED = object()
 
-JOINT_ORDERS = ("loop", "red_black")
-"""``[solver] joint_order``: Gauss-Seidel order of a joint pass, ``loop`` (joint 0, 1, 2, ...
-round the fish's loop) or ``red_black`` (the even joints, then the odd ones); see
-:mod:`warpfish.kernels.joints`."""
 FLOAT32_REACH = 64.0
 """m: the farthest any coordinate of a fish's start may lie from the origin (``[fish]
 position`` and ``spacing``; checked by :func:`warpfish.fish.fish_origins`). Positions are
 float32, whose resolution at 64 m is 7.6 um, a sixth of the joints' separation at the default
 accuracy (~0.05 mm); 65,536 fish 0.5 m apart would put the last one 33 km out, where float32
 resolves 4 mm and the body falls apart."""
-MAX_ITERATIONS = 256
-"""``[solver] iterations``: the most joint passes per substep. On the paper's fish (dt 0.5 ms,
-travelling-wave drive, 0.5 s) the largest joint separation falls from 45 um at 8 passes to
-0.18 um at 128, then grows again as float32 rounding accumulates (0.78 um at 512, 3.4 um at
-2048) while the cost grows with every pass: beyond 256 a pass buys nothing."""
+MAX_ITERATIONS = 16
+"""``[solver] iterations``: the most Newton steps of the joint solve per substep. One step
+leaves an error of second order in the predict step's drift (far below float32's resolution of
+the plates' positions at the default dt); more only help a scene that starts far from closed
+joints."""
 MAX_QUADRATURE = 16
 """``[water] quadrature``: the most Gauss-Legendre points per axis (exact for polynomials of
 degree 31; every point is evaluated for every plate at every substep)."""
 FITNESS_KINDS = ("final", "closest", "mean")
 """``[evolution] fitness``: the distance a trial is scored by (see :mod:`warpfish.evaluate`)."""
-SOLVER_KERNELS = ("fish", "lanes")
-"""``[solver] kernel``: ``fish``, one thread per fish; ``lanes``, a block of threads per 16 fish
-(red-black order only); see :mod:`warpfish.solver`."""
+SOLVER_KERNELS = ("fish",)
+"""``[solver] kernel``: ``fish``, one thread per fish (see :mod:`warpfish.solver`)."""
 
 
 @dataclass(frozen=True)
@@ -102,7 +97,7 @@ def _at_least_two(v: Any) -> str | None:
 def _iterations(v: Any) -> str | None:
     if v < 1:
         return "must be >= 1"
-    return None if v <= MAX_ITERATIONS else f"must be <= {MAX_ITERATIONS} (more passes no longer close the joints)"
+    return None if v <= MAX_ITERATIONS else f"must be <= {MAX_ITERATIONS} (more steps no longer close the joints)"
 
 
 def _quadrature(v: Any) -> str | None:
@@ -204,22 +199,18 @@ SCHEMA: dict[str, dict[str, Field]] = {
             _pos,
         ),
         "iterations": Field(
-            "int", 8, "-", f"XPBD Gauss-Seidel passes over the joints per substep (1..{MAX_ITERATIONS})", _iterations
-        ),
-        "joint_order": Field(
-            "str",
-            "loop",
+            "int",
+            1,
             "-",
-            "order of the joints in a pass: loop (round the fish's loop) or red_black (even joints, then odd; "
-            "the same convergence in dt, and each half-pass runs in parallel under kernel lanes)",
-            choices=JOINT_ORDERS,
+            f"Newton steps of the direct joint solve per substep (1..{MAX_ITERATIONS}); one closes the joints "
+            "to float32 rounding at the default dt",
+            _iterations,
         ),
         "kernel": Field(
             "str",
             "fish",
             "-",
-            "fish (one thread per fish) or lanes (a block of threads per 16 fish, plates in shared memory; "
-            "needs joint_order red_black); the result does not depend on it",
+            "the solver kernel: fish (one thread per fish, its plates in registers / local memory)",
             choices=SOLVER_KERNELS,
         ),
     },
@@ -392,9 +383,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "generations": Field("int", 0, "-", "generations on a GPU (0 = as [evolution])", _nonneg),
         "kernel": Field(
             "str",
-            "lanes",
+            "fish",
             "-",
-            "[solver] kernel on a GPU (lanes also sets joint_order red_black)",
+            "[solver] kernel on a GPU",
             choices=SOLVER_KERNELS,
         ),
     },
@@ -442,7 +433,7 @@ class Scene:
 
     def replace(self, section: str, **values: Any) -> Scene:
         """A copy with ``[section]`` keys set to ``values``, validated like a file (its path
-        says what changed, e.g. ``fukumoto2009.toml ([solver] kernel = 'lanes')``)."""
+        says what changed, e.g. ``fukumoto2009.toml ([solver] dt = 0.00025)``)."""
         data = copy.deepcopy(self.values)
         data[section].update(values)
         changes = ", ".join(f"{k} = {v!r}" for k, v in values.items())
@@ -562,9 +553,6 @@ def _cross_checks(scene: Scene) -> None:
         raise scene.error(
             "body", "plate_widths", f"{n} plates per side; the solver holds at most {PLATE_CAPACITY // 2} per side"
         )
-    solver = scene["solver"]
-    if solver["kernel"] == "lanes" and solver["joint_order"] != "red_black":
-        raise scene.error("solver", "kernel", f'lanes needs joint_order = "red_black", got {solver["joint_order"]!r}')
     from .stability import check_springs
 
     check_springs(scene)
