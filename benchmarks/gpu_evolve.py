@@ -53,10 +53,10 @@ def main() -> None:
     rows = res.log
     evo_wall = sum(r["wall_s"] for r in rows)
     steps = [r["fish_steps_per_s"] for r in rows[1:]] or [rows[0]["fish_steps_per_s"]]
-    K = scene["evolution"]["trials"]
-    e = scene["evolution"]
+    K = scene.evolution.trials
+    e = scene.evolution
     print(f"{datetime.date.today().isoformat()}, {wp.get_device(args.device).name}, scene {scene.path}, "
-          f"strategy {e['strategy']}")  # fmt: skip
+          f"strategy {e.strategy}")  # fmt: skip
     print("| population x trials | generations | wall (s), total / generations | generations/hour | "
           "fish-substeps/s (median) | median fitness first -> last | champion (validation) | "
           "held-out success |")  # fmt: skip

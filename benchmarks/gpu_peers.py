@@ -98,9 +98,9 @@ def main() -> None:
     evo = scene_for_kernel(warpfish.load_scene("light_seek.toml"), args.kernel)
     print(version_line(device))
     print(
-        f"kernel {args.kernel}; open-loop: {body.path}, dt {body['solver']['dt'] * 1e3:g} ms, "
-        f"{body['solver']['iterations']} passes; "
-        f"brain: {evo.path}, dt {evo['solver']['dt'] * 1e3:g} ms, {evo['solver']['iterations']} passes"
+        f"kernel {args.kernel}; open-loop: {body.path}, dt {body.solver.dt * 1e3:g} ms, "
+        f"{body.solver.iterations} passes; "
+        f"brain: {evo.path}, dt {evo.solver.dt * 1e3:g} ms, {evo.solver.iterations} passes"
     )
     print("| fish | warpfish open-loop fish-substeps/s | warpfish brain fish-substeps/s | MuJoCo Warp fish-steps/s "
           "| x per step | x per simulated s |")  # fmt: skip
@@ -113,7 +113,7 @@ def main() -> None:
             row += " - | - | - |"
         else:
             mj = mujoco_warp_rate(body, n, device, args.seconds)
-            row += f" {mj:,.0f} | {ol / mj:.1f} | {ol * body['solver']['dt'] / (mj * 0.001):.1f} |"
+            row += f" {mj:,.0f} | {ol / mj:.1f} | {ol * body.solver.dt / (mj * 0.001):.1f} |"
         print(row, flush=True)
     if args.million:
         per_fish, rate = million(body, device, args.block)

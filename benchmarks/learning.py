@@ -89,7 +89,7 @@ def curve(run: dict, device: str, every: int) -> tuple[list[int], list[float]]:
 def baselines(scene, device: str, n_random: int) -> dict:
     """The three baselines on the held-out lights (see the module doc)."""
     ctrl = controller_scene(scene)
-    config = BrainConfig.from_scene(ctrl, build_model(ctrl, 1, "cpu"))
+    config = BrainConfig.from_section(ctrl.brain, build_model(ctrl, 1, "cpu"))
     straight, dist = best_straight_gait(scene, device)
     reactive, fit = tune_reactive(scene, device)
     designed = evaluate_held_out(ctrl, np.stack([gait_genome(config, straight), gait_genome(config, reactive)]), device)
@@ -207,9 +207,9 @@ def main() -> None:
             gens, succ = curve(r, args.device, args.curve_every)
             curves.append({"seed": r["seed"], "generations": gens, "success": succ})
         base = baselines(scene, args.device, args.random)
-        e = scene["evolution"]
-        name = (f"{stem}: {e['strategy']}, {e['population']} x {e['trials']}, {e['generations']} generations, "
-                f"fitness {e['fitness']}")  # fmt: skip
+        e = scene.evolution
+        name = (f"{stem}: {e.strategy}, {e.population} x {e.trials}, {e.generations} generations, "
+                f"fitness {e.fitness}")  # fmt: skip
         texts.append(table(name, runs, base, stamp))
         print(texts[-1], "\n", flush=True)
         for r in runs:

@@ -51,7 +51,7 @@ def main() -> None:
     run = OpenLoopRun(warpfish.build_model(body, n, args.device), body)
     ol, ol_shared = per_fish({"model": run.model, "state": run.state, "control": run.control, "drive": run.drive}, n)
     seek = warpfish.load_scene("light_seek.toml")
-    trials = seek["evolution"]["trials"]
+    trials = seek.evolution.trials
     ev = Evaluator(seek, n // trials, trials, args.device)
     objs = {"model": ev.model, "state": ev.state, "initial": ev.initial, "control": ev.control, "brain": ev.brain}
     evo, evo_shared = per_fish(objs, n, trials)

@@ -243,13 +243,13 @@ class Drive:
     @classmethod
     def from_scene(cls, scene: Scene) -> Drive:
         model = warpfish.build_model(scene, 1, "cpu")
-        d = scene["drive"]
+        d = scene.drive
         return cls(
             natural_length=model.muscle_natural_length.numpy().astype(np.float64),
-            signed_amplitude=float(d["amplitude"]) * model.muscle_sign.numpy().astype(np.float64),
-            lag=float(d["phase_lag"]) * model.muscle_pair.numpy().astype(np.float64),
-            omega=2.0 * np.pi * float(d["frequency"]),
-            square=d["waveform"] == "square",
+            signed_amplitude=float(d.amplitude) * model.muscle_sign.numpy().astype(np.float64),
+            lag=float(d.phase_lag) * model.muscle_pair.numpy().astype(np.float64),
+            omega=2.0 * np.pi * float(d.frequency),
+            square=d.waveform == "square",
         )
 
     def lengths(self, t: float) -> np.ndarray:

@@ -50,11 +50,11 @@ def main() -> None:
     scene = warpfish.load_scene(args.scene)
     sizes = {key: getattr(args, key) for key in ("population", "trials") if getattr(args, key) is not None}
     scene = scene.replace("evolution", **sizes) if sizes else scene
-    e = scene["evolution"]
+    e = scene.evolution
     name = wp.get_device(args.device).name if args.device.startswith("cuda") else "CPU"
     print(f"warpfish {warpfish.__version__}, {datetime.date.today().isoformat()}, device {args.device} ({name}), "
-          f"{'Ray actors' if args.ray else 'local processes'}; {scene.path}: population {e['population']} x "
-          f"{e['trials']} trials, {e['episode_seconds']:g} s episodes")  # fmt: skip
+          f"{'Ray actors' if args.ray else 'local processes'}; {scene.path}: population {e.population} x "
+          f"{e.trials} trials, {e.episode_seconds:g} s episodes")  # fmt: skip
     print("| workers | generations/hour | speed-up | parallel efficiency |")
     print("| ---: | ---: | ---: | ---: |")
     base, champion = None, None

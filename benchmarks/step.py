@@ -116,7 +116,7 @@ def main() -> None:
 
     init_warp()
     scene = _scene(args.scene, args.iterations, args.kernel)
-    dt = scene["solver"]["dt"]
+    dt = scene.solver.dt
     mj_dt = 0.001
     mj_rate = None
     if not args.no_mujoco:
@@ -147,8 +147,8 @@ def main() -> None:
     )
     print(
         f"device: {args.device} = {device_name(args.device)}; scene {scene.path}, dt {dt * 1e3:g} ms, "
-        f"{scene['solver']['iterations']} Newton step(s) of the direct joint solve, "
-        f"kernel {scene['solver']['kernel']}; best of {max(args.rounds, 1)} alternating rounds"
+        f"{scene.solver.iterations} Newton step(s) of the direct joint solve, "
+        f"kernel {scene.solver.kernel}; best of {max(args.rounds, 1)} alternating rounds"
     )
     mj = max(mj_rounds) if mj_rounds else None
     if mj is not None:

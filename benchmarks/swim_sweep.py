@@ -36,7 +36,7 @@ def main() -> None:
         amplitude=args.amplitude, fps=50.0,
     )  # fmt: skip
     s = warpfish.summarize(traj, model)
-    amp = scene["drive"]["amplitude"] if args.amplitude is None else args.amplitude
+    amp = scene.drive.amplitude if args.amplitude is None else args.amplitude
     print(
         f"{datetime.date.today().isoformat()}, device {args.device}, {args.drive} drive, alpha {amp}, "
         f"{args.seconds:g} s (figures over the last half); body length {model.body_length * 1000:.1f} mm"

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 
 import numpy as np
 
@@ -54,10 +53,10 @@ def main() -> None:
     init_warp()
     base = warpfish.load_scene(args.scene)
     f, lag = np.meshgrid(args.frequencies, args.lags, indexing="ij")
-    amp = base["drive"]["amplitude"]
+    amp = base.drive.amplitude
     print(
         f"{datetime.date.today().isoformat()}, device {args.device}, sine drive, alpha {amp}, {args.seconds:g} s "
-        f"(figures over the last half); added-mass coefficient {base['water']['added_mass_coefficient']}"
+        f"(figures over the last half); added-mass coefficient {base.water.added_mass_coefficient}"
     )
     print("| regime | drive f (Hz) | lag (rad) | U (BL/s) | tail-beat f (Hz) | A tail (BL, p-p) | St | stride (BL) "
           "| CoT (J/(kg m)) |")  # fmt: skip
@@ -73,10 +72,11 @@ def main() -> None:
         for i, (fi, li) in enumerate(zip(f.ravel(), lag.ravel(), strict=True)):
             print(row(name, f"{fi:g}", f"{li:g}", k, i))
     for run_dir in args.champions:
-        from warpfish.evolve import replay_champion
+        from warpfish.evolve import champion_held_out
 
-        traj, _ = replay_champion(run_dir, args.device)  # in the water it evolved in
-        added = json.loads(traj.scene_json)["water"]["added_mass"]
+        run_scene, held = champion_held_out(run_dir, args.device)  # in the water it evolved in
+        traj = held.trajectory(0)
+        added = run_scene.water.added_mass
         k = analyze(traj)
         med = {n: float(np.nanmedian(getattr(k, n))) for n in ("speed_bl", "frequency", "amplitude_bl", "strouhal")}
         name = "reactive (added mass)" if added else "resistive (paper)"

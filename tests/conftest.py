@@ -22,8 +22,8 @@ def device(request) -> str:
 
 @pytest.fixture(scope="session")
 def paper_raw() -> dict:
-    """The raw tables of the installed ``fukumoto2009.toml``."""
-    return load_scene("fukumoto2009.toml").raw
+    """The tables of the installed ``fukumoto2009.toml`` (plain form, every key)."""
+    return load_scene("fukumoto2009.toml").to_dict()
 
 
 @pytest.fixture

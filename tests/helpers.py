@@ -6,6 +6,7 @@ import numpy as np
 import warp as wp
 
 from warpfish import Model, ModelBuilder, XPBDSolver
+from warpfish.scene import WaterSection
 
 
 def plate_model(
@@ -16,10 +17,8 @@ def plate_model(
     water: dict | None = None,
     gravity=(0.0, 0.0, 0.0),
 ) -> Model:
-    """One free plate at the origin; ``water`` overrides the builder's water table."""
-    b = ModelBuilder(gravity=gravity)
-    if water:
-        b.water.update(water)
+    """One free plate at the origin; ``water``: the ``[water]`` keys that differ from the defaults."""
+    b = ModelBuilder(gravity=gravity, water=WaterSection(**(water or {})))
     b.add_plate("P", size, density, np.zeros(3), np.asarray(quat, float))
     return b.finalize(device, 1)
 

@@ -85,7 +85,7 @@ def test_fish_100x_lighter_than_its_added_mass_loses_energy_steadily(device, mak
     run_ = OpenLoopRun(model, scene)
     run_.advance(int(0.5 / run_.dt))  # 0.5 s of drive puts energy in
     state = run_.state
-    dt, it = scene["solver"]["dt"], scene["solver"]["iterations"]
+    dt, it = scene.solver.dt, scene.solver.iterations
 
     def energy(s) -> float:
         q = s.plate_q.numpy().astype(np.float64)[0]

@@ -13,6 +13,7 @@ from warpfish.analysis import joint_errors, summarize
 from warpfish.drive import OpenLoopDrive
 from warpfish.geometry import quat_mul, quat_rotate
 from warpfish.kernels.rigid import TURN_RENORMALISE, turn_by_impulse
+from warpfish.scene import WaterSection
 
 NO_WATER = {"enabled": False}
 NO_GRAVITY = {"gravity": [0.0, 0.0, 0.0]}
@@ -20,8 +21,7 @@ NO_GRAVITY = {"gravity": [0.0, 0.0, 0.0]}
 
 def test_two_plates_on_a_spring_oscillate_at_the_analytic_frequency(device):
     """omega = sqrt(k / mu), mu = m1 m2 / (m1 + m2); no water, no gravity, no damping."""
-    b = ModelBuilder(gravity=(0.0, 0.0, 0.0))
-    b.water["enabled"] = False
+    b = ModelBuilder(gravity=(0.0, 0.0, 0.0), water=WaterSection(enabled=False))
     ident = np.array([0.0, 0.0, 0.0, 1.0])
     a = b.add_plate("A", (0.06, 0.005, 0.1), 1000.0, np.array([0.0, 0.0, 0.0]), ident)
     c = b.add_plate("B", (0.09, 0.005, 0.1), 1000.0, np.array([0.0, 0.1, 0.0]), ident)
@@ -78,7 +78,7 @@ def test_free_fish_conserves_momentum(device, make_scene):
     v[[4, 5, 10, 11], 1] += 0.2
     set_velocity(state, v=v[None], w=np.tile(w0, (1, len(x), 1)))
     P0, L0 = _momenta(model, state)
-    state = run(model, state, 2.0, scene["solver"]["dt"], iterations=scene["solver"]["iterations"])
+    state = run(model, state, 2.0, scene.solver.dt, iterations=scene.solver.iterations)
     P1, L1 = _momenta(model, state)
     assert np.isfinite(P1).all()
     np.testing.assert_allclose(P1, P0, atol=1e-4 * np.linalg.norm(P0))
@@ -153,7 +153,7 @@ def test_joints_pulled_far_apart_close_again(device, make_scene):
     before = joint_errors(model, X[None, 0, :, :3], X[None, 0, :, 3:]).max()
     solver = XPBDSolver.from_scene(model, scene)
     out = model.state()
-    solver.simulate(state, out, model.control(), scene["solver"]["dt"], 20)
+    solver.simulate(state, out, model.control(), scene.solver.dt, 20)
     Y = out.plate_q.numpy().astype(np.float64)
     after = joint_errors(model, Y[None, 0, :, :3], Y[None, 0, :, 3:]).max()
     assert before > 5e-3
@@ -218,12 +218,12 @@ def test_one_launch_of_n_substeps_equals_n_single_substeps(device, make_scene):
     the drive's formula (a numpy reference) gives them."""
     scene = make_scene(drive={"waveform": "sine", "phase_lag": 0.8, "frequency": 3.0})
     model = warpfish.build_model(scene, 3, device)
-    d = scene["drive"]
-    dt, n = scene["solver"]["dt"], 40
-    solver = XPBDSolver(model, scene["solver"]["iterations"])
+    d = scene.drive
+    dt, n = scene.solver.dt, 40
+    solver = XPBDSolver(model, scene.solver.iterations)
 
     def drive():
-        return OpenLoopDrive(model, "sine", d["frequency"], d["amplitude"], 0.8, dt)
+        return OpenLoopDrive(model, "sine", d.frequency, d.amplitude, 0.8, dt)
 
     fused, fused_drive, fused_control = model.state(), drive(), model.control()
     solver.simulate(fused, fused, fused_control, dt, n, fused_drive)
@@ -238,8 +238,8 @@ def test_one_launch_of_n_substeps_equals_n_single_substeps(device, make_scene):
     assert np.abs(fused.plate_q.numpy() - model.state().plate_q.numpy()).max() > 1e-4  # it moved
     # L0 (1 + alpha sign sin(2 pi f t - lag k)) at the last substep, t = (n - 1) dt
     t = (n - 1) * dt
-    u = np.sin(2 * np.pi * d["frequency"] * t - 0.8 * model.muscle_pair.numpy())
-    expected = model.muscle_natural_length.numpy() * (1 + d["amplitude"] * model.muscle_sign.numpy() * u)
+    u = np.sin(2 * np.pi * d.frequency * t - 0.8 * model.muscle_pair.numpy())
+    expected = model.muscle_natural_length.numpy() * (1 + d.amplitude * model.muscle_sign.numpy() * u)
     np.testing.assert_allclose(fused_control.muscle_rest_length.numpy(), np.tile(expected, (3, 1)), rtol=1e-5)
     np.testing.assert_array_equal(fused_control.muscle_rest_length.numpy(), control.muscle_rest_length.numpy())
 
@@ -251,11 +251,11 @@ def test_launch_shape_leaves_the_state_unchanged(make_scene):
     time. (On the CPU both settings are ignored, so there is nothing to test there.)"""
     scene = make_scene(drive={"waveform": "sine", "frequency": 3.0}, fish={"spacing": 0.2})  # 300 fish within 64 m
     model = warpfish.build_model(scene, 300, "cuda:0")
-    d, dt = scene["drive"], scene["solver"]["dt"]
+    d, dt = scene.drive, scene.solver.dt
     finals = []
     for block_dim, max_blocks in ((None, 0), (64, 2)):
-        solver = XPBDSolver(model, scene["solver"]["iterations"], block_dim=block_dim, max_blocks=max_blocks)
-        state, drive = model.state(), OpenLoopDrive(model, "sine", d["frequency"], d["amplitude"], d["phase_lag"], dt)
+        solver = XPBDSolver(model, scene.solver.iterations, block_dim=block_dim, max_blocks=max_blocks)
+        state, drive = model.state(), OpenLoopDrive(model, "sine", d.frequency, d.amplitude, d.phase_lag, dt)
         solver.simulate(state, state, model.control(), dt, 20, drive)
         finals.append(state.plate_q.numpy())
     assert np.abs(finals[0] - model.state().plate_q.numpy()).max() > 1e-6  # it moved

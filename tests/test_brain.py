@@ -17,8 +17,7 @@ def seek(make_scene):
     def make(**tables):
         """light_seek.toml with a hidden layer and hinge proprioception (every input and layer
         kind of the kernel in use; the shipped scene has neither), then ``tables``."""
-        base = warpfish.load_scene("light_seek.toml").raw
-        merged = {k: dict(v) for k, v in base.items()}
+        merged = warpfish.load_scene("light_seek.toml").to_dict()
         merged["brain"].update(hidden=[12], proprioception="hinges")
         for t, v in tables.items():
             merged.setdefault(t, {}).update(v)
@@ -31,12 +30,12 @@ def _placed(scene, device, yaws):
     """Fish at the origin's depth with the given headings (rad); returns model, eyes [F, 3], headings."""
     n = len(yaws)
     origins = np.zeros((n, 7))
-    origins[:, :3] = scene["fish"]["position"]
+    origins[:, :3] = scene.fish.position
     origins[:, 5] = np.sin(np.asarray(yaws) / 2)
     origins[:, 6] = np.cos(np.asarray(yaws) / 2)
     model = fish_builder(scene).finalize(device, n, origins)
     heading = np.stack([np.cos(yaws), np.sin(yaws), np.zeros(n)], axis=1)
-    eye = np.asarray(scene["fish"]["position"]) - heading * scene["sensor"]["eye_offset"]
+    eye = np.asarray(scene.fish.position) - heading * scene.sensor.eye_offset
     return model, eye, heading
 
 
@@ -52,7 +51,7 @@ def test_photosensor_reads_analytic_distance_bearing_elevation(device, seek):
         np.cos(elev)[:, None] * (np.cos(bearing)[:, None] * heading + np.sin(bearing)[:, None] * left)
         + np.sin(elev)[:, None] * np.array([0.0, 0.0, 1.0])
     )
-    brain = Brain(scene, model, 1)
+    brain = Brain(scene.brain, scene.sensor, model, 1)
     brain.reset(eye + d, np.zeros(len(yaws)))
     brain.apply(model.state(), model.control())
     x = brain.inputs()
@@ -61,7 +60,7 @@ def test_photosensor_reads_analytic_distance_bearing_elevation(device, seek):
     np.testing.assert_allclose(x[:, 0], intensity, atol=1e-5)
     np.testing.assert_allclose(x[:, 1], seen * bearing / np.pi, atol=1e-5)
     np.testing.assert_allclose(x[:, 2], seen * elev / (np.pi / 2), atol=1e-5)
-    np.testing.assert_allclose(x[:, 3], seen * dist / scene["sensor"]["distance_scale"], atol=1e-5)
+    np.testing.assert_allclose(x[:, 3], seen * dist / scene.sensor.distance_scale, atol=1e-5)
     np.testing.assert_allclose(brain.distance.numpy(), dist, atol=1e-5)  # distance is known even unseen
     np.testing.assert_allclose(x[:, 4:14], 0.0, atol=1e-5)  # straight body: hinge angles 0
 
@@ -85,7 +84,7 @@ def test_kernel_network_matches_numpy(device, seek, brain_table):
     model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), n, device)
     run = OpenLoopRun(model, scene, waveform="sine", frequency=2.0, phase_lag=0.8, amplitude=0.2)
     run.advance(150)  # a bent body: the hinge and muscle inputs are not zero
-    brain = Brain(scene, model, 1)
+    brain = Brain(scene.brain, scene.sensor, model, 1)
     cfg = brain.config
     genomes = _random_genomes(cfg, n)
     brain.set_genomes(genomes)
@@ -109,7 +108,7 @@ def test_kernel_network_matches_numpy(device, seek, brain_table):
 def test_sensor_noise_is_seeded(seek):
     scene = seek(sensor={"noise": 0.1})
     model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), 3, "cpu")
-    brain = Brain(scene, model, 1)
+    brain = Brain(scene.brain, scene.sensor, model, 1)
     eye, _ = eye_at_rest(scene)
     reads = []
     for seeds in ([5, 5, 6], [5, 5, 6]):
@@ -124,7 +123,7 @@ def test_sensor_noise_is_seeded(seek):
 def test_bad_genomes_are_refused(seek):
     scene = seek()
     model = warpfish.build_model(scene, 2, "cpu")
-    brain = Brain(scene, model, 1)
+    brain = Brain(scene.brain, scene.sensor, model, 1)
     G = brain.config.genome_size
     assert G == 16 * 12 + 12 + 12 * 4 + 4 + 1  # documented layout: W0, b0, W1, b1, clock gene
     with pytest.raises(GenomeError, match=f"length {G - 1} does not match"):

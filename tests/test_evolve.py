@@ -16,7 +16,8 @@ from helpers import wait_for_generation
 import warpfish
 from warpfish.checkpoint import CheckpointError, load_checkpoint, load_genome
 from warpfish.evaluate import Evaluator, fish_seeds, fitness_from, trial_lights
-from warpfish.evolve import evolve, make_scene_strategy, select_champion
+from warpfish.evolve import evolve, select_champion
+from warpfish.strategies import from_section
 from warpfish.workers import GenerationEvaluator
 
 TINY = {"population": 8, "generations": 6, "trials": 1, "episode_seconds": 0.6, "workers": 1}
@@ -48,11 +49,10 @@ def test_evolution_beats_random_search_of_the_same_budget(tmp_path):
     path.write_text(path.read_text().replace("dt = 0.001", "dt = 0.002").replace("iterations = 8", "iterations = 4"))
     scene = warpfish.load_scene(path)
     res = evolve(scene, tmp_path / "run", progress=False, movie=False)
-    strategy = make_scene_strategy(scene, res.best_genome.shape[0])
+    strategy = from_section(scene.evolution, res.best_genome.shape[0])
     rng = np.random.default_rng(123)
     batches = [strategy.ask()] + [
-        rng.normal(0.0, scene["evolution"]["sigma"], (P, res.best_genome.shape[0])).astype(np.float32)
-        for _ in range(G - 1)
+        rng.normal(0.0, scene.evolution.sigma, (P, res.best_genome.shape[0])).astype(np.float32) for _ in range(G - 1)
     ]
     with GenerationEvaluator(scene, P, K, "cpu", workers=2) as gen_eval:
         fit = [fitness_from(gen_eval.evaluate(x, trial_lights(scene, 1, g, K), 1, g).result, K)[0]
@@ -152,9 +152,9 @@ def test_unstable_fish_gets_the_worst_fitness_and_harms_no_other(tmp_path):
     assert fit[2] == -np.inf and np.isfinite(fit[[0, 1, 3]]).all()
     keep = [0, 1, 3]
     np.testing.assert_array_equal(broken.final_distance[keep], clean.final_distance[keep])
-    s = warpfish.evolve.make_scene_strategy(scene, ev.config.genome_size)
+    s = from_section(scene.evolution, ev.config.genome_size)
     s.ask()
-    s.tell(np.concatenate([fit, fit])[: scene["evolution"]["population"]])
+    s.tell(np.concatenate([fit, fit])[: scene.evolution.population])
     assert np.isfinite(s.best_fitness)
 
 

@@ -72,3 +72,36 @@ def test_two_evolutions_into_one_directory(tmp_path, capsys, monkeypatch):
     assert rc == 0, capsys.readouterr().err
     assert load_checkpoint(ckpt)["generation"] == done + 1
     assert not (tmp_path / "run" / LOCK_NAME).exists()
+
+
+def test_the_run_directory_locks_and_takes_back_what_a_failed_fresh_run_wrote(tmp_path):
+    """``RunDirectory``: made and locked while held; a fresh run that fails before its first
+    checkpoint leaves nothing (not even the folders it made); once a checkpoint is there, a
+    failure keeps every file."""
+    from warpfish.evolve import RunDirectory, RunState
+    from warpfish.strategies import from_section
+
+    scene = warpfish.load_scene("light_seek.toml")
+    out = tmp_path / "new" / "run"
+    with pytest.raises(KeyboardInterrupt):
+        with RunDirectory(out, fresh=True) as run:
+            run.write_scene(scene)
+            run.write_log([])
+            assert (out / LOCK_NAME).exists() and (out / "scene.json").exists()
+            with pytest.raises(RunLockedError):
+                RunDirectory(out, fresh=True).__enter__()
+            raise KeyboardInterrupt
+    assert not (tmp_path / "new").exists()
+    with pytest.raises(KeyboardInterrupt):
+        with RunDirectory(out, fresh=True) as run:
+            run.write_scene(scene)
+            state = RunState(from_section(scene.evolution, 29))
+            genomes = state.strategy.ask()
+            state.strategy.tell(-(genomes**2).sum(axis=1))  # one generation
+            state.rows.append({"generation": 0})
+            state.history.append(genomes[0])
+            run.write_checkpoint(state, scene)
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in out.iterdir()) == ["checkpoint.npz", "scene.json"]
+    assert json.loads((out / "scene.json").read_text()) == scene.to_dict()
+    assert load_checkpoint(out / "checkpoint.npz")["scene"] == scene.to_dict()

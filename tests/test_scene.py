@@ -25,7 +25,7 @@ def test_every_muscle_is_at_natural_length_in_the_straight_pose():
     pa = pos[a] + warpfish.geometry.quat_rotate(quat[a], model.muscle_anchor_a.numpy().astype(np.float64))
     pb = pos[b] + warpfish.geometry.quat_rotate(quat[b], model.muscle_anchor_b.numpy().astype(np.float64))
     lengths = np.linalg.norm(pb - pa, axis=1)
-    expected = np.repeat(scene["muscles"]["natural_lengths"], 2)
+    expected = np.repeat(scene.muscles.natural_lengths, 2)
     np.testing.assert_allclose(lengths, expected, atol=2e-7)
     # the muscles are crossed: a-b and c-d of a pair intersect in the middle
     assert np.all(np.sign((pa[0::2] - pb[1::2])[:, 1]) != np.sign((pa[1::2] - pb[0::2])[:, 1]))
@@ -66,10 +66,17 @@ natural_lengths = [0.096, 0.061, 0.037, 0.023]
 
 def test_minimal_scene_takes_the_defaults(tmp_path):
     scene = load_scene(_write(tmp_path, BASE))
+    plain = scene.to_dict()
     for table, fields in SCHEMA.items():
         for key, field in fields.items():
             if not field.required:
-                assert scene[table][key] == field.default
+                value = getattr(getattr(scene, table), key)
+                assert value == (_tuples(field.default) if isinstance(field.default, list) else field.default)
+                assert plain[table][key] == field.default
+
+
+def _tuples(v):
+    return tuple(_tuples(x) for x in v) if isinstance(v, list) else v
 
 
 @pytest.mark.parametrize(
@@ -133,11 +140,90 @@ def test_a_batch_beyond_float32_reach_is_refused_and_one_start_is_not():
     scene = load_scene(PAPER)
     with pytest.raises(SceneError, match=r"\[fish\] spacing: 65536 fish 0.5 m apart .* 32,768 m"):
         fish_origins(scene, 65536)
-    last = int(FLOAT32_REACH / scene["fish"]["spacing"]) + 1  # the fish whose start is y = 64 m
+    last = int(FLOAT32_REACH / scene.fish.spacing) + 1  # the fish whose start is y = 64 m
     assert fish_origins(scene, last)[-1, 1] == FLOAT32_REACH
     with pytest.raises(SceneError, match=r"\[fish\] spacing"):
         warpfish.build_model(scene, last + 1, "cpu")
     with pytest.raises(SceneError, match=r"\[fish\] position: 100 m from the origin"):
         fish_origins(scene.replace("fish", position=[100.0, 0.0, -1.0]), 1)
     one_start = fish_origins(scene.replace("fish", spacing=0.0), 65536)
-    np.testing.assert_array_equal(one_start[:, :3], np.broadcast_to(scene["fish"]["position"], (65536, 3)))
+    np.testing.assert_array_equal(one_start[:, :3], np.broadcast_to(scene.fish.position, (65536, 3)))
+
+
+def test_sections_are_typed_frozen_and_made_from_the_schema():
+    """Every table is a frozen dataclass made from SCHEMA: its keys are the schema's, lists are
+    tuples, a value cannot be changed, and a section built directly is checked like a file's."""
+    import dataclasses
+
+    from warpfish.scene import SECTIONS, Field, SolverSection, WaterSection, _section_class
+
+    scene = load_scene(PAPER)
+    for table, cls in SECTIONS.items():
+        section = getattr(scene, table)
+        assert isinstance(section, cls) and [f.name for f in dataclasses.fields(cls)] == list(SCHEMA[table])
+    assert scene.solver.dt == 0.0005 and scene.water.density == 1000.0 and scene.evolution.population == 48
+    assert scene.water.quadrature == (4, 2) and isinstance(scene.body.plate_widths, tuple)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        scene.solver.dt = 1.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        scene.solver = SolverSection()
+    assert WaterSection().to_dict() == {k: f.default for k, f in SCHEMA["water"].items()}  # the schema's defaults
+    with pytest.raises(SceneError, match=r"^\[water\] density: must be > 0, got -1.0$"):
+        WaterSection(density=-1.0)
+    with pytest.raises(SceneError, match=r"^\[body\] plate_widths: missing \(required, unit m\)$"):
+        SECTIONS["body"]()
+    # a key added to the schema is all a section needs
+    schema = {**SCHEMA["solver"], "relaxation": Field("float", 1.0, "-", "a new key", lambda v: None)}
+    new = _section_class("solver", schema)
+    assert new().relaxation == 1.0 and new(relaxation=2).relaxation == 2.0
+
+
+def test_replace_and_override_check_the_change_and_leave_the_scene_alone():
+    scene = load_scene(PAPER)
+    faster = scene.replace("drive", frequency=3.0)
+    assert faster.drive.frequency == 3.0 and scene.drive.frequency == 2.0
+    assert faster.path == f"{PAPER} ([drive] frequency = 3.0)" and faster.body is scene.body
+    assert scene.replace("drive", frequency=2.0) is scene  # nothing changed: nothing made, nothing checked
+    with pytest.raises(SceneError, match=r"\(\[drive\] frequncy = 3.0\): \[drive\] frequncy: unknown key"):
+        scene.replace("drive", frequncy=3.0)
+    with pytest.raises(SceneError, match=r"^--amplitude 5.0: \[drive\] amplitude: must be in \[0, 1\), got 5.0$"):
+        scene.override("--amplitude", "drive", "amplitude", 5.0)
+    with pytest.raises(SceneError, match=r"^--frequency 1500.0: \[drive\] frequency: .* Nyquist"):
+        scene.override("--frequency", "drive", "frequency", 1500.0)  # the rules across tables too
+    assert warpfish.scene_from_dict(scene.to_dict(), "again") == scene
+
+
+def test_rules_within_a_table_are_checked_when_the_scene_is_read(tmp_path):
+    """The brain's and the evolution's own combinations are refused at load, naming file and key,
+    not when a brain or a strategy is built."""
+    for table, keys, field, words in (
+        ("brain", "hidden = []\nrecurrence = 'elman'", "[brain] recurrence", "needs at least one hidden layer"),
+        ("brain", "clock_frequency = [4.0, 0.5]", "[brain] clock_frequency", "needs low < high"),
+        ("evolution", "strategy = 'openai_es'\npopulation = 47", "[evolution] population", "even population"),
+        ("evolution", "islands = 5", "[evolution] islands", "must divide the population"),
+    ):
+        path = _write(tmp_path, f"{BASE}[{table}]\n{keys}\n")
+        with pytest.raises(SceneError) as info:
+            load_scene(path)
+        assert str(info.value).startswith(f"{path}: {field}: ") and words in str(info.value), info.value
+
+
+def test_a_scene_pickles_as_it_is_and_a_worker_checks_nothing_again(monkeypatch):
+    """Workers receive the scene pickled: unpickling it, and building an evaluator on it (the
+    evolution scene already), runs no scene check."""
+    import pickle
+
+    from warpfish.evaluate import Evaluator, evolution_scene
+
+    scene = evolution_scene(load_scene("light_seek.toml"))
+    assert evolution_scene(scene) is scene
+    sent = pickle.dumps(scene)
+    checks = []
+    monkeypatch.setattr(warpfish.scene, "_cross_checks", lambda s: checks.append(s))
+    received = pickle.loads(sent)
+    assert received == scene and received.path == scene.path
+    ev = Evaluator(received, 2, 1, "cpu")
+    assert checks == [] and ev.scene is received
+    assert not hasattr(ev.brain, "scene") and ev.brain.sensor is received.sensor  # the brain holds its sections
+    warpfish.scene_from_dict(scene.to_dict())
+    assert len(checks) == 1  # a load does check (here, the stand-in)

@@ -3,8 +3,6 @@ rates, seeds and populations; a flag goes through the same check as its key."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
@@ -54,8 +52,8 @@ def test_a_flag_is_checked_as_its_key_and_named(make_scene):
     assert str(from_flag.value) == "--amplitude 5.0: [drive] amplitude: must be in [0, 1), got 5.0"
     assert str(from_file.value).split(": ", 1)[1] == str(from_flag.value).split(": ", 1)[1]  # the same check
     fast = scene.override("--frequency", "drive", "frequency", 3.0)
-    assert fast["drive"]["frequency"] == 3.0 and fast.path == "<test> (--frequency 3.0)"
-    assert scene["drive"]["frequency"] == 2.0  # a copy
+    assert fast.drive.frequency == 3.0 and fast.path == "<test> (--frequency 3.0)"
+    assert scene.drive.frequency == 2.0  # a copy
 
 
 def test_the_api_drive_arrays_follow_the_same_rules(make_scene):
@@ -69,8 +67,8 @@ def test_the_api_drive_arrays_follow_the_same_rules(make_scene):
 
 def test_a_runs_scene_json_loads_as_its_scene(tmp_path):
     scene = load_scene("light_seek.toml")
-    (tmp_path / "scene.json").write_text(json.dumps(scene.values, indent=1))
-    assert load_scene(tmp_path / "scene.json").values == scene.values
+    (tmp_path / "scene.json").write_text(scene.to_json(indent=1))
+    assert load_scene(tmp_path / "scene.json") == scene
     (tmp_path / "bad.json").write_text("{nope")
     with pytest.raises(SceneError, match="not valid JSON"):
         load_scene(tmp_path / "bad.json")

@@ -13,7 +13,7 @@ from helpers import run, set_velocity
 import warpfish
 from warpfish.analysis import joint_errors
 from warpfish.builder import ModelBuilder
-from warpfish.scene import SceneError
+from warpfish.scene import SceneError, WaterSection
 from warpfish.stability import spring_system
 
 AIR = {"water": {"enabled": False}, "world": {"gravity": [0.0, 0.0, 0.0]}}  # the least damped case
@@ -24,8 +24,7 @@ def test_two_masses_and_a_spring_match_omega_dt_equals_two():
     mu = m1 m2 / (m1 + m2), and symplectic Euler is stable exactly for omega dt < 2; with
     damping c the limit is the root of (omega dt)^2 + 2 (c / mu) dt = 4."""
     for c in (0.0, 0.5):
-        b = ModelBuilder(gravity=(0.0, 0.0, 0.0))
-        b.water["enabled"] = False
+        b = ModelBuilder(gravity=(0.0, 0.0, 0.0), water=WaterSection(enabled=False))
         a = b.add_plate("A", (0.06, 0.005, 0.1), 1000.0, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))
         d = b.add_plate("B", (0.02, 0.005, 0.1), 1000.0, np.array([0.1, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]))
         b.add_muscle(a, np.zeros(3), d, np.array([0.1, 0.0, 0.0]), 100.0, c)
@@ -63,7 +62,7 @@ def _kicked(scene, dt: float, seconds: float = 1.0, builder=None) -> tuple[float
     state = model.state()
     rng = np.random.default_rng(0)
     set_velocity(state, v=rng.uniform(-0.1, 0.1, (1, 12, 3)), w=rng.uniform(-1.0, 1.0, (1, 12, 3)))
-    state = run(model, state, seconds, dt, iterations=scene["solver"]["iterations"])
+    state = run(model, state, seconds, dt, iterations=scene.solver.iterations)
     q = state.plate_q.numpy().astype(np.float64)
     speed = float(np.linalg.norm(state.plate_v.numpy(), axis=-1).max())
     return speed, float(joint_errors(model, q[..., :3], q[..., 3:]).max())

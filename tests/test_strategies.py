@@ -129,3 +129,25 @@ def test_islands_evolve_apart_until_migrants_arrive():
     for i, isl in enumerate(m.islands):
         before = m.islands[i - 1].last_genomes[np.argmax(m.islands[i - 1].last_fitness)]
         assert (isl.parents == before).all(-1).any()
+
+
+def test_parameter_defaults_are_the_schema_s_and_a_scene_sets_them():
+    """One place for each default: the strategies' parameter classes take theirs from the
+    [evolution] table of the schema, and a scene's section fills them."""
+    import dataclasses
+
+    from warpfish.scene import SCHEMA, load_scene
+    from warpfish.strategies import CMAParams, ESParams, GAParams, from_section
+
+    for cls in (GAParams, ESParams, CMAParams):
+        for f in dataclasses.fields(cls):
+            if f.name != "elite":
+                assert f.default == SCHEMA["evolution"][f.name].default, (cls.__name__, f.name)
+    assert ESParams().init_scale == 0.5  # was 0.1 against the schema's 0.5
+    scene = load_scene("light_seek.toml")  # cma_es, sigma 1.0, init_scale 0.0
+    s = from_section(scene.evolution, 29)
+    assert s.name == "cma_es" and s.params == CMAParams(sigma=1.0, init_scale=0.0, separable=False)
+    ga = from_section(scene.replace("evolution", strategy="ga", population=4096).evolution, 29)
+    assert ga.params.elite == 64 and ga.params.tournament == scene.evolution.tournament
+    isl = from_section(scene.replace("evolution", strategy="ga", islands=4, migrants=1).evolution, 29)
+    assert isl.name == "islands" and len(isl.islands) == 4 and isl.migrants == 1

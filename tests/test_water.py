@@ -82,7 +82,7 @@ def test_neutral_fish_keeps_its_depth(device, make_scene):
     """The paper's fish (density = water) at rest keeps its depth to < 1 mm over 10 s."""
     scene = make_scene()
     model = warpfish.build_model(scene, 1, device)
-    state = run(model, model.state(), 10.0, scene["solver"]["dt"], iterations=scene["solver"]["iterations"])
+    state = run(model, model.state(), 10.0, scene.solver.dt, iterations=scene.solver.iterations)
     z0 = model.rest_poses()[0, :, 2]
     z = state.positions()[0, :, 2]
     assert np.abs(z - z0).max() < 1e-3
@@ -93,6 +93,6 @@ def test_fish_of_other_density_leaves_its_depth(make_scene, density):
     """Control for the test above: a fish lighter or heavier than water does move (by > 1 cm)."""
     scene = make_scene(body={"plate_density": density})
     model = warpfish.build_model(scene, 1, "cpu")
-    state = run(model, model.state(), 2.0, scene["solver"]["dt"], iterations=scene["solver"]["iterations"])
+    state = run(model, model.state(), 2.0, scene.solver.dt, iterations=scene.solver.iterations)
     dz = state.positions()[0, :, 2].mean() - model.rest_poses()[0, :, 2].mean()
     assert abs(dz) > 0.01 and np.sign(dz) == (1 if density < 1000 else -1)

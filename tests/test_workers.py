@@ -94,6 +94,10 @@ def test_island_model_runs_and_resumes_to_the_same_champion(tmp_path):
 def test_bad_island_settings_name_the_field(tmp_path):
     from warpfish.scene import SceneError
 
-    scene = warpfish.load_scene(seek_scene(tmp_path, **{**SMALL, "islands": 5}))
-    with pytest.raises(SceneError, match=r"\[evolution\] islands"):
-        evolve(scene, tmp_path / "run", progress=False)
+    path = seek_scene(tmp_path, **{**SMALL, "islands": 5})
+    with pytest.raises(SceneError, match=r"seek.toml: \[evolution\] islands: 5 islands must divide"):
+        warpfish.load_scene(path)  # refused as the scene is read, before any run
+    scene = warpfish.load_scene(seek_scene(tmp_path, **SMALL))
+    with pytest.raises(SceneError, match=r"--population 10: \[evolution\] islands"):
+        evolve(scene.replace("evolution", islands=4), tmp_path / "run", population=10, progress=False)
+    assert not (tmp_path / "run").exists()

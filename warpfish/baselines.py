@@ -111,12 +111,12 @@ def tune_reactive(scene: Scene, device: str = "cpu") -> tuple[Gait, float]:
     lights = np.tile(validation_lights(ctrl), (len(gaits), 1))
     genomes = np.stack([gait_genome(ev.config, g) for g in gaits])
     r = ev.run(genomes, lights, np.arange(len(gaits) * V))
-    fitness = fitness_from(r, V, ctrl["evolution"]["fitness"])[0]
+    fitness = fitness_from(r, V, ctrl.evolution.fitness)[0]
     i = int(np.argmax(fitness))
     return gaits[i], float(fitness[i])
 
 
 def random_genomes(scene: Scene, n: int, seed: int = 0) -> np.ndarray:
     """``n`` genomes [n, G] of the scene's own network, every gene N(0, 1)."""
-    config = BrainConfig.from_scene(scene, build_model(scene, 1, "cpu"))
+    config = BrainConfig.from_section(scene.brain, build_model(scene, 1, "cpu"))
     return np.random.default_rng([seed, 0xBA5E]).normal(0.0, 1.0, (n, config.genome_size)).astype(np.float32)

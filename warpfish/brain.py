@@ -23,7 +23,7 @@ import warp as wp
 from warpfish.kernels.brain import brain_control
 
 from .model import JOINT_HINGE, Model
-from .scene import Scene
+from .scene import BrainSection, SensorSection
 
 __all__ = ["BrainConfig", "Brain", "GenomeError", "numpy_forward"]
 
@@ -51,27 +51,23 @@ class BrainConfig:
     control_rate: float
 
     @classmethod
-    def from_scene(cls, scene: Scene, model: Model) -> BrainConfig:
-        b = scene["brain"]
-        if b["recurrence"] == "elman" and not b["hidden"]:
-            raise scene.error("brain", "recurrence", "elman recurrence needs at least one hidden layer")
-        lo, hi = b["clock_frequency"]
-        if not lo < hi:
-            raise scene.error("brain", "clock_frequency", f"needs low < high, got {b['clock_frequency']}")
+    def from_section(cls, brain: BrainSection, model: Model) -> BrainConfig:
+        """The network of a scene's ``[brain]`` section (checked when the section was made)
+        for the body of ``model`` (its hinges, muscles and muscle pairs)."""
         hinges = int((model.joint_type.numpy() == JOINT_HINGE).sum())
-        proprio = {"hinges": hinges, "muscles": model.muscle_count, "none": 0}[b["proprioception"]]
+        proprio = {"hinges": hinges, "muscles": model.muscle_count, "none": 0}[brain.proprioception]
         pairs = int(model.muscle_pair.numpy().max()) + 1 if model.muscle_count else 0
         return cls(
-            hidden=tuple(b["hidden"]),
-            activation=b["activation"],
-            recurrence=b["recurrence"],
-            proprioception=b["proprioception"],
+            hidden=brain.hidden,
+            activation=brain.activation,
+            recurrence=brain.recurrence,
+            proprioception=brain.proprioception,
             proprio=proprio,
-            clock=b["clock"],
-            clock_frequency=(lo, hi),
+            clock=brain.clock,
+            clock_frequency=brain.clock_frequency,
             pairs=pairs,
-            amplitude=b["amplitude"],
-            control_rate=b["control_rate"],
+            amplitude=brain.amplitude,
+            control_rate=brain.control_rate,
         )
 
     @property
@@ -151,16 +147,18 @@ def numpy_forward(config: BrainConfig, genome: np.ndarray, inputs: np.ndarray, c
 class Brain:
     """Device arrays and the launch of ``brain_control`` for every fish of ``model``.
 
-    ``genomes`` [P, G] are shared by ``trials`` consecutive fish each (fish ``f`` uses genome
-    ``f // trials``); ``set_lights`` takes the light of every fish [F, 3] (m, world).
+    ``brain`` and ``sensor``: the scene's ``[brain]`` (the network) and ``[sensor]`` (the
+    photosensor) sections. ``genomes`` [P, G] are shared by ``trials`` consecutive fish each
+    (fish ``f`` uses genome ``f // trials``); ``set_lights`` takes the light of every fish
+    [F, 3] (m, world).
     """
 
-    def __init__(self, scene: Scene, model: Model, trials: int = 1):
+    def __init__(self, brain: BrainSection, sensor: SensorSection, model: Model, trials: int = 1):
         if model.fish_count % trials:
             raise ValueError(f"fish_count {model.fish_count} is not a multiple of trials {trials}")
         self.model = model
-        self.scene = scene
-        self.config = BrainConfig.from_scene(scene, model)
+        self.sensor = sensor
+        self.config = BrainConfig.from_section(brain, model)
         self.trials = int(trials)
         c, dev, F = self.config, model.device, model.fish_count
         self.control_dt = 1.0 / c.control_rate
@@ -210,7 +208,7 @@ class Brain:
 
     def apply(self, state, control) -> None:
         """Evaluate every network on ``state`` and write ``control.muscle_rest_length``."""
-        m, c, s = self.model, self.config, self.scene["sensor"]
+        m, c, s = self.model, self.config, self.sensor
         wp.launch(
             brain_control,
             dim=m.fish_count,
@@ -230,11 +228,11 @@ class Brain:
                 m.muscle_natural_length,
                 m.muscle_pair,
                 m.muscle_sign,
-                s["eye_offset"],
-                s["distance_scale"],
-                s["field_of_view"],
-                s["falloff"],
-                s["noise"],
+                s.eye_offset,
+                s.distance_scale,
+                s.field_of_view,
+                s.falloff,
+                s.noise,
                 {"none": 0, "hinges": 1, "muscles": 2}[c.proprioception],
                 0 if c.activation == "tanh" else 1,
                 self.layer_sizes,

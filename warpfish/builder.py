@@ -1,5 +1,7 @@
 """``ModelBuilder``: collect plates, joints and muscles of one fish, then ``finalize()`` the
-model of ``fish_count`` copies into device arrays.
+model of ``fish_count`` copies into device arrays. The world it swims in: ``gravity`` (m/s^2)
+and ``water``, a scene's ``[water]`` section (:class:`~warpfish.scene.WaterSection`; the
+defaults are the scene's, e.g. ``ModelBuilder(water=WaterSection(enabled=False))``).
 
 Positions given to ``add_*`` are in the fish frame (m); the builder converts them to plate
 frames. Mass properties come from the plate's mesh (trimesh), so a plate of any shape gets
@@ -16,6 +18,7 @@ import warp as wp
 
 from .geometry import quat_conj, quat_mul, quat_rotate
 from .model import JOINT_FIXED, JOINT_HINGE, Model
+from .scene import WaterSection, WorldSection
 
 __all__ = ["ModelBuilder"]
 
@@ -37,19 +40,8 @@ class ModelBuilder:
     plates: list[_Plate] = field(default_factory=list)
     joints: list[dict] = field(default_factory=list)
     muscles: list[dict] = field(default_factory=list)
-    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
-    water: dict = field(
-        default_factory=lambda: {
-            "enabled": True,
-            "density": 1000.0,
-            "drag_coefficient": 1.98,
-            "friction_coefficient": 0.02,
-            "current": (0.0, 0.0, 0.0),
-            "quadrature": (4, 2),
-            "added_mass": False,
-            "added_mass_coefficient": 1.0,
-        }
-    )
+    gravity: tuple[float, float, float] = WorldSection().gravity
+    water: WaterSection = field(default_factory=WaterSection)
     body_length: float = 0.0
 
     # -- plates --------------------------------------------------------------------------
@@ -172,9 +164,9 @@ class ModelBuilder:
         """
         P = len(size)
         w = self.water
-        if not (w["enabled"] and w.get("added_mass", False)):
+        if not (w.enabled and w.added_mass):
             return np.zeros(P), np.zeros((P, 3))
-        c = float(w.get("added_mass_coefficient", 1.0)) * float(w["density"]) * np.pi
+        c = w.added_mass_coefficient * w.density * np.pi
         length = np.array([s[0] for s in size], dtype=np.float64)
         a = 0.5 * np.array([s[2] for s in size], dtype=np.float64)
         m_a = c * a**2 * length
@@ -212,7 +204,7 @@ class ModelBuilder:
             size.append(pl.size)
         inertia = np.asarray(inertia)
 
-        nl, nh = self.water["quadrature"]
+        nl, nh = self.water.quadrature
         gl, wl = np.polynomial.legendre.leggauss(nl)
         gh, wh = np.polynomial.legendre.leggauss(nh)
         drag_point = np.zeros((P, nl * nh, 3))
@@ -285,10 +277,10 @@ class ModelBuilder:
             muscle_sign=col(self.muscles, "sign", float),
             fish_origin=fish_origin,
             gravity=tuple(float(g) for g in self.gravity),
-            water_enabled=bool(w["enabled"]),
-            water_density=float(w["density"]),
-            water_drag_coefficient=float(w["drag_coefficient"]),
-            water_friction_coefficient=float(w["friction_coefficient"]),
-            water_current=tuple(float(c) for c in w["current"]),
+            water_enabled=w.enabled,
+            water_density=w.density,
+            water_drag_coefficient=w.drag_coefficient,
+            water_friction_coefficient=w.friction_coefficient,
+            water_current=w.current,
             body_length=float(self.body_length),
         )

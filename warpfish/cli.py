@@ -108,8 +108,8 @@ def _simulate(args: argparse.Namespace) -> int:
     scene = _drive_scene(args)
     if args.fish < 1:
         raise UsageError(f"--fish {args.fish}: must be >= 1")
-    plan = Recording.plan(args.seconds, scene["solver"]["dt"], args.fps, prefix="--")
-    n_plates, n_muscles = 2 * len(scene["body"]["plate_widths"]), 2 * len(scene["muscles"]["pair_plates"])
+    plan = Recording.plan(args.seconds, scene.solver.dt, args.fps, prefix="--")
+    n_plates, n_muscles = 2 * len(scene.body.plate_widths), 2 * len(scene.muscles.pair_plates)
     plan.check_memory(args.fish, n_plates, n_muscles, prefix="--")
     device = resolve_device(args.device)
     out = check_dir(args.out, "--out")
@@ -130,12 +130,12 @@ def _simulate(args: argparse.Namespace) -> int:
                 names = ", ".join(map(str, fish[:8])) + (f" and {len(fish) - 8} more" if len(fish) > 8 else "")
                 raise UnstableError(
                     f"fish {names} became unstable (non-finite) at t = {t:.4g} s; nothing written "
-                    f"([solver] dt {scene['solver']['dt']:g} s, iterations {scene['solver']['iterations']})"
+                    f"([solver] dt {scene.solver.dt:g} s, iterations {scene.solver.iterations})"
                 )
             traj.save(out / "trajectory.npz")
             written.append(out / "trajectory.npz")
             summary = summarize(traj, model)
-            plot_midline(traj, summary, out / "midline.png", scene["drive"]["frequency"])
+            plot_midline(traj, summary, out / "midline.png", scene.drive.frequency)
             written.append(out / "midline.png")
             if usd:
                 from .usd import export_usd
@@ -198,7 +198,7 @@ def _evolve(args: argparse.Namespace) -> int:
         f"champion fitness {res.best_fitness:.3f} on the validation lights after {len(res.log)} generations "
         f"(last generation: best {last.get('best', float('nan')):.3f}, mean {last.get('mean', float('nan')):.3f}); "
         f"champion reached {res.success_rate * 100:.0f}% of the held-out lights within one body length"
-        + (f", following them at {res.follow:.2f} body lengths (median)" if scene["light"]["speed"] > 0 else "")
+        + (f", following them at {res.follow:.2f} body lengths (median)" if scene.light.speed > 0 else "")
         + f" [{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png, champion.gif]"
     )
     if usd:
@@ -211,20 +211,17 @@ def _evolve(args: argparse.Namespace) -> int:
 
 def _export_run(run_dir: Path, usd: Path, device: str, layout: str, fps: float | None, fish: str | None,
                 physics: bool) -> None:  # fmt: skip
-    from .checkpoint import load_genome
-    from .evolve import replay_champion
+    from .evolve import load_champion, replay_champion
     from .outputs import CreatedDirs, remove_stale_temp_files
-    from .scene import scene_from_dict
     from .selection import parse_fish_selection
     from .usd import export_usd
 
-    best = load_genome(run_dir / "best.npz")
-    held_out = scene_from_dict(best["scene"], str(run_dir / "best.npz"))["light"]["held_out"]
-    sel = parse_fish_selection(fish, held_out)
+    champion = load_champion(run_dir)
+    sel = parse_fish_selection(fish, champion[0].light.held_out)
     with CreatedDirs() as made:
         made.make(usd.parent)
         remove_stale_temp_files(usd.parent)
-        traj, lights = replay_champion(run_dir, device)
+        traj, lights = replay_champion(run_dir, device, champion)
         info = export_usd(traj, usd, fps=fps, layout=layout, fish=sel, lights=lights[sel], physics=physics)
     print(f"wrote {info.path}: the champion of {run_dir} swimming to {info.fish} held-out lights "
           f"({info.layout} layout, {info.frames} frames)")  # fmt: skip

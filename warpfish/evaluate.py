@@ -20,7 +20,6 @@ mirrored light moves mirrored): :func:`light_velocities`.
 
 from __future__ import annotations
 
-import copy
 import time
 from dataclasses import dataclass
 
@@ -33,7 +32,7 @@ from .brain import Brain
 from .fish import build_model
 from .geometry import quat_rotate
 from .graphs import GraphCache
-from .scene import FITNESS_KINDS, Scene, scene_from_dict
+from .scene import FITNESS_KINDS, Scene
 from .solver import XPBDSolver
 
 __all__ = [
@@ -84,19 +83,18 @@ def fitness_from(result: EpisodeResult, trials: int, kind: str = "final") -> tup
 
 def evolution_scene(scene: Scene) -> Scene:
     """The scene with every fish of a batch at the same start (``[fish] spacing = 0``), so a
-    fish's result does not depend on its place in the batch or on the worker that ran it."""
-    values = copy.deepcopy(scene.values)
-    values["fish"]["spacing"] = 0.0
-    return scene_from_dict(values, scene.path)
+    fish's result does not depend on its place in the batch or on the worker that ran it;
+    ``scene`` itself if that is so already (a worker's scene is: nothing is checked again)."""
+    return scene.replace("fish", spacing=0.0)
 
 
 def eye_at_rest(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """(eye position [3], heading [3]) of the scene's fish at its start (m, world): the fish
     frame's origin is the nose (``[fish] position``), its x axis the heading."""
-    yaw = scene["fish"]["heading"]
+    yaw = scene.fish.heading
     heading = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-    nose = np.asarray(scene["fish"]["position"], dtype=np.float64)
-    return nose - heading * scene["sensor"]["eye_offset"], heading
+    nose = np.asarray(scene.fish.position, dtype=np.float64)
+    return nose - heading * scene.sensor.eye_offset, heading
 
 
 def _to_world(scene: Scene, offsets: np.ndarray) -> np.ndarray:
@@ -112,18 +110,18 @@ def trial_lights(scene: Scene, seed: int, generation: int, trials: int, stream: 
     else at distance U(d_lo, d_hi) and bearing U(-b, b) from the eye, height U(-z, z); with
     ``[light] mirror`` trial 2i+1 is trial 2i mirrored across the start heading. ``stream`` 1
     gives the validation lights on which the champion is chosen (see ``warpfish.evolve``)."""
-    L = scene["light"]
+    L = scene.light
     rng = np.random.default_rng([seed, generation, 0x11647 + stream])
-    mirror = L["mirror"] and trials > 1
+    mirror = L.mirror and trials > 1
     n = (trials + 1) // 2 if mirror else trials
-    if L["positions"]:
-        pts = np.asarray(L["positions"], dtype=np.float64)
+    if L.positions:
+        pts = np.asarray(L.positions, dtype=np.float64)
         offsets = pts[np.resize(rng.permutation(len(pts)), n)]
     else:
-        lo, hi = L["distance"]
+        lo, hi = L.distance
         r = rng.uniform(lo, hi, n)
-        b = rng.uniform(-L["bearing"], L["bearing"], n)
-        z = rng.uniform(-L["depth"], L["depth"], n)
+        b = rng.uniform(-L.bearing, L.bearing, n)
+        z = rng.uniform(-L.depth, L.depth, n)
         offsets = np.stack([r * np.cos(b), r * np.sin(b), z], axis=1)
     if mirror:  # each light and its mirror image across the start heading
         offsets = np.stack([offsets, offsets * [1.0, -1.0, 1.0]], axis=1).reshape(-1, 3)[:trials]
@@ -141,7 +139,7 @@ def light_velocities(scene: Scene, lights: np.ndarray) -> np.ndarray:
     perp = np.stack([-d[:, 1], d[:, 0], np.zeros(len(d))], axis=1)  # d turned 90 degrees left
     left = np.array([-heading[1], heading[0], 0.0])
     side = np.where(d @ left < -1e-9, -1.0, 1.0)  # away from the heading: a light on the right turns right
-    return scene["light"]["speed"] * side[:, None] * perp
+    return scene.light.speed * side[:, None] * perp
 
 
 VALIDATION_LIGHTS = 8
@@ -151,17 +149,17 @@ VALIDATION_LIGHTS = 8
 def validation_lights(scene: Scene) -> np.ndarray:
     """World positions [VALIDATION_LIGHTS, 3] (m) of the fixed validation lights: drawn like
     the training lights but from their own stream, the same every generation."""
-    return trial_lights(scene, scene["evolution"]["seed"], 0, VALIDATION_LIGHTS, stream=1)
+    return trial_lights(scene, scene.evolution.seed, 0, VALIDATION_LIGHTS, stream=1)
 
 
 def held_out_lights(scene: Scene) -> np.ndarray:
     """World positions [H, 3] of the held-out lights: bearings evenly over [-b, b], distances
     spread evenly over [d_lo, d_hi] in a fixed shuffled order, at the eye's height; never
     drawn by :func:`trial_lights`' stream."""
-    L = scene["light"]
-    H = L["held_out"]
-    lo, hi = L["distance"]
-    bear = -L["bearing"] + 2 * L["bearing"] * (np.arange(H) + 0.5) / H
+    L = scene.light
+    H = L.held_out
+    lo, hi = L.distance
+    bear = -L.bearing + 2 * L.bearing * (np.arange(H) + 0.5) / H
     r = lo + (hi - lo) * np.random.default_rng(7).permutation(H) / max(1, H - 1)
     return _to_world(scene, np.stack([r * np.cos(bear), r * np.sin(bear), np.zeros(H)], axis=1))
 
@@ -183,13 +181,12 @@ class Evaluator:
         self.scene = evolution_scene(scene)
         self.trials = int(trials)
         self.model = build_model(self.scene, genomes * trials, device)
-        self.brain = Brain(self.scene, self.model, trials)
+        self.brain = Brain(self.scene.brain, self.scene.sensor, self.model, trials)
         self.config = self.brain.config
-        sol = self.scene["solver"]
-        self.dt = float(sol["dt"])
+        self.dt = self.scene.solver.dt
         self.solver = XPBDSolver.from_scene(self.model, self.scene)
         self.substeps = max(1, int(round(self.brain.control_dt / self.dt)))
-        self.control_steps = int(round(self.scene["evolution"]["episode_seconds"] * self.config.control_rate))
+        self.control_steps = int(round(self.scene.evolution.episode_seconds * self.config.control_rate))
         self.initial = self.model.state()
         self.state = self.model.state()
         self.control = self.model.control()
@@ -254,4 +251,4 @@ class Evaluator:
         ax = quat_rotate(quat, np.array([1.0, 0.0, 0.0])).sum(axis=1)
         heading = -ax / np.linalg.norm(ax, axis=1, keepdims=True)
         nose = (pos - quat_rotate(quat, np.array([half, 0.0, 0.0]))).mean(axis=1)
-        return nose - heading * self.scene["sensor"]["eye_offset"]
+        return nose - heading * self.scene.sensor.eye_offset

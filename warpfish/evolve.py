@@ -8,6 +8,13 @@ with exactly the genomes an uninterrupted run would have. At the end the champio
 among the best genome ever and the last generation's best (:func:`select_champion`, on
 validation lights) and written to ``best.npz``, with ``fitness.png`` and ``champion.png``
 (the champion swimming to the held-out lights).
+
+The pieces: :class:`RunDirectory` (the run's folder: lock, stale temporary files, scene,
+log, checkpoint, champion, and what a failed fresh run takes back), :class:`RunState` (the
+strategy, log rows and each generation's best: what a checkpoint holds),
+:func:`run_generations` (the generation loop) and :func:`finish_run` (the champion, chosen,
+saved and replayed to the held-out lights, with the figures); :func:`evolve` puts them
+together.
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ import json
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,15 +40,19 @@ from .heldout import evaluate_held_out
 from .lock import RunLock
 from .outputs import CreatedDirs, atomic_write_text, remove_stale_temp_files
 from .scene import Scene, scene_from_dict
-from .strategies import Strategy, make_strategy
+from .strategies import Strategy, from_section
 from .workers import GenerationEvaluator
 
 __all__ = [
     "EvolutionResult",
+    "RunDirectory",
+    "RunState",
     "champion_held_out",
     "evolve",
-    "make_scene_strategy",
+    "finish_run",
+    "load_champion",
     "replay_champion",
+    "run_generations",
     "scene_for_device",
     "select_champion",
 ]
@@ -51,10 +62,6 @@ CANDIDATES = 8  # best genomes of the last generation considered, besides the be
 LOG_FIELDS = ["generation", "best", "mean", "median", "unstable", "validation", "wall_s", "fish_steps_per_s",
               "best_ever", "workers", "worker_failures"]  # fmt: skip
 
-_GA_KEYS = ("tournament", "crossover", "crossover_rate", "blx_alpha", "mutation_rate", "mutation_scale",
-            "init_scale")  # fmt: skip
-_ES_KEYS = ("sigma", "learning_rate", "weight_decay", "init_scale")
-_CMA_KEYS = ("sigma", "init_scale", "separable")
 RESUME_MAY_CHANGE = ("generations", "workers")
 """``[evolution]`` keys in which a resumed run may differ from the run it continues."""
 
@@ -75,29 +82,6 @@ class EvolutionResult:
     follow: float | None = None
 
 
-def make_scene_strategy(scene: Scene, genome_size: int) -> Strategy:
-    """The strategy of the scene's ``[evolution]`` table."""
-    e = scene["evolution"]
-    keys = {"ga": _GA_KEYS, "openai_es": _ES_KEYS, "cma_es": _CMA_KEYS}[e["strategy"]]
-    if e["strategy"] == "openai_es" and e["population"] % 2:
-        raise scene.error("evolution", "population", "openai_es needs an even population")
-    params = {k: e[k] for k in keys}
-    if e["strategy"] == "ga":
-        # elitism in proportion to the population: 2 of 48 on a CPU, 64 of 4096 on a GPU
-        n = e["population"] // e["islands"]
-        params["elite"] = min(n - 1, max(2, round(e["elite_fraction"] * n)))
-    if e["islands"] > 1:
-        if e["strategy"] != "ga":
-            raise scene.error("evolution", "islands", 'the island model runs GA islands; set strategy = "ga"')
-        if e["population"] % e["islands"]:
-            raise scene.error("evolution", "islands", f"{e['islands']} islands must divide the population")
-        if e["migrants"] >= e["population"] // e["islands"]:
-            raise scene.error("evolution", "migrants", "must be smaller than an island's population")
-        isl = {"islands": e["islands"], "interval": e["migration_interval"], "migrants": e["migrants"]}
-        return make_strategy("islands", genome_size, e["population"], e["seed"], **params, **isl)
-    return make_strategy(e["strategy"], genome_size, e["population"], e["seed"], **params)
-
-
 def scene_for_device(scene: Scene, device: str) -> Scene:
     """The scene an evolution on ``device`` runs: on a GPU the ``[gpu]`` table's population,
     trials, generations (where not 0) and solver kernel replace the scene's; on the CPU the
@@ -107,10 +91,10 @@ def scene_for_device(scene: Scene, device: str) -> Scene:
         return scene
     from .solver import scene_for_kernel
 
-    gpu = scene["gpu"]
-    changes = {k: gpu[k] for k in ("population", "trials", "generations") if gpu[k]}
+    gpu = scene.gpu
+    changes = {k: getattr(gpu, k) for k in ("population", "trials", "generations") if getattr(gpu, k)}
     out = scene.replace("evolution", **changes) if changes else scene
-    return scene_for_kernel(out, gpu["kernel"])
+    return scene_for_kernel(out, gpu.kernel)
 
 
 def _default_workers(device: str) -> int:
@@ -139,14 +123,6 @@ def _note(message: str) -> None:
     print(message, file=sys.stderr)
 
 
-def _write_log(path: Path, rows: list[dict]) -> None:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=LOG_FIELDS, lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
-
-
 def _run_scene(scene: Scene, overrides: dict[str, int | None]) -> Scene:
     """``scene`` with the ``[evolution]`` overrides given (None: keep), each validated as the
     command-line flag ``--KEY`` would be."""
@@ -157,7 +133,8 @@ def _run_scene(scene: Scene, overrides: dict[str, int | None]) -> Scene:
 
 
 def _comparable(values: dict) -> dict:
-    """A run's scene as compared on resume: the keys a resumed run may change left out."""
+    """A run's scene (plain form) as compared on resume: the keys a resumed run may change
+    left out."""
     v = json.loads(json.dumps(values))
     for key in RESUME_MAY_CHANGE:
         v["evolution"].pop(key, None)
@@ -172,6 +149,119 @@ def _differences(given: dict, saved: dict) -> list[str]:
             if a.get(key) != b.get(key):
                 out.append(f"[{section}] {key} {b.get(key)!r} in the run, {a.get(key)!r} given")
     return out
+
+
+@dataclass
+class RunState:
+    """What a run carries from one generation to the next, and its checkpoint holds: the
+    ``strategy``, the ``rows`` of ``log.csv`` and ``history``, each generation's best genome."""
+
+    strategy: Strategy
+    rows: list[dict] = field(default_factory=list)
+    history: list[np.ndarray] = field(default_factory=list)
+
+    def restore(self, checkpoint: dict, where: Path) -> None:
+        """Continue from a loaded checkpoint (:func:`~warpfish.checkpoint.load_checkpoint`)."""
+        try:
+            self.strategy.load_state_dict(checkpoint["strategy"])
+        except (KeyError, ValueError) as exc:
+            raise CheckpointError(f"{where}: strategy state does not fit the scene: {exc}") from exc
+        self.rows = checkpoint["log"]
+        if checkpoint["history"] is not None:
+            self.history = list(checkpoint["history"])
+
+
+class RunDirectory:
+    """The folder ``out`` of one run, held while the run lives (``with RunDirectory(out,
+    fresh) as run``): made if need be, locked (:class:`~warpfish.lock.RunLock`: a second run
+    into it is refused while this one lives), its stale temporary files removed. Every file of
+    the run is written through it, atomically: ``scene.json``, ``log.csv``,
+    ``checkpoint.npz``, ``best.npz``. A ``fresh`` run that fails before its first checkpoint
+    takes back what it wrote (and ``out``, if it made it); on leaving, the lock is released."""
+
+    def __init__(self, out: str | Path, fresh: bool):
+        self.out = Path(out)
+        self.fresh = fresh
+        self.checkpoint = self.out / "checkpoint.npz"
+        self._created = CreatedDirs()
+        self._lock = RunLock(self.out)
+        self._wrote: list[Path] = []
+
+    def __enter__(self) -> RunDirectory:
+        self._created.make(self.out)
+        try:
+            self._lock.acquire()
+        except BaseException:
+            self._created.remove_empty()
+            raise
+        try:
+            remove_stale_temp_files(self.out)
+        except BaseException:
+            self._release()
+            raise
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc_type is not None and self.fresh and not self.checkpoint.exists():
+                for p in self._wrote:
+                    p.unlink(missing_ok=True)
+        finally:
+            self._release()
+
+    def _release(self) -> None:
+        self._lock.release()
+        self._created.remove_empty()
+
+    def resume_checkpoint(self, scene: Scene, flags: dict[str, int | None]) -> dict:
+        """The checkpoint to resume, checked against the run: ``scene`` must be the run's own
+        (bar :data:`RESUME_MAY_CHANGE`) and the ``flags`` given (``--population``,
+        ``--seed``) the run's values; else :class:`CheckpointError` lists the differences."""
+        path = self.checkpoint
+        if not path.exists():
+            raise CheckpointError(f"{path}: no checkpoint to resume from")
+        ck = load_checkpoint(path)
+        saved = ck["scene"]
+        for key, val in flags.items():
+            if val is not None and int(val) != saved["evolution"][key]:
+                raise CheckpointError(
+                    f"{path}: the run has {key} {saved['evolution'][key]}; --{key} {val} cannot change on resume"
+                )
+        diff = _differences(_comparable(scene.to_dict()), _comparable(saved))
+        if diff:
+            more = f" and {len(diff) - 3} more" if len(diff) > 3 else ""
+            raise CheckpointError(
+                f"{path}: the scene given is not the run's: {'; '.join(diff[:3])}{more}; "
+                f"resume with the run's own scene, {self.out / 'scene.json'}"
+            )
+        return ck  # the scene given is then the run's, with its generations and workers
+
+    def refuse_existing(self) -> None:
+        """A fresh run does not start over a checkpoint."""
+        if self.checkpoint.exists():
+            raise CheckpointError(f"{self.checkpoint}: a run is already there; pass --resume or choose another --out")
+
+    def write_scene(self, scene: Scene) -> None:
+        """``scene.json``: the run's scene (``log.csv`` is counted among the run's files from
+        here on)."""
+        self._wrote += [self.out / "scene.json", self.out / "log.csv"]
+        atomic_write_text(self.out / "scene.json", scene.to_json(indent=1))
+
+    def write_log(self, rows: list[dict]) -> None:
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=LOG_FIELDS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+        atomic_write_text(self.out / "log.csv", buf.getvalue())
+
+    def write_checkpoint(self, state: RunState, scene: Scene) -> None:
+        history = np.asarray(state.history) if len(state.history) == len(state.rows) else None
+        save_checkpoint(self.checkpoint, generation=state.strategy.generation, seed=scene.evolution.seed,
+                        scene_json=scene.to_json(), log_rows=state.rows, strategy_state=state.strategy.state_dict(),
+                        history=history)  # fmt: skip
+
+    def write_champion(self, genome: np.ndarray, fitness: float, config: BrainConfig, scene: Scene) -> None:
+        save_genome(self.out / "best.npz", genome, fitness, config.layout(), scene.to_json())
 
 
 def evolve(
@@ -200,8 +290,8 @@ def evolve(
     On a GPU the scene's ``[gpu]`` table applies first (:func:`scene_for_device`), then the
     arguments.
 
-    ``out`` is locked for the run (:class:`~warpfish.lock.RunLock`: a second run into it is
-    refused while this one lives). On resume the scene given must be the run's own (its
+    ``out`` is locked for the run (:class:`RunDirectory`: a second run into it is refused
+    while this one lives). On resume the scene given must be the run's own (its
     ``generations`` and ``workers`` may change), else :class:`CheckpointError` lists the
     differences. A fresh run that fails before its first checkpoint takes away what it wrote
     (and ``out``, if it made it). :class:`~warpfish.errors.UnstableError` when every genome of
@@ -211,156 +301,125 @@ def evolve(
     out = Path(out)
     overrides = {"generations": generations, "population": population, "seed": seed, "workers": workers}
     scene = _run_scene(scene_for_device(scene, device), overrides)
-    created = CreatedDirs()
-    created.make(out)
-    lock = RunLock(out)
-    try:
-        lock.acquire()
-    except BaseException:
-        created.remove_empty()
-        raise
-    fresh = not resume
-    wrote: list[Path] = []
-    try:
-        remove_stale_temp_files(out)
-        flags = {"population": population, "seed": seed}
-        return _evolve_locked(scene, out, device, ray, resume, progress, finish, movie, flags, wrote)
-    except BaseException:
-        if fresh and not (out / "checkpoint.npz").exists():
-            for p in wrote:
-                p.unlink(missing_ok=True)
-        raise
-    finally:
-        lock.release()
-        created.remove_empty()
+    with RunDirectory(out, fresh=not resume) as run:
+        checkpoint = None
+        if resume:
+            checkpoint = run.resume_checkpoint(scene, {"population": population, "seed": seed})
+        else:
+            run.refuse_existing()
+        config = BrainConfig.from_section(scene.brain, build_model(scene, 1, "cpu"))
+        state = RunState(from_section(scene.evolution, config.genome_size))
+        if checkpoint is not None:
+            state.restore(checkpoint, run.checkpoint)
+        run.write_scene(scene)
+        run_generations(scene, state, run, device, ray, progress)
+        run.write_log(state.rows)
+        if not finish:
+            return EvolutionResult(state.strategy.best_genome, state.strategy.best_fitness, state.rows, None, out)
+        champion, fitness, success, follow = finish_run(scene, state, run, config, device, movie)
+        return EvolutionResult(champion, fitness, state.rows, success, out, follow)
 
 
-def _evolve_locked(scene: Scene, out: Path, device: str, ray: str | None, resume: bool, progress: bool, finish: bool,
-                   movie: bool, flags: dict[str, int | None], wrote: list[Path]) -> EvolutionResult:  # fmt: skip
-    ckpt_path = out / "checkpoint.npz"
-    if resume:
-        if not ckpt_path.exists():
-            raise CheckpointError(f"{ckpt_path}: no checkpoint to resume from")
-        ck = load_checkpoint(ckpt_path)
-        saved = ck["scene"]
-        given = scene["evolution"]
-        for key, val in flags.items():
-            if val is not None and int(val) != saved["evolution"][key]:
-                raise CheckpointError(
-                    f"{ckpt_path}: the run has {key} {saved['evolution'][key]}; --{key} {val} cannot change on resume"
-                )
-        diff = _differences(_comparable(scene.values), _comparable(saved))
-        if diff:
-            more = f" and {len(diff) - 3} more" if len(diff) > 3 else ""
-            raise CheckpointError(
-                f"{ckpt_path}: the scene given is not the run's: {'; '.join(diff[:3])}{more}; "
-                f"resume with the run's own scene, {out / 'scene.json'}"
-            )
-        for key in RESUME_MAY_CHANGE:  # a resumed run may be extended, and run on other workers
-            saved["evolution"][key] = given[key]
-        values = saved
-    elif ckpt_path.exists():
-        raise CheckpointError(f"{ckpt_path}: a run is already there; pass --resume or choose another --out")
-    else:
-        values = json.loads(json.dumps(scene.values))
-    scene = scene_from_dict(values, scene.path)
-    ev = scene["evolution"]
-
-    config = BrainConfig.from_scene(scene, build_model(scene, 1, "cpu"))
-    strategy = make_scene_strategy(scene, config.genome_size)
-    rows: list[dict] = []
-    history: list[np.ndarray] = []  # each generation's best genome
-    if resume:
-        try:
-            strategy.load_state_dict(ck["strategy"])
-        except (KeyError, ValueError) as exc:
-            raise CheckpointError(f"{ckpt_path}: strategy state does not fit the scene: {exc}") from exc
-        rows = ck["log"]
-        if ck["history"] is not None:
-            history = list(ck["history"])
-    scene_json = json.dumps(scene.values)
-    wrote += [out / "scene.json", out / "log.csv"]
-    atomic_write_text(out / "scene.json", json.dumps(scene.values, indent=1))
-
-    P, K, total = ev["population"], ev["trials"], ev["generations"]
-    n_workers = ev["workers"] or None
+def run_generations(scene: Scene, state: RunState, run: RunDirectory, device: str, ray: str | None = None,
+                    progress: bool = True) -> None:  # fmt: skip
+    """The generation loop: from the strategy's generation to ``[evolution] generations``,
+    each generation asked, evaluated (on the workers of ``[evolution] workers``, or Ray),
+    told, validated, logged and checkpointed into ``run``."""
+    ev = scene.evolution
+    strategy = state.strategy
+    P, K, total = ev.population, ev.trials, ev.generations
+    n_workers = ev.workers or None
     if n_workers is None and not ray:
         n_workers = _default_workers(device)
     t_start = time.perf_counter()
-    if strategy.generation < total:
-        validator = Validator(scene, 1, device)
-        with GenerationEvaluator(scene, P, K, device, n_workers, ray=ray) as gen_eval:
-            while strategy.generation < total:
-                g = strategy.generation
-                t0 = time.perf_counter()
-                genomes = strategy.ask()
-                evaluation = gen_eval.evaluate(genomes, trial_lights(scene, ev["seed"], g, K), ev["seed"], g)
-                result = evaluation.result
-                for msg in evaluation.failures:
-                    _note(f"generation {g}: {msg}")
-                fitness, unstable = fitness_from(result, K, ev["fitness"])
-                if unstable.all() and not np.isfinite(strategy.best_fitness):
-                    raise UnstableError(
-                        f"{out}: every genome of generation {g} became unstable (non-finite) and none ever was "
-                        f"stable: the scene cannot be simulated as it is ([solver] dt {scene['solver']['dt']:g} s, "
-                        f"[solver] iterations {scene['solver']['iterations']}); no champion written"
-                    )
-                strategy.tell(fitness)
-                best = genomes[int(np.argmax(fitness))]
-                history.append(best.copy())
-                validation = float(validator.fitness(best[None])[0])
-                wall = time.perf_counter() - t0
-                ok = fitness[np.isfinite(fitness)]
-                row = {
-                    "generation": g,
-                    "best": float(ok.max()) if ok.size else float("nan"),
-                    "mean": float(ok.mean()) if ok.size else float("nan"),
-                    "median": float(np.median(ok)) if ok.size else float("nan"),
-                    "unstable": int(unstable.sum()),
-                    "validation": validation,
-                    "wall_s": round(wall, 4),
-                    "fish_steps_per_s": round(result.fish_substeps / max(wall, 1e-9), 1),
-                    "best_ever": float(strategy.best_fitness),
-                    "workers": gen_eval.live_workers,
-                    "worker_failures": len(evaluation.failures),
-                }
-                if row["unstable"]:
-                    _note(f"generation {g}: {row['unstable']} genome(s) unstable, given the worst fitness")
-                rows.append(row)
-                _write_log(out / "log.csv", rows)
-                save_checkpoint(ckpt_path, generation=strategy.generation, seed=ev["seed"], scene_json=scene_json,
-                                log_rows=rows, strategy_state=strategy.state_dict(),
-                                history=np.asarray(history) if len(history) == len(rows) else None)  # fmt: skip
-                if progress:
-                    _progress(strategy.generation, total, row, t_start)
-        progress_line.end_line()
-    _write_log(out / "log.csv", rows)
-    success = follow = None
-    champion, champion_fitness = strategy.best_genome, strategy.best_fitness
-    if finish:
-        champion, champion_fitness = select_champion(scene, strategy.candidates(CANDIDATES), device)
-        if not np.isfinite(champion_fitness):
-            raise UnstableError(
-                f"{out}: every champion candidate became unstable (non-finite) on the validation lights; no champion "
-                f"written (the checkpoint is kept)"
-            )
-        save_genome(out / "best.npz", champion, champion_fitness, config.layout(), scene_json)
-        held = evaluate_held_out(scene, champion, device, record=True)
-        try:
-            from .movie import write_movie
-            from .plots import plot_champion, plot_fitness
-        except ImportError as exc:  # a stripped machine: the run's results matter more than its figures
-            _note(f"warpfish: no figures ({exc}); best.npz and log.csv are written")
-        else:
-            plot_fitness(rows, out / "fitness.png", ev["fitness"])
-            moving = held.light_path() if held.light_velocity.any() else None
-            plot_champion(held.paths[:, 0], held.lights, held.start, held.reached[0], scene, out / "champion.png",
-                          light_paths=moving)  # fmt: skip
-            if movie:
-                write_movie(held, out / "champion.gif")
-        success = float(held.success[0])
-        follow = float(np.median(held.follow[0]))
-    return EvolutionResult(champion, champion_fitness, rows, success, out, follow)
+    if strategy.generation >= total:
+        return
+    validator = Validator(scene, 1, device)
+    with GenerationEvaluator(scene, P, K, device, n_workers, ray=ray) as gen_eval:
+        while strategy.generation < total:
+            row = _generation(scene, state, gen_eval, validator, run.out)
+            run.write_log(state.rows)
+            run.write_checkpoint(state, scene)
+            if progress:
+                _progress(strategy.generation, total, row, t_start)
+    progress_line.end_line()
+
+
+def _generation(scene: Scene, state: RunState, gen_eval: GenerationEvaluator, validator: Validator,
+                out: Path) -> dict:  # fmt: skip
+    """One generation: ask, evaluate, tell, validate the best; its log row (appended)."""
+    ev, strategy = scene.evolution, state.strategy
+    K, g = ev.trials, strategy.generation
+    t0 = time.perf_counter()
+    genomes = strategy.ask()
+    evaluation = gen_eval.evaluate(genomes, trial_lights(scene, ev.seed, g, K), ev.seed, g)
+    result = evaluation.result
+    for msg in evaluation.failures:
+        _note(f"generation {g}: {msg}")
+    fitness, unstable = fitness_from(result, K, ev.fitness)
+    if unstable.all() and not np.isfinite(strategy.best_fitness):
+        raise UnstableError(
+            f"{out}: every genome of generation {g} became unstable (non-finite) and none ever was "
+            f"stable: the scene cannot be simulated as it is ([solver] dt {scene.solver.dt:g} s, "
+            f"[solver] iterations {scene.solver.iterations}); no champion written"
+        )
+    strategy.tell(fitness)
+    best = genomes[int(np.argmax(fitness))]
+    state.history.append(best.copy())
+    validation = float(validator.fitness(best[None])[0])
+    wall = time.perf_counter() - t0
+    ok = fitness[np.isfinite(fitness)]
+    row = {
+        "generation": g,
+        "best": float(ok.max()) if ok.size else float("nan"),
+        "mean": float(ok.mean()) if ok.size else float("nan"),
+        "median": float(np.median(ok)) if ok.size else float("nan"),
+        "unstable": int(unstable.sum()),
+        "validation": validation,
+        "wall_s": round(wall, 4),
+        "fish_steps_per_s": round(result.fish_substeps / max(wall, 1e-9), 1),
+        "best_ever": float(strategy.best_fitness),
+        "workers": gen_eval.live_workers,
+        "worker_failures": len(evaluation.failures),
+    }
+    if row["unstable"]:
+        _note(f"generation {g}: {row['unstable']} genome(s) unstable, given the worst fitness")
+    state.rows.append(row)
+    return row
+
+
+def finish_run(scene: Scene, state: RunState, run: RunDirectory, config: BrainConfig, device: str,
+               movie: bool = True) -> tuple[np.ndarray, float, float, float]:  # fmt: skip
+    """The end of a run: the champion chosen among the strategy's candidates on the validation
+    lights (:func:`select_champion`), written to ``best.npz``, replayed to the held-out lights,
+    and the figures (``fitness.png``, ``champion.png``, with ``movie`` ``champion.gif``).
+    Returns (champion [G], its validation fitness, its held-out success rate, its follow
+    distance)."""
+    champion, champion_fitness = select_champion(scene, state.strategy.candidates(CANDIDATES), device)
+    if not np.isfinite(champion_fitness):
+        raise UnstableError(
+            f"{run.out}: every champion candidate became unstable (non-finite) on the validation lights; no champion "
+            f"written (the checkpoint is kept)"
+        )
+    run.write_champion(champion, champion_fitness, config, scene)
+    held = evaluate_held_out(scene, champion, device, record=True)
+    _figures(scene, held, state.rows, run.out, movie)
+    return champion, champion_fitness, float(held.success[0]), float(np.median(held.follow[0]))
+
+
+def _figures(scene: Scene, held, rows: list[dict], out: Path, movie: bool) -> None:
+    try:
+        from .movie import write_movie
+        from .plots import plot_champion, plot_fitness
+    except ImportError as exc:  # a stripped machine: the run's results matter more than its figures
+        _note(f"warpfish: no figures ({exc}); best.npz and log.csv are written")
+        return
+    plot_fitness(rows, out / "fitness.png", scene.evolution.fitness)
+    moving = held.light_path() if held.light_velocity.any() else None
+    plot_champion(held.paths[:, 0], held.lights, held.start, held.reached[0], scene, out / "champion.png",
+                  light_paths=moving)  # fmt: skip
+    if movie:
+        write_movie(held, out / "champion.gif")
 
 
 class Validator:
@@ -376,7 +435,7 @@ class Validator:
 
     def fitness(self, genomes: np.ndarray) -> np.ndarray:
         r = self.evaluator.run(genomes, self.lights, np.arange(self.n * self.V))
-        return fitness_from(r, self.V, self.evaluator.scene["evolution"]["fitness"])[0]
+        return fitness_from(r, self.V, self.evaluator.scene.evolution.fitness)[0]
 
 
 def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -> tuple[np.ndarray, float]:
@@ -387,20 +446,26 @@ def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -
     return np.asarray(candidates[i], dtype=np.float32), float(fitness[i])
 
 
-def champion_held_out(run_dir: str | Path, device: str = "cpu"):
-    """The champion of a run directory (``best.npz``, with its scene) replayed to every
-    held-out light, deterministically, recorded: (scene, :class:`~warpfish.heldout.HeldOut`)."""
+def load_champion(run_dir: str | Path) -> tuple[Scene, np.ndarray, str]:
+    """(scene, genome [G], where) of a run directory's champion: its ``best.npz``, whose
+    scene is loaded (validated) from it; ``where`` names the file for error messages."""
     from .checkpoint import load_genome
 
-    run_dir = Path(run_dir)
-    best = load_genome(run_dir / "best.npz")
-    where = str(run_dir / "best.npz")
-    scene = scene_from_dict(best["scene"], where)
-    return scene, evaluate_held_out(scene, best["genome"], device, record=True, where=where)
+    where = str(Path(run_dir) / "best.npz")
+    best = load_genome(where)
+    return scene_from_dict(best["scene"], where), best["genome"], where
 
 
-def replay_champion(run_dir: str | Path, device: str = "cpu"):
-    """Replay the champion of a run directory to every held-out light. Returns (Trajectory of
-    H fish, lights [H, 3] (m, world, at time 0))."""
-    _, held = champion_held_out(run_dir, device)
+def champion_held_out(run_dir: str | Path, device: str = "cpu", champion=None):
+    """The champion of a run directory (``best.npz``, with its scene; or ``champion``, what
+    :func:`load_champion` returned for it) replayed to every held-out light,
+    deterministically, recorded: (scene, :class:`~warpfish.heldout.HeldOut`)."""
+    scene, genome, where = load_champion(run_dir) if champion is None else champion
+    return scene, evaluate_held_out(scene, genome, device, record=True, where=where)
+
+
+def replay_champion(run_dir: str | Path, device: str = "cpu", champion=None):
+    """Replay the champion of a run directory (or ``champion``, as :func:`champion_held_out`)
+    to every held-out light. Returns (Trajectory of H fish, lights [H, 3] (m, world, at time 0))."""
+    _, held = champion_held_out(run_dir, device, champion)
     return held.trajectory(0), held.lights

@@ -24,20 +24,19 @@ __all__ = ["fish_builder", "build_model", "fish_origins", "plate_mesh", "scene_o
 
 def scene_outline(scene: Scene) -> Outline:
     """The outline of the scene's fish (see :mod:`warpfish.geometry`)."""
-    b, m = scene["body"], scene["muscles"]
+    b, m = scene.body, scene.muscles
     try:
-        return fish_outline(b["plate_widths"], m["pair_plates"], m["natural_lengths"], b["head_half_width"])
+        return fish_outline(list(b.plate_widths), list(m.pair_plates), list(m.natural_lengths), b.head_half_width)
     except ValueError as exc:
         raise SceneError(f"{scene.path}: [body]/[muscles]: {exc}") from exc
 
 
 def fish_builder(scene: Scene) -> ModelBuilder:
     """A ``ModelBuilder`` holding one fish of the scene, in its straight rest pose."""
-    b, jt, mu, water = scene["body"], scene["joints"], scene["muscles"], scene["water"]
+    b, jt, mu = scene.body, scene.joints, scene.muscles
     outline = scene_outline(scene)
     n = len(outline.widths)
-    builder = ModelBuilder(gravity=tuple(scene["world"]["gravity"]), body_length=outline.body_length)
-    builder.water = dict(water)
+    builder = ModelBuilder(gravity=scene.world.gravity, water=scene.water, body_length=outline.body_length)
     z = np.array([0.0, 0.0, 1.0])
     nodes = {+1: outline.nodes(+1), -1: outline.nodes(-1)}
     meshes = [plate_mesh(scene, k) for k in range(2 * n)]
@@ -49,23 +48,23 @@ def fish_builder(scene: Scene) -> ModelBuilder:
             quat = quat_from_matrix(np.stack([a, y, z], axis=1))
             builder.add_plate(
                 f"{tag}{i + 1}",
-                (outline.widths[i], b["plate_thickness"], b["plate_height"]),
-                b["plate_density"],
+                (outline.widths[i], b.plate_thickness, b.plate_height),
+                b.plate_density,
                 0.5 * (nd[i] + nd[i + 1]),
                 quat,
                 mesh=meshes[i if side > 0 else n + i],
             )
     left = list(range(n))
     right = list(range(n, 2 * n))
-    k, c = jt["hinge_stiffness"], jt["hinge_damping"]
+    k, c = jt.hinge_stiffness, jt.hinge_damping
     builder.add_joint("fixed", left[0], right[0], nodes[+1][0])
     for i in range(n - 1):
         builder.add_joint("hinge", left[i], left[i + 1], nodes[+1][i + 1], z, k, c)
     builder.add_joint("fixed", left[-1], right[-1], nodes[+1][n])
     for i in reversed(range(n - 1)):
         builder.add_joint("hinge", right[i], right[i + 1], nodes[-1][i + 1], z, k, c)
-    ks, cs = mu["stiffness"], mu["damping"]
-    for pair, (p, L0) in enumerate(zip(mu["pair_plates"], mu["natural_lengths"], strict=True)):
+    ks, cs = mu.stiffness, mu.damping
+    for pair, (p, L0) in enumerate(zip(mu.pair_plates, mu.natural_lengths, strict=True)):
         builder.add_muscle(left[p], nodes[+1][p], right[p], nodes[-1][p + 1], ks, cs, L0, pair, +1.0)  # a-b
         builder.add_muscle(right[p], nodes[-1][p], left[p], nodes[+1][p + 1], ks, cs, L0, pair, -1.0)  # c-d
     return builder
@@ -73,7 +72,7 @@ def fish_builder(scene: Scene) -> ModelBuilder:
 
 def plate_mesh(scene: Scene, plate: int) -> trimesh.Trimesh | None:
     """The mesh file of plate ``plate`` (``[body] plate_meshes``), or None for the box."""
-    meshes = scene["body"]["plate_meshes"]
+    meshes = scene.body.plate_meshes
     if not meshes or not meshes[plate]:
         return None
     try:
@@ -91,11 +90,11 @@ def fish_origins(scene: Scene, fish_count: int) -> np.ndarray:
     :data:`warpfish.scene.FLOAT32_REACH` (m) is refused, a ``SceneError`` naming ``[fish]
     spacing`` (or ``position``, if that alone is too far): fish do not interact, so a large
     batch can share one start (spacing 0)."""
-    f = scene["fish"]
-    half = 0.5 * f["heading"]
+    f = scene.fish
+    half = 0.5 * f.heading
     quat = np.array([0.0, 0.0, np.sin(half), np.cos(half)])
     out = np.zeros((fish_count, 7))
-    out[:, :3] = np.asarray(f["position"]) + np.outer(np.arange(fish_count) * f["spacing"], [0.0, 1.0, 0.0])
+    out[:, :3] = np.asarray(f.position) + np.outer(np.arange(fish_count) * f.spacing, [0.0, 1.0, 0.0])
     out[:, 3:] = quat
     far = float(np.abs(out[:, :3]).max(initial=0.0))
     if far > FLOAT32_REACH:
@@ -104,7 +103,7 @@ def fish_origins(scene: Scene, fish_count: int) -> np.ndarray:
         raise scene.error(
             "fish",
             "spacing",
-            f"{fish_count} fish {f['spacing']:g} m apart put a start {far:,.0f} m from the origin, where float32 "
+            f"{fish_count} fish {f.spacing:g} m apart put a start {far:,.0f} m from the origin, where float32 "
             f"positions resolve only {far * 2.0**-23 * 1e6:,.0f} um (the joints close to ~50 um); keep the batch "
             f"within {FLOAT32_REACH:g} m: spacing = 0 (fish do not interact) or fewer fish",
         )

@@ -15,7 +15,6 @@ paths and plate poses for figures, movies and USD export.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -112,6 +111,6 @@ def evaluate_held_out(
             "plate_size": np.asarray(ev.model.plate_size),
             "body_length": bl,
             "dt": ev.dt,
-            "scene_json": json.dumps(ev.scene.values),
+            "scene_json": ev.scene.to_json(),
         }
     return out

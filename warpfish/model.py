@@ -100,7 +100,8 @@ class Model:
     head to tail), ``muscle_sign`` (+1 a-b, -1 c-d).
 
     Fish [fish_count]: ``fish_origin`` (host ``[N, 7]``: pose of each fish frame in the world).
-    World: ``gravity`` (m/s^2), ``water_*`` (see the scene's ``[water]`` table).
+    World: ``gravity`` (m/s^2), ``water_*`` (from the builder's ``[water]`` section; no
+    defaults here: :class:`~warpfish.builder.ModelBuilder` takes the scene's).
     """
 
     device: wp.context.Device
@@ -143,12 +144,12 @@ class Model:
     muscle_pair: wp.array
     muscle_sign: wp.array
     fish_origin: np.ndarray
-    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
-    water_enabled: bool = True
-    water_density: float = 1000.0
-    water_drag_coefficient: float = 1.98
-    water_friction_coefficient: float = 0.02
-    water_current: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gravity: tuple[float, float, float]
+    water_enabled: bool
+    water_density: float
+    water_drag_coefficient: float
+    water_friction_coefficient: float
+    water_current: tuple[float, float, float]
     body_length: float = 0.0
 
     @functools.cached_property

@@ -1,9 +1,16 @@
 """Scene files: loading, validation and defaults.
 
 A scene is a TOML file of tables (``[body]``, ``[joints]``, ``[muscles]``, ``[water]``,
-``[world]``, ``[solver]``, ``[drive]``, ``[fish]``). Every key has a unit, a default (or is
-required) and a check; :data:`SCHEMA` is the single source of truth for all three, and the
-README's scene-format table is generated from it (``warpfish schema``).
+``[world]``, ``[solver]``, ``[drive]``, ``[sensor]``, ``[brain]``, ``[light]``,
+``[evolution]``, ``[gpu]``, ``[fish]``). Every key has a unit, a default (or is required) and a
+check; :data:`SCHEMA` is the single source of truth for all three: the typed, frozen section
+classes (:data:`SECTIONS`, e.g. ``scene.solver.dt``) are generated from it, and so is the scene
+reference in docs/scene.md (``warpfish schema``).
+
+A scene is validated once, when it is made (:func:`load_scene`, :func:`scene_from_dict`,
+:meth:`Scene.replace`, :meth:`Scene.override`); the layers downstream take the sections they
+need (the water its ``[water]``, the brain its ``[brain]`` and ``[sensor]``, the strategy its
+``[evolution]``) and check nothing again.
 
 All quantities are SI (m, kg, s, rad). The paper's millimetres are converted once, in the
 scene file itself.
@@ -15,23 +22,54 @@ be > 0, got -5.0``.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import tomllib
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, make_dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
-__all__ = ["SCHEMA", "Field", "Scene", "SceneError", "load_scene", "scene_from_dict", "default_scene_path"]
+__all__ = [
+    "SCHEMA",
+    "SECTIONS",
+    "BodySection",
+    "BrainSection",
+    "DriveSection",
+    "EvolutionSection",
+    "Field",
+    "FishSection",
+    "GpuSection",
+    "JointsSection",
+    "LightSection",
+    "MusclesSection",
+    "Scene",
+    "SceneError",
+    "Section",
+    "SensorSection",
+    "SolverSection",
+    "WaterSection",
+    "WorldSection",
+    "default_scene_path",
+    "load_scene",
+    "scene_from_dict",
+]
 
 
 class SceneError(ValueError):
     """A scene file is malformed; the message names the file and the field."""
 
 
-_REQUIRED = object()
+class _Required:
+    """The default of a key that has none: the scene must give it."""
+
+    def __repr__(self) -> str:
+        return "required"
+
+
+_REQUIRED = _Required()
 
 FLOAT32_REACH = 64.0
 """m: the farthest any coordinate of a fish's start may lie from the origin (``[fish]
@@ -403,19 +441,160 @@ SCHEMA: dict[str, dict[str, Field]] = {
 }
 
 
-@dataclass
-class Scene:
-    """A validated scene: ``values[section][key]`` with every default filled in.
+TABLE_CHECKS: dict[str, Callable[[Any], tuple[str, str] | None]] = {}
+"""Rules between the keys of one table: ``TABLE_CHECKS[table](section)`` returns (key,
+message) of the first rule broken, or None; run whenever a section is made. Rules across tables
+are :func:`_cross_checks`."""
 
-    ``path`` is the file it came from (or ``"<dict>"``), used in error messages.
+
+def _brain_rules(b: Any) -> tuple[str, str] | None:
+    if b.recurrence == "elman" and not b.hidden:
+        return "recurrence", "elman recurrence needs at least one hidden layer"
+    lo, hi = b.clock_frequency
+    if not lo < hi:
+        return "clock_frequency", f"needs low < high, got {list(b.clock_frequency)}"
+    return None
+
+
+def _evolution_rules(e: Any) -> tuple[str, str] | None:
+    if e.strategy == "openai_es" and e.population % 2:
+        return "population", "openai_es needs an even population"
+    if e.islands > 1:
+        if e.strategy != "ga":
+            return "islands", 'the island model runs GA islands; set strategy = "ga"'
+        if e.population % e.islands:
+            return "islands", f"{e.islands} islands must divide the population"
+        if e.migrants >= e.population // e.islands:
+            return "migrants", "must be smaller than an island's population"
+    return None
+
+
+TABLE_CHECKS.update(brain=_brain_rules, evolution=_evolution_rules)
+
+
+# -- typed sections ------------------------------------------------------------------------------
+_PYTHON_TYPES: dict[str, Any] = {
+    "float": float,
+    "int": int,
+    "bool": bool,
+    "str": str,
+    "strs": tuple[str, ...],
+    "floats": tuple[float, ...],
+    "ints": tuple[int, ...],
+    "vec3": tuple[float, float, float],
+    "vec3s": tuple[tuple[float, float, float], ...],
+}
+
+
+def _freeze(v: Any) -> Any:
+    """Lists (of lists) as tuples: a section's values are immutable."""
+    return tuple(_freeze(x) for x in v) if isinstance(v, list | tuple) else v
+
+
+def _thaw(v: Any) -> Any:
+    """Tuples (of tuples) as lists: the JSON/TOML form."""
+    return [_thaw(x) for x in v] if isinstance(v, tuple) else v
+
+
+class Section:
+    """Base of the typed, frozen tables of a :class:`Scene`: one class per :data:`SCHEMA`
+    table (``SECTIONS[table]``, e.g. :data:`SolverSection`), made from it by
+    :func:`_section_class`, so that SCHEMA alone says which keys a table has, their types,
+    defaults and checks. Every key is an attribute (lists as tuples); leaving a key out takes
+    SCHEMA's default. Making one checks and converts every key as a scene file's would be and
+    then the table's own rules (:data:`TABLE_CHECKS`), raising :class:`SceneError` ``[table]
+    key: ...`` (the loader puts the file's name in front); a section that exists is valid.
     """
 
-    values: dict[str, dict[str, Any]]
-    path: str = "<dict>"
-    raw: dict[str, Any] = field(default_factory=dict)
+    table: ClassVar[str] = ""
+    schema: ClassVar[dict[str, Field]] = {}
 
-    def __getitem__(self, section: str) -> dict[str, Any]:
-        return self.values[section]
+    def __post_init__(self) -> None:
+        for key, f in self.schema.items():
+            where = f"[{self.table}] {key}"
+            v = getattr(self, key)
+            if v is _REQUIRED:
+                raise SceneError(f"{where}: missing (required, unit {f.unit})")
+            v = _coerce(f, v, where)
+            if f.check is not None:
+                msg = f.check(v)
+                if msg:
+                    raise SceneError(f"{where}: {msg}, got {v!r}")
+            object.__setattr__(self, key, _freeze(v))
+        rules = TABLE_CHECKS.get(self.table)
+        broken = rules(self) if rules else None
+        if broken:
+            raise SceneError(f"[{self.table}] {broken[0]}: {broken[1]}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The table as plain values (lists, not tuples), as a scene file or JSON holds it."""
+        return {key: _thaw(getattr(self, key)) for key in self.schema}
+
+
+def _section_class(table: str, schema: dict[str, Field] | None = None) -> type[Section]:
+    """The frozen dataclass of ``[table]``: one keyword-only field per key of ``schema``
+    (default: ``SCHEMA[table]``), typed by its kind, defaulting to its default (required keys
+    have none). Adding or removing a key in SCHEMA is all it takes to change a section."""
+    schema = SCHEMA[table] if schema is None else schema
+    spec = [
+        (key, _PYTHON_TYPES[f.kind], field(default=_REQUIRED if f.required else _freeze(f.default)))
+        for key, f in schema.items()
+    ]
+    keys = "\n".join(f"- ``{key}`` ({f.unit}): {f.doc}" for key, f in schema.items())
+    doc = f"The scene's ``[{table}]`` table (see :class:`Section`); its keys, from :data:`SCHEMA`:\n\n{keys}\n"
+    name = f"{table.title()}Section"
+    cls = make_dataclass(name, spec, bases=(Section,), frozen=True, kw_only=True,
+                         namespace={"table": table, "schema": schema, "__doc__": doc})  # fmt: skip
+    cls.__module__ = __name__  # importable by name (pickle) as warpfish.scene.<name>
+    return cls
+
+
+SECTIONS: dict[str, type[Section]] = {table: _section_class(table) for table in SCHEMA}
+"""The section class of every table, in SCHEMA's order."""
+BodySection = SECTIONS["body"]
+JointsSection = SECTIONS["joints"]
+MusclesSection = SECTIONS["muscles"]
+WaterSection = SECTIONS["water"]
+WorldSection = SECTIONS["world"]
+SolverSection = SECTIONS["solver"]
+DriveSection = SECTIONS["drive"]
+SensorSection = SECTIONS["sensor"]
+BrainSection = SECTIONS["brain"]
+LightSection = SECTIONS["light"]
+EvolutionSection = SECTIONS["evolution"]
+GpuSection = SECTIONS["gpu"]
+FishSection = SECTIONS["fish"]
+assert all(globals()[cls.__name__] is cls for cls in SECTIONS.values()), "every table needs its module-level name"
+
+
+def _check_keys(table: str, given: dict[str, Any], where: str) -> None:
+    fields = SCHEMA[table]
+    for key in given:
+        if key not in fields:
+            raise SceneError(f"{where}: [{table}] {key}: unknown key (known: {', '.join(fields)})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scene:
+    """A validated scene: one typed, frozen section per table (``scene.solver.dt``,
+    ``scene.water.density``, ``scene.evolution.population``; the classes of :data:`SECTIONS`),
+    every default filled in.
+
+    Made by :func:`load_scene` or :func:`scene_from_dict` (or from sections directly); making
+    one checks the rules across tables (:func:`_cross_checks`), so a scene that exists is valid
+    and nothing downstream checks it again. :meth:`replace` and :meth:`override` return new,
+    validated scenes; a scene is never changed. A scene pickles as it is (worker processes and
+    Ray actors receive it so: unpickling runs no check). ``path`` is the file it came from (or
+    ``"<dict>"``), used in error messages; :meth:`to_dict` / :meth:`to_json` give the plain
+    form that scene files, ``scene.json`` and trajectories hold.
+    """
+
+    # one field per SCHEMA table, typed by its section class, then the path
+    __annotations__ = {**SECTIONS, "path": str}
+    path = field(default="<dict>", compare=False)
+
+    def __post_init__(self) -> None:
+        _cross_checks(self)
 
     def error(self, section: str, key: str, msg: str) -> SceneError:
         return SceneError(f"{self.path}: [{section}] {key}: {msg}")
@@ -424,23 +603,48 @@ class Scene:
         """A copy with ``[section] key`` set to ``value`` by the command-line flag ``flag``,
         validated like a scene file; a refusal names the flag and the key, e.g.
         ``--amplitude 5.0: [drive] amplitude: must be in [0, 1), got 5.0``."""
-        data = copy.deepcopy(self.values)
-        data[section][key] = value
         shown = f"{flag} {value!r}"
-        scene = scene_from_dict(data, shown)
-        scene.path = f"{self.path} ({shown})"
-        return scene
+        return _renamed(self._with(section, {key: value}, shown), f"{self.path} ({shown})")
 
     def replace(self, section: str, **values: Any) -> Scene:
         """A copy with ``[section]`` keys set to ``values``, validated like a file (its path
-        says what changed, e.g. ``fukumoto2009.toml ([solver] dt = 0.00025)``)."""
-        data = copy.deepcopy(self.values)
-        data[section].update(values)
+        says what changed, e.g. ``fukumoto2009.toml ([solver] dt = 0.00025)``); ``self`` if no
+        value changes."""
         changes = ", ".join(f"{k} = {v!r}" for k, v in values.items())
-        return scene_from_dict(data, f"{self.path} ([{section}] {changes})")
+        return self._with(section, values, f"{self.path} ([{section}] {changes})")
+
+    def _with(self, section: str, values: dict[str, Any], where: str) -> Scene:
+        if section not in SCHEMA:
+            raise SceneError(f"{where}: [{section}]: unknown table (known: {', '.join(SCHEMA)})")
+        _check_keys(section, values, where)
+        old = getattr(self, section)
+        try:
+            new = dataclasses.replace(old, **values)
+        except SceneError as exc:
+            raise SceneError(f"{where}: {exc}") from None
+        if new == old:
+            return self
+        return dataclasses.replace(self, **{section: new}, path=where)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """``{table: {key: value}}`` with every key, lists as lists: what ``scene.json`` holds
+        (:func:`scene_from_dict` reads it back to an equal scene)."""
+        return {table: getattr(self, table).to_dict() for table in SCHEMA}
+
+    def to_json(self, indent: int | None = None) -> str:
+        return json.dumps(self.to_dict(), indent=indent)
+
+
+def _renamed(scene: Scene, path: str) -> Scene:
+    """A copy of ``scene`` (valid already: not checked again) with another ``path``."""
+    out = copy.copy(scene)
+    object.__setattr__(out, "path", path)
+    return out
 
 
 def _coerce(f: Field, v: Any, where: str) -> Any:
+    """``v`` as the kind of ``f`` (lists as lists), or :class:`SceneError` ``where: ...``."""
+
     def bad(msg: str) -> SceneError:
         return SceneError(f"{where}: {msg}")
 
@@ -468,15 +672,15 @@ def _coerce(f: Field, v: Any, where: str) -> Any:
             raise bad(f"must be one of {', '.join(f.choices)}, got {v!r}")
         return v
     if f.kind == "strs":
-        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        if not isinstance(v, list | tuple) or not all(isinstance(x, str) for x in v):
             raise bad(f"expected a list of strings, got {v!r}")
         return list(v)
     if f.kind == "vec3s":
-        if not isinstance(v, list):
+        if not isinstance(v, list | tuple):
             raise bad(f"expected a list of [x, y, z] points, got {v!r}")
         return [_coerce(Field("vec3", None, f.unit, f.doc), p, f"{where}[{i}]") for i, p in enumerate(v)]
     if f.kind in ("floats", "ints", "vec3"):
-        if not isinstance(v, list) or (not v and not f.allow_empty):
+        if not isinstance(v, list | tuple) or (not v and not f.allow_empty):
             raise bad(f"expected a non-empty list, got {v!r}")
         n = 3 if f.kind == "vec3" else f.length
         if n is not None and len(v) != n:
@@ -493,45 +697,33 @@ def _coerce(f: Field, v: Any, where: str) -> Any:
 
 
 def scene_from_dict(data: dict[str, Any], path: str = "<dict>") -> Scene:
-    """Validate a parsed scene mapping against :data:`SCHEMA` and fill in defaults.
+    """Validate a parsed scene mapping (``{table: {key: value}}``, as a TOML file or
+    ``scene.json`` holds it) against :data:`SCHEMA` and fill in defaults.
 
     Raises :class:`SceneError` naming ``path`` and the offending ``[section] key``.
     """
-    values: dict[str, dict[str, Any]] = {}
     for section in data:
         if section not in SCHEMA:
             raise SceneError(f"{path}: [{section}]: unknown table (known: {', '.join(SCHEMA)})")
         if not isinstance(data[section], dict):
             raise SceneError(f"{path}: [{section}]: expected a table")
-    for section, fields in SCHEMA.items():
-        given = data.get(section, {})
-        for key in given:
-            if key not in fields:
-                raise SceneError(f"{path}: [{section}] {key}: unknown key (known: {', '.join(fields)})")
-        out: dict[str, Any] = {}
-        for key, f in fields.items():
-            where = f"{path}: [{section}] {key}"
-            if key not in given:
-                if f.required:
-                    raise SceneError(f"{where}: missing (required, unit {f.unit})")
-                out[key] = list(f.default) if isinstance(f.default, list) else f.default
-                continue
-            v = _coerce(f, given[key], where)
-            if f.check is not None:
-                msg = f.check(v)
-                if msg:
-                    raise SceneError(f"{where}: {msg}, got {v!r}")
-            out[key] = v
-        values[section] = out
-    scene = Scene(values=values, path=path, raw=data)
-    _cross_checks(scene)
-    return scene
+    sections: dict[str, Section] = {}
+    for table, cls in SECTIONS.items():
+        given = data.get(table, {})
+        _check_keys(table, given, path)
+        try:
+            sections[table] = cls(**given)
+        except SceneError as exc:
+            raise SceneError(f"{path}: {exc}") from None
+    return Scene(**sections, path=path)
 
 
 def _cross_checks(scene: Scene) -> None:
-    body, muscles = scene["body"], scene["muscles"]
-    n = len(body["plate_widths"])
-    meshes = body["plate_meshes"]
+    """The rules across tables (and the body's own: mesh files, plate counts, muscle pairs);
+    run when a :class:`Scene` is made."""
+    body, muscles = scene.body, scene.muscles
+    n = len(body.plate_widths)
+    meshes = body.plate_meshes
     if meshes and len(meshes) != 2 * n:
         raise scene.error("body", "plate_meshes", f"needs {2 * n} entries (L1..L{n}, R1..R{n}), got {len(meshes)}")
     for i, m in enumerate(meshes):
@@ -539,7 +731,7 @@ def _cross_checks(scene: Scene) -> None:
             raise scene.error("body", "plate_meshes", f"entry {i}: no such file {m}")
     if n < 2:
         raise scene.error("body", "plate_widths", f"need at least 2 plates per side, got {n}")
-    pairs, lengths = muscles["pair_plates"], muscles["natural_lengths"]
+    pairs, lengths = muscles.pair_plates, muscles.natural_lengths
     if len(pairs) != len(lengths):
         raise scene.error("muscles", "natural_lengths", f"has {len(lengths)} values but pair_plates has {len(pairs)}")
     for i, p in enumerate(pairs):
@@ -562,18 +754,18 @@ def _cross_checks(scene: Scene) -> None:
 def _rate_checks(scene: Scene) -> None:
     """Frequencies against the rates that sample them: the drive at every substep, the brain's
     clock at every control step, the control steps between substeps."""
-    dt = scene["solver"]["dt"]
+    dt = scene.solver.dt
     nyquist = 0.5 / dt
-    f = scene["drive"]["frequency"]
+    f = scene.drive.frequency
     if f >= nyquist:
         raise scene.error(
             "drive", "frequency", f"{f:g} Hz is not below {nyquist:g} Hz, the substeps' Nyquist frequency (dt {dt:g} s)"
         )
-    brain = scene["brain"]
-    rate = brain["control_rate"]
+    brain = scene.brain
+    rate = brain.control_rate
     if rate > 1.0 / dt:
         raise scene.error("brain", "control_rate", f"{rate:g} Hz is faster than the substeps (1 / dt = {1 / dt:g} Hz)")
-    hi = brain["clock_frequency"][1]
+    hi = brain.clock_frequency[1]
     if hi >= 0.5 * rate:
         raise scene.error(
             "brain",

@@ -16,7 +16,6 @@ Trajectory file (``trajectory.npz``, plain arrays, no pickles):
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,17 +112,17 @@ class OpenLoopRun:
         state=None,
         use_graph: bool | None = None,
     ):
-        if dt is not None and float(dt) != scene["solver"]["dt"]:
+        if dt is not None and float(dt) != scene.solver.dt:
             scene = scene.replace("solver", dt=float(dt))  # checked as [solver] dt would be
-        d = scene["drive"]
+        d = scene.drive
         self.model = model
-        self.dt = float(scene["solver"]["dt"])
+        self.dt = scene.solver.dt
         self.drive = OpenLoopDrive(
             model,
-            d["waveform"] if waveform is None else waveform,
-            d["frequency"] if frequency is None else frequency,
-            d["amplitude"] if amplitude is None else amplitude,
-            d["phase_lag"] if phase_lag is None else phase_lag,
+            d.waveform if waveform is None else waveform,
+            d.frequency if frequency is None else frequency,
+            d.amplitude if amplitude is None else amplitude,
+            d.phase_lag if phase_lag is None else phase_lag,
             self.dt,
         )
         self.solver = XPBDSolver.from_scene(model, scene)
@@ -262,6 +261,6 @@ def simulate(
         plate_size=np.asarray(model.plate_size),
         body_length=model.body_length,
         dt=run.dt,
-        scene_json=json.dumps(scene.values),
+        scene_json=scene.to_json(),
         muscle_rest_length=np.stack(frames_rest).astype(np.float64),
     )

@@ -30,7 +30,7 @@ __all__ = ["XPBDSolver", "scene_for_kernel"]
 
 def scene_for_kernel(scene: Scene, kernel: str) -> Scene:
     """``scene`` with ``[solver] kernel = kernel``; ``scene`` itself if nothing changes."""
-    if kernel == scene["solver"]["kernel"]:
+    if kernel == scene.solver.kernel:
         return scene
     return scene.replace("solver", kernel=kernel)
 
@@ -82,8 +82,8 @@ class XPBDSolver:
     def from_scene(cls, model: Model, scene: Scene, **launch: int | None) -> XPBDSolver:
         """The solver of ``scene``'s ``[solver]`` table (``iterations``, ``kernel``);
         ``launch``: ``block_dim`` / ``max_blocks``."""
-        sol = scene["solver"]
-        return cls(model, sol["iterations"], kernel=sol["kernel"], **launch)
+        sol = scene.solver
+        return cls(model, sol.iterations, kernel=sol.kernel, **launch)
 
     def step(self, state_in: State, state_out: State, control: Control, dt: float) -> None:
         """Advance every fish by one substep ``dt`` (s) from ``state_in`` into ``state_out``."""

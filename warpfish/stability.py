@@ -21,7 +21,7 @@ joints make it more stable than the free plates: the bound is sufficient, not ti
 0.5 ms the bound on the muscle stiffness is 25,900 N/m, three times that still runs, five
 times blows up.
 
-``check_springs(scene)`` runs in the scene check (:func:`warpfish.scene.scene_from_dict`) and
+``check_springs(scene)`` runs in the scene check (when a :class:`warpfish.scene.Scene` is made) and
 names the key to change: ``[solver] dt`` when the springs would be stable at the default
 substep (0.5 ms), else the muscles' or hinges' stiffness or damping that needs the smallest
 change to make the step stable (of those that can alone), else ``[solver] dt``.
@@ -29,7 +29,6 @@ change to make the step stable (of those that can alone), else ``[solver] dt``.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -162,7 +161,7 @@ def spring_system(builder: ModelBuilder) -> SpringSystem:
     return SpringSystem(B, np.asarray(k, float), np.asarray(c, float), np.asarray(muscle, bool), float(min(masses)))
 
 
-_VERDICTS: dict[str, tuple[str, str, str] | None] = {}
+_VERDICTS: dict[tuple, tuple[str, str, str] | None] = {}
 KNOBS = (
     ("muscles", "muscles", "stiffness", "N/m", 0),
     ("muscles", "muscles", "damping", "N s/m", 1),
@@ -175,7 +174,7 @@ KNOBS = (
 def check_springs(scene: Scene) -> None:
     """Refuse a scene whose springs the substep cannot integrate (see the module docstring):
     a :class:`~warpfish.scene.SceneError` naming the key to change, with the limit."""
-    key = json.dumps([scene[t] for t in ("body", "joints", "muscles", "water")] + [scene["solver"]["dt"]])
+    key = (scene.body, scene.joints, scene.muscles, scene.water, scene.solver.dt)  # frozen sections: hashable
     if key not in _VERDICTS:
         _VERDICTS[key] = _verdict(scene)
     verdict = _VERDICTS[key]
@@ -187,14 +186,14 @@ def _verdict(scene: Scene) -> tuple[str, str, str] | None:
     from .fish import fish_builder
     from .scene import SCHEMA
 
-    dt = scene["solver"]["dt"]
+    dt = scene.solver.dt
     system = spring_system(fish_builder(scene))
     if system.stable(dt):
         return None
-    mu, jt = scene["muscles"], scene["joints"]
+    mu, jt = scene.muscles, scene.joints
     springs = (
-        f"muscles {mu['stiffness']:g} N/m and {mu['damping']:g} N s/m, hinges {jt['hinge_stiffness']:g} N m/rad and "
-        f"{jt['hinge_damping']:g} N m s/rad, lightest plate {system.lightest_plate * 1000:.3g} g"
+        f"muscles {mu.stiffness:g} N/m and {mu.damping:g} N s/m, hinges {jt.hinge_stiffness:g} N m/rad and "
+        f"{jt.hinge_damping:g} N m s/rad, lightest plate {system.lightest_plate * 1000:.3g} g"
     )
     default_dt = SCHEMA["solver"]["dt"].default
     if dt > default_dt and system.stable(default_dt):
@@ -214,7 +213,7 @@ def _verdict(scene: Scene) -> tuple[str, str, str] | None:
             best = (scale, table, name, unit)
     if best is not None:
         scale, table, name, unit = best
-        value = scene[table][name]
+        value = getattr(getattr(scene, table), name)
         return (table, name, f"{value:g} {unit} cannot be integrated at [solver] dt = {dt:g} s: the explicit "
                 f"spring step of this body ({springs}) is stable up to {scale * value:.3g} {unit} at this dt "
                 f"(or, at this value, for dt < {_duration(system.max_dt())})")  # fmt: skip

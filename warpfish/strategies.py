@@ -21,11 +21,14 @@ Non-finite fitness is treated as the worst possible and never becomes the best.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from .scene import SCHEMA, EvolutionSection
 
 __all__ = [
     "GAParams",
@@ -36,9 +39,42 @@ __all__ = [
     "Strategy",
     "CMAES",
     "CMAParams",
+    "from_section",
     "make_strategy",
     "STRATEGIES",
 ]
+
+_EVOLUTION = SCHEMA["evolution"]
+
+
+def _key(name: str) -> Any:
+    """A parameter that is the ``[evolution]`` key ``name``: its default is the schema's."""
+    return dataclasses.field(default=_EVOLUTION[name].default)
+
+
+class _Params:
+    """Base of the strategies' parameter classes: every field but those in ``derived`` is the
+    ``[evolution]`` key of its name, defaulting to the schema's default
+    (:func:`_check_against_schema` holds them to it)."""
+
+    derived: tuple[str, ...] = ()
+
+    @classmethod
+    def from_section(cls, evolution: EvolutionSection, **derived: Any):
+        """The parameters the scene's ``[evolution]`` section sets, and ``derived``."""
+        keys = {f.name: getattr(evolution, f.name) for f in dataclasses.fields(cls) if f.name not in cls.derived}
+        return cls(**keys, **derived)
+
+
+def _check_against_schema(cls: type) -> type:
+    """``cls`` (a :class:`_Params` dataclass) if each of its fields not ``derived`` is an
+    ``[evolution]`` key with the schema's default; else an ``AssertionError`` at import."""
+    for f in dataclasses.fields(cls):
+        if f.name in cls.derived:
+            continue
+        assert f.name in _EVOLUTION, f"{cls.__name__}.{f.name} is not an [evolution] key"
+        assert f.default == _EVOLUTION[f.name].default, f"{cls.__name__}.{f.name}: default is not the schema's"
+    return cls
 
 
 def _worst_to_neg_inf(fitness: np.ndarray) -> np.ndarray:
@@ -148,21 +184,26 @@ class Strategy:
         raise NotImplementedError
 
 
+@_check_against_schema
 @dataclass(frozen=True)
-class GAParams:
+class GAParams(_Params):
     """``elite`` genomes copied unchanged; parents by ``tournament``-size tournaments;
     ``crossover`` "uniform" or "blx" (BLX-alpha with ``blx_alpha``) applied with probability
     ``crossover_rate``; each gene mutated with probability ``mutation_rate`` by
-    N(0, ``mutation_scale``^2); generation 0 is N(0, ``init_scale``^2)."""
+    N(0, ``mutation_scale``^2); generation 0 is N(0, ``init_scale``^2). All but ``elite`` are
+    ``[evolution]`` keys (defaults: the schema's); a scene's ``elite`` comes from its
+    ``elite_fraction`` (:func:`from_section`)."""
+
+    derived = ("elite",)
 
     elite: int = 2
-    tournament: int = 5
-    crossover: str = "blx"
-    crossover_rate: float = 0.5
-    blx_alpha: float = 0.5
-    mutation_rate: float = 0.1
-    mutation_scale: float = 0.1
-    init_scale: float = 0.5
+    tournament: int = _key("tournament")
+    crossover: str = _key("crossover")
+    crossover_rate: float = _key("crossover_rate")
+    blx_alpha: float = _key("blx_alpha")
+    mutation_rate: float = _key("mutation_rate")
+    mutation_scale: float = _key("mutation_scale")
+    init_scale: float = _key("init_scale")
 
 
 class GeneticAlgorithm(Strategy):
@@ -221,15 +262,17 @@ class GeneticAlgorithm(Strategy):
         self.parent_fitness = fitness.copy()
 
 
+@_check_against_schema
 @dataclass(frozen=True)
-class ESParams:
+class ESParams(_Params):
     """OpenAI-ES: perturbation scale ``sigma``, Adam ``learning_rate`` (beta 0.9 / 0.999),
-    L2 ``weight_decay`` on the mean, initial mean N(0, ``init_scale``^2)."""
+    L2 ``weight_decay`` on the mean, initial mean N(0, ``init_scale``^2); ``[evolution]`` keys
+    (defaults: the schema's)."""
 
-    sigma: float = 0.1
-    learning_rate: float = 0.03
-    weight_decay: float = 0.005
-    init_scale: float = 0.1
+    sigma: float = _key("sigma")
+    learning_rate: float = _key("learning_rate")
+    weight_decay: float = _key("weight_decay")
+    init_scale: float = _key("init_scale")
 
 
 def centered_ranks(f: np.ndarray) -> np.ndarray:
@@ -281,15 +324,17 @@ class OpenAIES(Strategy):
         self.mean = self.mean + p.learning_rate * mhat / (np.sqrt(vhat) + 1e-8)
 
 
+@_check_against_schema
 @dataclass(frozen=True)
-class CMAParams:
+class CMAParams(_Params):
     """CMA-ES: initial step size ``sigma`` (the search distribution's standard deviation per
     gene), initial mean N(0, ``init_scale``^2), ``separable`` for sep-CMA-ES (diagonal
-    covariance: O(G) per sample instead of O(G^2), for genomes of thousands of genes)."""
+    covariance: O(G) per sample instead of O(G^2), for genomes of thousands of genes);
+    ``[evolution]`` keys (defaults: the schema's)."""
 
-    sigma: float = 0.5
-    init_scale: float = 0.1
-    separable: bool = False
+    sigma: float = _key("sigma")
+    init_scale: float = _key("init_scale")
+    separable: bool = _key("separable")
 
 
 class CMAES(Strategy):
@@ -410,6 +455,25 @@ class IslandModel(Strategy):
 
 
 STRATEGIES = {"ga": GeneticAlgorithm, "openai_es": OpenAIES, "cma_es": CMAES, "islands": IslandModel}
+
+
+def from_section(evolution: EvolutionSection, genome_size: int) -> Strategy:
+    """The strategy of a scene's ``[evolution]`` section (its combinations -- an even
+    population for openai_es, islands of GAs that divide the population -- were checked when
+    the section was made). A GA's elitism is in proportion to the population: 2 of 48 on a
+    CPU, 64 of 4096 on a GPU."""
+    e = evolution
+    cls = {"ga": GAParams, "openai_es": ESParams, "cma_es": CMAParams}[e.strategy]
+    derived = {}
+    if e.strategy == "ga":
+        n = e.population // e.islands
+        derived["elite"] = min(n - 1, max(2, round(e.elite_fraction * n)))
+    params = cls.from_section(e, **derived)
+    if e.islands > 1:
+        return IslandModel(genome_size, e.population, e.seed, e.islands, e.migration_interval, e.migrants, params)
+    return {"ga": GeneticAlgorithm, "openai_es": OpenAIES, "cma_es": CMAES}[e.strategy](
+        genome_size, e.population, e.seed, params
+    )
 
 
 def make_strategy(name: str, genome_size: int, population: int, seed: int, **params: Any) -> Strategy:

@@ -16,6 +16,10 @@ Backends:
   CUDA, ``num_cpus=1`` on the CPU), on an existing cluster, or on a local one that warpfish
   starts (see :func:`ray_connect`).
 
+The scene goes to every worker as the :class:`~warpfish.scene.Scene` object itself, pickled
+(the spawned process's arguments, the Ray actor's constructor): it was checked when it was
+made, here, and unpickling checks nothing again, so a worker starts on it at once.
+
 Fault tolerance: a worker that dies (its process killed, its node lost) while it holds a
 shard is dropped and that shard goes to the next free survivor; the generation completes with
 the same numbers, and :meth:`GenerationEvaluator.evaluate` reports the failure (the run's log
@@ -37,8 +41,8 @@ from typing import Any
 
 import numpy as np
 
-from .evaluate import EpisodeResult, Evaluator, fish_seeds
-from .scene import Scene, scene_from_dict
+from .evaluate import EpisodeResult, Evaluator, evolution_scene, fish_seeds
+from .scene import Scene
 
 __all__ = ["GenerationEvaluator", "WorkerError", "ray_connect"]
 
@@ -78,12 +82,12 @@ def _kill_target() -> tuple[int, int] | None:
 
 
 # -- local processes ---------------------------------------------------------------------------
-def _process_main(conn, scene_values: dict, path: str, genomes: int, trials: int, device: str) -> None:
+def _process_main(conn, scene: Scene, genomes: int, trials: int, device: str) -> None:
     from .warp_init import init_warp
 
     init_warp()
     try:
-        ev = Evaluator(scene_from_dict(scene_values, path), genomes, trials, device)
+        ev = Evaluator(scene, genomes, trials, device)
         conn.send(("ready", os.getpid()))
         while True:
             job = conn.recv()
@@ -104,7 +108,7 @@ class _Processes:
         self.procs, self.conns = [], []
         for d in devices:
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_process_main, args=(child, scene.values, scene.path, shard, trials, d), daemon=True)
+            p = ctx.Process(target=_process_main, args=(child, scene, shard, trials, d), daemon=True)
             p.start()
             child.close()
             self.procs.append(p)
@@ -198,11 +202,11 @@ def ray_connect(address: str, num_cpus: int | None = None) -> bool:
 class _ShardActor:
     """A Ray actor holding one warm evaluator."""
 
-    def __init__(self, scene_values: dict, path: str, genomes: int, trials: int, device: str):
+    def __init__(self, scene: Scene, genomes: int, trials: int, device: str):
         from .warp_init import init_warp
 
         init_warp()
-        self.evaluator = Evaluator(scene_from_dict(scene_values, path), genomes, trials, device)
+        self.evaluator = Evaluator(scene, genomes, trials, device)
 
     def where(self) -> tuple[int, str]:
         """(process id, Ray node id) of this actor."""
@@ -223,7 +227,7 @@ class _RayActors:
         cuda = device.startswith("cuda")
         actor = ray.remote(num_gpus=1 if cuda else 0, num_cpus=0 if cuda else 1)(_ShardActor)
         dev = "cuda:0" if cuda else "cpu"  # Ray gives each actor its own GPU as cuda:0
-        self.actors = [actor.remote(scene.values, scene.path, shard, trials, dev) for _ in range(n)]
+        self.actors = [actor.remote(scene, shard, trials, dev) for _ in range(n)]
         where = ray.get([a.where.remote() for a in self.actors])
         self.pids = [p for p, _ in where]
         here = ray.get_runtime_context().get_node_id()
@@ -307,6 +311,7 @@ class GenerationEvaluator:
         self, scene: Scene, population: int, trials: int, device: str, workers: int | None = 1, ray: str | None = None
     ):
         self.population, self.trials = int(population), int(trials)
+        scene = evolution_scene(scene)  # made (and checked) here once: the workers' is the same scene
         owns = ray_connect(ray) if ray else False  # a cluster started here is shut down by close()
         if workers is None:  # Ray: one worker per GPU (CUDA) or per CPU of the cluster
             workers = _cluster_workers(device) if ray else 1
