@@ -7,7 +7,7 @@ Columns (all measured in this run, on this device):
 
 - ``warpfish open-loop``: the paper's drive computed inside the fused kernel, blocks of
   ``--block`` substeps (one launch each, captured in a CUDA graph), the scene's dt (0.5 ms)
-  and 8 joint passes;
+  and one Newton step of the joint solve;
 - ``warpfish brain``: the full evolution model: photosensor and ANN at the control rate
   (light_seek.toml: 50 Hz, dt 1 ms, 20 substeps per control period), one brain launch, one
   clock launch and one fused simulation launch per control period, in a CUDA graph;
@@ -99,8 +99,8 @@ def main() -> None:
     print(version_line(device))
     print(
         f"kernel {args.kernel}; open-loop: {body.path}, dt {body.solver.dt * 1e3:g} ms, "
-        f"{body.solver.iterations} passes; "
-        f"brain: {evo.path}, dt {evo.solver.dt * 1e3:g} ms, {evo.solver.iterations} passes"
+        f"{body.solver.iterations} Newton step(s); "
+        f"brain: {evo.path}, dt {evo.solver.dt * 1e3:g} ms, {evo.solver.iterations} Newton step(s)"
     )
     print("| fish | warpfish open-loop fish-substeps/s | warpfish brain fish-substeps/s | MuJoCo Warp fish-steps/s "
           "| x per step | x per simulated s |")  # fmt: skip

@@ -75,11 +75,12 @@ def brain_control(
     control_dt: float,
     trials: int,
     genomes: wp.array2d(dtype=float),
-    fish_light: wp.array(dtype=wp.vec3),
+    fish_light: wp.array(dtype=wp.vec3d),
     fish_light_velocity: wp.array(dtype=wp.vec3),
     fish_seed: wp.array(dtype=int),
     control_step: wp.array(dtype=int),
     # state in
+    origin: wp.array(dtype=wp.vec3d),
     plate_q: wp.array2d(dtype=wp.transform),
     # brain state in/out
     context: wp.array2d(dtype=float),
@@ -107,7 +108,9 @@ def brain_control(
     # -- photosensor
     nose, heading, left, up = head_frame(plate_q[fish, head_left], plate_q[fish, head_right], head_half_length)
     eye = nose - heading * eye_offset
-    light = fish_light[fish] + fish_light_velocity[fish] * (float(step) * control_dt)
+    # in the fish's own frame (plate_q is relative to its origin): the light's offset from the
+    # origin is taken in float64, so the sensing is as fine 1,000 km out as at the origin
+    light = wp.vec3(fish_light[fish] - origin[fish]) + fish_light_velocity[fish] * (float(step) * control_dt)
     intensity, bearing, elevation, dist = photosensor(eye, heading, left, up, light, field_of_view, falloff)
     distance[fish] = dist
     min_distance[fish] = wp.min(min_distance[fish], dist)

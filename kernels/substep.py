@@ -1,5 +1,9 @@
 """``simulate_fish``: ``substeps`` substeps of every fish in one launch (threads ``fish_id``).
 
+Positions are relative to each fish's own origin (``origin_*``, float64, world), which moves
+to the fish's first plate whenever that is ``RECENTRE`` away (float32 then resolves 0.1 um
+over the whole fish, wherever it swims).
+
 One thread owns one fish: it loads the fish's plates into fixed-size local arrays
 (``PLATE_CAPACITY``), runs the whole substep loop on them and writes them back once, so that
 nothing goes through global memory between substeps and a control period (or any block of
@@ -26,6 +30,9 @@ from .joints import solve_joints
 
 wp.set_module_options({"enable_backward": False})
 
+RECENTRE = wp.constant(1.0)
+"""m: how far the first plate may move from its fish's origin before the origin follows."""
+
 
 @wp.kernel
 def simulate_fish(
@@ -44,10 +51,12 @@ def simulate_fish(
     # control in (out when driven: the drive's rest lengths of the last substep)
     muscle_rest_length: wp.array2d(dtype=float),
     # state in
+    origin_in: wp.array(dtype=wp.vec3d),
     plate_q_in: wp.array2d(dtype=wp.transform),
     plate_v_in: wp.array2d(dtype=wp.vec3),
     plate_w_in: wp.array2d(dtype=wp.vec3),
     # state out
+    origin_out: wp.array(dtype=wp.vec3d),
     plate_q_out: wp.array2d(dtype=wp.transform),
     plate_v_out: wp.array2d(dtype=wp.vec3),
     plate_w_out: wp.array2d(dtype=wp.vec3),
@@ -76,6 +85,7 @@ def simulate_fish(
         q[i] = wp.transform_get_rotation(X)
         v[i] = plate_v_in[fish_id, i]
         w[i] = plate_w_in[fish_id, i]
+    origin = origin_in[fish_id]
     step0 = 0
     if drive_waveform < 0:
         for mu in range(n_muscles):
@@ -106,7 +116,17 @@ def simulate_fish(
             v[i] = vi
             w[i] = wi
         solve_joints(m, iterations, dt, x, q, v, w, q0, W, lever, Dinv, B, F, lam)
+        # the fish's own frame follows it: once its first plate is RECENTRE from the origin,
+        # the origin (float64) moves there and the positions with it. Decided on the relative
+        # state alone, at a substep, so no result depends on where the fish is or on how the
+        # substeps are split into launches.
+        if wp.dot(x[0], x[0]) > RECENTRE * RECENTRE:
+            c = x[0]
+            origin = origin + wp.vec3d(c)
+            for i in range(n_plates):
+                x[i] = x[i] - c
 
+    origin_out[fish_id] = origin
     for i in range(n_plates):
         plate_q_out[fish_id, i] = wp.transform(x[i], q[i])
         plate_v_out[fish_id, i] = v[i]

@@ -52,7 +52,7 @@ def _momenta(model, state):
     """Linear (kg m/s) and angular momentum about the world origin (kg m^2/s) of fish 0."""
     m = model.plate_mass.numpy().astype(np.float64)
     inertia = model.plate_inertia.numpy().astype(np.float64)
-    q = state.plate_q.numpy()[0].astype(np.float64)
+    q = state.world_poses()[0]
     v = state.plate_v.numpy()[0].astype(np.float64)
     w = state.plate_w.numpy()[0].astype(np.float64)
     x, quat = q[:, :3], q[:, 3:]

@@ -129,27 +129,6 @@ def test_docs_scene_table_matches_the_schema():
     assert table == warpfish.scene.schema_markdown()
 
 
-def test_a_batch_beyond_float32_reach_is_refused_and_one_start_is_not():
-    """65,536 fish 0.5 m apart would put the last one 33 km out, where float32 positions
-    resolve 4 mm (on an H100, 2^20 of them turned non-finite): refused, naming ``[fish]
-    spacing``; the limit is exact (129 fish 0.5 m apart end at y = 64 m, 130 do not fit); the
-    same batch at one start (spacing 0) is laid out, every fish at the nose."""
-    from warpfish.fish import fish_origins
-    from warpfish.scene import FLOAT32_REACH
-
-    scene = load_scene(PAPER)
-    with pytest.raises(SceneError, match=r"\[fish\] spacing: 65536 fish 0.5 m apart .* 32,768 m"):
-        fish_origins(scene, 65536)
-    last = int(FLOAT32_REACH / scene.fish.spacing) + 1  # the fish whose start is y = 64 m
-    assert fish_origins(scene, last)[-1, 1] == FLOAT32_REACH
-    with pytest.raises(SceneError, match=r"\[fish\] spacing"):
-        warpfish.build_model(scene, last + 1, "cpu")
-    with pytest.raises(SceneError, match=r"\[fish\] position: 100 m from the origin"):
-        fish_origins(scene.replace("fish", position=[100.0, 0.0, -1.0]), 1)
-    one_start = fish_origins(scene.replace("fish", spacing=0.0), 65536)
-    np.testing.assert_array_equal(one_start[:, :3], np.broadcast_to(scene.fish.position, (65536, 3)))
-
-
 def test_sections_are_typed_frozen_and_made_from_the_schema():
     """Every table is a frozen dataclass made from SCHEMA: its keys are the schema's, lists are
     tuples, a value cannot be changed, and a section built directly is checked like a file's."""

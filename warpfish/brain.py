@@ -169,7 +169,7 @@ class Brain:
         self.recurrent_offset = named.get("R", -1)
         self.clock_gene = named.get("clock", -1)
         self.genomes = wp.zeros((F // trials, c.genome_size), dtype=float, device=dev)
-        self.fish_light = wp.zeros(F, dtype=wp.vec3, device=dev)
+        self.fish_light = wp.zeros(F, dtype=wp.vec3d, device=dev)
         self.fish_light_velocity = wp.zeros(F, dtype=wp.vec3, device=dev)
         self.fish_seed = wp.zeros(F, dtype=int, device=dev)
         self.control_step = wp.zeros(1, dtype=int, device=dev)
@@ -194,7 +194,7 @@ class Brain:
     def reset(self, lights: np.ndarray, seeds: np.ndarray, velocities: np.ndarray | None = None) -> None:
         """Start an episode: lights [F, 3] (m, world, at time 0), noise seeds [F] (int), light
         velocities [F, 3] (m/s, world; None: still lights)."""
-        self.fish_light.assign(np.asarray(lights, np.float32).reshape(-1, 3))
+        self.fish_light.assign(np.asarray(lights, np.float64).reshape(-1, 3))
         if velocities is None:
             self.fish_light_velocity.zero_()
         else:
@@ -249,6 +249,7 @@ class Brain:
                 self.fish_light_velocity,
                 self.fish_seed,
                 self.control_step,
+                state.origin,
                 state.plate_q,
                 self.context,
                 self.activations,

@@ -17,7 +17,7 @@ import warp as wp
 from .builder import ModelBuilder
 from .geometry import Outline, fish_outline, quat_from_matrix
 from .model import Model
-from .scene import FLOAT32_REACH, Scene, SceneError
+from .scene import Scene, SceneError
 
 __all__ = ["fish_builder", "build_model", "fish_origins", "plate_mesh", "scene_outline"]
 
@@ -86,27 +86,14 @@ def plate_mesh(scene: Scene, plate: int) -> trimesh.Trimesh | None:
 
 def fish_origins(scene: Scene, fish_count: int) -> np.ndarray:
     """World poses [fish_count, 7] of the fish frames: fish ``k`` at ``position + k spacing Y``,
-    turned by ``heading`` about +Z. A start with a coordinate beyond
-    :data:`warpfish.scene.FLOAT32_REACH` (m) is refused, a ``SceneError`` naming ``[fish]
-    spacing`` (or ``position``, if that alone is too far): fish do not interact, so a large
-    batch can share one start (spacing 0)."""
+    turned by ``heading`` about +Z (float64: each fish is then simulated in its own frame,
+    :class:`warpfish.State`, so a start may lie anywhere)."""
     f = scene.fish
     half = 0.5 * f.heading
     quat = np.array([0.0, 0.0, np.sin(half), np.cos(half)])
     out = np.zeros((fish_count, 7))
     out[:, :3] = np.asarray(f.position) + np.outer(np.arange(fish_count) * f.spacing, [0.0, 1.0, 0.0])
     out[:, 3:] = quat
-    far = float(np.abs(out[:, :3]).max(initial=0.0))
-    if far > FLOAT32_REACH:
-        if np.abs(out[0, :3]).max() > FLOAT32_REACH:
-            raise scene.error("fish", "position", f"{far:,.0f} m from the origin, beyond {FLOAT32_REACH:g} m")
-        raise scene.error(
-            "fish",
-            "spacing",
-            f"{fish_count} fish {f.spacing:g} m apart put a start {far:,.0f} m from the origin, where float32 "
-            f"positions resolve only {far * 2.0**-23 * 1e6:,.0f} um (the joints close to ~50 um); keep the batch "
-            f"within {FLOAT32_REACH:g} m: spacing = 0 (fish do not interact) or fewer fish",
-        )
     return out
 
 

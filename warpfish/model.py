@@ -24,33 +24,36 @@ JOINT_HINGE = 1
 class State:
     """Time-varying state of every plate of every fish.
 
-    - ``fish_origin`` [fish] ``wp.vec3d``: the origin of each fish's own frame (m, world,
-      float64); the solver moves it with the fish so that ``plate_q`` stays small.
+    - ``origin`` [fish] ``wp.vec3d``: where each fish's own frame sits in the world (m,
+      float64); the solver moves it to the fish's first plate whenever that has swum 1 m from
+      it, so that ``plate_q`` stays within ~1.3 m of zero.
     - ``plate_q`` [fish, plate] ``wp.transform``: pose of the plate frame, its translation
-      relative to ``fish_origin`` (m; orientation world).
+      relative to ``origin`` (m; the orientation is the world's).
     - ``plate_v`` [fish, plate] ``wp.vec3``: centre-of-mass velocity (m/s, world).
     - ``plate_w`` [fish, plate] ``wp.vec3``: angular velocity (rad/s, world).
 
     Use :meth:`world_poses` / :meth:`positions` for world positions: ``plate_q`` alone is
-    relative to the fish's origin.
+    relative to the fish's origin. Why: in float32 world coordinates a fish 8 m from the origin
+    swam 1.6 % faster than at it (positions resolved to 1 um there, 0.06 m at 1,000 km); in its
+    own frame nothing the physics computes depends on where the fish is (``tests/test_frame.py``).
     """
 
     plate_q: wp.array
     plate_v: wp.array
     plate_w: wp.array
-    fish_origin: wp.array
+    origin: wp.array
 
     def assign(self, other: State) -> None:
         """Copy ``other`` into this state (device to device)."""
         self.plate_q.assign(other.plate_q)
         self.plate_v.assign(other.plate_v)
         self.plate_w.assign(other.plate_w)
-        self.fish_origin.assign(other.fish_origin)
+        self.origin.assign(other.origin)
 
     def world_poses(self) -> np.ndarray:
         """Plate poses [fish, plate, 7] (m, world; quaternion x, y, z, w), float64 host copy."""
         q = self.plate_q.numpy().astype(np.float64)
-        q[..., :3] += self.fish_origin.numpy()[:, None, :]
+        q[..., :3] += self.origin.numpy()[:, None, :]
         return q
 
     def positions(self) -> np.ndarray:
@@ -215,15 +218,31 @@ class Model:
         return np.concatenate([pos, quat], axis=-1)
 
     def state(self, plate_q: np.ndarray | None = None) -> State:
-        """A new ``State``: the rest pose (or ``plate_q`` [fish, plate, 7]) at rest."""
-        q = np.array(self.rest_poses() if plate_q is None else plate_q, dtype=np.float64)
+        """A new ``State`` at rest: the rest pose, or world poses ``plate_q`` [fish, plate, 7];
+        each fish's origin at its first plate.
+
+        The rest pose's relative positions come from the fish frame alone (``plate_rest``
+        turned by the fish's heading), never from world coordinates, so they are the same bits
+        wherever the fish starts."""
         shape = (self.fish_count, self.plate_count)
-        origin = np.zeros((self.fish_count, 3))
+        if plate_q is None:
+            from .geometry import quat_mul, quat_rotate
+
+            oq = np.broadcast_to(self.fish_origin[:, None, 3:], shape + (4,))
+            rel = self.plate_rest[None, :, :3] - self.plate_rest[None, :1, :3]
+            pos = quat_rotate(oq, np.broadcast_to(rel, shape + (3,)))
+            q = np.concatenate([pos, quat_mul(oq, self.plate_rest[None, :, 3:])], axis=-1)
+            first = np.broadcast_to(self.plate_rest[:1, :3], (self.fish_count, 3))
+            origin = self.fish_origin[:, :3] + quat_rotate(self.fish_origin[:, 3:], first)
+        else:
+            q = np.array(plate_q, dtype=np.float64)
+            origin = q[:, 0, :3].copy()
+            q[..., :3] -= origin[:, None, :]
         return State(
             plate_q=wp.array(q.astype(np.float32), dtype=wp.transform, device=self.device),
             plate_v=wp.zeros(shape, dtype=wp.vec3, device=self.device),
             plate_w=wp.zeros(shape, dtype=wp.vec3, device=self.device),
-            fish_origin=wp.array(origin, dtype=wp.vec3d, device=self.device),
+            origin=wp.array(origin, dtype=wp.vec3d, device=self.device),
         )
 
     def control(self) -> Control:

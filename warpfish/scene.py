@@ -71,12 +71,6 @@ class _Required:
 
 _REQUIRED = _Required()
 
-FLOAT32_REACH = 64.0
-"""m: the farthest any coordinate of a fish's start may lie from the origin (``[fish]
-position`` and ``spacing``; checked by :func:`warpfish.fish.fish_origins`). Positions are
-float32, whose resolution at 64 m is 7.6 um, a sixth of the joints' separation at the default
-accuracy (~0.05 mm); 65,536 fish 0.5 m apart would put the last one 33 km out, where float32
-resolves 4 mm and the body falls apart."""
 MAX_ITERATIONS = 16
 """``[solver] iterations``: the most Newton steps of the joint solve per substep. One step
 leaves an error of second order in the predict step's drift (far below float32's resolution of
@@ -434,7 +428,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "float",
             0.5,
             "m",
-            f"distance along +Y between successive fish of a batch (all within {FLOAT32_REACH:g} m of the origin)",
+            "distance along +Y between successive fish of a batch (each fish is simulated in its own frame: "
+            "the distance changes no result)",
             _nonneg,
         ),
     },

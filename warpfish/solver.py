@@ -112,8 +112,8 @@ class XPBDSolver:
             wave, step, freq, amp, lag = drive.waveform, drive.step, drive.frequency, drive.amplitude, drive.phase_lag
         inputs = [m.kernel_model, float(dt), int(substeps), self.iterations]
         inputs += [wave, step, freq, amp, lag, control.muscle_rest_length]
-        inputs += [state_in.plate_q, state_in.plate_v, state_in.plate_w]
-        outputs = [state_out.plate_q, state_out.plate_v, state_out.plate_w]
+        inputs += [state_in.origin, state_in.plate_q, state_in.plate_v, state_in.plate_w]
+        outputs = [state_out.origin, state_out.plate_q, state_out.plate_v, state_out.plate_w]
         wp.launch(
             simulate_fish,
             dim=m.fish_count,
