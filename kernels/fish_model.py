@@ -11,10 +11,15 @@ plate's own (it feels gravity).
 
 import warp as wp
 
+from .enums import JointType
+
 wp.set_module_options({"enable_backward": False})
 
-JOINT_FIXED = wp.constant(0)  # ``joint_type`` values, as in :data:`warpfish.model.JOINT_FIXED`
-JOINT_HINGE = wp.constant(1)
+# Module-level names of :class:`.enums.JointType` members, for the kernels that import them
+# from here (a bare ``IntEnum`` member bound to a module name is not an ``int`` constant to
+# Warp; ``JointType.HINGE`` spelled in a kernel is).
+JOINT_FIXED = wp.constant(int(JointType.FIXED))
+JOINT_HINGE = wp.constant(int(JointType.HINGE))
 
 
 @wp.struct
@@ -37,7 +42,7 @@ class FishModel:
     muscle_pair: wp.array(dtype=int)  # [M]
     muscle_sign: wp.array(dtype=float)  # [M] +1 a-b, -1 c-d
     muscle_natural_length: wp.array(dtype=float)  # [M] m
-    joint_type: wp.array(dtype=int)  # [J] 0 fixed, 1 hinge
+    joint_type: wp.array(dtype=int)  # [J] JointType
     joint_parent: wp.array(dtype=int)  # [J]
     joint_child: wp.array(dtype=int)  # [J]
     joint_anchor_parent: wp.array(dtype=wp.vec3)  # [J] m, parent frame

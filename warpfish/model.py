@@ -14,10 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from warpfish.kernels.enums import JointType
+
 __all__ = ["Control", "Model", "State", "JOINT_FIXED", "JOINT_HINGE"]
 
-JOINT_FIXED = 0
-JOINT_HINGE = 1
+JOINT_FIXED = JointType.FIXED
+"""``joint_type`` of a fixed joint (:class:`warpfish.kernels.enums.JointType`)."""
+JOINT_HINGE = JointType.HINGE
+"""``joint_type`` of a hinge."""
 
 
 @dataclass
@@ -88,7 +92,7 @@ class Model:
     Drag quadrature [plate_count, Q]: ``drag_point`` (``vec3``, m, plate frame),
     ``drag_area`` (m^2: plate area times the normalised Gauss weight).
 
-    Joints [joint_count]: ``joint_type`` (0 fixed, 1 hinge), ``joint_parent``,
+    Joints [joint_count]: ``joint_type`` (:data:`JOINT_FIXED`, :data:`JOINT_HINGE`), ``joint_parent``,
     ``joint_child``, ``joint_anchor_parent`` / ``joint_anchor_child`` (m, plate frames),
     ``joint_rel_rest`` (quat: q_parent^-1 q_child at rest), ``joint_axis_parent`` /
     ``joint_axis_child`` (hinge axis, plate frames), ``joint_stiffness`` (N m/rad),
