@@ -8,8 +8,8 @@ substeps) is one launch. ``plate_*_in`` may be the same arrays as ``plate_*_out`
 A substep of length ``dt``:
 
 1. muscle rest lengths: from ``muscle_rest_length`` (the brain's control, held over the
-   launch), or, when ``drive_waveform >= 0``, from the open-loop drive at time
-   ``(drive_step[0] + s) dt`` (:func:`.drive.drive_rest_length`);
+   launch), or, when the drive is on (``drive.waveform`` not ``Waveform.NONE``), from the
+   open-loop drive at time ``(drive.step[0] + s) dt`` (:func:`.drive.drive_rest_length`);
 2. explicit loads from the poses at the start of the substep (:func:`.integrate.accumulate_loads`);
 3. velocity update, implicit water drag and the predicted pose of every plate
    (:func:`.integrate.predict_plate`);
@@ -19,7 +19,8 @@ A substep of length ``dt``:
 
 import warp as wp
 
-from .drive import drive_rest_length
+from .drive import Drive, drive_rest_length
+from .enums import Waveform
 from .fish_model import FishModel
 from .integrate import MUSCLE_CAPACITY, PLATE_CAPACITY, accumulate_loads, predict_plate
 from .joints import solve_joints
@@ -35,12 +36,8 @@ def simulate_fish(
     dt: float,
     substeps: int,
     iterations: int,
-    # drive in (drive_waveform < 0: no drive, rest lengths from the control)
-    drive_waveform: int,
-    drive_step: wp.array(dtype=int),
-    drive_frequency: wp.array(dtype=float),
-    drive_amplitude: wp.array(dtype=float),
-    drive_phase_lag: wp.array(dtype=float),
+    # drive in (waveform Waveform.NONE: no drive, rest lengths from the control)
+    drive: Drive,
     # control in (out when driven: the drive's rest lengths of the last substep)
     muscle_rest_length: wp.array2d(dtype=float),
     # state in
@@ -77,25 +74,18 @@ def simulate_fish(
         v[i] = plate_v_in[fish_id, i]
         w[i] = plate_w_in[fish_id, i]
     step0 = 0
-    if drive_waveform < 0:
+    if drive.waveform == Waveform.NONE:
         for mu in range(n_muscles):
             rest[mu] = muscle_rest_length[fish_id, mu]
     else:
-        step0 = drive_step[0]
+        step0 = drive.step[0]
 
     for s in range(substeps):
-        if drive_waveform >= 0:
+        if drive.waveform != Waveform.NONE:
             time = float(step0 + s) * dt
             for mu in range(n_muscles):
                 rest[mu] = drive_rest_length(
-                    time,
-                    drive_waveform,
-                    drive_frequency[fish_id],
-                    drive_amplitude[fish_id],
-                    drive_phase_lag[fish_id],
-                    m.muscle_pair[mu],
-                    m.muscle_sign[mu],
-                    m.muscle_natural_length[mu],
+                    drive, fish_id, time, m.muscle_pair[mu], m.muscle_sign[mu], m.muscle_natural_length[mu]
                 )
         accumulate_loads(m, rest, x, q, v, w, force, torque)
         for i in range(n_plates):
@@ -111,6 +101,6 @@ def simulate_fish(
         plate_q_out[fish_id, i] = wp.transform(x[i], q[i])
         plate_v_out[fish_id, i] = v[i]
         plate_w_out[fish_id, i] = w[i]
-    if drive_waveform >= 0:  # the control shows the rest lengths of the last substep
+    if drive.waveform != Waveform.NONE:  # the control shows the rest lengths of the last substep
         for mu in range(n_muscles):
             muscle_rest_length[fish_id, mu] = rest[mu]

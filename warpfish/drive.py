@@ -1,11 +1,15 @@
-"""``OpenLoopDrive``: the paper's experiment, a fixed alternating muscle drive per fish."""
+"""``OpenLoopDrive``: the paper's experiment, a fixed alternating muscle drive per fish, as the
+:class:`warpfish.kernels.drive.Drive` struct the substep kernels take."""
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 import warp as wp
 
-from warpfish.kernels.drive import advance_clock
+from warpfish.kernels.drive import Drive, advance_clock
+from warpfish.kernels.enums import Waveform
 
 from .model import Model
 
@@ -22,13 +26,19 @@ class OpenLoopDrive:
     ``phase_lag`` (rad between successive pairs; > 0 travels head to tail) are scalars or
     arrays [fish_count] (one value per fish). ``dt`` (s) is the substep: the clock counts
     substeps on the device.
+
+    ``kernel_drive`` is the :class:`~warpfish.kernels.drive.Drive` struct of these arrays (built
+    once; :meth:`disabled` is the struct of no drive).
     """
 
+    WAVEFORMS = (Waveform.SQUARE.label, Waveform.SINE.label)
+    """The waveforms a drive may have, by scene name."""
+
     def __init__(self, model: Model, waveform: str, frequency, amplitude, phase_lag, dt: float):
-        if waveform not in ("square", "sine"):
+        if waveform not in self.WAVEFORMS:
             raise ValueError(f"waveform must be 'square' or 'sine', got {waveform!r}")
         self.model = model
-        self.waveform = 0 if waveform == "square" else 1
+        self.waveform = Waveform.parse(waveform)
         n = model.fish_count
 
         def per_fish(x, name):
@@ -49,6 +59,19 @@ class OpenLoopDrive:
 
         self.dt = float(dt)
         self.step = wp.zeros(1, dtype=int, device=model.device)
+        d = Drive()
+        d.waveform = int(self.waveform)
+        d.step, d.frequency, d.amplitude, d.phase_lag = self.step, self.frequency, self.amplitude, self.phase_lag
+        self.kernel_drive = d
+
+    @staticmethod
+    @functools.cache
+    def disabled() -> Drive:
+        """The :class:`~warpfish.kernels.drive.Drive` of no drive (waveform ``Waveform.NONE``,
+        no arrays; any device): the kernels take the rest lengths from the control."""
+        d = Drive()
+        d.waveform = int(Waveform.NONE)
+        return d
 
     @property
     def time(self) -> float:

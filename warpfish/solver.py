@@ -12,18 +12,14 @@ the loads and then closes the joints by ``iterations`` Newton steps of the whole
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import warp as wp
 
 from warpfish.kernels.integrate import MUSCLE_CAPACITY, PLATE_CAPACITY
 from warpfish.kernels.substep import simulate_fish
 
+from .drive import OpenLoopDrive
 from .model import Control, Model, State
 from .scene import SOLVER_KERNELS, Scene
-
-if TYPE_CHECKING:
-    from .drive import OpenLoopDrive
 
 __all__ = ["XPBDSolver", "scene_for_kernel"]
 
@@ -74,9 +70,6 @@ class XPBDSolver:
         # thread per fish; fewer: each thread loops over several fish).
         self.block_dim = block_dim
         self.max_blocks = int(max_blocks)
-        d = model.device
-        self._no_step = wp.zeros(1, dtype=int, device=d)
-        self._no_fish = wp.zeros(1, dtype=float, device=d)
 
     @classmethod
     def from_scene(cls, model: Model, scene: Scene, **launch: int | None) -> XPBDSolver:
@@ -106,12 +99,8 @@ class XPBDSolver:
         receives those of the last substep); the drive's clock then moves on by ``substeps``.
         """
         m = self.model
-        if drive is None:
-            wave, step, freq, amp, lag = -1, self._no_step, self._no_fish, self._no_fish, self._no_fish
-        else:
-            wave, step, freq, amp, lag = drive.waveform, drive.step, drive.frequency, drive.amplitude, drive.phase_lag
         inputs = [m.kernel_model, float(dt), int(substeps), self.iterations]
-        inputs += [wave, step, freq, amp, lag, control.muscle_rest_length]
+        inputs += [OpenLoopDrive.disabled() if drive is None else drive.kernel_drive, control.muscle_rest_length]
         inputs += [state_in.plate_q, state_in.plate_v, state_in.plate_w]
         outputs = [state_out.plate_q, state_out.plate_v, state_out.plate_w]
         wp.launch(
