@@ -7,6 +7,8 @@ Per-element physics lives in ``wp.func``s, grouped by concern:
 - :mod:`.muscles`: damped spring muscles;
 - :mod:`.hinges`: hinge angle, elastic and damping torques;
 - :mod:`.hydrodynamics`: buoyancy and implicit pressure drag / skin friction;
+- :mod:`.enums`: the enumerations shared with the host (joint type, drive waveform,
+  activation, proprioception), ``IntEnum``s that kernels spell by member name;
 - :mod:`.fish_model`: ``FishModel``, the struct of model arrays every kernel reads;
 - :mod:`.integrate`: loads on the plates of one fish and the XPBD predict step;
 - :mod:`.joints`: the direct joint solve (Newton steps of the whole joint loop of one fish,
@@ -16,7 +18,14 @@ Kernels compose them (each Warp module with a kernel is compiled once, so there 
 
 - :mod:`.substep`: ``simulate_fish`` -- any number of whole substeps of one fish per thread,
   in one launch, the fish held in local arrays (threads: ``fish_id``);
-- :mod:`.drive`: ``advance_clock`` -- the drive's clock on the device (one thread); the
-  drive itself (``drive_rest_length``) is evaluated inside ``simulate_fish``;
-- :mod:`.sensor`, :mod:`.brain`: the photosensor and the neural network (threads: ``fish_id``).
+- :mod:`.drive`: ``advance_clock`` -- the clock of the drive and of the brain on the device
+  (one thread); the drive itself (the ``Drive`` struct, ``drive_rest_length``) is evaluated
+  inside ``simulate_fish``;
+- :mod:`.sensor`, :mod:`.brain`: the photosensor and the neural network, ``brain_control``
+  (threads: ``fish_id``), which takes ``FishModel`` and the brain's own structs (``Network``,
+  ``Sensor``, ``Episode``, ``BrainData``).
+
+Kernels take their parameters grouped in ``wp.struct``s (the model, the drive, the brain):
+the model first, then what they read, then what they write. The host builds each struct once
+(``Model.kernel_model``, ``OpenLoopDrive.kernel_drive``, the structs of ``Brain``).
 """

@@ -1,175 +1,284 @@
 """``brain_control``: photosensor, proprioception, clock and the neural network of every fish,
 evaluated once per control period (threads ``fish_id``).
 
+Parameters, grouped as the substep kernels group theirs (model in / data in / data out):
+``m`` (:class:`.fish_model.FishModel`, the body), ``net`` (:class:`Network`: the layout and
+weights of the network), ``sensor`` (:class:`Sensor`: the eye), ``episode``
+(:class:`Episode`: each fish's light, noise seed and the control clock), the state's
+``plate_q`` and ``fish_origin``, ``data`` (:class:`BrainData`: the network's activations and
+memory and the distance record, in and out) and the control's ``muscle_rest_length`` (out).
+:class:`warpfish.brain.Brain` builds the structs once.
+
 Inputs, in order (see ``warpfish.brain`` for the genome layout):
   0-3  photosensor: intensity, bearing / pi, elevation / (pi/2), distance / distance_scale
        (all 0 when the light is outside the field of view), plus N(0, noise^2) each;
   then proprioception: hinge angles * 2 (rad, the 10 hinges) or muscle strains
-       (L / L0 - 1) / alpha (the 8 muscles), or nothing;
+       (L / L0 - 1) / alpha (the 8 muscles), or nothing (:class:`.enums.Proprioception`);
   then the clock: sin(2 pi f t), cos(2 pi f t), f = f_lo + (f_hi - f_lo) sigmoid(gene).
-Layers: dense, hidden activation tanh (0) or relu (1), output tanh; Elman recurrence adds
-``R h0(t - 1)`` to the first hidden layer. Output ``u_k`` in [-1, 1] drives pair ``k``:
-rest length of a-b = L0 (1 + alpha u_k), of c-d = L0 (1 - alpha u_k).
+Layers: dense, hidden activation tanh or relu (:class:`.enums.Activation`), output tanh;
+Elman recurrence adds ``R h0(t - 1)`` to the first hidden layer. Output ``u_k`` in [-1, 1]
+drives pair ``k``: rest length of a-b = L0 (1 + alpha u_k), of c-d = L0 (1 - alpha u_k).
 
-The light of fish ``f`` is at ``fish_light[f] + fish_light_velocity[f] t`` (m, world; ``t`` the
-episode time of the control step, s): a still light has velocity 0. Every evaluation adds the
-eye-to-light distance to ``distance_sum`` (for the time-averaged fitness) and keeps the
-smallest in ``min_distance``.
+The light of fish ``f`` is at ``light[f] + light_velocity[f] t`` (m, world; ``t`` the episode
+time of the control step, s): a still light has velocity 0. The eye is computed from
+``plate_q``, whose translations are relative to the fish's ``fish_origin`` (m, world,
+float64), so the light is brought into that frame first (:func:`eye_and_light`). Every
+evaluation adds the eye-to-light distance to ``distance_sum`` (for the time-averaged fitness)
+and keeps the smallest in ``min_distance``.
 
 A fish whose state is non-finite (or has left a 1 km box) is flagged ``unstable`` for good and
 its muscles relax; it never affects other fish.
+
+The body of the kernel is a sequence of ``wp.func``: :func:`state_is_bad`,
+:func:`sense` (:func:`eye_and_light`, then :func:`.sensor.photosensor`),
+:func:`proprioception_inputs`, :func:`clock_inputs`, :func:`dense_layers` and
+:func:`muscle_outputs`.
 """
 
 import warp as wp
 
+from .enums import Activation, JointType, Proprioception
+from .fish_model import FishModel
 from .hinges import hinge_angle
 from .sensor import head_frame, photosensor
 
 wp.set_module_options({"enable_backward": False})
 
-ACT_RELU = wp.constant(1)  # any other activation ``kind`` is tanh
-PROP_HINGES = wp.constant(1)
-PROP_MUSCLES = wp.constant(2)
+SENSOR_INPUTS = wp.constant(4)
+"""Photosensor inputs: intensity, bearing, elevation, distance (host: :data:`warpfish.brain.SENSOR_INPUTS`)."""
+
+
+@wp.struct
+class Network:
+    """The network of every genome (model in; see :mod:`warpfish.brain` for the genome layout)."""
+
+    genomes: wp.array2d(dtype=float)  # [P, G] fish f runs genome f // trials
+    trials: int  # fish per genome
+    layer_sizes: wp.array(dtype=int)  # [L + 1] inputs, hidden layers, outputs (one per muscle pair)
+    layer_offsets: wp.array(dtype=int)  # [L] genome index of W_l [n_out, n_in] row-major; b_l [n_out] follows
+    recurrent_offset: int  # genome index of the Elman R [h0, h0]; -1: no recurrence
+    clock_gene: int  # genome index of the clock gene; -1: no clock inputs
+    clock_lo: float  # Hz, the clock frequency at sigmoid(gene) = 0
+    clock_hi: float  # Hz, at sigmoid(gene) = 1
+    activation: int  # Activation of the hidden layers (the output layer is tanh)
+    proprioception: int  # Proprioception: the inputs after the photosensor's
+    amplitude: float  # alpha: rest lengths L0 (1 +- alpha u); also scales the muscle-strain inputs
+
+
+@wp.struct
+class Sensor:
+    """The photosensor on the head (model in; ``[sensor]`` and the nose plates)."""
+
+    head_left: int  # plate index of the left nose plate
+    head_right: int  # plate index of the right nose plate
+    head_half_length: float  # m: half the nose plates' length (the nose is at x = -half in their frames)
+    eye_offset: float  # m: the eye is this far behind the nose along the heading
+    distance_scale: float  # m: the distance input is distance / distance_scale
+    field_of_view: float  # rad: full angle of the cone about the heading that the eye sees
+    falloff: float  # m: intensity 1 / (1 + (d / falloff)^2); 0: intensity 1 when seen
+    noise: float  # standard deviation of the Gaussian noise on each photosensor input
+
+
+@wp.struct
+class Episode:
+    """Each fish's episode (data in; set by :meth:`warpfish.brain.Brain.reset`)."""
+
+    light: wp.array(dtype=wp.vec3)  # [F] m, world: the light at time 0
+    light_velocity: wp.array(dtype=wp.vec3)  # [F] m/s, world
+    seed: wp.array(dtype=int)  # [F] noise seed
+    control_step: wp.array(dtype=int)  # [1] control steps taken in the episode (the clock)
+    control_dt: float  # s: one control period (episode time = control_step * control_dt)
+
+
+@wp.struct
+class BrainData:
+    """Each fish's brain state (data in and out; cleared by :meth:`warpfish.brain.Brain.reset`)."""
+
+    context: wp.array2d(dtype=float)  # [F, h0] Elman context: the first hidden layer's last output
+    activations: wp.array3d(dtype=float)  # [F, 3, width] row 0 the inputs; layers ping-pong in rows 1, 2
+    distance: wp.array(dtype=float)  # [F] m: eye to light at the last evaluation
+    min_distance: wp.array(dtype=float)  # [F] m: the smallest distance of the episode
+    distance_sum: wp.array(dtype=float)  # [F] m: the sum of the distances of the episode's evaluations
+    unstable: wp.array(dtype=int)  # [F] 1 once the fish's state was non-finite, for good
 
 
 @wp.func
 def activate(x: float, kind: int) -> float:
-    if kind == ACT_RELU:
+    """A hidden layer's activation (``kind``: :class:`.enums.Activation`)."""
+    if kind == Activation.RELU:
         return wp.max(x, 0.0)
     return wp.tanh(x)
 
 
-@wp.kernel
-def brain_control(
-    # model in
-    head_left: int,
-    head_right: int,
-    head_half_length: float,
-    joint_type: wp.array(dtype=int),
-    joint_parent: wp.array(dtype=int),
-    joint_child: wp.array(dtype=int),
-    joint_rel_rest: wp.array(dtype=wp.quat),
-    joint_axis_child: wp.array(dtype=wp.vec3),
-    muscle_plate_a: wp.array(dtype=int),
-    muscle_plate_b: wp.array(dtype=int),
-    muscle_anchor_a: wp.array(dtype=wp.vec3),
-    muscle_anchor_b: wp.array(dtype=wp.vec3),
-    muscle_natural_length: wp.array(dtype=float),
-    muscle_pair: wp.array(dtype=int),
-    muscle_sign: wp.array(dtype=float),
-    # sensor and brain parameters
-    eye_offset: float,
-    distance_scale: float,
-    field_of_view: float,
-    falloff: float,
-    noise: float,
-    proprioception: int,
-    activation: int,
-    layer_sizes: wp.array(dtype=int),
-    layer_offsets: wp.array(dtype=int),
-    recurrent_offset: int,
-    clock_gene: int,
-    clock_lo: float,
-    clock_hi: float,
-    amplitude: float,
-    control_dt: float,
-    trials: int,
-    genomes: wp.array2d(dtype=float),
-    fish_light: wp.array(dtype=wp.vec3),
-    fish_light_velocity: wp.array(dtype=wp.vec3),
-    fish_seed: wp.array(dtype=int),
-    control_step: wp.array(dtype=int),
-    # state in
-    plate_q: wp.array2d(dtype=wp.transform),
-    # brain state in/out
-    context: wp.array2d(dtype=float),
-    activations: wp.array3d(dtype=float),
-    min_distance: wp.array(dtype=float),
-    distance_sum: wp.array(dtype=float),
-    unstable: wp.array(dtype=int),
-    # out
-    distance: wp.array(dtype=float),
-    muscle_rest_length: wp.array2d(dtype=float),
-):
-    fish = wp.tid()
-    n_muscles = muscle_natural_length.shape[0]
+@wp.func
+def state_is_bad(plate_q: wp.array2d(dtype=wp.transform), fish: int) -> bool:
+    """Whether any plate position of ``fish`` is non-finite or more than 1 km out."""
+    bad = wp.bool(False)
     for p in range(plate_q.shape[1]):
         x = wp.transform_get_translation(plate_q[fish, p])
         if not (wp.isfinite(x[0]) and wp.isfinite(x[1]) and wp.isfinite(x[2])) or wp.length(x) > 1.0e3:
-            unstable[fish] = 1
-    if unstable[fish] != 0:
-        for m in range(n_muscles):
-            muscle_rest_length[fish, m] = muscle_natural_length[m]
-        return
+            bad = True
+    return bad
 
-    g = fish / trials
-    step = control_step[0]
-    # -- photosensor
-    nose, heading, left, up = head_frame(plate_q[fish, head_left], plate_q[fish, head_right], head_half_length)
-    eye = nose - heading * eye_offset
-    light = fish_light[fish] + fish_light_velocity[fish] * (float(step) * control_dt)
-    intensity, bearing, elevation, dist = photosensor(eye, heading, left, up, light, field_of_view, falloff)
-    distance[fish] = dist
-    min_distance[fish] = wp.min(min_distance[fish], dist)
-    distance_sum[fish] = distance_sum[fish] + dist
+
+@wp.func
+def eye_and_light(
+    sensor: Sensor,
+    episode: Episode,
+    plate_q: wp.array2d(dtype=wp.transform),
+    fish_origin: wp.array(dtype=wp.vec3d),
+    fish: int,
+    step: int,
+):
+    """(eye, heading, left, up, light) of ``fish`` at control step ``step``: the eye's position
+    and frame from the nose plates, and the light's position, both relative to the fish's
+    origin (m; the light is world + velocity * time, taken to the origin in float64)."""
+    nose, heading, left, up = head_frame(
+        plate_q[fish, sensor.head_left], plate_q[fish, sensor.head_right], sensor.head_half_length
+    )
+    eye = nose - heading * sensor.eye_offset
+    light_world = episode.light[fish] + episode.light_velocity[fish] * (float(step) * episode.control_dt)
+    light = wp.vec3(wp.vec3d(light_world) - fish_origin[fish])
+    return eye, heading, left, up, light
+
+
+@wp.func
+def sense(
+    sensor: Sensor,
+    episode: Episode,
+    plate_q: wp.array2d(dtype=wp.transform),
+    fish_origin: wp.array(dtype=wp.vec3d),
+    fish: int,
+    step: int,
+    data: BrainData,
+):
+    """The photosensor: the four inputs ``data.activations[fish, 0, 0:4]`` (noise added,
+    seeded by the fish's seed and ``step``) and the distance record of ``data``."""
+    eye, heading, left, up, light = eye_and_light(sensor, episode, plate_q, fish_origin, fish, step)
+    intensity, bearing, elevation, dist = photosensor(
+        eye, heading, left, up, light, sensor.field_of_view, sensor.falloff
+    )
+    data.distance[fish] = dist
+    data.min_distance[fish] = wp.min(data.min_distance[fish], dist)
+    data.distance_sum[fish] = data.distance_sum[fish] + dist
     seen = wp.where(intensity > 0.0, 1.0, 0.0)
-    rng = wp.rand_init(fish_seed[fish], step * 64)
-    activations[fish, 0, 0] = intensity + noise * wp.randn(rng)
-    activations[fish, 0, 1] = seen * bearing / wp.pi + noise * wp.randn(rng)
-    activations[fish, 0, 2] = seen * elevation / (0.5 * wp.pi) + noise * wp.randn(rng)
-    activations[fish, 0, 3] = seen * dist / distance_scale + noise * wp.randn(rng)
-    k = wp.int32(4)
-    # -- proprioception
-    if proprioception == PROP_HINGES:
-        for j in range(joint_type.shape[0]):
-            if joint_type[j] == 1:
-                qp = wp.transform_get_rotation(plate_q[fish, joint_parent[j]])
-                qc = wp.transform_get_rotation(plate_q[fish, joint_child[j]])
-                activations[fish, 0, k] = 2.0 * hinge_angle(qp, qc, joint_rel_rest[j], joint_axis_child[j])
-                k += 1
-    if proprioception == PROP_MUSCLES:
-        for m in range(n_muscles):
-            pa = wp.transform_point(plate_q[fish, muscle_plate_a[m]], muscle_anchor_a[m])
-            pb = wp.transform_point(plate_q[fish, muscle_plate_b[m]], muscle_anchor_b[m])
-            strain = wp.length(pb - pa) / muscle_natural_length[m] - 1.0
-            activations[fish, 0, k] = strain / wp.max(amplitude, 1.0e-6)
-            k += 1
-    # -- clock
-    if clock_gene >= 0:
-        s = 1.0 / (1.0 + wp.exp(-genomes[g, clock_gene]))
-        f = clock_lo + (clock_hi - clock_lo) * s
-        phase = 2.0 * wp.pi * f * float(step) * control_dt
-        activations[fish, 0, k] = wp.sin(phase)
-        activations[fish, 0, k + 1] = wp.cos(phase)
+    noise = sensor.noise
+    rng = wp.rand_init(episode.seed[fish], step * 64)
+    data.activations[fish, 0, 0] = intensity + noise * wp.randn(rng)
+    data.activations[fish, 0, 1] = seen * bearing / wp.pi + noise * wp.randn(rng)
+    data.activations[fish, 0, 2] = seen * elevation / (0.5 * wp.pi) + noise * wp.randn(rng)
+    data.activations[fish, 0, 3] = seen * dist / sensor.distance_scale + noise * wp.randn(rng)
 
-    # -- dense layers: inputs stay in activations[fish, 0]; layers ping-pong between 1 and 2
-    n_layers = layer_sizes.shape[0] - 1
+
+@wp.func
+def proprioception_inputs(
+    m: FishModel, net: Network, plate_q: wp.array2d(dtype=wp.transform), fish: int, k0: int, data: BrainData
+) -> int:
+    """The own-body inputs from ``data.activations[fish, 0, k0]`` on: 2 x each hinge angle
+    (rad), or each muscle's strain / alpha, or none (``net.proprioception``); returns the next
+    input index."""
+    k = k0
+    if net.proprioception == Proprioception.HINGES:
+        for j in range(m.joint_type.shape[0]):
+            if m.joint_type[j] == JointType.HINGE:
+                qp = wp.transform_get_rotation(plate_q[fish, m.joint_parent[j]])
+                qc = wp.transform_get_rotation(plate_q[fish, m.joint_child[j]])
+                data.activations[fish, 0, k] = 2.0 * hinge_angle(qp, qc, m.joint_rel_rest[j], m.joint_axis_child[j])
+                k += 1
+    if net.proprioception == Proprioception.MUSCLES:
+        for mu in range(m.muscle_natural_length.shape[0]):
+            pa = wp.transform_point(plate_q[fish, m.muscle_plate_a[mu]], m.muscle_anchor_a[mu])
+            pb = wp.transform_point(plate_q[fish, m.muscle_plate_b[mu]], m.muscle_anchor_b[mu])
+            strain = wp.length(pb - pa) / m.muscle_natural_length[mu] - 1.0
+            data.activations[fish, 0, k] = strain / wp.max(net.amplitude, 1.0e-6)
+            k += 1
+    return k
+
+
+@wp.func
+def clock_inputs(net: Network, g: int, step: int, control_dt: float, fish: int, k: int, data: BrainData):
+    """sin and cos of the clock phase 2 pi f t (genome ``g``'s frequency, ``t`` = ``step``
+    control periods) into ``data.activations[fish, 0, k:k + 2]``; nothing without a clock."""
+    if net.clock_gene >= 0:
+        s = 1.0 / (1.0 + wp.exp(-net.genomes[g, net.clock_gene]))
+        f = net.clock_lo + (net.clock_hi - net.clock_lo) * s
+        phase = 2.0 * wp.pi * f * float(step) * control_dt
+        data.activations[fish, 0, k] = wp.sin(phase)
+        data.activations[fish, 0, k + 1] = wp.cos(phase)
+
+
+@wp.func
+def dense_layers(net: Network, g: int, fish: int, data: BrainData) -> int:
+    """Genome ``g``'s layers on the inputs in ``data.activations[fish, 0]``: layer ``l`` writes
+    row ``1 + l % 2`` (the rows ping-pong), the first hidden layer also reads and then replaces
+    the Elman context. Returns the row that holds the outputs."""
+    n_layers = net.layer_sizes.shape[0] - 1
     for layer in range(n_layers):
-        n_in = layer_sizes[layer]
-        n_out = layer_sizes[layer + 1]
-        w0 = layer_offsets[layer]
+        n_in = net.layer_sizes[layer]
+        n_out = net.layer_sizes[layer + 1]
+        w0 = net.layer_offsets[layer]
         b0 = w0 + n_out * n_in
         src = wp.int32(0)
         if layer > 0:
             src = 1 + (layer + 1) % 2
         dst = 1 + layer % 2
         for o in range(n_out):
-            acc = genomes[g, b0 + o]
+            acc = net.genomes[g, b0 + o]
             for i in range(n_in):
-                acc += genomes[g, w0 + o * n_in + i] * activations[fish, src, i]
-            if layer == 0 and recurrent_offset >= 0:
+                acc += net.genomes[g, w0 + o * n_in + i] * data.activations[fish, src, i]
+            if layer == 0 and net.recurrent_offset >= 0:
                 for r in range(n_out):
-                    acc += genomes[g, recurrent_offset + o * n_out + r] * context[fish, r]
+                    acc += net.genomes[g, net.recurrent_offset + o * n_out + r] * data.context[fish, r]
             if layer == n_layers - 1:
                 acc = wp.tanh(acc)
             else:
-                acc = activate(acc, activation)
-            activations[fish, dst, o] = acc
-        if layer == 0 and recurrent_offset >= 0:
+                acc = activate(acc, net.activation)
+            data.activations[fish, dst, o] = acc
+        if layer == 0 and net.recurrent_offset >= 0:
             for o in range(n_out):
-                context[fish, o] = activations[fish, dst, o]
+                data.context[fish, o] = data.activations[fish, dst, o]
+    return 1 + (n_layers - 1) % 2
 
-    out = 1 + (n_layers - 1) % 2
-    for m in range(n_muscles):
-        u = activations[fish, out, muscle_pair[m]]
-        muscle_rest_length[fish, m] = muscle_natural_length[m] * (1.0 + amplitude * muscle_sign[m] * u)
+
+@wp.func
+def muscle_outputs(
+    m: FishModel, net: Network, fish: int, row: int, data: BrainData, muscle_rest_length: wp.array2d(dtype=float)
+):
+    """Rest length of each muscle from its pair's output ``u`` in ``data.activations[fish, row]``:
+    L0 (1 + alpha sign u) (m)."""
+    for mu in range(m.muscle_natural_length.shape[0]):
+        u = data.activations[fish, row, m.muscle_pair[mu]]
+        muscle_rest_length[fish, mu] = m.muscle_natural_length[mu] * (1.0 + net.amplitude * m.muscle_sign[mu] * u)
+
+
+@wp.kernel
+def brain_control(
+    # model in
+    m: FishModel,
+    net: Network,
+    sensor: Sensor,
+    # data in
+    episode: Episode,
+    # state in
+    plate_q: wp.array2d(dtype=wp.transform),
+    fish_origin: wp.array(dtype=wp.vec3d),
+    # data in / out
+    data: BrainData,
+    # control out
+    muscle_rest_length: wp.array2d(dtype=float),
+):
+    fish = wp.tid()
+    if state_is_bad(plate_q, fish):
+        data.unstable[fish] = 1
+    if data.unstable[fish] != 0:
+        for mu in range(m.muscle_natural_length.shape[0]):
+            muscle_rest_length[fish, mu] = m.muscle_natural_length[mu]
+        return
+
+    g = fish / net.trials
+    step = episode.control_step[0]
+    sense(sensor, episode, plate_q, fish_origin, fish, step, data)
+    k = proprioception_inputs(m, net, plate_q, fish, SENSOR_INPUTS, data)
+    clock_inputs(net, g, step, episode.control_dt, fish, k, data)
+    row = dense_layers(net, g, fish, data)
+    muscle_outputs(m, net, fish, row, data, muscle_rest_length)

@@ -20,14 +20,14 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from warpfish.kernels.brain import brain_control
+from warpfish.kernels.brain import SENSOR_INPUTS, BrainData, Episode, Network, Sensor, brain_control
+from warpfish.kernels.drive import advance_clock
+from warpfish.kernels.enums import Activation, Proprioception
 
 from .model import JOINT_HINGE, Model
 from .scene import BrainSection, SensorSection
 
 __all__ = ["BrainConfig", "Brain", "GenomeError", "numpy_forward"]
-
-SENSOR_INPUTS = 4
 
 
 class GenomeError(ValueError):
@@ -149,8 +149,15 @@ class Brain:
 
     ``brain`` and ``sensor``: the scene's ``[brain]`` (the network) and ``[sensor]`` (the
     photosensor) sections. ``genomes`` [P, G] are shared by ``trials`` consecutive fish each
-    (fish ``f`` uses genome ``f // trials``); ``set_lights`` takes the light of every fish
+    (fish ``f`` uses genome ``f // trials``); :meth:`reset` takes the light of every fish
     [F, 3] (m, world).
+
+    The kernel's structs (:mod:`warpfish.kernels.brain`) are built once, here, over the arrays
+    below: ``kernel_network`` (:class:`~warpfish.kernels.brain.Network`), ``kernel_sensor``
+    (:class:`~warpfish.kernels.brain.Sensor`), ``kernel_episode``
+    (:class:`~warpfish.kernels.brain.Episode`: ``fish_light``, ``fish_light_velocity``,
+    ``fish_seed``, ``control_step``) and ``kernel_data`` (:class:`~warpfish.kernels.brain.BrainData`:
+    ``context``, ``activations``, ``distance``, ``min_distance``, ``distance_sum``, ``unstable``).
     """
 
     def __init__(self, brain: BrainSection, sensor: SensorSection, model: Model, trials: int = 1):
@@ -183,6 +190,33 @@ class Brain:
         n = model.plate_count // 2
         self.head_left, self.head_right = 0, n
         self.head_half_length = float(model.plate_size[0, 0]) * 0.5
+        self._build_structs()
+
+    def _build_structs(self) -> None:
+        c, s = self.config, self.sensor
+        net = Network()
+        net.genomes, net.trials = self.genomes, self.trials
+        net.layer_sizes, net.layer_offsets = self.layer_sizes, self.layer_offsets
+        net.recurrent_offset, net.clock_gene = self.recurrent_offset, self.clock_gene
+        net.clock_lo, net.clock_hi = c.clock_frequency
+        net.activation = int(Activation.parse(c.activation))
+        net.proprioception = int(Proprioception.parse(c.proprioception))
+        net.amplitude = c.amplitude
+        sensor = Sensor()
+        sensor.head_left, sensor.head_right = self.head_left, self.head_right
+        sensor.head_half_length = self.head_half_length
+        sensor.eye_offset = s.eye_offset
+        sensor.distance_scale = s.distance_scale
+        sensor.field_of_view = s.field_of_view
+        sensor.falloff = s.falloff
+        sensor.noise = s.noise
+        episode = Episode()
+        episode.light, episode.light_velocity = self.fish_light, self.fish_light_velocity
+        episode.seed, episode.control_step, episode.control_dt = self.fish_seed, self.control_step, self.control_dt
+        data = BrainData()
+        data.context, data.activations, data.distance = self.context, self.activations, self.distance
+        data.min_distance, data.distance_sum, data.unstable = self.min_distance, self.distance_sum, self.unstable
+        self.kernel_network, self.kernel_sensor, self.kernel_episode, self.kernel_data = net, sensor, episode, data
 
     def set_genomes(self, genomes: np.ndarray) -> None:
         """Upload genomes [P, G] (checked: length, finiteness)."""
@@ -208,57 +242,27 @@ class Brain:
 
     def apply(self, state, control) -> None:
         """Evaluate every network on ``state`` and write ``control.muscle_rest_length``."""
-        m, c, s = self.model, self.config, self.sensor
+        m = self.model
         wp.launch(
             brain_control,
             dim=m.fish_count,
             inputs=[
-                self.head_left,
-                self.head_right,
-                self.head_half_length,
-                m.joint_type,
-                m.joint_parent,
-                m.joint_child,
-                m.joint_rel_rest,
-                m.joint_axis_child,
-                m.muscle_plate_a,
-                m.muscle_plate_b,
-                m.muscle_anchor_a,
-                m.muscle_anchor_b,
-                m.muscle_natural_length,
-                m.muscle_pair,
-                m.muscle_sign,
-                s.eye_offset,
-                s.distance_scale,
-                s.field_of_view,
-                s.falloff,
-                s.noise,
-                {"none": 0, "hinges": 1, "muscles": 2}[c.proprioception],
-                0 if c.activation == "tanh" else 1,
-                self.layer_sizes,
-                self.layer_offsets,
-                self.recurrent_offset,
-                self.clock_gene,
-                c.clock_frequency[0],
-                c.clock_frequency[1],
-                c.amplitude,
-                self.control_dt,
-                self.trials,
-                self.genomes,
-                self.fish_light,
-                self.fish_light_velocity,
-                self.fish_seed,
-                self.control_step,
+                m.kernel_model,
+                self.kernel_network,
+                self.kernel_sensor,
+                self.kernel_episode,
                 state.plate_q,
-                self.context,
-                self.activations,
-                self.min_distance,
-                self.distance_sum,
-                self.unstable,
+                state.fish_origin,
+                self.kernel_data,
             ],
-            outputs=[self.distance, control.muscle_rest_length],
+            outputs=[control.muscle_rest_length],
             device=m.device,
         )
+
+    def advance(self, periods: int = 1) -> None:
+        """Move the control clock (the episode's time, in control periods) on by ``periods``,
+        on the device (so that a control period can be graph-captured)."""
+        wp.launch(advance_clock, dim=1, inputs=[self.control_step, int(periods)], device=self.model.device)
 
     def inputs(self) -> np.ndarray:
         """The last network inputs [F, n_inputs] (host copy; noise included)."""

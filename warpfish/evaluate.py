@@ -26,8 +26,6 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from warpfish.kernels.drive import advance_clock
-
 from .brain import Brain
 from .fish import build_model
 from .geometry import quat_rotate
@@ -199,7 +197,7 @@ class Evaluator:
 
     def _period(self) -> None:
         self.brain.apply(self.state, self.control)
-        wp.launch(advance_clock, dim=1, inputs=[self.brain.control_step, 1], device=self.model.device)
+        self.brain.advance()
         self.solver.simulate(self.state, self.state, self.control, self.dt, self.substeps)
 
     def _advance(self) -> None:
