@@ -74,24 +74,22 @@ def plane_basis(m: FishModel, q: PlateQuat):
 
 
 @wp.func
-def plane_inv_mass(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, plane: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3):
-    """A plate's inverse mass (world ``inv_m`` / ``inv_I`` along the plate axes / in the plate
-    frame) restricted to one plane's three coordinates: in-plane (translation along e1, e2,
-    rotation about n), out-of-plane (translation along n, rotation about e1, e2)."""
-    if plane == PLANE_IN:
-        m1 = world_inv_mass_mul(q, inv_m, e1)
-        a11 = wp.dot(e1, m1)
-        a12 = wp.dot(e2, m1)
-        a22 = wp.dot(e2, world_inv_mass_mul(q, inv_m, e2))
-        r = wp.dot(n, world_inv_inertia(q, inv_I) @ n)
-        return wp.mat33(a11, a12, 0.0, a12, a22, 0.0, 0.0, 0.0, r)
+def plane_inv_masses(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e1: wp.vec3, e2: wp.vec3):
+    """A plate's inverse mass (``inv_m`` along the plate axes, ``inv_I`` in the plate frame,
+    orientation ``q``) restricted to each plane's three coordinates: in-plane (translation
+    along e1, e2, rotation about n) and out-of-plane (translation along n, rotation about e1,
+    e2); the couplings between the planes (zero for a plate whose inertia has n as a principal
+    axis) are left to the Newton steps."""
+    m1 = world_inv_mass_mul(q, inv_m, e1)
+    m2 = world_inv_mass_mul(q, inv_m, e2)
+    a12 = wp.dot(e2, m1)
     t = wp.dot(n, world_inv_mass_mul(q, inv_m, n))
     Iw = world_inv_inertia(q, inv_I)
     i1 = Iw @ e1
-    b11 = wp.dot(e1, i1)
     b12 = wp.dot(e2, i1)
-    b22 = wp.dot(e2, Iw @ e2)
-    return wp.mat33(t, 0.0, 0.0, 0.0, b11, b12, 0.0, b12, b22)
+    W_in = wp.mat33(wp.dot(e1, m1), a12, 0.0, a12, wp.dot(e2, m2), 0.0, 0.0, 0.0, wp.dot(n, Iw @ n))
+    W_out = wp.mat33(t, 0.0, 0.0, 0.0, wp.dot(e1, i1), b12, 0.0, b12, wp.dot(e2, Iw @ e2))
+    return W_in, W_out
 
 
 @wp.func
@@ -130,7 +128,7 @@ def row_mask(m: FishModel, k: int, plane: int) -> float:
 @wp.func
 def jacobians(c: wp.vec4, plane: int, s: float):
     """Loop joint's Jacobians ``Ja``, ``Jb`` (3 x 3) with respect to the coordinates of one
-    plane (:func:`plane_inv_mass`) of its plates ``a`` and ``b``, from its lever terms ``c``
+    plane (:func:`plane_inv_masses`) of its plates ``a`` and ``b``, from its lever terms ``c``
     (:func:`joint_levers`) and row mask ``s`` (:func:`row_mask`).
 
     In-plane rows: the anchor gap ``g`` along e1 and e2, and for a fixed joint the rotation
@@ -147,7 +145,7 @@ def jacobians(c: wp.vec4, plane: int, s: float):
 @wp.func
 def joint_error(m: FishModel, k: int, plane: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, x: PlateVec, q: PlateQuat):
     """Loop joint ``k``'s error in the three rows of one plane (m or rad; see
-    :func:`joint_jacobians`) at the current poses ``x``, ``q``."""
+    :func:`jacobians`) at the current poses ``x``, ``q``."""
     a = m.loop_plate[k]
     b = m.loop_plate[(k + 1) % m.loop_plate.shape[0]]
     g = (x[b] + wp.quat_rotate(q[b], m.loop_anchor_b[k])) - (x[a] + wp.quat_rotate(q[a], m.loop_anchor_a[k]))
@@ -207,9 +205,6 @@ def newton_step(
         if plane == PLANE_OUT:
             n_rows = n_loop - 1
             cyclic = 0
-    for k in range(n_loop):
-        i = m.loop_plate[k]
-        W[k] = plane_inv_mass(q0[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], plane, n, e1, e2)
     for k in range(n_rows):
         lever[k] = joint_levers(m, k, plane, n, e1, e2, q0)
     last = n_rows - 1
@@ -305,7 +300,8 @@ def solve_joints(
     v: PlateVec,
     w: PlateVec,
     q0: PlateQuat,
-    W: LoopMat,
+    W_in: LoopMat,
+    W_out: LoopMat,
     lever: LoopLever,
     Dinv: LoopMat,
     B: LoopMat,
@@ -314,15 +310,21 @@ def solve_joints(
 ):
     """``iterations`` Newton steps (each in-plane, then out-of-plane) that bring the predicted
     poses ``x, q`` of one fish onto its joints, correcting ``v, w`` by the displacement / dt;
-    ``q0`` the orientations at the substep's start (the Jacobians', :func:`joint_jacobians`);
-    ``W``, ``lever``, ``Dinv``, ``B``, ``F``, ``lam`` work space. The plane basis is taken once, at ``q0``; the
-    orientations are renormalised after the steps."""
+    ``q0`` the orientations at the substep's start (the Jacobians', :func:`joint_levers`);
+    ``W_in``, ``W_out``, ``lever``, ``Dinv``, ``B``, ``F``, ``lam`` work space. The plane basis
+    and the plates' inverse masses in it are taken once, at ``q0``; the orientations are
+    renormalised after the steps."""
     inv_dt = 1.0 / dt
     n, e1, e2 = plane_basis(m, q0)
     if m.loop_joint_type.shape[0] == 0:
         return
+    for k in range(m.loop_plate.shape[0]):
+        i = m.loop_plate[k]
+        wi, wo = plane_inv_masses(q0[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], n, e1, e2)
+        W_in[k] = wi
+        W_out[k] = wo
     for _it in range(iterations):
-        newton_step(m, PLANE_IN, inv_dt, n, e1, e2, x, q, v, w, q0, W, lever, Dinv, B, F, lam)
-        newton_step(m, PLANE_OUT, inv_dt, n, e1, e2, x, q, v, w, q0, W, lever, Dinv, B, F, lam)
+        newton_step(m, PLANE_IN, inv_dt, n, e1, e2, x, q, v, w, q0, W_in, lever, Dinv, B, F, lam)
+        newton_step(m, PLANE_OUT, inv_dt, n, e1, e2, x, q, v, w, q0, W_out, lever, Dinv, B, F, lam)
     for i in range(m.plate_inv_inertia.shape[0]):
         q[i] = wp.normalize(q[i])

@@ -63,7 +63,8 @@ def simulate_fish(
     q = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.quat)
     q0 = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.quat)  # orientations at the substep's start
     # work space of the joint solve (kernels/joints.py), one per fish for the whole launch
-    W = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    W_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    W_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     lever = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec4)
     Dinv = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     B = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
@@ -105,7 +106,7 @@ def simulate_fish(
             q[i] = qi
             v[i] = vi
             w[i] = wi
-        solve_joints(m, iterations, dt, x, q, v, w, q0, W, lever, Dinv, B, F, lam)
+        solve_joints(m, iterations, dt, x, q, v, w, q0, W_in, W_out, lever, Dinv, B, F, lam)
         # the fish's own frame follows it: once its first plate is RECENTRE from the origin,
         # the origin (float64) moves there and the positions with it. Decided on the relative
         # state alone, at a substep, so no result depends on where the fish is or on how the

@@ -1,0 +1,105 @@
+"""The dt each simulator needs for the swimming speed within 1 % of its own dt -> 0 limit: the
+"equal accuracy" of the per-simulated-second speed ratios (issue 19).
+
+    python benchmarks/convergence.py                 # warpfish and MuJoCo C, travelling wave
+    python benchmarks/convergence.py --no-mujoco
+
+The same fish and gait in both (the paper's scene with a travelling-wave drive: sine,
+phase lag 1 rad, alpha 0.15, 2 Hz: it swims ~0.25 body lengths/s; the paper's synchronous
+square drive barely moves, so its speed has no relative error to speak of). For each dt in
+``--dts`` the mean forward speed of the centre of mass over the last ``--window`` s of
+``--seconds``; the limit is the first-order Richardson extrapolation from the two finest dts
+(warpfish converges at first order, ``tests/test_accuracy.py``; the script prints the observed
+ratios of successive differences so that the order can be checked for MuJoCo too). The
+largest dt within 1 % of the limit is the one each needs.
+
+MuJoCo C: ``benchmarks/mujoco_fish.py``'s model (free root, hinges, tail weld, tendons, fluid
+on), ``implicitfast`` (the integrator the CPU comparison uses) and ``Euler`` (the GPU one's);
+its water is MuJoCo's ellipsoid model, not warpfish's flat-plate drag, so the two speeds differ:
+only each one's convergence is compared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+
+import numpy as np
+
+import warpfish
+from warpfish.analysis import summarize
+from warpfish.warp_init import init_warp
+
+GAIT = {"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15}
+DTS = [2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5]
+
+
+def warpfish_speed(dt: float, seconds: float, window: float) -> float:
+    scene = warpfish.load_scene("fukumoto2009.toml").replace("solver", dt=dt).replace("drive", **GAIT)
+    model = warpfish.build_model(scene, 1, "cpu")
+    traj = warpfish.simulate(model, scene, seconds=seconds, fps=50.0)
+    return float(summarize(traj, model, window=window).speed[0])
+
+
+def mujoco_speed(dt: float, seconds: float, window: float, integrator: str) -> float:
+    import mujoco
+    import mujoco_fish  # benchmarks/mujoco_fish.py
+
+    scene = warpfish.load_scene("fukumoto2009.toml").replace("drive", **GAIT)
+    m = mujoco.MjModel.from_xml_string(mujoco_fish.mjcf_from_scene(scene, integrator, dt, True))
+    d = mujoco.MjData(m)
+    drv = mujoco_fish.Drive.from_scene(scene)
+    model = warpfish.build_model(scene, 1, "cpu")
+    mass = model.plate_mass.numpy().astype(np.float64)
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in model.plate_names]
+    heading = np.array([np.cos(scene.fish.heading), np.sin(scene.fish.heading), 0.0])
+    n = round(seconds / dt)
+    start = round((seconds - window) / dt)
+    x0 = None
+    for k in range(n):
+        if k == start:
+            x0 = (mass[:, None] * d.xipos[ids]).sum(0) / mass.sum()
+        drv.write(m.tendon_lengthspring, d.time)
+        mujoco.mj_step(m, d)
+    if not np.all(np.isfinite(d.qpos)):
+        return float("nan")
+    x1 = (mass[:, None] * d.xipos[ids]).sum(0) / mass.sum()
+    return float((x1 - x0) @ heading / window)
+
+
+def report(name: str, speeds: dict[float, float]) -> None:
+    dts = sorted(speeds, reverse=True)
+    v = np.array([speeds[k] for k in dts])
+    diffs = np.diff(v)
+    limit = v[-1] + (v[-1] - v[-2]) * (dts[-1] / (dts[-2] - dts[-1]))  # first order
+    print(f"\n{name}: limit (first-order Richardson from the two finest) {limit * 1e3:.4f} mm/s")
+    print("| dt (ms) | speed (mm/s) | off the limit | ratio of successive differences |")
+    print("| ---: | ---: | ---: | ---: |")
+    for i, dt in enumerate(dts):
+        ratio = f"{diffs[i - 1] / diffs[i]:.2f}" if 0 < i < len(diffs) and diffs[i] != 0 else "-"
+        print(f"| {dt * 1e3:g} | {v[i] * 1e3:.4f} | {(v[i] - limit) / limit * 100:+.3f} % | {ratio} |")
+    ok = [dt for dt in dts if np.isfinite(speeds[dt]) and abs(speeds[dt] - limit) <= 0.01 * abs(limit)]
+    print(f"largest dt within 1 %: {max(ok) * 1e3:g} ms" if ok else "no dt within 1 %")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dts", type=float, nargs="+", default=DTS, help="timesteps (s)")
+    p.add_argument("--seconds", type=float, default=4.0)
+    p.add_argument("--window", type=float, default=2.0)
+    p.add_argument("--no-mujoco", action="store_true")
+    args = p.parse_args()
+    init_warp()
+    day = datetime.date.today().isoformat()
+    print(f"{day}, CPU; gait {GAIT}, speed over the last {args.window:g} of {args.seconds:g} s")
+    report("warpfish", {dt: warpfish_speed(dt, args.seconds, args.window) for dt in args.dts})
+    if not args.no_mujoco:
+        for integrator in ("implicitfast", "Euler"):
+            report(
+                f"MuJoCo C ({integrator})",
+                {dt: mujoco_speed(dt, args.seconds, args.window, integrator) for dt in args.dts},
+            )
+
+
+if __name__ == "__main__":
+    main()
