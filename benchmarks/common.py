@@ -5,7 +5,9 @@ folder is on ``sys.path`` and they import it as ``from common import ...``.
 - :func:`batch_scene`: the paper's open-loop scene with every fish at one start (a large
   batch), set up for one solver kernel;
 - :func:`add_kernel_argument`: the ``--kernel`` flag;
-- :func:`version_line`: warpfish and Warp versions, the date and the device, for a header.
+- :func:`version_line`: warpfish and Warp versions, the date and the device, for a header;
+- :data:`EQUAL_ACCURACY_DT`: the dt each simulator needs for its swimming speed within 1 % of
+  its dt -> 0 limit, for the speed ratios per simulated second at equal accuracy.
 """
 
 from __future__ import annotations
@@ -20,7 +22,14 @@ import warpfish
 from warpfish.scene import SOLVER_KERNELS, Scene
 from warpfish.solver import scene_for_kernel
 
-__all__ = ["add_kernel_argument", "batch_scene", "timed", "version_line"]
+__all__ = ["EQUAL_ACCURACY_DT", "add_kernel_argument", "batch_scene", "timed", "version_line"]
+
+EQUAL_ACCURACY_DT = {"warpfish": 1.0e-3, "implicitfast": 1.25e-4, "Euler": 5.0e-4}
+"""s: the largest dt of 2, 1, 0.5, ... ms at which each simulator's travelling-wave swimmer is
+within 1 % of its own dt -> 0 speed (``python benchmarks/convergence.py``, CPU, 2026-12-15:
+warpfish 1 ms, -0.78 %; MuJoCo C implicitfast 0.125 ms, +0.72 %; Euler 0.5 ms, -0.84 %). A
+step costs the same at any dt, so a simulator's simulated seconds per second at equal accuracy
+is its steps/s times this dt."""
 
 
 def timed(run_block, steps_per_block: int, min_seconds: float, device) -> float:

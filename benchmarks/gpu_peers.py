@@ -15,7 +15,9 @@ Columns (all measured in this run, on this device):
   tail weld, 8 spatial tendons, fluid on), Euler, dt 1 ms, ``mjw.step`` captured in a CUDA
   graph, tendon spring lengths fixed (no drive: that only favours MuJoCo Warp).
 
-Ratios are per step and per simulated second (warpfish 0.5 ms vs MuJoCo Warp 1 ms).
+Ratios are per step, per simulated second at the defaults (warpfish 0.5 ms vs MuJoCo Warp 1
+ms) and per simulated second at equal accuracy (each at the dt it needs for the swimming speed
+within 1 % of its limit, ``common.EQUAL_ACCURACY_DT``: warpfish 1 ms, MuJoCo Euler 0.5 ms).
 ``--million`` also builds 1,048,576 fish, runs one block and reports the device memory used.
 """
 
@@ -25,7 +27,7 @@ import argparse
 
 import numpy as np
 import warp as wp
-from common import add_kernel_argument, batch_scene, timed, version_line  # benchmarks/common.py
+from common import EQUAL_ACCURACY_DT, add_kernel_argument, batch_scene, timed, version_line  # benchmarks/common.py
 
 import warpfish
 from warpfish.evaluate import Evaluator, trial_lights
@@ -103,17 +105,18 @@ def main() -> None:
         f"brain: {evo.path}, dt {evo.solver.dt * 1e3:g} ms, {evo.solver.iterations} Newton step(s)"
     )
     print("| fish | warpfish open-loop fish-substeps/s | warpfish brain fish-substeps/s | MuJoCo Warp fish-steps/s "
-          "| x per step | x per simulated s |")  # fmt: skip
-    print("| ---: | ---: | ---: | ---: | ---: | ---: |")
+          "| x per step | x per simulated s | same, at equal accuracy |")  # fmt: skip
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for n in args.fish:
         ol = warpfish_open_loop(body, n, device, args.block, args.seconds)
         br = warpfish_brain(evo, n, device, args.seconds)
         row = f"| {n} | {ol:,.0f} | {br:,.0f} |"
         if args.no_mujoco_warp:
-            row += " - | - | - |"
+            row += " - | - | - | - |"
         else:
             mj = mujoco_warp_rate(body, n, device, args.seconds)
-            row += f" {mj:,.0f} | {ol / mj:.1f} | {ol * body.solver.dt / (mj * 0.001):.1f} |"
+            same = EQUAL_ACCURACY_DT["warpfish"] / EQUAL_ACCURACY_DT["Euler"]
+            row += f" {mj:,.0f} | {ol / mj:.1f} | {ol * body.solver.dt / (mj * 0.001):.1f} | {ol / mj * same:.1f} |"
         print(row, flush=True)
     if args.million:
         per_fish, rate = million(body, device, args.block)

@@ -8,8 +8,11 @@ Every substep is the full model: open-loop drive of 8 muscles, 12 plates with gr
 buoyancy, muscles, hinges and implicit drag at 4 x 2 quadrature points, then the direct joint
 solve (one Newton step of the 12-joint loop). On CUDA each block of substeps is one CUDA graph.
 The MuJoCo model is built from the same scene (``benchmarks/mujoco_fish.py``); it runs its
-own default dt (1 ms) on one core, so the ratio is given both per step and per simulated
-second (warpfish's dt is the scene's, 0.5 ms).
+own default dt (1 ms) on one core, so the ratio is given per step, per simulated second at
+the two defaults (warpfish's dt is the scene's, 0.5 ms), and per simulated second at equal
+accuracy: each at the dt it needs for its swimming speed within 1 % of its limit
+(``common.EQUAL_ACCURACY_DT``: warpfish 1 ms, MuJoCo implicitfast 0.125 ms), i.e. the per-step
+ratio times 8.
 
 Warp runs a CPU launch on one thread; ``--processes N`` splits the fish over N processes (one
 per core, as the evolution's workers do), started together, and reports their summed rate and
@@ -31,7 +34,7 @@ import platform
 import time
 
 import warp as wp
-from common import add_kernel_argument  # benchmarks/common.py
+from common import EQUAL_ACCURACY_DT, add_kernel_argument  # benchmarks/common.py
 
 import warpfish
 from warpfish.simulate import OpenLoopRun
@@ -161,8 +164,8 @@ def main() -> None:
     head = "| fish | substeps timed | fish-substeps/s | slowest round | simulated fish-s per s |"
     rule = "| ---: | ---: | ---: | ---: | ---: |"
     if mj is not None:
-        head += " x MuJoCo per step | x MuJoCo per simulated s |"
-        rule += " ---: | ---: |"
+        head += " x MuJoCo per step | x MuJoCo per simulated s | same, at equal accuracy |"
+        rule += " ---: | ---: | ---: |"
     print(head)
     print(rule)
     for n in args.fish:
@@ -170,7 +173,9 @@ def main() -> None:
         slowest = min(r[0] for r in rounds[n])
         row = f"| {n} | {steps} | {rate:,.0f} | {slowest:,.0f} | {rate * dt:,.1f} |"
         if mj is not None:
-            row += f" {rate / (cores * mj):.2f} | {rate * dt / (cores * mj * mj_dt):.2f} |"
+            same = EQUAL_ACCURACY_DT["warpfish"] / EQUAL_ACCURACY_DT["implicitfast"]
+            per_step = rate / (cores * mj)
+            row += f" {per_step:.2f} | {rate * dt / (cores * mj * mj_dt):.2f} | {per_step * same:.1f} |"
         print(row, flush=True)
 
 
