@@ -27,7 +27,7 @@ import datetime
 import numpy as np
 
 import warpfish
-from warpfish.analysis import summarize
+from warpfish.kinematics import summarize
 from warpfish.warp_init import init_warp
 
 GAIT = {"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15}
@@ -38,7 +38,7 @@ def warpfish_speed(dt: float, seconds: float, window: float) -> float:
     scene = warpfish.load_scene("fukumoto2009.toml").replace("solver", dt=dt).replace("drive", **GAIT)
     model = warpfish.build_model(scene, 1, "cpu")
     traj = warpfish.simulate(model, scene, seconds=seconds, fps=50.0)
-    return float(summarize(traj, model, window=window).speed[0])
+    return float(summarize(traj, window=window).speed[0])
 
 
 def mujoco_speed(dt: float, seconds: float, window: float, integrator: str) -> float:

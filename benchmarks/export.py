@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Usd, UsdGeom
 
-from warpfish.simulate import Trajectory
+from warpfish.trajectory import FishDescription, Trajectory
 from warpfish.usd import export_usd
 
 
@@ -32,7 +32,7 @@ def synthetic(fish: int, frames: int, seed: int = 0) -> Trajectory:
     quat[..., 2], quat[..., 3] = np.sin(ang / 2), np.cos(ang / 2)
     names = [f"L{i}" for i in range(1, 7)] + [f"R{i}" for i in range(1, 7)]
     size = np.tile([0.05, 0.005, 0.1], (12, 1))
-    return Trajectory(t, pos, quat, names, size, 0.3, 1 / 60)
+    return Trajectory(t, pos, quat, FishDescription.free_plates(names, size, 0.3), 1 / 60)
 
 
 def main() -> None:

@@ -56,7 +56,7 @@ import numpy as np
 
 import warpfish
 from warpfish.geometry import quat_conj, quat_mul, quat_rotate
-from warpfish.model import JOINT_FIXED, JOINT_HINGE
+from warpfish.model import JOINT_HINGE
 from warpfish.scene import Scene
 
 __all__ = ["Drive", "LoopProbe", "driven_loop_error", "mjcf_from_scene", "set_rest_lengths", "steps_per_second"]
@@ -84,10 +84,9 @@ def _wxyz(q_xyzw: np.ndarray) -> np.ndarray:
 
 def _tail_joint(model: warpfish.Model) -> int:
     """Index of the warpfish joint that closes the loop: the fixed joint L_n - R_n."""
-    n = model.plate_count // 2
-    jt, jp, jc = (getattr(model, k).numpy() for k in ("joint_type", "joint_parent", "joint_child"))
-    for j in range(model.joint_count):
-        if jt[j] == JOINT_FIXED and {int(jp[j]), int(jc[j])} == {n - 1, 2 * n - 1}:
+    d = model.description
+    for j in range(d.joint_count):
+        if not d.hinge[j] and {int(d.joint_parent[j]), int(d.joint_child[j])} == set(d.tail):
             return j
     raise ValueError("no fixed joint between the last left and the last right plate")
 

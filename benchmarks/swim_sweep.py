@@ -3,7 +3,8 @@
     python benchmarks/swim_sweep.py [--drive sine|square] [--seconds 6] [--device cpu]
 
 All (frequency, phase lag) combinations run as one batch, one fish each; the figures are
-taken over the second half of the run (``warpfish.analysis.summarize``).
+taken over the second half of the run (:func:`warpfish.kinematics.analyze`, the definitions
+of ``warpfish simulate`` and ``warpfish analyze``).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ def main() -> None:
         model, scene, args.seconds, waveform=args.drive, frequency=f.ravel(), phase_lag=lag.ravel(),
         amplitude=args.amplitude, fps=50.0,
     )  # fmt: skip
-    s = warpfish.summarize(traj, model)
+    s = warpfish.summarize(traj)
     amp = scene.drive.amplitude if args.amplitude is None else args.amplitude
     print(
         f"{datetime.date.today().isoformat()}, device {args.device}, {args.drive} drive, alpha {amp}, "

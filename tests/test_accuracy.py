@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import warpfish
-from warpfish.analysis import joint_errors, mechanical_energy, summarize
+from warpfish.analysis import joint_errors, mechanical_energy
+from warpfish.kinematics import summarize
 from warpfish.solver import XPBDSolver
 
 
@@ -86,7 +87,7 @@ def test_swimming_speed_is_within_one_percent_of_its_converged_value(device, mak
         scene = make_scene(solver={"dt": dt}, drive={"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15})
         model = warpfish.build_model(scene, 1, device)
         traj = warpfish.simulate(model, scene, seconds=4.0, fps=50.0)
-        speeds[dt] = float(summarize(traj, model, window=2.0).speed[0])
+        speeds[dt] = float(summarize(traj, window=2.0).speed[0])
     d = np.diff([speeds[k] for k in sorted(speeds, reverse=True)])  # 1 -> 0.5, 0.5 -> 0.25, ...
     assert np.all(d > 0)  # monotone convergence
     ratio = d[:-1] / d[1:]

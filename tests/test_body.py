@@ -9,10 +9,11 @@ from helpers import run, set_velocity
 
 import warpfish
 from warpfish import ModelBuilder, XPBDSolver
-from warpfish.analysis import joint_errors, summarize
+from warpfish.analysis import joint_errors
 from warpfish.drive import OpenLoopDrive
 from warpfish.geometry import quat_mul, quat_rotate
 from warpfish.kernels.rigid import TURN_RENORMALISE, turn_by_impulse
+from warpfish.kinematics import summarize
 from warpfish.scene import WaterSection
 
 NO_WATER = {"enabled": False}
@@ -100,7 +101,7 @@ def test_joints_stay_closed_at_full_drive(device, make_scene):
     err = joint_errors(model, traj.plate_pos, traj.plate_quat)
     assert err.max() < 1e-4
     # control: the drive bent the hinges a lot
-    s = summarize(traj, model)
+    s = summarize(traj)
     assert s.tail_amplitude[0] > 0.03
 
 
@@ -165,11 +166,11 @@ def test_paper_drive_swings_the_tail_more_than_the_head(device, make_scene):
     """The paper's synchronous square drive bends the body; the tail tip swings more (Fig. 4)."""
     scene = make_scene()
     model, traj = _swim(scene, device, 3.0)
-    s = summarize(traj, model)
+    s = summarize(traj)
     assert s.tail_amplitude[0] > 0.02  # the body bends: 2 cm peak-to-peak at least
     assert s.tail_amplitude[0] > 1.2 * s.head_amplitude[0]
     # control: without drive nothing moves
-    still = summarize(_swim(scene, device, 1.0, amplitude=0.0)[1], model)
+    still = summarize(_swim(scene, device, 1.0, amplitude=0.0)[1])
     assert still.tail_amplitude[0] < 1e-5
 
 

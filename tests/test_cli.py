@@ -30,7 +30,8 @@ def test_simulate_writes_the_documented_files(tmp_path, capsys):
         assert z["plate_pos"].shape == (frames, 3, 12, 3)
         assert z["plate_quat"].shape == (frames, 3, 12, 4)
         np.testing.assert_allclose(np.linalg.norm(z["plate_quat"], axis=-1), 1.0, atol=1e-5)
-        assert list(z["plate_names"]) == [f"L{i}" for i in range(1, 7)] + [f"R{i}" for i in range(1, 7)]
+        assert str(z["format"]) == "warpfish-trajectory-2"
+        assert list(z["fish/plate_names"]) == [f"L{i}" for i in range(1, 7)] + [f"R{i}" for i in range(1, 7)]
         # the three fish have the same drive: they swim the same, 0.5 m apart along y
         np.testing.assert_allclose(z["plate_pos"][-1, 1] - z["plate_pos"][-1, 0], [[0, 0.5, 0]] * 12, atol=1e-5)
     from pxr import Usd, UsdValidation

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 
 import warpfish
-from warpfish.analysis import summarize
 from warpfish.evaluate import Evaluator, trial_lights
+from warpfish.kinematics import summarize
 
 FAR = 1.0e6  # m: 1,000 km, where float32 resolves 6 cm
 SWIM = {"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15}
@@ -33,7 +33,7 @@ def test_a_fish_1000_km_out_swims_as_at_the_origin(device, make_scene):
     assert t1.plate_pos[0, 0, 0, 0] > 0.99 * FAR  # really out there
     shape = np.abs(_relative(t1) - _relative(t0)).max()
     assert shape <= 1e-5
-    v0, v1 = summarize(t0, m0).speed[0], summarize(t1, m1).speed[0]
+    v0, v1 = summarize(t0).speed[0], summarize(t1).speed[0]
     assert v0 > 0.05  # m/s: it swims
     assert abs(v1 - v0) <= 1e-4 * v0
     np.testing.assert_array_equal(t1.plate_quat, t0.plate_quat)

@@ -9,7 +9,7 @@ import pytest
 import warpfish
 from warpfish.cli import main
 from warpfish.kinematics import AnalysisError, analyze
-from warpfish.simulate import Trajectory
+from warpfish.trajectory import FishDescription, Trajectory
 
 BL = 0.3  # body length (m)
 SEGMENTS = np.array([0.06, 0.09, 0.05, 0.03, 0.02, 0.05]) / 0.3 * BL
@@ -32,7 +32,7 @@ def synthetic(f: float, a_tail: float, U: float, seconds: float = 4.0, fps: floa
     quat = np.concatenate([quat, quat], axis=1)[:, None]
     size = np.stack([np.tile(SEGMENTS, 2), np.full(12, 0.005), np.full(12, 0.1)], axis=1)
     names = [f"L{i + 1}" for i in range(6)] + [f"R{i + 1}" for i in range(6)]
-    return Trajectory(t, pos, quat, names, size, BL, 1.0 / fps)
+    return Trajectory(t, pos, quat, FishDescription.free_plates(names, size, BL), 1.0 / fps)
 
 
 @pytest.mark.parametrize("f, a_tail, U", [(2.5, 0.03, 0.12), (4.0, 0.02, 0.3), (1.5, 0.025, -0.05)])

@@ -10,7 +10,7 @@ from pxr import Usd, UsdGeom, UsdLux, UsdPhysics, UsdShade, UsdValidation
 
 import warpfish
 import warpfish.cli
-from warpfish.simulate import Trajectory
+from warpfish.trajectory import Trajectory
 from warpfish.usd import MAX_COLOUR_GROUPS, ExportError, export_usd, fish_colours, frame_rate
 
 
@@ -249,9 +249,7 @@ def test_many_fish_share_colour_groups(traj, tmp_path):
         time=traj.time[:3],
         plate_pos=np.tile(traj.plate_pos[:3, :1], (1, n, 1, 1)),
         plate_quat=np.tile(traj.plate_quat[:3, :1], (1, n, 1, 1)),
-        plate_names=traj.plate_names,
-        plate_size=traj.plate_size,
-        body_length=traj.body_length,
+        fish=traj.fish,
         dt=traj.dt,
         scene_json=traj.scene_json,
     )

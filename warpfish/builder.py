@@ -19,6 +19,7 @@ import warp as wp
 from .geometry import quat_conj, quat_mul, quat_rotate
 from .model import JOINT_FIXED, JOINT_HINGE, Model
 from .scene import WaterSection, WorldSection
+from .trajectory import FishDescription, PlateMesh, halves
 
 __all__ = ["ModelBuilder"]
 
@@ -31,6 +32,13 @@ class _Plate:
     pos: np.ndarray  # centre of mass, fish frame
     quat: np.ndarray  # plate frame -> fish frame
     size: np.ndarray  # length, thickness, height
+    box: bool = False  # the mesh is the box of ``size`` (no mesh was given)
+
+    def mass_properties(self) -> tuple[float, np.ndarray, float]:
+        """(mass kg, inertia [3, 3] kg m^2 about the centre of mass in the plate frame, volume m^3)."""
+        mesh = self.mesh.copy()
+        mesh.density = self.density
+        return float(mesh.mass), np.asarray(mesh.moment_inertia, dtype=np.float64), float(mesh.volume)
 
 
 @dataclass
@@ -43,6 +51,7 @@ class ModelBuilder:
     gravity: tuple[float, float, float] = WorldSection().gravity
     water: WaterSection = field(default_factory=WaterSection)
     body_length: float = 0.0
+    sides: tuple[list[int], list[int]] | None = None  # plate indices (left, right), nose to tail
 
     # -- plates --------------------------------------------------------------------------
     def add_plate(
@@ -63,6 +72,7 @@ class ModelBuilder:
         """
         if density <= 0:
             raise ValueError(f"plate {name}: density must be > 0, got {density}")
+        box = mesh is None
         if mesh is None:
             mesh = trimesh.creation.box(extents=size)
         if not mesh.is_volume:
@@ -73,7 +83,7 @@ class ModelBuilder:
         mesh.apply_translation(-com)
         quat = np.asarray(quat, float) / np.linalg.norm(quat)
         pos = np.asarray(pos, float) + quat_rotate(quat, com)
-        self.plates.append(_Plate(name, mesh, float(density), pos, quat, np.asarray(size, float)))
+        self.plates.append(_Plate(name, mesh, float(density), pos, quat, np.asarray(size, float), box))
         return len(self.plates) - 1
 
     def _to_plate(self, plate: int, point: np.ndarray) -> np.ndarray:
@@ -172,6 +182,56 @@ class ModelBuilder:
         m_a = c * a**2 * length
         added_inertia = np.stack([c * a**4 * length / 8.0, np.zeros(P), m_a * length**2 / 12.0], axis=1)
         return m_a, added_inertia
+
+    # -- description ---------------------------------------------------------------------
+    def describe(self) -> FishDescription:
+        """The fish as the file of a trajectory stores it (:class:`~warpfish.trajectory.FishDescription`,
+        float64, numpy only): ``finalize`` puts it on the model as ``model.description``.
+
+        ``sides`` (left, right plate indices, nose to tail) default to
+        :func:`~warpfish.trajectory.halves` (the first and second half of the plates)."""
+        P = len(self.plates)
+        left, right = halves(P) if self.sides is None else self.sides
+        props = [pl.mass_properties() for pl in self.plates]
+        added_mass, added_inertia = self._added_mass([pl.size for pl in self.plates])
+        jt, mu = self.joints, self.muscles
+
+        def col(items, key, width=None):
+            shape = (len(items), width) if width else (len(items),)
+            return np.array([it[key] for it in items], dtype=np.float64).reshape(shape)
+
+        return FishDescription(
+            plate_names=[pl.name for pl in self.plates],
+            plate_mass=[p[0] for p in props],
+            plate_inertia=np.array([p[1] for p in props]).reshape(P, 3, 3),
+            plate_added_mass=added_mass,
+            plate_added_inertia=added_inertia,
+            plate_size=[pl.size for pl in self.plates],
+            plate_rest=[np.concatenate([pl.pos, pl.quat]) for pl in self.plates],
+            plate_mesh=[None if pl.box else PlateMesh(pl.mesh.vertices, pl.mesh.faces) for pl in self.plates],
+            left=list(left),
+            right=list(right),
+            joint_type=["hinge" if j["type"] == JOINT_HINGE else "fixed" for j in jt],
+            joint_parent=col(jt, "parent"),
+            joint_child=col(jt, "child"),
+            joint_anchor_parent=col(jt, "anchor_parent", 3),
+            joint_anchor_child=col(jt, "anchor_child", 3),
+            joint_axis_parent=col(jt, "axis_parent", 3),
+            joint_axis_child=col(jt, "axis_child", 3),
+            joint_rel_rest=col(jt, "rel_rest", 4),
+            joint_stiffness=col(jt, "stiffness"),
+            joint_damping=col(jt, "damping"),
+            muscle_plate_a=col(mu, "plate_a"),
+            muscle_plate_b=col(mu, "plate_b"),
+            muscle_anchor_a=col(mu, "anchor_a", 3),
+            muscle_anchor_b=col(mu, "anchor_b", 3),
+            muscle_natural_length=col(mu, "natural_length"),
+            muscle_stiffness=col(mu, "stiffness"),
+            muscle_damping=col(mu, "damping"),
+            muscle_pair=col(mu, "pair"),
+            muscle_sign=col(mu, "sign"),
+            body_length=self.body_length,
+        )
 
     # -- finalize ------------------------------------------------------------------------
     def finalize(
@@ -283,4 +343,5 @@ class ModelBuilder:
             water_friction_coefficient=w.friction_coefficient,
             water_current=w.current,
             body_length=float(self.body_length),
+            description=self.describe(),
         )

@@ -97,9 +97,9 @@ def _unstable_fish(traj) -> tuple[list[int], float] | None:
 def _simulate(args: argparse.Namespace) -> int:
     import warp as wp
 
-    from .analysis import summarize
     from .errors import UnstableError, UsageError
     from .fish import build_model
+    from .kinematics import summarize
     from .outputs import CreatedDirs, check_dir, check_file, remove_stale_temp_files
     from .plots import plot_midline
     from .progress import SimulationProgress
@@ -134,7 +134,7 @@ def _simulate(args: argparse.Namespace) -> int:
                 )
             traj.save(out / "trajectory.npz")
             written.append(out / "trajectory.npz")
-            summary = summarize(traj, model)
+            summary = summarize(traj)
             plot_midline(traj, summary, out / "midline.png", scene.drive.frequency)
             written.append(out / "midline.png")
             if usd:
@@ -231,7 +231,7 @@ def _export(args: argparse.Namespace) -> int:
     from .errors import check_positive
     from .outputs import CreatedDirs, check_file, remove_stale_temp_files
     from .selection import parse_fish_selection
-    from .simulate import Trajectory
+    from .trajectory import Trajectory, TrajectoryError
     from .usd import ExportError, export_usd
 
     src = Path(args.source)
@@ -245,6 +245,8 @@ def _export(args: argparse.Namespace) -> int:
             return 0
         try:
             traj = Trajectory.load(src)
+        except TrajectoryError as exc:
+            raise ExportError(str(exc)) from exc
         except (OSError, ValueError) as exc:
             raise ExportError(f"{src}: not a readable trajectory ({exc})") from exc
         sel = parse_fish_selection(args.fish, traj.fish_count)
@@ -265,13 +267,15 @@ def _analyze(args: argparse.Namespace) -> int:
     from .kinematics import AnalysisError, analyze
     from .outputs import CreatedDirs, atomic_write_text, check_dir, remove_stale_temp_files
     from .plots import plot_envelope
-    from .simulate import Trajectory
+    from .trajectory import Trajectory, TrajectoryError
 
     src = Path(args.trajectory)
     window = None if args.window is None else check_positive("--window", args.window)
     out = check_dir(args.out if args.out else src.parent, "--out")
     try:
         traj = Trajectory.load(src)
+    except TrajectoryError as exc:
+        raise AnalysisError(str(exc)) from exc
     except (OSError, ValueError) as exc:
         raise AnalysisError(f"{src}: not a readable trajectory ({exc})") from exc
     if not 0 <= args.plot_fish < traj.fish_count:

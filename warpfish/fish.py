@@ -56,6 +56,7 @@ def fish_builder(scene: Scene) -> ModelBuilder:
             )
     left = list(range(n))
     right = list(range(n, 2 * n))
+    builder.sides = (left, right)
     k, c = jt.hinge_stiffness, jt.hinge_damping
     builder.add_joint("fixed", left[0], right[0], nodes[+1][0])
     for i in range(n - 1):

@@ -61,9 +61,9 @@ class HeldOut:
         return np.where(d.any(axis=0), d.argmax(axis=0), -1)
 
     def trajectory(self, n: int = 0):
-        """Genome ``n``'s swims to the H lights as a :class:`~warpfish.simulate.Trajectory` of H
+        """Genome ``n``'s swims to the H lights as a :class:`~warpfish.trajectory.Trajectory` of H
         fish, one frame per control step (needs ``record``)."""
-        from .simulate import Trajectory
+        from .trajectory import Trajectory
 
         q = self.poses[:, n].astype(np.float64)
         return Trajectory(
@@ -107,9 +107,7 @@ def evaluate_held_out(
         out.poses = r.poses.reshape(steps + 1, N, H, *r.poses.shape[2:])
         out.rest_lengths = r.rest_lengths.reshape(steps + 1, N, H, -1)
         out.trajectory_info = {
-            "plate_names": list(ev.model.plate_names),
-            "plate_size": np.asarray(ev.model.plate_size),
-            "body_length": bl,
+            "fish": ev.model.description,
             "dt": ev.dt,
             "scene_json": ev.scene.to_json(),
         }

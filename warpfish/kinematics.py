@@ -1,36 +1,57 @@
-"""Swimming kinematics of a recorded trajectory, the figures biologists report (``warpfish analyze``).
+"""Swimming kinematics of a recorded trajectory: the one definition of every swimming figure
+that warpfish prints (``warpfish simulate``'s summary line, ``warpfish analyze``'s table and
+``kinematics.json``, the figures, :func:`warpfish.summarize`, the benchmarks).
 
-Per fish, over an analysis window (default: the second half of the run):
+Per fish, over an analysis window, the last ``window`` seconds of the recording (default: the
+second half, ``(t[-1] - t[0]) / 2``); arrays [fish], SI units:
 
-- ``speed`` (m/s; ``speed_bl`` body lengths/s): the mean velocity of the centre of mass (a
-  straight line fitted to its path), signed along the fish's mean heading (nose direction);
+- **centre of mass** r_c(t) = sum_p m_p x_p(t) / sum_p m_p (m, world), ``m_p`` the plates' own
+  masses from the trajectory's fish description (the centre of mass is mass-weighted by
+  definition; the water the plates carry is not part of the body);
+- **swimming line**: the straight line fitted by least squares to r_c(t) over the window,
+  r_c(t) ~ r0 + (t - t_mean) V; ``V`` [fish, 3] (m/s) the mean velocity. The fitted slope,
+  not the displacement between the window's ends, because the centre of mass oscillates
+  within a beat (recoil): the end-to-end displacement depends on where in the beat the window
+  starts and ends, the slope averages over every frame;
+- ``heading`` (rad, yaw about +Z from +X): of the unit vector ``h``, the horizontal part of the
+  mean over the window of (nose - tail tip) along the midline (:func:`warpfish.analysis.midline`),
+  the direction the fish points while it is measured (the rest pose's heading at t = 0 lies
+  outside the window and is wrong for a fish that has turned); ``lateral`` = +Z x ``h``;
+- ``speed`` (m/s; ``speed_bl`` body lengths/s) = V . h: the mean forward speed, negative for a
+  fish that swims tail first;
+- ``amplitude`` (m; ``amplitude_bl``; also ``tail_amplitude``) and ``head_amplitude`` (m): the
+  peak-to-peak lateral excursion, along ``lateral``, of the tail tip and of the nose (midline
+  nodes) about the swimming line: the tail-beat amplitude as biologists measure it, about the
+  path of progression (Bainbridge 1958), so that the Strouhal number compares with theirs;
+  ``amplitude_ratio`` = tail / head;
 - ``frequency`` (Hz): tail-beat frequency, from the upward zero crossings of the tail tip's
-  lateral excursion;
-- ``amplitude`` (m; ``amplitude_bl``): peak-to-peak lateral excursion of the tail tip about
-  the swimming line (the fitted centre-of-mass path), across the mean heading;
-- ``strouhal`` = f A / U (A the peak-to-peak amplitude; Triantafyllou et al. 1991);
+  lateral excursion (0 with fewer than two);
+- ``strouhal`` = f A / |U| (A the peak-to-peak tail amplitude; Triantafyllou et al. 1991;
+  infinite for a fish that does not move);
 - ``stride_bl`` = U / (f L): distance per tail beat in body lengths;
-- ``muscle_work`` (J): positive work of the muscle forces on the body, sum over the window of
-  max(0, -T dL) per muscle and frame interval, with the tension T = k (L - L0) + c dL/dt at
-  the interval's midpoint; needs the recorded rest lengths and the scene (NaN otherwise);
-- ``cost_of_transport`` (J / (kg m)) = muscle work / (body mass x distance travelled).
+- ``muscle_work`` (J): positive work of the muscle forces on the body, the sum over the window
+  of max(0, -T dL) per muscle and frame interval, with the tension T = k (L - L0) + c dL/dt at
+  the interval's midpoint; needs the recorded rest lengths (NaN without);
+- ``cost_of_transport`` (J / (kg m)) = muscle work / (body mass x |U| x the window's duration);
+- ``joint_error`` (m): the largest joint separation over every recorded frame (not the window;
+  the substeps between frames are not looked at).
 
-Centre of mass: plate centres weighted by plate volume (the paper's plates share one
-density). Body length and plate sizes come from the trajectory file.
+Everything comes from the trajectory file itself (poses and the fish's description): no model
+is built and Warp is not imported.
 """
 
 from __future__ import annotations
 
-import json
 import math
+import numbers
 from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .analysis import muscle_lengths, outline_nodes
-from .simulate import Trajectory
+from .analysis import joint_errors, midline, muscle_lengths
+from .trajectory import Trajectory
 
-__all__ = ["AnalysisError", "SwimKinematics", "analyze", "midline", "swimming_frame"]
+__all__ = ["AnalysisError", "SwimKinematics", "SwimSummary", "analyze", "summarize", "swimming_frame"]
 
 
 class AnalysisError(ValueError):
@@ -40,18 +61,32 @@ class AnalysisError(ValueError):
 
 @dataclass
 class SwimKinematics:
-    """Per-fish arrays [fish]; units in the module docstring."""
+    """Per-fish arrays [fish]; definitions and units in the module docstring. ``window``:
+    (first, last) frame time of the analysis window (s)."""
 
     speed: np.ndarray
     speed_bl: np.ndarray
+    heading: np.ndarray
     frequency: np.ndarray
     amplitude: np.ndarray
     amplitude_bl: np.ndarray
+    head_amplitude: np.ndarray
     strouhal: np.ndarray
     stride_bl: np.ndarray
     muscle_work: np.ndarray
     cost_of_transport: np.ndarray
+    joint_error: np.ndarray
     window: tuple[float, float]
+
+    @property
+    def tail_amplitude(self) -> np.ndarray:
+        """The tail tip's peak-to-peak lateral excursion (m): ``amplitude``."""
+        return self.amplitude
+
+    @property
+    def amplitude_ratio(self) -> np.ndarray:
+        """Tail over head peak-to-peak excursion [fish]."""
+        return self.amplitude / np.maximum(self.head_amplitude, 1e-12)
 
     def rows(self) -> list[dict]:
         """One dict per fish (for tables); a figure that is undefined is NaN or infinite."""
@@ -63,27 +98,22 @@ class SwimKinematics:
         return [{k: v if math.isfinite(v) else None for k, v in row.items()} for row in self.rows()]
 
 
-def midline(traj: Trajectory) -> np.ndarray:
-    """Midline nodes [F, fish, n + 1, 3] (m): nose to tail tip, halfway between the left and
-    right outline nodes."""
-    nodes = outline_nodes(traj)
-    n = len(traj.plate_names) // 2
-    left = nodes[:, :, : n + 1]
-    right = nodes[:, :, n:][:, :, ::-1]  # tail tip back to the nose, reversed: nose to tail
-    return 0.5 * (left + right)
+SwimSummary = SwimKinematics
+"""The name :func:`summarize` and ``warpfish.SwimSummary`` give :class:`SwimKinematics`."""
 
 
-def _com(traj: Trajectory) -> np.ndarray:
-    vol = np.prod(np.asarray(traj.plate_size, dtype=np.float64), axis=1)
-    vol = np.where(vol > 0, vol, 1.0)
-    return np.einsum("fnpc,p->fnc", traj.plate_pos, vol) / vol.sum()
+def centre_of_mass(traj: Trajectory) -> np.ndarray:
+    """[F, fish, 3] (m, world): the plates' centres weighted by their own masses."""
+    mass = traj.fish.plate_mass
+    return np.einsum("fnpc,p->fnc", traj.plate_pos, mass) / mass.sum()
 
 
 def swimming_frame(traj: Trajectory, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(fitted centre-of-mass path [T, fish, 3], mean velocity [fish, 3], heading [fish, 3],
-    lateral axis [fish, 3]) over the frames ``sel``; horizontal unit axes."""
+    """(swimming line at each frame [T, fish, 3] (m), mean velocity V [fish, 3] (m/s), heading
+    ``h`` [fish, 3], lateral axis [fish, 3]) over the frames ``sel`` (the module docstring);
+    ``h`` and the lateral axis are horizontal unit vectors."""
     t = traj.time[sel]
-    com = _com(traj)[sel]
+    com = centre_of_mass(traj)[sel]
     tc = t - t.mean()
     vel = np.einsum("t,tnc->nc", tc, com - com.mean(0)) / max((tc**2).sum(), 1e-30)
     path = com.mean(0)[None] + tc[:, None, None] * vel[None]
@@ -113,29 +143,27 @@ def _frequency(t: np.ndarray, y: np.ndarray) -> float:
     return (len(tc) - 1) / (tc[-1] - tc[0])
 
 
-def _muscle_work(traj: Trajectory, sel: np.ndarray) -> tuple[np.ndarray, float]:
-    """(positive muscle work [fish] (J), body mass (kg)); NaN without rest lengths or scene."""
-    nan = np.full(traj.fish_count, np.nan)
-    if traj.muscle_rest_length is None or traj.scene_json in ("", "{}"):
-        return nan, np.nan
-    from .fish import build_model
-    from .scene import scene_from_dict
-
-    model = build_model(scene_from_dict(json.loads(traj.scene_json), "<trajectory>"), 1, "cpu")
-    length = muscle_lengths(model, traj.plate_pos[sel], traj.plate_quat[sel])  # [T, fish, M]
+def _muscle_work(traj: Trajectory, sel: np.ndarray) -> np.ndarray:
+    """Positive muscle work [fish] (J) over the frames ``sel``; NaN without rest lengths."""
+    if traj.muscle_rest_length is None:
+        return np.full(traj.fish_count, np.nan)
+    fish = traj.fish
+    length = muscle_lengths(fish, traj.plate_pos[sel], traj.plate_quat[sel])  # [T, fish, M]
     rest = traj.muscle_rest_length[sel]
-    t = traj.time[sel]
-    dt = np.diff(t)[:, None, None]
+    dt = np.diff(traj.time[sel])[:, None, None]
     dl = np.diff(length, axis=0)
-    k = model.muscle_stiffness.numpy().astype(np.float64)
-    c = model.muscle_damping.numpy().astype(np.float64)
-    tension = k * (0.5 * (length[1:] + length[:-1]) - rest[1:]) + c * dl / dt
-    work = np.maximum(0.0, -tension * dl).sum(axis=(0, 2))
-    return work, float(model.plate_mass.numpy().astype(np.float64).sum())
+    tension = fish.muscle_stiffness * (0.5 * (length[1:] + length[:-1]) - rest[1:]) + fish.muscle_damping * dl / dt
+    return np.maximum(0.0, -tension * dl).sum(axis=(0, 2))
 
 
 def analyze(traj: Trajectory, window: float | None = None) -> SwimKinematics:
-    """Kinematics of every fish over the last ``window`` seconds (default: half the run)."""
+    """Kinematics of every fish over the last ``window`` seconds (default: half the run); an
+    :class:`AnalysisError` for fewer than 3 frames in the window or a bad ``window``."""
+    if window is not None and (isinstance(window, bool) or not isinstance(window, numbers.Real)):
+        raise TypeError(
+            f"window: seconds, got a {type(window).__name__} (the trajectory carries its fish: "
+            f"summarize(traj) and analyze(traj) take no model)"
+        )
     t = traj.time
     if len(t) < 3:
         raise AnalysisError("a trajectory needs at least 3 frames to analyze")
@@ -147,27 +175,37 @@ def analyze(traj: Trajectory, window: float | None = None) -> SwimKinematics:
         held = f"window {window:g} s holds {int(sel.sum())} frame(s) of the trajectory"
         raise AnalysisError(f"{held}; it needs at least 3")
     path, vel, head, lateral = swimming_frame(traj, sel)
-    tail = midline(traj)[sel][:, :, -1]
-    y = np.einsum("tnc,nc->tn", tail - path, lateral)
-    amp = y.max(axis=0) - y.min(axis=0)
-    freq = np.array([_frequency(t[sel], y[:, i]) for i in range(traj.fish_count)])
+    mid = midline(traj)[sel]
+    y_tail = np.einsum("tnc,nc->tn", mid[:, :, -1] - path, lateral)
+    y_head = np.einsum("tnc,nc->tn", mid[:, :, 0] - path, lateral)
+    amp = y_tail.max(axis=0) - y_tail.min(axis=0)
+    freq = np.array([_frequency(t[sel], y_tail[:, i]) for i in range(traj.fish_count)])
     speed = np.einsum("nc,nc->n", vel, head)
     bl = traj.body_length if traj.body_length > 0 else 1.0
+    err = joint_errors(traj.fish, traj.plate_pos, traj.plate_quat)
     with np.errstate(divide="ignore", invalid="ignore"):
         strouhal = np.where(np.abs(speed) > 1e-9, freq * amp / np.abs(speed), np.inf)
         stride = np.where(freq > 0, speed / freq / bl, np.nan)
-        work, mass = _muscle_work(traj, sel)
+        work = _muscle_work(traj, sel)
         dist = np.abs(speed) * (t[sel][-1] - t[sel][0])
-        cot = work / (mass * dist)
+        cot = work / (traj.fish.mass * dist)
     return SwimKinematics(
         speed=speed,
         speed_bl=speed / bl,
+        heading=np.arctan2(head[:, 1], head[:, 0]),
         frequency=freq,
         amplitude=amp,
         amplitude_bl=amp / bl,
+        head_amplitude=y_head.max(axis=0) - y_head.min(axis=0),
         strouhal=strouhal,
         stride_bl=stride,
         muscle_work=work,
         cost_of_transport=cot,
+        joint_error=err.max(axis=(0, 2)) if err.size else np.zeros(traj.fish_count),
         window=(float(t[sel][0]), float(t[sel][-1])),
     )
+
+
+summarize = analyze
+"""``warpfish.summarize(traj)``: :func:`analyze` (the name ``warpfish simulate``'s summary and
+the README use)."""

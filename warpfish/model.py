@@ -10,11 +10,15 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import warp as wp
 
 from warpfish.kernels.enums import JointType
+
+if TYPE_CHECKING:
+    from .trajectory import FishDescription
 
 __all__ = ["Control", "Model", "State", "JOINT_FIXED", "JOINT_HINGE"]
 
@@ -109,6 +113,9 @@ class Model:
     Fish [fish_count]: ``fish_origin`` (host ``[N, 7]``: pose of each fish frame in the world).
     World: ``gravity`` (m/s^2), ``water_*`` (from the builder's ``[water]`` section; no
     defaults here: :class:`~warpfish.builder.ModelBuilder` takes the scene's).
+
+    ``description``: one fish on the host, float64, as a trajectory file stores it
+    (:class:`~warpfish.trajectory.FishDescription`, made by ``ModelBuilder.describe``).
     """
 
     device: wp.context.Device
@@ -158,6 +165,7 @@ class Model:
     water_friction_coefficient: float
     water_current: tuple[float, float, float]
     body_length: float = 0.0
+    description: FishDescription | None = None
 
     @functools.cached_property
     def joint_loop(self):

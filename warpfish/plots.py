@@ -7,9 +7,10 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
-from .analysis import SwimSummary, outline_nodes
+from .analysis import outline_nodes
+from .kinematics import SwimKinematics
 from .outputs import atomic_write
-from .simulate import Trajectory
+from .trajectory import Trajectory
 
 matplotlib.use("Agg")  # files only, no display
 
@@ -33,7 +34,7 @@ def _save(fig, path: str | Path) -> None:
 
 def plot_midline(
     traj: Trajectory,
-    summary: SwimSummary,
+    summary: SwimKinematics,
     path: str | Path,
     frequency: float,
     fish: int = 0,
@@ -43,9 +44,10 @@ def plot_midline(
     """Top views of fish ``fish`` at ``snapshots`` instants over the last ``beats`` beats.
 
     Left: a film strip (snapshot k drawn k rows down, at its true x, numbered in time order as
-    in the paper's Fig. 4). Right: the same outlines overlaid about the centre of mass, the
-    envelope of the tail's sweep. The head and tail-tip lateral excursions (peak-to-peak,
-    relative to the centre of mass) are printed on the figure.
+    in the paper's Fig. 4). Right: the same outlines overlaid about the outline's centroid, the
+    envelope of the tail's sweep. The nose and tail-tip lateral excursions of ``summary``
+    (:func:`warpfish.kinematics.analyze`: peak-to-peak about the swimming line) are printed on
+    the figure.
     """
     plt = _pyplot()
     nodes = outline_nodes(traj)[:, fish]  # [F, K, 3]
@@ -53,7 +55,7 @@ def plot_midline(
     t_end = t[-1]
     t0 = max(0.0, t_end - beats / max(frequency, 1e-9))
     idx = np.unique(np.searchsorted(t, np.linspace(t0, t_end, snapshots)).clip(0, len(t) - 1))
-    n = len(traj.plate_names) // 2
+    n = traj.fish.side_count  # outline node n: the tail tip
     bl = traj.body_length or 1.0
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 6.5))
     cmap = plt.get_cmap("viridis")
@@ -79,7 +81,7 @@ def plot_midline(
     head, tail = summary.head_amplitude[fish], summary.tail_amplitude[fish]
     fig.suptitle(
         f"head excursion {head * 1000:.1f} mm, tail-tip excursion {tail * 1000:.1f} mm "
-        f"(peak-to-peak; tail/head = {tail / max(head, 1e-12):.2f}); "
+        f"(peak-to-peak, about the swimming line; tail/head = {summary.amplitude_ratio[fish]:.2f}); "
         f"speed {summary.speed_bl[fish]:.3f} BL/s",
         fontsize=10,
     )
@@ -156,7 +158,8 @@ def plot_envelope(traj: Trajectory, kin, path: str | Path, fish: int = 0, snapsh
     """``envelope.png``: fish ``fish``'s midlines over its last tail beat in the swimming frame
     (x along the mean heading from the fitted centre-of-mass path, y across it), and the
     envelope of the lateral excursion along the body (max and min over the whole window)."""
-    from .kinematics import midline, swimming_frame
+    from .analysis import midline
+    from .kinematics import swimming_frame
 
     plt = _pyplot()
     t = traj.time
@@ -177,7 +180,7 @@ def plot_envelope(traj: Trajectory, kin, path: str | Path, fish: int = 0, snapsh
     s = xs.mean(0) / bl
     ax.plot(s, ys.max(0) / bl, "k-", lw=2.0, label="envelope (max / min over the window)")
     ax.plot(s, ys.min(0) / bl, "k-", lw=2.0)
-    ax.set_xlabel("along the mean heading (body lengths, centre of mass at 0; nose on the right)")
+    ax.set_xlabel("along the mean heading (body lengths, the swimming line at 0; nose on the right)")
     ax.set_ylabel("lateral (body lengths)")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)

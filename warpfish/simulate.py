@@ -1,18 +1,5 @@
-"""Run the open-loop experiment and record a trajectory.
-
-Trajectory file (``trajectory.npz``, plain arrays, no pickles):
-
-- ``time`` [F] (s) frame times;
-- ``plate_pos`` [F, fish, plates, 3] (m) plate centres of mass, world frame;
-- ``plate_quat`` [F, fish, plates, 4] (x, y, z, w) plate orientations, world frame;
-- ``plate_names`` [plates] (str) ``L1..L6, R1..R6``;
-- ``plate_size`` [plates, 3] (m) length, thickness, height of each plate (plate frame x, y, z);
-- ``body_length`` () (m); ``dt`` () (s) the substep;
-- ``scene`` () (str) the scene as TOML-equivalent JSON, so the run can be replayed;
-- ``muscle_rest_length`` [F, fish, muscles] (m, optional) the rest lengths the drive or the
-  brain applied over the interval that ends at each frame (frame 0: the natural lengths), for
-  the muscles' work.
-"""
+"""Run the open-loop experiment and record a trajectory (:class:`~warpfish.trajectory.Trajectory`:
+the file format, and the fish's description it carries, live in :mod:`warpfish.trajectory`)."""
 
 from __future__ import annotations
 
@@ -27,67 +14,11 @@ from .drive import OpenLoopDrive
 from .errors import UsageError, check_positive
 from .graphs import GraphCache
 from .model import Model
-from .outputs import atomic_write
 from .scene import Scene
 from .solver import XPBDSolver
+from .trajectory import Trajectory
 
 __all__ = ["OpenLoopRun", "Recording", "Trajectory", "available_memory", "simulate"]
-
-
-@dataclass
-class Trajectory:
-    """Recorded frames; arrays as in the module docstring."""
-
-    time: np.ndarray
-    plate_pos: np.ndarray
-    plate_quat: np.ndarray
-    plate_names: list[str]
-    plate_size: np.ndarray
-    body_length: float
-    dt: float
-    scene_json: str = "{}"
-    muscle_rest_length: np.ndarray | None = None
-
-    @property
-    def fish_count(self) -> int:
-        return self.plate_pos.shape[1]
-
-    def save(self, path: str | Path) -> None:
-        """Write ``path`` (npz) atomically (a hidden temporary file beside it, then a rename)."""
-        atomic_write(path, self._write)
-
-    def _write(self, tmp: Path) -> None:
-        np.savez_compressed(
-            tmp,
-            time=self.time,
-            plate_pos=self.plate_pos,
-            plate_quat=self.plate_quat,
-            plate_names=np.asarray(self.plate_names),
-            plate_size=self.plate_size,
-            body_length=np.float64(self.body_length),
-            dt=np.float64(self.dt),
-            scene=np.asarray(self.scene_json),
-            **({} if self.muscle_rest_length is None else {"muscle_rest_length": self.muscle_rest_length}),
-        )
-
-    @classmethod
-    def load(cls, path: str | Path) -> Trajectory:
-        """Read a trajectory written by :meth:`save` (``allow_pickle=False``)."""
-        with np.load(path, allow_pickle=False) as z:
-            missing = {"time", "plate_pos", "plate_quat", "plate_names"} - set(z.files)
-            if missing:
-                raise ValueError(f"{path}: not a warpfish trajectory (missing {', '.join(sorted(missing))})")
-            return cls(
-                time=z["time"],
-                plate_pos=z["plate_pos"],
-                plate_quat=z["plate_quat"],
-                plate_names=[str(s) for s in z["plate_names"]],
-                plate_size=z["plate_size"] if "plate_size" in z.files else np.zeros((len(z["plate_names"]), 3)),
-                body_length=float(z["body_length"]) if "body_length" in z.files else 0.0,
-                dt=float(z["dt"]) if "dt" in z.files else 0.0,
-                scene_json=str(z["scene"]) if "scene" in z.files else "{}",
-                muscle_rest_length=z["muscle_rest_length"] if "muscle_rest_length" in z.files else None,
-            )
 
 
 class OpenLoopRun:
@@ -257,9 +188,7 @@ def simulate(
         time=np.asarray(times),
         plate_pos=q[..., :3],
         plate_quat=q[..., 3:],
-        plate_names=list(model.plate_names),
-        plate_size=np.asarray(model.plate_size),
-        body_length=model.body_length,
+        fish=model.description,
         dt=run.dt,
         scene_json=scene.to_json(),
         muscle_rest_length=np.stack(frames_rest).astype(np.float64),

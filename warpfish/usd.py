@@ -45,7 +45,7 @@ import numpy as np
 import trimesh
 
 from .outputs import atomic_path
-from .simulate import Trajectory
+from .trajectory import Trajectory
 
 __all__ = [
     "ExportError",
@@ -99,16 +99,17 @@ def parse_fish_selection(text: str | None, fish_count: int) -> np.ndarray:
     return sel
 
 
-def fish_colours(n_fish: int, n_plates: int) -> np.ndarray:
+def fish_colours(n_fish: int, n_plates: int, left: np.ndarray | None = None) -> np.ndarray:
     """[n_fish, n_plates, 3] linear RGB in 0..1: a hue per fish (golden-ratio steps, fish ``k``
-    of the export gets hue ``0.618 k mod 1``), left plates (the first half) lighter than right
-    ones. These are the materials' ``diffuseColor`` and the meshes' ``displayColor``."""
+    of the export gets hue ``0.618 k mod 1``), left plates lighter than right ones (``left``
+    [n_plates] bool, the fish description's ``is_left``; default the first half). These are the
+    materials' ``diffuseColor`` and the meshes' ``displayColor``."""
+    left = np.arange(n_plates) < n_plates // 2 if left is None else np.asarray(left, dtype=bool)
     out = np.zeros((n_fish, n_plates, 3))
-    half = n_plates // 2
     for f in range(n_fish):
         h = (0.61803398875 * f) % 1.0
-        out[f, :half] = colorsys.hls_to_rgb(h, 0.65, 0.75)
-        out[f, half:] = colorsys.hls_to_rgb(h, 0.35, 0.75)
+        out[f, left] = colorsys.hls_to_rgb(h, 0.65, 0.75)
+        out[f, ~left] = colorsys.hls_to_rgb(h, 0.35, 0.75)
     return out
 
 
@@ -226,24 +227,14 @@ def _mesh_geometry(mesh: trimesh.Trimesh) -> _PlateGeometry:
 
 
 def _plate_meshes(traj: Trajectory) -> list[_PlateGeometry]:
-    """Each plate's mesh: the scene's mesh file where one is given, else the plate's box (both
-    centred on the centre of mass, as the simulation's plate frame)."""
-    from .fish import plate_mesh
-    from .scene import SceneError, scene_from_dict
-
-    try:
-        scene = scene_from_dict(json.loads(traj.scene_json), "<trajectory scene>")
-    except (SceneError, json.JSONDecodeError, KeyError):
-        scene = None
+    """Each plate's mesh as the trajectory's fish description stores it (a mesh file's, centred
+    on the centre of mass as the simulation's plate frame), else the box of the plate's size."""
     out = []
-    for p in range(len(traj.plate_names)):
-        mesh = plate_mesh(scene, p) if scene is not None else None
+    for p, mesh in enumerate(traj.fish.plate_mesh):
         if mesh is None:
             out.append(_box_geometry(traj.plate_size[p]))
         else:
-            mesh = mesh.copy()
-            mesh.apply_translation(-np.asarray(mesh.center_mass))
-            out.append(_mesh_geometry(mesh))
+            out.append(_mesh_geometry(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)))
     return out
 
 
@@ -283,13 +274,14 @@ def _define_material(stage, path: str, colour: np.ndarray):
     return mat
 
 
-def _side_materials(stage, name: str, colours: np.ndarray) -> list:
+def _side_materials(stage, name: str, colours: np.ndarray, is_left: np.ndarray) -> list:
     """The materials of one fish (or colour group) ``name``, one per plate: ``/World/Looks/
-    <name>_L`` for the left half of ``colours`` [plates, 3], ``<name>_R`` for the right."""
-    half = len(colours) // 2
-    left = _define_material(stage, f"/World/Looks/{name}_L", colours[0])
-    right = _define_material(stage, f"/World/Looks/{name}_R", colours[half])
-    return [left if p < half else right for p in range(len(colours))]
+    <name>_L`` for the left plates (``is_left`` [plates]) of ``colours`` [plates, 3],
+    ``<name>_R`` for the right."""
+    first_left, first_right = int(np.argmax(is_left)), int(np.argmax(~is_left))
+    left = _define_material(stage, f"/World/Looks/{name}_L", colours[first_left])
+    right = _define_material(stage, f"/World/Looks/{name}_R", colours[first_right])
+    return [left if is_left[p] else right for p in range(len(colours))]
 
 
 def _finite_frames(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
@@ -337,7 +329,7 @@ def export_usd(
         stage.SetStartTimeCode(0)
         stage.SetEndTimeCode(max(0, n_frames - 1))
         stage.GetDefaultPrim().SetCustomDataByKey("warpfish:scene", traj.scene_json)
-        colours = fish_colours(n_fish, n_plates)
+        colours = fish_colours(n_fish, n_plates, traj.fish.is_left)
         if layout == "prims":
             _author_prims(stage, traj, sel, idx, alive, colours)
         else:
@@ -369,7 +361,7 @@ def _author_prims(stage, traj, sel, idx, alive, colours) -> None:
         vis.Set(UsdGeom.Tokens.inherited, 0)
         if dead.size:
             vis.Set(UsdGeom.Tokens.invisible, int(dead[0]))
-        mats = _side_materials(stage, f"Fish_{f:03d}", colours[j])
+        mats = _side_materials(stage, f"Fish_{f:03d}", colours[j], traj.fish.is_left)
         for p, name in enumerate(traj.plate_names):
             # the mesh itself carries the plate's name and pose: readers that merge a
             # transform into its only child (Blender) would otherwise lose the name
@@ -418,7 +410,7 @@ def _author_instancer(stage, traj, sel, idx, alive, colours) -> None:
     meshes = _plate_meshes(traj)
     protos = []
     for g in range(n_groups):
-        mats = _side_materials(stage, f"Colour_{g:03d}", colours[g])
+        mats = _side_materials(stage, f"Colour_{g:03d}", colours[g], traj.fish.is_left)
         for p, name in enumerate(traj.plate_names):
             path = f"/World/Fish/Prototypes/Colour_{g:03d}/{name}"
             protos.append(_define_mesh(stage, path, meshes[p], colours[g, p], mats[p]).GetPath())
@@ -468,28 +460,28 @@ def _author_instancer(stage, traj, sel, idx, alive, colours) -> None:
             last_dead = key
 
 
+def _gravity(scene_json: str) -> float:
+    """|g| (m/s^2) of the trajectory's scene (``[world] gravity``), 9.81 where it has none."""
+    try:
+        g = json.loads(scene_json)["world"]["gravity"]
+        return float(np.linalg.norm(np.asarray(g, dtype=np.float64)))
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+        return 9.81
+
+
 def _write_physics_layer(traj: Trajectory, path: Path) -> Path:
-    """``<stem>.physics.usda``: one fish of the trajectory's scene in its rest pose, described
-    with UsdPhysics (bodies, masses, inertias, revolute and fixed joints)."""
+    """``<stem>.physics.usda``: one fish of the trajectory (its description) in its rest pose,
+    described with UsdPhysics (bodies, masses, inertias, revolute and fixed joints)."""
     from pxr import Gf, Sdf, UsdGeom, UsdPhysics
 
-    from .fish import build_model
     from .geometry import quat_from_matrix
-    from .model import JOINT_HINGE
-    from .scene import scene_from_dict
 
-    scene = scene_from_dict(json.loads(traj.scene_json), f"{path} (scene)")
-    model = build_model(scene, 1, "cpu")
+    fish = traj.fish
     meshes = _plate_meshes(traj)
     out = path.with_name(path.stem + ".physics.usda")
     with _new_stage(out, "/Physics") as stage:
-        UsdPhysics.Scene.Define(stage, "/Physics/scene").CreateGravityMagnitudeAttr(
-            float(np.linalg.norm(model.gravity))
-        )
-        rest = model.plate_rest
-        mass = model.plate_mass.numpy()
-        inertia = model.plate_inertia.numpy()
-        names = model.plate_names
+        UsdPhysics.Scene.Define(stage, "/Physics/scene").CreateGravityMagnitudeAttr(_gravity(traj.scene_json))
+        rest, names = fish.plate_rest, fish.plate_names
         for p, name in enumerate(names):
             body = UsdGeom.Xform.Define(stage, f"/Physics/Fish/{name}")
             body.AddTranslateOp().Set(Gf.Vec3d(*rest[p, :3]))
@@ -497,8 +489,8 @@ def _write_physics_layer(traj: Trajectory, path: Path) -> Path:
             body.AddOrientOp().Set(Gf.Quatf(float(q[3]), float(q[0]), float(q[1]), float(q[2])))
             UsdPhysics.RigidBodyAPI.Apply(body.GetPrim())
             m = UsdPhysics.MassAPI.Apply(body.GetPrim())
-            m.CreateMassAttr(float(mass[p]))
-            moments, axes = np.linalg.eigh(inertia[p].astype(np.float64))
+            m.CreateMassAttr(float(fish.plate_mass[p]))
+            moments, axes = np.linalg.eigh(fish.plate_inertia[p])
             if np.linalg.det(axes) < 0:
                 axes[:, 2] *= -1
             pa = quat_from_matrix(axes)
@@ -506,23 +498,20 @@ def _write_physics_layer(traj: Trajectory, path: Path) -> Path:
             m.CreatePrincipalAxesAttr(Gf.Quatf(float(pa[3]), float(pa[0]), float(pa[1]), float(pa[2])))
             m.CreateCenterOfMassAttr(Gf.Vec3f(0.0, 0.0, 0.0))
             _define_mesh(stage, f"/Physics/Fish/{name}/geom", meshes[p])
-        jt = model.joint_type.numpy()
-        par, chi = model.joint_parent.numpy(), model.joint_child.numpy()
-        ap, ac = model.joint_anchor_parent.numpy(), model.joint_anchor_child.numpy()
-        rel = model.joint_rel_rest.numpy()
-        for j in range(model.joint_count):
+        par, chi = fish.joint_parent, fish.joint_child
+        for j in range(fish.joint_count):
             jp = f"/Physics/Fish/joint_{names[par[j]]}_{names[chi[j]]}"
-            if jt[j] == JOINT_HINGE:
+            if fish.hinge[j]:
                 joint = UsdPhysics.RevoluteJoint.Define(stage, jp)
                 joint.CreateAxisAttr("Z")
             else:
                 joint = UsdPhysics.FixedJoint.Define(stage, jp)
             joint.CreateBody0Rel().SetTargets([Sdf.Path(f"/Physics/Fish/{names[par[j]]}")])
             joint.CreateBody1Rel().SetTargets([Sdf.Path(f"/Physics/Fish/{names[chi[j]]}")])
-            joint.CreateLocalPos0Attr(Gf.Vec3f(*ap[j].astype(float)))
-            joint.CreateLocalPos1Attr(Gf.Vec3f(*ac[j].astype(float)))
+            joint.CreateLocalPos0Attr(Gf.Vec3f(*fish.joint_anchor_parent[j]))
+            joint.CreateLocalPos1Attr(Gf.Vec3f(*fish.joint_anchor_child[j]))
             # joint frame = the parent plate frame: identity in the parent, rel^-1 in the child
-            r = rel[j]
+            r = fish.joint_rel_rest[j]
             joint.CreateLocalRot0Attr(Gf.Quatf(1.0, 0.0, 0.0, 0.0))
             joint.CreateLocalRot1Attr(Gf.Quatf(float(r[3]), float(-r[0]), float(-r[1]), float(-r[2])))
     return out

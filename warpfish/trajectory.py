@@ -1,0 +1,401 @@
+"""The trajectory file (``trajectory.npz``) and the static description of the fish it carries.
+
+This module needs numpy alone: a trajectory is read, measured and exported without Warp and
+without building a model. :class:`FishDescription` is made once, by
+:meth:`warpfish.builder.ModelBuilder.describe` (from the builder's float64 host data, when the
+model is finalized: ``model.description``), and every writer of a :class:`Trajectory` stores it.
+
+File (npz, plain arrays, loadable with ``allow_pickle=False``; :data:`FORMAT` in ``format``):
+
+- ``time`` [F] (s) frame times, frame 0 the initial state;
+- ``plate_pos`` [F, fish, plates, 3] (m) plate centres of mass, world frame, float64 (a fish
+  1,000 km from the origin keeps them to better than a nanometre);
+- ``plate_quat`` [F, fish, plates, 4] (x, y, z, w) plate orientations, world frame;
+- ``dt`` () (s) the substep; ``scene`` () (str) the validated scene as JSON (for replays);
+- ``muscle_rest_length`` [F, fish, muscles] (m, optional) the rest lengths the drive or the
+  brain applied over the interval that ends at each frame (frame 0: the natural lengths);
+- ``fish/*`` the fish, one description shared by every fish of the file
+  (:class:`FishDescription`'s fields under their own names); the plate meshes as
+  ``fish/mesh_vertices`` [sum V, 3] (m, plate frame) and ``fish/mesh_faces`` [sum T, 3]
+  (vertex indices within the plate's own mesh), with the per-plate counts
+  ``fish/mesh_vertex_count`` / ``fish/mesh_face_count`` [plates], 0 for a box plate.
+
+Frames: world Z up; each plate's frame sits at its centre of mass with x along the plate
+length (nose to tail), y along its normal and z along its height (the hinge axis). The fish
+frame: +X from tail to nose, +Y to the fish's left, +Z up; the nose at its origin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from .outputs import atomic_write
+
+__all__ = ["FORMAT", "FishDescription", "PlateMesh", "Trajectory", "TrajectoryError", "halves"]
+
+FORMAT = "warpfish-trajectory-2"
+"""The ``format`` of the files this module writes. Files of the first format (no ``format``
+key, no ``fish/*`` description) are refused with a :class:`TrajectoryError` that says to
+record them again."""
+
+JOINT_TYPES = ("fixed", "hinge")
+"""``FishDescription.joint_type`` values, as the file spells them."""
+
+
+class TrajectoryError(ValueError):
+    """A file is not a trajectory this version can read; the message names the file and what
+    to do."""
+
+
+class PlateMesh(NamedTuple):
+    """A plate's mesh in its plate frame (centred on its centre of mass): ``vertices`` [V, 3]
+    (m), ``faces`` [T, 3] (int, triangles, outward)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+_PLATE = ("plate_mass", "plate_inertia", "plate_added_mass", "plate_added_inertia", "plate_size", "plate_rest")
+_JOINT = ("joint_parent", "joint_child", "joint_anchor_parent", "joint_anchor_child", "joint_axis_parent",
+          "joint_axis_child", "joint_rel_rest", "joint_stiffness", "joint_damping")  # fmt: skip
+_MUSCLE = ("muscle_plate_a", "muscle_plate_b", "muscle_anchor_a", "muscle_anchor_b", "muscle_natural_length",
+           "muscle_stiffness", "muscle_damping", "muscle_pair", "muscle_sign")  # fmt: skip
+_INT = {"left", "right", "joint_parent", "joint_child", "muscle_plate_a", "muscle_plate_b", "muscle_pair"}
+_TRAILING = {"plate_inertia": (3, 3), "plate_added_inertia": (3,), "plate_size": (3,), "plate_rest": (7,),
+             "joint_anchor_parent": (3,), "joint_anchor_child": (3,), "joint_axis_parent": (3,),
+             "joint_axis_child": (3,), "joint_rel_rest": (4,), "muscle_anchor_a": (3,),
+             "muscle_anchor_b": (3,)}  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class FishDescription:
+    """One fish as the simulator built it (every fish of a model is a copy), float64, SI units.
+
+    Plates [P]: ``plate_names``; ``plate_mass`` (kg, the plate's own: the water it carries is
+    ``plate_added_mass``, kg along the plate normal, and ``plate_added_inertia`` [P, 3], kg m^2
+    about the plate axes, zero when ``[water] added_mass`` is off); ``plate_inertia`` [P, 3, 3]
+    (kg m^2, own, about the centre of mass, plate frame); ``plate_size`` [P, 3] (m: length,
+    thickness, height along the plate frame's x, y, z); ``plate_rest`` [P, 7] (the rest pose in
+    the fish frame: position m, quaternion xyzw); ``plate_mesh`` [P] (:class:`PlateMesh`, or
+    None for the box of ``plate_size``).
+
+    Sides: ``left`` / ``right`` [n] plate indices of each side, nose to tail; the head (nose
+    pair) is ``(left[0], right[0])``, the tail ``(left[-1], right[-1])``.
+
+    Joints [J]: ``joint_type`` ("fixed" or "hinge"), ``joint_parent`` / ``joint_child``
+    (plate indices), ``joint_anchor_parent`` / ``joint_anchor_child`` [J, 3] (m, plate frames),
+    ``joint_axis_parent`` / ``joint_axis_child`` [J, 3] (hinge axis, unit, plate frames),
+    ``joint_rel_rest`` [J, 4] (q_parent^-1 q_child at rest), ``joint_stiffness`` (N m/rad),
+    ``joint_damping`` (N m s/rad).
+
+    Muscles [M]: ``muscle_plate_a`` / ``muscle_plate_b``, ``muscle_anchor_a`` /
+    ``muscle_anchor_b`` [M, 3] (m, plate frames), ``muscle_natural_length`` (m),
+    ``muscle_stiffness`` (N/m), ``muscle_damping`` (N s/m), ``muscle_pair`` (pair index, head to
+    tail), ``muscle_sign`` (+1 a-b, -1 c-d).
+
+    ``body_length`` (m): nose to tail tip in the rest pose.
+    """
+
+    plate_names: tuple[str, ...]
+    plate_mass: np.ndarray
+    plate_inertia: np.ndarray
+    plate_added_mass: np.ndarray
+    plate_added_inertia: np.ndarray
+    plate_size: np.ndarray
+    plate_rest: np.ndarray
+    plate_mesh: tuple[PlateMesh | None, ...]
+    left: np.ndarray
+    right: np.ndarray
+    joint_type: tuple[str, ...]
+    joint_parent: np.ndarray
+    joint_child: np.ndarray
+    joint_anchor_parent: np.ndarray
+    joint_anchor_child: np.ndarray
+    joint_axis_parent: np.ndarray
+    joint_axis_child: np.ndarray
+    joint_rel_rest: np.ndarray
+    joint_stiffness: np.ndarray
+    joint_damping: np.ndarray
+    muscle_plate_a: np.ndarray
+    muscle_plate_b: np.ndarray
+    muscle_anchor_a: np.ndarray
+    muscle_anchor_b: np.ndarray
+    muscle_natural_length: np.ndarray
+    muscle_stiffness: np.ndarray
+    muscle_damping: np.ndarray
+    muscle_pair: np.ndarray
+    muscle_sign: np.ndarray
+    body_length: float
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__  # frozen: normalise the arrays once, here
+        set_(self, "plate_names", tuple(str(s) for s in self.plate_names))
+        set_(self, "joint_type", tuple(str(s) for s in self.joint_type))
+        set_(self, "body_length", float(self.body_length))
+        P, J, M = len(self.plate_names), len(self.joint_type), len(self.muscle_plate_a)
+        for name in ("left", "right", *_PLATE, *_JOINT, *_MUSCLE):
+            a = np.array(getattr(self, name), dtype=np.int64 if name in _INT else np.float64)
+            count = P if name in _PLATE else J if name in _JOINT else M if name in _MUSCLE else len(self.left)
+            a = a.reshape((count, *_TRAILING.get(name, ())))
+            a.setflags(write=False)
+            set_(self, name, a)
+        set_(self, "plate_mesh", tuple(None if m is None else _plate_mesh(*m) for m in self.plate_mesh))
+        if len(self.plate_mesh) != P:
+            raise ValueError(f"plate_mesh: {len(self.plate_mesh)} entries for {P} plates")
+        bad = set(self.joint_type) - set(JOINT_TYPES)
+        if bad:
+            raise ValueError(f"joint_type: unknown {sorted(bad)} (known: {', '.join(JOINT_TYPES)})")
+        if len(self.right) != len(self.left):
+            raise ValueError(f"left and right sides differ in length ({len(self.left)}, {len(self.right)})")
+        for name in ("left", "right", "joint_parent", "joint_child", "muscle_plate_a", "muscle_plate_b"):
+            a = getattr(self, name)
+            if a.size and (a.min() < 0 or a.max() >= P):
+                raise ValueError(f"{name}: plate indices must be in 0..{P - 1}")
+
+    @classmethod
+    def free_plates(
+        cls,
+        names: list[str],
+        size: np.ndarray,
+        body_length: float,
+        mass: np.ndarray | None = None,
+        sides: tuple[list[int], list[int]] | None = None,
+    ) -> FishDescription:
+        """A fish of plates alone (no joints, no muscles, no added mass), for trajectories made
+        without the simulator (synthetic swimmers, tests): ``size`` [P, 3] (m), ``mass`` [P]
+        (kg; default the box's volume at 1000 kg/m^3), ``sides`` default :func:`halves`; rest
+        poses at the origin, box meshes."""
+        size = np.asarray(size, dtype=np.float64).reshape(-1, 3)
+        P = len(size)
+        mass = np.prod(size, axis=1) * 1000.0 if mass is None else np.asarray(mass, dtype=np.float64)
+        ell, r = halves(P) if sides is None else sides
+        a, b, c = size.T
+        inertia = np.zeros((P, 3, 3))
+        inertia[:, [0, 1, 2], [0, 1, 2]] = (mass / 12.0)[:, None] * np.stack([b**2 + c**2, a**2 + c**2, a**2 + b**2], 1)
+        rest = np.tile([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], (P, 1))
+        empty3, empty4 = np.zeros((0, 3)), np.zeros((0, 4))
+        return cls(
+            plate_names=names, plate_mass=mass, plate_inertia=inertia, plate_added_mass=np.zeros(P),
+            plate_added_inertia=np.zeros((P, 3)), plate_size=size, plate_rest=rest, plate_mesh=(None,) * P,
+            left=ell, right=r, joint_type=(), joint_parent=[], joint_child=[], joint_anchor_parent=empty3,
+            joint_anchor_child=empty3, joint_axis_parent=empty3, joint_axis_child=empty3, joint_rel_rest=empty4,
+            joint_stiffness=[], joint_damping=[], muscle_plate_a=[], muscle_plate_b=[], muscle_anchor_a=empty3,
+            muscle_anchor_b=empty3, muscle_natural_length=[], muscle_stiffness=[], muscle_damping=[],
+            muscle_pair=[], muscle_sign=[], body_length=body_length,
+        )  # fmt: skip
+
+    # -- counts and the sides ------------------------------------------------------------
+    @property
+    def plate_count(self) -> int:
+        return len(self.plate_names)
+
+    @property
+    def joint_count(self) -> int:
+        return len(self.joint_type)
+
+    @property
+    def muscle_count(self) -> int:
+        return len(self.muscle_plate_a)
+
+    @property
+    def side_count(self) -> int:
+        """Plates per side (n)."""
+        return len(self.left)
+
+    def _need_sides(self) -> None:
+        if self.side_count == 0:
+            raise ValueError("this fish has no left and right sides (ModelBuilder.sides), so no nose or tail")
+
+    @property
+    def head(self) -> tuple[int, int]:
+        """The nose pair: the first plate of each side (left, right)."""
+        self._need_sides()
+        return int(self.left[0]), int(self.right[0])
+
+    @property
+    def tail(self) -> tuple[int, int]:
+        """The tail-tip pair: the last plate of each side (left, right)."""
+        self._need_sides()
+        return int(self.left[-1]), int(self.right[-1])
+
+    @property
+    def is_left(self) -> np.ndarray:
+        """[P] True for the plates of the left side."""
+        out = np.zeros(self.plate_count, dtype=bool)
+        out[self.left] = True
+        return out
+
+    @property
+    def hinge(self) -> np.ndarray:
+        """[J] True for the hinges (the elastic one-degree-of-freedom joints)."""
+        return np.array([t == "hinge" for t in self.joint_type], dtype=bool)
+
+    @property
+    def mass(self) -> float:
+        """The body's own mass (kg), the water it carries not included."""
+        return float(self.plate_mass.sum())
+
+    @property
+    def plate_body_mass(self) -> np.ndarray:
+        """[P, 3] (kg) the plate's mass plus the water's along the plate axes x, y (normal), z."""
+        m = self.plate_mass[:, None]
+        return np.concatenate([m, m + self.plate_added_mass[:, None], m], axis=1)
+
+    @property
+    def plate_body_inertia(self) -> np.ndarray:
+        """[P, 3, 3] (kg m^2, plate frame) the plate's inertia plus the water's."""
+        return self.plate_inertia + self.plate_added_inertia[:, :, None] * np.eye(3)
+
+    # -- file ----------------------------------------------------------------------------
+    def arrays(self, prefix: str = "fish/") -> dict[str, np.ndarray]:
+        """The description as plain arrays (no objects), keys ``prefix + name``."""
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "plate_mesh":
+                continue
+            out[prefix + f.name] = np.float64(v) if f.name == "body_length" else np.asarray(v)
+        meshes = [m or PlateMesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)) for m in self.plate_mesh]
+        out[prefix + "mesh_vertices"] = np.concatenate([m.vertices for m in meshes]).reshape(-1, 3)
+        out[prefix + "mesh_faces"] = np.concatenate([m.faces for m in meshes]).reshape(-1, 3).astype(np.int64)
+        out[prefix + "mesh_vertex_count"] = np.array([len(m.vertices) for m in meshes], dtype=np.int64)
+        out[prefix + "mesh_face_count"] = np.array([len(m.faces) for m in meshes], dtype=np.int64)
+        return out
+
+    @classmethod
+    def from_arrays(cls, z, prefix: str = "fish/") -> FishDescription:
+        """The description from :meth:`arrays`' keys in ``z`` (a dict or an open npz file);
+        ``KeyError`` naming the first key missing."""
+        names = [f.name for f in fields(cls) if f.name != "plate_mesh"]
+        missing = [prefix + n for n in names if prefix + n not in z]
+        if missing:
+            raise KeyError(missing[0])
+        values = {n: z[prefix + n] for n in names}
+        values["body_length"] = float(values["body_length"])
+        nv, nf = z[prefix + "mesh_vertex_count"], z[prefix + "mesh_face_count"]
+        verts, faces = z[prefix + "mesh_vertices"], z[prefix + "mesh_faces"]
+        ov, of = np.concatenate([[0], np.cumsum(nv)]), np.concatenate([[0], np.cumsum(nf)])
+        values["plate_mesh"] = tuple(
+            PlateMesh(verts[ov[p] : ov[p + 1]], faces[of[p] : of[p + 1]]) if nv[p] else None for p in range(len(nv))
+        )
+        return cls(**values)
+
+
+def halves(plate_count: int) -> tuple[list[int], list[int]]:
+    """The sides of a fish laid out as :mod:`warpfish.fish` lays it out: the first half of the
+    plates the left side, the second half the right, each nose to tail; none (two empty
+    sides) for an odd plate count."""
+    if plate_count % 2:
+        return [], []
+    n = plate_count // 2
+    return list(range(n)), list(range(n, 2 * n))
+
+
+def _plate_mesh(vertices, faces) -> PlateMesh:
+    v = np.array(vertices, dtype=np.float64).reshape(-1, 3)
+    f = np.array(faces, dtype=np.int64).reshape(-1, 3)
+    if f.size and (f.min() < 0 or f.max() >= len(v)):
+        raise ValueError("plate_mesh: a face refers to a vertex the mesh does not have")
+    v.setflags(write=False)
+    f.setflags(write=False)
+    return PlateMesh(v, f)
+
+
+@dataclass
+class Trajectory:
+    """Recorded frames of ``fish_count`` copies of the fish ``fish``; arrays as in the module
+    docstring (``plate_pos`` is kept float64)."""
+
+    time: np.ndarray
+    plate_pos: np.ndarray
+    plate_quat: np.ndarray
+    fish: FishDescription
+    dt: float
+    scene_json: str = "{}"
+    muscle_rest_length: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.time = np.asarray(self.time, dtype=np.float64)
+        self.plate_pos = np.asarray(self.plate_pos, dtype=np.float64)
+        self.plate_quat = np.asarray(self.plate_quat)
+        self.dt = float(self.dt)
+        if not isinstance(self.fish, FishDescription):
+            raise TypeError(f"fish: a FishDescription, got {type(self.fish).__name__}")
+        F, P = len(self.time), self.fish.plate_count
+        if self.plate_pos.ndim != 4 or self.plate_pos.shape[0] != F or self.plate_pos.shape[2:] != (P, 3):
+            raise ValueError(f"plate_pos: shape {self.plate_pos.shape}, expected [{F} frames, fish, {P} plates, 3]")
+        if self.plate_quat.shape != self.plate_pos.shape[:3] + (4,):
+            raise ValueError(f"plate_quat: shape {self.plate_quat.shape}, expected {self.plate_pos.shape[:3] + (4,)}")
+
+    @property
+    def fish_count(self) -> int:
+        return self.plate_pos.shape[1]
+
+    @property
+    def plate_names(self) -> list[str]:
+        return list(self.fish.plate_names)
+
+    @property
+    def plate_size(self) -> np.ndarray:
+        return self.fish.plate_size
+
+    @property
+    def body_length(self) -> float:
+        return self.fish.body_length
+
+    def save(self, path: str | Path) -> None:
+        """Write ``path`` (npz) atomically (a hidden temporary file beside it, then a rename)."""
+        atomic_write(path, self._write)
+
+    def _write(self, tmp: Path) -> None:
+        np.savez_compressed(
+            tmp,
+            format=np.asarray(FORMAT),
+            time=self.time,
+            plate_pos=self.plate_pos,
+            plate_quat=self.plate_quat,
+            dt=np.float64(self.dt),
+            scene=np.asarray(self.scene_json),
+            **({} if self.muscle_rest_length is None else {"muscle_rest_length": self.muscle_rest_length}),
+            **self.fish.arrays(),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """Read a trajectory written by :meth:`save` (``allow_pickle=False``); a
+        :class:`TrajectoryError` for a file that is not one, or of an older format."""
+        with np.load(path, allow_pickle=False) as z:
+            files = set(z.files)
+            missing = {"time", "plate_pos", "plate_quat"} - files
+            if missing:
+                raise TrajectoryError(f"{path}: not a warpfish trajectory (missing {', '.join(sorted(missing))})")
+            fmt = str(z["format"]) if "format" in files else None
+            if fmt is None:
+                raise TrajectoryError(
+                    f"{path}: written by an older warpfish, without the fish's description (masses, joints, "
+                    f"muscles) that this one reads; record it again with warpfish simulate"
+                )
+            if fmt != FORMAT:
+                raise TrajectoryError(f"{path}: format {fmt!r}, this warpfish reads {FORMAT!r}")
+            try:
+                fish = FishDescription.from_arrays(z)
+            except KeyError as exc:
+                raise TrajectoryError(f"{path}: the fish's description lacks {exc.args[0]}") from None
+            except ValueError as exc:
+                raise TrajectoryError(f"{path}: the fish's description is inconsistent ({exc})") from None
+            try:
+                return cls(
+                    time=z["time"],
+                    plate_pos=z["plate_pos"],
+                    plate_quat=z["plate_quat"],
+                    fish=fish,
+                    dt=float(z["dt"]) if "dt" in files else 0.0,
+                    scene_json=str(z["scene"]) if "scene" in files else "{}",
+                    muscle_rest_length=z["muscle_rest_length"] if "muscle_rest_length" in files else None,
+                )
+            except ValueError as exc:
+                raise TrajectoryError(f"{path}: {exc}") from None
