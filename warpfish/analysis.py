@@ -60,7 +60,7 @@ def _sides(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     front, rear = plate_ends(traj)
     left, right = traj.fish.left, traj.fish.right
     if len(left) == 0:
-        traj.fish.head  # noqa: B018 (raises: a fish without sides has no outline)
+        raise ValueError("this fish has no left and right sides (ModelBuilder.sides), so no outline")
     side_l = np.concatenate([front[:, :, left], rear[:, :, left[-1:]]], axis=2)
     side_r = np.concatenate([front[:, :, right], rear[:, :, right[-1:]]], axis=2)
     return side_l, side_r
