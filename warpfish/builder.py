@@ -17,6 +17,7 @@ import trimesh
 import warp as wp
 
 from .geometry import quat_conj, quat_mul, quat_rotate
+from .kernels.enums import JointType
 from .model import JOINT_FIXED, JOINT_HINGE, Model
 from .scene import WaterSection, WorldSection
 from .trajectory import FishDescription, PlateMesh, halves
@@ -211,7 +212,7 @@ class ModelBuilder:
             plate_mesh=[None if pl.box else PlateMesh(pl.mesh.vertices, pl.mesh.faces) for pl in self.plates],
             left=list(left),
             right=list(right),
-            joint_type=["hinge" if j["type"] == JOINT_HINGE else "fixed" for j in jt],
+            joint_type=[JointType(j["type"]).label for j in jt],
             joint_parent=col(jt, "parent"),
             joint_child=col(jt, "child"),
             joint_anchor_parent=col(jt, "anchor_parent", 3),

@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .kernels.enums import JointType
 from .outputs import atomic_write
 
 __all__ = ["FORMAT", "FishDescription", "PlateMesh", "Trajectory", "TrajectoryError", "halves"]
@@ -42,8 +43,9 @@ FORMAT = "warpfish-trajectory-2"
 key, no ``fish/*`` description) are refused with a :class:`TrajectoryError` that says to
 record them again."""
 
-JOINT_TYPES = ("fixed", "hinge")
-"""``FishDescription.joint_type`` values, as the file spells them."""
+JOINT_TYPES = JointType.labels()
+"""``FishDescription.joint_type`` values, as the file spells them: the labels of
+:class:`warpfish.kernels.enums.JointType` ("fixed", "hinge")."""
 
 
 class TrajectoryError(ValueError):
@@ -232,7 +234,7 @@ class FishDescription:
     @property
     def hinge(self) -> np.ndarray:
         """[J] True for the hinges (the elastic one-degree-of-freedom joints)."""
-        return np.array([t == "hinge" for t in self.joint_type], dtype=bool)
+        return np.array([t == JointType.HINGE.label for t in self.joint_type], dtype=bool)
 
     @property
     def mass(self) -> float:
