@@ -42,7 +42,6 @@ from warpfish.baselines import best_straight_gait, controller_scene, gait_genome
 from warpfish.brain import BrainConfig
 from warpfish.checkpoint import load_checkpoint, load_genome
 from warpfish.evolve import evolve, scene_for_device
-from warpfish.fish import build_model
 from warpfish.heldout import evaluate_held_out
 from warpfish.warp_init import init_warp
 
@@ -89,7 +88,7 @@ def curve(run: dict, device: str, every: int) -> tuple[list[int], list[float]]:
 def baselines(scene, device: str, n_random: int) -> dict:
     """The three baselines on the held-out lights (see the module doc)."""
     ctrl = controller_scene(scene)
-    config = BrainConfig.from_section(ctrl.brain, build_model(ctrl, 1, "cpu"))
+    config = BrainConfig.from_scene(ctrl)
     straight, dist = best_straight_gait(scene, device)
     reactive, fit = tune_reactive(scene, device)
     designed = evaluate_held_out(ctrl, np.stack([gait_genome(config, straight), gait_genome(config, reactive)]), device)

@@ -12,7 +12,6 @@ from warpfish.brain import BrainConfig, numpy_forward
 from warpfish.checkpoint import load_checkpoint
 from warpfish.evaluate import EpisodeResult, Evaluator, eye_at_rest, fitness_from, held_out_lights, light_velocities
 from warpfish.evolve import evolve, scene_for_device
-from warpfish.fish import build_model
 from warpfish.heldout import evaluate_held_out
 from warpfish.movie import MovieError, write_movie
 
@@ -82,7 +81,7 @@ def test_gait_genome_is_the_documented_controller():
     """u_k = tanh(gain sin(2 pi f t - k lag) + steer bearing / pi), through the network's own
     numpy forward pass, and the clock gene decodes to the gait's frequency."""
     scene = controller_scene(seek())
-    config = BrainConfig.from_section(scene.brain, build_model(scene, 1, "cpu"))
+    config = BrainConfig.from_scene(scene)
     gait = Gait(frequency=2.7, phase_lag=0.6, gain=3.0, steer=2.5)
     genome = gait_genome(config, gait)
     assert config.genome_size == 29 and config.clock_hz(genome) == pytest.approx(2.7, rel=1e-6)
@@ -94,7 +93,7 @@ def test_gait_genome_is_the_documented_controller():
         k = np.arange(4)
         np.testing.assert_allclose(u, np.tanh(3.0 * np.sin(phase - 0.6 * k) + 2.5 * bearing / np.pi), atol=1e-6)
     with pytest.raises(ValueError, match="controller network"):
-        gait_genome(BrainConfig.from_section(seek(brain={"hidden": [4]}).brain, build_model(scene, 1, "cpu")), gait)
+        gait_genome(BrainConfig.from_scene(seek(brain={"hidden": [4]})), gait)
 
 
 def test_steering_by_the_bearing_reaches_lights_a_straight_gait_misses():
@@ -102,7 +101,7 @@ def test_steering_by_the_bearing_reaches_lights_a_straight_gait_misses():
     light's bearing) reaches far more lights than the same gait without steering (measured
     2026-12-15: 19 of 20 against 7 of 20); and the fish steers towards the light, not away."""
     scene = controller_scene(seek())
-    config = BrainConfig.from_section(scene.brain, build_model(scene, 1, "cpu"))
+    config = BrainConfig.from_scene(scene)
     gaits = [REACTIVE, Gait(REACTIVE.frequency, REACTIVE.phase_lag, REACTIVE.gain, 0.0),
              Gait(REACTIVE.frequency, REACTIVE.phase_lag, REACTIVE.gain, -REACTIVE.steer)]  # fmt: skip
     held = evaluate_held_out(scene, np.stack([gait_genome(config, g) for g in gaits]))
@@ -141,7 +140,7 @@ def test_movie_shows_every_light_and_marks_the_reached_ones(tmp_path):
     from PIL import Image
 
     scene = controller_scene(seek(evolution={"episode_seconds": 0.8}, light={"held_out": 4}))
-    config = BrainConfig.from_section(scene.brain, build_model(scene, 1, "cpu"))
+    config = BrainConfig.from_scene(scene)
     held = evaluate_held_out(scene, gait_genome(config, REACTIVE), record=True)
     assert held.paths.shape == (41, 1, 4, 3) and held.poses.shape == (41, 1, 4, 12, 7)
     first = held.reached_at()[0]

@@ -27,7 +27,6 @@ import numpy as np
 
 from .brain import BrainConfig
 from .evaluate import VALIDATION_LIGHTS, Evaluator, eye_at_rest, fitness_from, validation_lights
-from .fish import build_model
 from .scene import Scene
 
 __all__ = ["Gait", "best_straight_gait", "controller_scene", "gait_genome", "random_genomes", "tune_reactive"]
@@ -118,5 +117,5 @@ def tune_reactive(scene: Scene, device: str = "cpu") -> tuple[Gait, float]:
 
 def random_genomes(scene: Scene, n: int, seed: int = 0) -> np.ndarray:
     """``n`` genomes [n, G] of the scene's own network, every gene N(0, 1)."""
-    config = BrainConfig.from_section(scene.brain, build_model(scene, 1, "cpu"))
+    config = BrainConfig.from_scene(scene)
     return np.random.default_rng([seed, 0xBA5E]).normal(0.0, 1.0, (n, config.genome_size)).astype(np.float32)

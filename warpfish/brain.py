@@ -24,8 +24,9 @@ from warpfish.kernels.brain import SENSOR_INPUTS, BrainData, Episode, Network, S
 from warpfish.kernels.drive import advance_clock
 from warpfish.kernels.enums import Activation, Proprioception
 
-from .model import JOINT_HINGE, Model
-from .scene import BrainSection, SensorSection
+from .model import Model
+from .scene import BrainSection, Scene, SensorSection
+from .trajectory import FishDescription
 
 __all__ = ["BrainConfig", "Brain", "GenomeError", "numpy_forward"]
 
@@ -51,12 +52,12 @@ class BrainConfig:
     control_rate: float
 
     @classmethod
-    def from_section(cls, brain: BrainSection, model: Model) -> BrainConfig:
+    def from_section(cls, brain: BrainSection, fish: FishDescription) -> BrainConfig:
         """The network of a scene's ``[brain]`` section (checked when the section was made)
-        for the body of ``model`` (its hinges, muscles and muscle pairs)."""
-        hinges = int((model.joint_type.numpy() == JOINT_HINGE).sum())
-        proprio = {"hinges": hinges, "muscles": model.muscle_count, "none": 0}[brain.proprioception]
-        pairs = int(model.muscle_pair.numpy().max()) + 1 if model.muscle_count else 0
+        for the body ``fish`` describes (its hinges, muscles and muscle pairs)."""
+        hinges = int(fish.hinge.sum())
+        proprio = {"hinges": hinges, "muscles": fish.muscle_count, "none": 0}[brain.proprioception]
+        pairs = int(np.max(fish.muscle_pair)) + 1 if fish.muscle_count else 0
         return cls(
             hidden=brain.hidden,
             activation=brain.activation,
@@ -69,6 +70,14 @@ class BrainConfig:
             amplitude=brain.amplitude,
             control_rate=brain.control_rate,
         )
+
+    @classmethod
+    def from_scene(cls, scene: Scene) -> BrainConfig:
+        """The network of ``scene``'s ``[brain]`` for its fish, from the fish's description
+        alone (:meth:`warpfish.ModelBuilder.describe`: no Warp model is built)."""
+        from .fish import fish_builder
+
+        return cls.from_section(scene.brain, fish_builder(scene).describe())
 
     @property
     def n_inputs(self) -> int:
@@ -165,7 +174,7 @@ class Brain:
             raise ValueError(f"fish_count {model.fish_count} is not a multiple of trials {trials}")
         self.model = model
         self.sensor = sensor
-        self.config = BrainConfig.from_section(brain, model)
+        self.config = BrainConfig.from_section(brain, model.description)
         self.trials = int(trials)
         c, dev, F = self.config, model.device, model.fish_count
         self.control_dt = 1.0 / c.control_rate
@@ -187,8 +196,7 @@ class Brain:
         self.distance_sum = wp.zeros(F, dtype=float, device=dev)
         self.unstable = wp.zeros(F, dtype=int, device=dev)
         self.distance = wp.zeros(F, dtype=float, device=dev)
-        n = model.plate_count // 2
-        self.head_left, self.head_right = 0, n
+        self.head_left, self.head_right = model.description.head
         self.head_half_length = float(model.plate_size[0, 0]) * 0.5
         self._build_structs()
 

@@ -243,9 +243,9 @@ class Evaluator:
     def eye_positions(self) -> np.ndarray:
         """Eye positions [F, 3] (m, world) of the current state (host side, numpy)."""
         q = self.state.world_poses()
-        n = self.model.plate_count // 2
+        head = list(self.model.description.head)
         half = self.brain.head_half_length
-        pos, quat = q[:, [0, n], :3], q[:, [0, n], 3:]
+        pos, quat = q[:, head, :3], q[:, head, 3:]
         ax = quat_rotate(quat, np.array([1.0, 0.0, 0.0])).sum(axis=1)
         heading = -ax / np.linalg.norm(ax, axis=1, keepdims=True)
         nose = (pos - quat_rotate(quat, np.array([half, 0.0, 0.0]))).mean(axis=1)

@@ -35,7 +35,6 @@ from .brain import BrainConfig
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint, save_genome
 from .errors import UnstableError
 from .evaluate import VALIDATION_LIGHTS, Evaluator, fitness_from, trial_lights, validation_lights
-from .fish import build_model
 from .heldout import evaluate_held_out
 from .lock import RunLock
 from .outputs import CreatedDirs, atomic_write_text, remove_stale_temp_files
@@ -307,7 +306,7 @@ def evolve(
             checkpoint = run.resume_checkpoint(scene, {"population": population, "seed": seed})
         else:
             run.refuse_existing()
-        config = BrainConfig.from_section(scene.brain, build_model(scene, 1, "cpu"))
+        config = BrainConfig.from_scene(scene)
         state = RunState(from_section(scene.evolution, config.genome_size))
         if checkpoint is not None:
             state.restore(checkpoint, run.checkpoint)
