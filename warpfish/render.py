@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .outputs import atomic_path
 from .usd import ExportError
 
 __all__ = [
@@ -386,7 +387,8 @@ def render(
         with _blender_output_to_log():
             bpy.ops.render.render(write_still=True)
         result = RenderInfo(out, f, (w, h), samples, time.perf_counter() - t0)
-        shutil.move(scene.render.filepath, out)
+        with atomic_path(out) as dst:  # Blender wrote into the temporary folder: move it into place
+            shutil.move(scene.render.filepath, dst)
 
         if movie is not None:
             movie = Path(movie)
@@ -404,7 +406,8 @@ def render(
             made = sorted(tmp.glob("movie_*"))
             if not made:
                 raise RenderError(f"--movie {movie}: Blender wrote no movie")
-            shutil.move(made[0], movie)
+            with atomic_path(movie) as dst:
+                shutil.move(made[0], dst)
             result.movie, result.movie_frames, result.movie_fps = movie, len(shown), rate
             result.movie_seconds = time.perf_counter() - t0
     return result
