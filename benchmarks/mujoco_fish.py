@@ -37,12 +37,14 @@ What differs from warpfish (so trajectories are comparable only qualitatively):
 - Dynamics: MuJoCo integrates 16 DOF in generalized coordinates (free joint + 10 hinges) with the
   loop closed by one soft weld constraint (solved each step by the constraint solver, so the
   tail shows a small, stiffness-dependent separation); warpfish integrates 12 free bodies
-  (72 DOF) and projects all 12 joints by substepped XPBD. Hinge and tendon springs are the
+  (72 DOF) and closes all 12 joints by a direct solve each substep. Hinge and tendon springs are the
   same linear laws; MuJoCo's ``implicitfast`` treats joint and tendon damping and the fluid
   forces' velocity derivatives implicitly (the fluid derivatives make it ~4x slower than with
   the fluid off), ``Euler`` only joint damping.
-- Timestep: the benchmark uses dt = 1 ms for both integrators; the scene's XPBD solver runs at
-  0.5 ms with 8 joint passes per step.
+- Timestep: the benchmark uses dt = 1 ms for both integrators; the scene's solver runs at
+  0.5 ms with one Newton step of the joint solve per substep. At equal accuracy (the swimming
+  speed within 1 % of each one's dt -> 0 limit, ``benchmarks/convergence.py``) warpfish needs
+  1 ms, MuJoCo C's implicitfast 0.125 ms and Euler 0.5 ms.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ __all__ = ["Drive", "LoopProbe", "driven_loop_error", "mjcf_from_scene", "set_re
 # The tail weld is a soft constraint. MuJoCo's default (solref 0.02 s, solimp 0.9 0.95) lets the
 # tail tip open by 1.2 mm and 5 degrees under the drive; the stiffest time constant MuJoCo allows
 # (2 dt, below which it clamps) with a high impedance keeps it to ~0.01 mm and ~1e-3 rad
-# (warpfish's XPBD joints, per the scene file: 0.04..0.17 mm).
+# (warpfish's joints: < 0.05 mm at every substep, tests/test_accuracy.py).
 WELD_SOLIMP = "0.99 0.999 0.001"
 
 

@@ -226,8 +226,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "float",
             0.0005,
             "s",
-            "physics substep (one XPBD substep per dt); refused where the muscles' and hinges' explicit step would "
-            "be unstable (warpfish.stability: 4.1 ms for the paper's fish)",
+            "physics substep (loads, predict, one joint solve per dt); refused where the muscles' and hinges' "
+            "explicit step would be unstable (warpfish.stability: 4.1 ms for the paper's fish)",
             _pos,
         ),
         "iterations": Field(
