@@ -106,7 +106,7 @@ def joint_loop(
         )
     plate = np.asarray(plates)
     joint = np.asarray(joints)
-    forward = par[joint] == plate  # parent is plate k: the joint already points along the walk
+    forward = par[joint] == plate[: len(joint)]  # parent is plate k: the joint already points along the walk
     anchor_a = np.where(forward[:, None], anchor_parent[joint], anchor_child[joint])
     anchor_b = np.where(forward[:, None], anchor_child[joint], anchor_parent[joint])
     rel = np.where(forward[:, None], rel_rest[joint], quat_conj(rel_rest[joint]))
