@@ -17,7 +17,9 @@ Columns (all measured in this run, on this device):
 
 Ratios are per step, per simulated second at the defaults (warpfish 0.5 ms vs MuJoCo Warp 1
 ms) and per simulated second at equal accuracy (each at the dt it needs for the swimming speed
-within 1 % of its limit, ``common.EQUAL_ACCURACY_DT``: warpfish 1 ms, MuJoCo Euler 0.5 ms).
+within 1 % of its limit, ``common.EQUAL_ACCURACY_DT``: warpfish 1 ms, MuJoCo Euler 0.5 ms; the
+MuJoCo figure was measured with MuJoCo C's Euler on the same model, ``benchmarks/convergence.py``,
+and is taken for MuJoCo Warp, which implements the same integrator).
 ``--million`` also builds 1,048,576 fish, runs one block and reports the device memory used.
 """
 

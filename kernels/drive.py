@@ -1,6 +1,6 @@
 """The paper's alternating muscle drive: ``Drive``, its parameters as one struct;
-``drive_rest_length``, evaluated inside the fused substep kernels (:mod:`.substep`,
-:mod:`.substep_lanes`); ``advance_clock``, a step counter kept in a device array.
+``drive_rest_length``, evaluated inside the fused substep kernel (:mod:`.substep`);
+``advance_clock``, a step counter kept in a device array.
 
 Pair ``k`` is driven by ``u_k(t) = s(2 pi f t - k phi)`` with ``s = sin``
 (:attr:`.enums.Waveform.SINE`) or the square wave ``sign(sin)`` (:attr:`.enums.Waveform.SQUARE`);

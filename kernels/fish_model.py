@@ -52,12 +52,13 @@ class FishModel:
     joint_axis_child: wp.array(dtype=wp.vec3)  # [J]
     joint_stiffness: wp.array(dtype=float)  # [J] N m/rad
     joint_damping: wp.array(dtype=float)  # [J] N m s/rad
-    loop_plate: wp.array(dtype=int)  # [J] plate at each loop position (warpfish.joint_loop)
+    loop_plate: wp.array(dtype=int)  # [P] plate at each loop position (warpfish.joint_loop)
     loop_joint_type: wp.array(dtype=int)  # [J] type of loop joint k (plate k to plate k + 1)
     loop_anchor_a: wp.array(dtype=wp.vec3)  # [J] m, frame of plate k
     loop_anchor_b: wp.array(dtype=wp.vec3)  # [J] m, frame of plate k + 1
     loop_rel_rest: wp.array(dtype=wp.quat)  # [J] q_a^-1 q_b at rest
     plate_axis: wp.array(dtype=wp.vec3)  # [P] the hinge axis in each plate's frame
+    loop_reference: wp.vec3  # frame of plate loop_plate[0]: the in-plane basis's first direction
     gravity: wp.vec3  # m/s^2
     water_enabled: int
     water_density: float  # kg/m^3

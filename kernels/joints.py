@@ -10,10 +10,11 @@ of all joints at once instead of one after another). The velocities are correcte
 same displacement / dt (the XPBD velocity update).
 
 Why direct: Gauss-Seidel passes over the loop converge slowly (each joint's correction is
-undone in part by its neighbours'), and what they leave unconverged at the end of a substep
-is removed from the velocities: eight passes at dt 0.5 ms lost 37 % of an undamped fish's
-energy in 1 s (``benchmarks/NOTES.md``). One Newton step of the whole system leaves an error
-of second order in the predict step's drift (~1e-6 m), and costs less than eight passes.
+undone in part by its neighbours'; eight passes at dt 0.5 ms left the joints 10-20 um open).
+One Newton step of the whole system leaves an error of second order in the predict step's
+drift (0.7 um measured), and costs less than eight passes. The eight passes also lost 37 % of
+an undamped fish's energy in 1 s; that came from the direction of the projection, not from
+the unconverged passes (see :func:`joint_levers`, ``benchmarks/NOTES.md``).
 
 Structure: with parallel hinge axes ``n``, motion splits into the in-plane part (translation
 along ``e1``, ``e2`` perpendicular to ``n``, rotation about ``n``) and the out-of-plane part
@@ -63,12 +64,14 @@ def rotation_error(qa: wp.quat, qb: wp.quat, joint_type: int, rel_rest: wp.quat,
 @wp.func
 def plane_basis(m: FishModel, q: PlateQuat):
     """The loop's hinge axis ``n`` (world, the plates' axes averaged) and two unit vectors
-    ``e1``, ``e2`` spanning the plane across it (``e1`` along the first plate's length)."""
+    ``e1``, ``e2`` spanning the plane across it (``e1`` along the first loop plate's
+    ``m.loop_reference``, the axis of its frame least aligned with ``n``: its length for the
+    paper's fish)."""
     s = wp.vec3(0.0)
     for i in range(m.plate_axis.shape[0]):
         s += wp.quat_rotate(q[i], m.plate_axis[i])
     n = wp.normalize(s)
-    x0 = wp.quat_rotate(q[m.loop_plate[0]], wp.vec3(1.0, 0.0, 0.0))
+    x0 = wp.quat_rotate(q[m.loop_plate[0]], m.loop_reference)
     e1 = wp.normalize(x0 - n * wp.dot(x0, n))
     return n, e1, wp.cross(n, e1)
 

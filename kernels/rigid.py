@@ -29,9 +29,9 @@ def turn_by_impulse(q: wp.quat, dphi: wp.vec3) -> wp.quat:
     ``q + 1/2 [dphi, 0] q``, renormalised only when ``|dphi|^2 > TURN_RENORMALISE``.
 
     The joint loop's corrections are far below a degree, so the quaternion drifts off unit
-    length by a few ulps over a substep; :func:`.joints.project_joints` renormalises once,
-    after its passes, instead of after each of its 4 turns per joint (the square root and
-    division of each were ~8 % of a CPU substep, ``benchmarks/NOTES.md``). A large correction
+    length by a few ulps over a substep; :func:`.joints.solve_joints` renormalises once,
+    after its Newton steps, instead of after each turn (the square root and division of each
+    were ~8 % of a CPU substep with the earlier Gauss-Seidel passes, ``benchmarks/NOTES.md``). A large correction
     (a scene that starts far from closed joints) still renormalises at once."""
     dq = wp.quat(dphi[0], dphi[1], dphi[2], 0.0) * q
     qn = q + dq * 0.5

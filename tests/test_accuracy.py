@@ -61,7 +61,9 @@ def test_undamped_free_fish_keeps_its_energy(device, make_scene, dt):
 def test_joints_stay_closed_at_every_substep(device, make_scene, drive):
     """The paper's scene at its dt, 2 s of swimming, looked at after every substep: the
     largest joint separation stays <= 0.05 mm (issue 19's target; the Gauss-Seidel passes it
-    replaces reached 0.044 mm at the recorded frames and more between them)."""
+    replaces reached 0.044 mm at the recorded frames and more between them), and in fact
+    <= 2 um (measured: 0.7 um square, 0.14 um sine: one Newton step leaves the square of the
+    predict step's drift)."""
     drives = {"square": {}, "sine": {"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15}}
     scene = make_scene(drive=drives[drive])
     model = warpfish.build_model(scene, 1, device)
@@ -73,7 +75,7 @@ def test_joints_stay_closed_at_every_substep(device, make_scene, drive):
         run.advance(1)
         p = run.state.world_poses()
         worst = max(worst, float(joint_errors(model, p[..., :3], p[..., 3:]).max()))
-    assert worst <= 5e-5
+    assert worst <= 2e-6
     assert np.abs(run.state.world_poses()[0, :, :3] - model.rest_poses()[0, :, :3]).max() > 1e-3  # it moved
 
 

@@ -114,7 +114,7 @@ def _turn(q: wp.array(dtype=wp.quat), dphi: wp.array(dtype=wp.vec3), out: wp.arr
 def test_a_small_turn_stays_unit_to_float32_and_a_large_one_is_renormalised(device):
     """``turn_by_impulse`` skips the renormalisation of a correction below
     ``TURN_RENORMALISE`` (|dphi|^2, rad^2): such a turn leaves ``|q|`` within 2 float32 ulps of
-    1 (the joint loop renormalises after its passes); a larger one is renormalised at once. Both
+    1 (the joint solve renormalises after its Newton steps); a larger one is renormalised at once. Both
     represent the rotation ``q + 1/2 [dphi, 0] q`` (float64 reference)."""
     rng = np.random.default_rng(7)
     n = 2000
@@ -250,7 +250,7 @@ def test_launch_shape_leaves_the_state_unchanged(make_scene):
     """The CUDA launch shape (threads per block; a grid smaller than the fish count, in which
     each thread loops over several fish) changes nothing: one thread still owns one fish at a
     time. (On the CPU both settings are ignored, so there is nothing to test there.)"""
-    scene = make_scene(drive={"waveform": "sine", "frequency": 3.0}, fish={"spacing": 0.2})  # 300 fish within 64 m
+    scene = make_scene(drive={"waveform": "sine", "frequency": 3.0}, fish={"spacing": 0.2})  # 300 fish over 60 m
     model = warpfish.build_model(scene, 300, "cuda:0")
     d, dt = scene.drive, scene.solver.dt
     finals = []

@@ -41,12 +41,11 @@ def test_evolution_beats_random_search_of_the_same_budget(tmp_path):
     generation's lights. Both champions are chosen the same way (the best ever and the best of
     the rest, on the validation lights). The evolved one must be better on the validation
     lights by a margin, and its validation curve must rise (measured 2026-12-15: 0.552 against
-    0.126, validation 0.124 -> 0.547). The body is made cheaper for this test (dt 2 ms, 4 joint
-    passes)."""
+    0.126, validation 0.124 -> 0.547). The body is made cheaper for this test (dt 2 ms)."""
     P, G, K = 32, 20, 4
     path = seek_scene(tmp_path, population=P, generations=G, trials=K, episode_seconds=5.0, workers=2, seed=1,
                       strategy="cma_es", sigma=1.0, init_scale=0.0)  # fmt: skip
-    path.write_text(path.read_text().replace("dt = 0.001", "dt = 0.002").replace("iterations = 8", "iterations = 4"))
+    path.write_text(path.read_text().replace("dt = 0.001", "dt = 0.002"))
     scene = warpfish.load_scene(path)
     res = evolve(scene, tmp_path / "run", progress=False, movie=False)
     strategy = from_section(scene.evolution, res.best_genome.shape[0])

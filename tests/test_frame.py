@@ -22,8 +22,9 @@ def _relative(traj: warpfish.Trajectory) -> np.ndarray:
 
 def test_a_fish_1000_km_out_swims_as_at_the_origin(device, make_scene):
     """The travelling-wave swimmer, 2 s, at the scene's start and 1,000 km away along x and y:
-    its path and shape relative to its start agree to float64 rounding of the origin (<= 0.01
-    mm; issue 19's target), its speed to 1e-4, and its relative state is the same bits."""
+    its path and shape relative to its start agree to float64 rounding of the origin (~1e-10
+    m; issue 19's target is 0.01 mm), its speed to 1e-8 (target 1e-4), and its orientations
+    are the same bits."""
     runs = []
     for x0 in (0.0, FAR):
         scene = make_scene(drive=SWIM, fish={"position": [x0, -x0, -1.0]})
@@ -32,10 +33,10 @@ def test_a_fish_1000_km_out_swims_as_at_the_origin(device, make_scene):
     (m0, t0), (m1, t1) = runs
     assert t1.plate_pos[0, 0, 0, 0] > 0.99 * FAR  # really out there
     shape = np.abs(_relative(t1) - _relative(t0)).max()
-    assert shape <= 1e-5
+    assert shape <= 1e-9
     v0, v1 = summarize(t0).speed[0], summarize(t1).speed[0]
     assert v0 > 0.05  # m/s: it swims
-    assert abs(v1 - v0) <= 1e-4 * v0
+    assert abs(v1 - v0) <= 1e-8 * v0  # float64 at 1e6 m resolves 1.2e-10 m of a 0.14 m swim
     np.testing.assert_array_equal(t1.plate_quat, t0.plate_quat)
 
 
@@ -99,5 +100,5 @@ def test_the_origin_follows_a_fish_that_swims_away_from_it(device, make_scene):
     near.advance(1000)
     away.advance(1000)
     assert np.abs(away.state.plate_q.numpy()[0, 0, :3]).max() < 0.1  # re-centred (m)
-    np.testing.assert_allclose(away.state.world_poses()[..., :3], near.state.world_poses()[..., :3], atol=1e-6)
+    np.testing.assert_allclose(away.state.world_poses()[..., :3], near.state.world_poses()[..., :3], atol=2e-7)
     assert np.abs(near.state.world_poses()[0, :, 0] - model.rest_poses()[0, :, 0]).max() > 1e-3  # it swam (m)

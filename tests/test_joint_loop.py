@@ -99,12 +99,50 @@ def test_joint_graphs_the_direct_solve_cannot_take_are_refused(device):
         b.add_joint("hinge", 0, i, np.array([0.0, 0.0, 0.0]))
     with pytest.raises(ValueError, match="one loop or one chain"):
         XPBDSolver(b.finalize(device, 1))
-    tilted = _chain(device, n=2, axis=(0.0, 0.0, 1.0))
-    assert tilted.joint_loop.joint.tolist() == [0]  # a single hinge is fine
+    b = ModelBuilder(gravity=(0.0, 0.0, 0.0), water=WaterSection(enabled=False))  # a chain and a loop apart
+    for i in range(5):
+        b.add_plate(f"P{i}", (0.06, 0.005, 0.1), 1000.0, np.array([i * 0.06, 0.0, 0.0]), IDENT)
+    for a, c in ((0, 1), (1, 2), (3, 4), (3, 4)):
+        b.add_joint("hinge", a, c, np.array([(a + 0.5) * 0.06, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="one loop or chain"):
+        XPBDSolver(b.finalize(device, 1))
     b = ModelBuilder(gravity=(0.0, 0.0, 0.0), water=WaterSection(enabled=False))
     for i in range(3):
         b.add_plate(f"P{i}", (0.06, 0.005, 0.1), 1000.0, np.array([i * 0.06, 0.0, 0.0]), IDENT)
     b.add_joint("hinge", 0, 1, np.array([0.03, 0.0, 0.0]), (0.0, 0.0, 1.0))
     b.add_joint("hinge", 1, 2, np.array([0.09, 0.0, 0.0]), (0.0, 1.0, 1.0))
-    with pytest.raises(ValueError, match="parallel joint axes; joint 1's axis is 45 degrees off"):
+    with pytest.raises(ValueError, match="parallel hinge axes; joint 1's axis is 45 degrees off joint 0's"):
         XPBDSolver(b.finalize(device, 1))
+
+
+def _closed_after_kick(model, kick_plate: int, seconds: float = 0.1) -> float:
+    """Largest joint separation (m) over ``seconds`` after plate ``kick_plate`` is pushed at
+    0.2 m/s along y."""
+    state = model.state()
+    v = np.zeros((1, model.plate_count, 3), np.float32)
+    v[0, kick_plate, 1] = 0.2
+    state.plate_v.assign(v)
+    solver = XPBDSolver(model, 1)
+    worst = 0.0
+    for _ in range(10):
+        solver.simulate(state, state, model.control(), 5e-4, int(round(seconds / 5e-4)) // 10)
+        p = state.world_poses()
+        worst = max(worst, float(joint_errors(model, p[..., :3], p[..., 3:]).max()))
+    assert np.abs(state.world_poses()[0, kick_plate, :3] - model.rest_poses()[0, kick_plate, :3]).max() > 1e-3
+    return worst
+
+
+def test_hinges_along_the_plates_and_a_fixed_joint_beside_a_hinge_stay_closed(device):
+    """Two layouts the in-plane basis and the axis check must not assume away: hinges about
+    the plates' own length (the first plate's length is then the hinge axis, so the basis is
+    taken from another axis of its frame), and a fixed joint beside a hinge about y (a fixed
+    joint's stored axis means nothing and is not checked). Both stay closed to ~1 um."""
+    along = _chain(device, n=3, axis=(1.0, 0.0, 0.0))
+    assert np.abs(along.joint_loop.reference @ np.array([1.0, 0.0, 0.0])) == 0.0  # not the length
+    assert _closed_after_kick(along, 1) < 2e-6
+    b = ModelBuilder(gravity=(0.0, 0.0, 0.0), water=WaterSection(enabled=False))
+    for i in range(3):
+        b.add_plate(f"P{i}", (0.06, 0.005, 0.1), 1000.0, np.array([i * 0.06, 0.0, 0.0]), IDENT)
+    b.add_joint("fixed", 0, 1, np.array([0.03, 0.0, 0.0]))
+    b.add_joint("hinge", 1, 2, np.array([0.09, 0.0, 0.0]), (0.0, 1.0, 0.0), 0.005, 0.0)
+    assert _closed_after_kick(b.finalize(device, 1), 2) < 2e-6

@@ -197,7 +197,7 @@ class Brain:
         self.unstable = wp.zeros(F, dtype=int, device=dev)
         self.distance = wp.zeros(F, dtype=float, device=dev)
         self.head_left, self.head_right = model.description.head
-        self.head_half_length = float(model.plate_size[0, 0]) * 0.5
+        self.head_half_length = float(model.plate_size[self.head_left, 0]) * 0.5
         self._build_structs()
 
     def _build_structs(self) -> None:

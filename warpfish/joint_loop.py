@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from warpfish.kernels.enums import JointType
+
 from .geometry import quat_conj, quat_rotate
 
 __all__ = ["JointLoop", "joint_loop"]
@@ -31,7 +33,9 @@ class JointLoop:
     [J] (int, as the model's); ``anchor_a`` / ``anchor_b`` [J, 3] (m): the joint's anchor in the
     frame of plate ``k`` / plate ``k + 1``; ``rel_rest`` [J, 4] (x, y, z, w): ``q_a^-1 q_b`` at
     rest; ``plate_axis`` [P, 3]: the hinge axis in each plate's frame (unit; the same world axis
-    for every plate at rest)."""
+    for every plate at rest); ``reference`` [3]: a unit vector in the frame of plate
+    ``plate[0]``, the one of its frame's axes least aligned with the hinge axis, from which the
+    solve takes its in-plane basis."""
 
     plate: np.ndarray
     joint: np.ndarray
@@ -40,6 +44,7 @@ class JointLoop:
     anchor_b: np.ndarray
     rel_rest: np.ndarray
     plate_axis: np.ndarray
+    reference: np.ndarray
 
 
 def joint_loop(
@@ -73,6 +78,7 @@ def joint_loop(
             anchor_b=z,
             rel_rest=np.zeros((0, 4)),
             plate_axis=np.tile([0.0, 0.0, 1.0], (n_plates, 1)),
+            reference=np.array([1.0, 0.0, 0.0]),
         )
     joints_of: list[list[int]] = [[] for _ in range(n_plates)]
     for j in range(n_joints):
@@ -99,6 +105,8 @@ def joint_loop(
                 plates.append(nxt)
             break
         plates.append(nxt)
+        if degree[nxt] != 2:  # the walk ended at a chain's end with joints left elsewhere
+            break
         j = joints_of[nxt][0] if joints_of[nxt][1] == j else joints_of[nxt][1]
     if len(set(plates)) != n_plates:
         raise ValueError(
@@ -110,17 +118,22 @@ def joint_loop(
     anchor_a = np.where(forward[:, None], anchor_parent[joint], anchor_child[joint])
     anchor_b = np.where(forward[:, None], anchor_child[joint], anchor_parent[joint])
     rel = np.where(forward[:, None], rel_rest[joint], quat_conj(rel_rest[joint]))
-    world_axis = quat_rotate(plate_rest_quat[par], axis_parent)  # [J, 3], fish frame
-    world_axis /= np.linalg.norm(world_axis, axis=1, keepdims=True)
-    cos = world_axis @ world_axis[0]
-    if np.any(np.abs(cos) < 1.0 - AXIS_TOLERANCE):
-        worst = int(np.argmin(np.abs(cos)))
-        raise ValueError(
-            f"the direct joint solve needs parallel joint axes; joint {worst}'s axis is "
-            f"{np.degrees(np.arccos(np.clip(abs(cos[worst]), -1, 1))):.3g} degrees off joint 0's"
-        )
-    axis = world_axis[0]
+    # the hinges' axes (a fixed joint's stored axis means nothing: its rows are complete in any basis)
+    hinges = np.flatnonzero(np.asarray(joint_type) == int(JointType.HINGE))
+    axis = np.array([0.0, 0.0, 1.0])
+    if len(hinges):
+        world_axis = quat_rotate(plate_rest_quat[par[hinges]], axis_parent[hinges])  # fish frame
+        world_axis /= np.linalg.norm(world_axis, axis=1, keepdims=True)
+        cos = world_axis @ world_axis[0]
+        if np.any(np.abs(cos) < 1.0 - AXIS_TOLERANCE):
+            worst = int(np.argmin(np.abs(cos)))
+            raise ValueError(
+                f"the direct joint solve needs parallel hinge axes; joint {hinges[worst]}'s axis is "
+                f"{np.degrees(np.arccos(np.clip(abs(cos[worst]), -1, 1))):.3g} degrees off joint {hinges[0]}'s"
+            )
+        axis = world_axis[0]
     plate_axis = quat_rotate(quat_conj(plate_rest_quat), np.broadcast_to(axis, (n_plates, 3)))
+    reference = np.eye(3)[int(np.argmin(np.abs(plate_axis[plate[0]])))]  # the first on a tie: x
     return JointLoop(
         plate=plate.astype(np.int32),
         joint=joint.astype(np.int32),
@@ -129,4 +142,5 @@ def joint_loop(
         anchor_b=anchor_b,
         rel_rest=rel,
         plate_axis=plate_axis,
+        reference=reference,
     )

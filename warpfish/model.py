@@ -209,6 +209,8 @@ class Model:
                 setattr(k, name, wp.array(data.astype(np_dtype), dtype=dtype, device=self.device))
             elif name in ("plate_inv_mass", "plate_inertia", "plate_inv_inertia"):
                 setattr(k, name, getattr(self, name.replace("plate_", "plate_body_")))
+            elif name == "loop_reference":
+                k.loop_reference = wp.vec3(*loop.reference)
             elif name in ("gravity", "water_current"):
                 setattr(k, name, wp.vec3(*getattr(self, name)))
             elif name == "water_enabled":

@@ -73,9 +73,8 @@ _REQUIRED = _Required()
 
 MAX_ITERATIONS = 16
 """``[solver] iterations``: the most Newton steps of the joint solve per substep. One step
-leaves an error of second order in the predict step's drift (far below float32's resolution of
-the plates' positions at the default dt); more only help a scene that starts far from closed
-joints."""
+leaves an error of second order in the predict step's drift (0.7 um on the paper's fish at the
+default dt, 0.04 um with two); more only help a scene that starts far from closed joints."""
 MAX_QUADRATURE = 16
 """``[water] quadrature``: the most Gauss-Legendre points per axis (exact for polynomials of
 degree 31; every point is evaluated for every plate at every substep)."""
@@ -235,7 +234,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
             1,
             "-",
             f"Newton steps of the direct joint solve per substep (1..{MAX_ITERATIONS}); one closes the joints "
-            "to float32 rounding at the default dt",
+            "to ~1 um at the default dt",
             _iterations,
         ),
         "kernel": Field(
