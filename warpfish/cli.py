@@ -41,10 +41,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def default_device() -> str:
-    """``cuda`` when Warp sees a GPU, else ``cpu``."""
-    import warp as wp
-
-    return "cuda" if wp.get_cuda_device_count() > 0 else "cpu"
+    """``cpu``, for now, even where Warp sees a GPU: the direct joint solve diverged on the one
+    H100 it has run on (2026-12-15, open loop and evolution alike, while it passes every test on
+    the CPU; ``benchmarks/NOTES.md``), so a GPU run must be asked for with ``--device cuda``
+    until that is understood. (Before: ``cuda`` when Warp saw a GPU.)"""
+    return "cpu"
 
 
 def resolve_device(name: str | None) -> str:
