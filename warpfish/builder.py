@@ -185,15 +185,17 @@ class ModelBuilder:
         return m_a, added_inertia
 
     # -- description ---------------------------------------------------------------------
-    def describe(self) -> FishDescription:
+    def describe(self, props: list[tuple[float, np.ndarray, float]] | None = None) -> FishDescription:
         """The fish as the file of a trajectory stores it (:class:`~warpfish.trajectory.FishDescription`,
         float64, numpy only): ``finalize`` puts it on the model as ``model.description``.
 
         ``sides`` (left, right plate indices, nose to tail) default to
-        :func:`~warpfish.trajectory.halves` (the first and second half of the plates)."""
+        :func:`~warpfish.trajectory.halves` (the first and second half of the plates).
+        ``props``: the plates' :meth:`_Plate.mass_properties`, if already computed."""
         P = len(self.plates)
         left, right = halves(P) if self.sides is None else self.sides
-        props = [pl.mass_properties() for pl in self.plates]
+        if props is None:
+            props = [pl.mass_properties() for pl in self.plates]
         added_mass, added_inertia = self._added_mass([pl.size for pl in self.plates])
         jt, mu = self.joints, self.muscles
 
@@ -251,13 +253,12 @@ class ModelBuilder:
             fish_origin = np.tile([0, 0, 0, 0, 0, 0, 1.0], (fish_count, 1))
         fish_origin = np.asarray(fish_origin, dtype=np.float64).reshape(fish_count, 7)
 
+        props = [pl.mass_properties() for pl in self.plates]  # once: the description takes them too
         mass, inertia, volume, cob, rest, size = [], [], [], [], [], []
-        for pl in self.plates:
-            mesh = pl.mesh.copy()
-            mesh.density = pl.density
-            mass.append(mesh.mass)
-            inertia.append(np.asarray(mesh.moment_inertia))  # about the centre of mass
-            volume.append(mesh.volume)
+        for pl, (m_i, inertia_i, volume_i) in zip(self.plates, props, strict=True):
+            mass.append(m_i)
+            inertia.append(inertia_i)  # about the centre of mass
+            volume.append(volume_i)
             # centre of buoyancy = centroid of the displaced volume, which for a uniform plate is
             # its centre of mass, the plate frame's origin (the kernel takes any offset)
             cob.append(np.zeros(3))
@@ -344,5 +345,5 @@ class ModelBuilder:
             water_friction_coefficient=w.friction_coefficient,
             water_current=w.current,
             body_length=float(self.body_length),
-            description=self.describe(),
+            description=self.describe(props),
         )

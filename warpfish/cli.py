@@ -232,7 +232,6 @@ def _export(args: argparse.Namespace) -> int:
     from .errors import check_positive
     from .outputs import CreatedDirs, check_file, remove_stale_temp_files
     from .selection import parse_fish_selection
-    from .trajectory import Trajectory, TrajectoryError
     from .usd import ExportError, export_usd
 
     src = Path(args.source)
@@ -244,12 +243,7 @@ def _export(args: argparse.Namespace) -> int:
                 raise ExportError(f"{src}: a run directory needs best.npz (the run has not finished)")
             _export_run(src, usd, resolve_device(args.device), args.layout, fps, args.fish, args.physics)
             return 0
-        try:
-            traj = Trajectory.load(src)
-        except TrajectoryError as exc:
-            raise ExportError(str(exc)) from exc
-        except (OSError, ValueError) as exc:
-            raise ExportError(f"{src}: not a readable trajectory ({exc})") from exc
+        traj = _read_trajectory(src, ExportError)
         sel = parse_fish_selection(args.fish, traj.fish_count)
         with CreatedDirs() as made:
             made.make(usd.parent)
@@ -261,6 +255,19 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_trajectory(src: Path, error: type[Exception]):
+    """``Trajectory.load(src)``; a file that is no trajectory, an older one or an unreadable one
+    raises ``error`` (the command's one-line error) naming it."""
+    from .trajectory import Trajectory, TrajectoryError
+
+    try:
+        return Trajectory.load(src)
+    except TrajectoryError as exc:
+        raise error(str(exc)) from exc
+    except (OSError, ValueError) as exc:
+        raise error(f"{src}: not a readable trajectory ({exc})") from exc
+
+
 def _analyze(args: argparse.Namespace) -> int:
     import json
 
@@ -268,17 +275,11 @@ def _analyze(args: argparse.Namespace) -> int:
     from .kinematics import AnalysisError, analyze
     from .outputs import CreatedDirs, atomic_write_text, check_dir, remove_stale_temp_files
     from .plots import plot_envelope
-    from .trajectory import Trajectory, TrajectoryError
 
     src = Path(args.trajectory)
     window = None if args.window is None else check_positive("--window", args.window)
     out = check_dir(args.out if args.out else src.parent, "--out")
-    try:
-        traj = Trajectory.load(src)
-    except TrajectoryError as exc:
-        raise AnalysisError(str(exc)) from exc
-    except (OSError, ValueError) as exc:
-        raise AnalysisError(f"{src}: not a readable trajectory ({exc})") from exc
+    traj = _read_trajectory(src, AnalysisError)
     if not 0 <= args.plot_fish < traj.fish_count:
         raise UsageError(f"--plot-fish {args.plot_fish}: {src} holds fish 0..{traj.fish_count - 1}")
     try:
