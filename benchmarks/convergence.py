@@ -17,6 +17,11 @@ MuJoCo C: ``benchmarks/mujoco_fish.py``'s model (free root, hinges, tail weld, t
 on), ``implicitfast`` (the integrator the CPU comparison uses) and ``Euler`` (the GPU one's);
 its water is MuJoCo's ellipsoid model, not warpfish's flat-plate drag, so the two speeds differ:
 only each one's convergence is compared.
+
+Then warpfish's accuracy at the scene's settings (the figures the README and
+docs/performance.md quote; ``tests/test_accuracy.py`` asserts them): the energy an undamped,
+undriven free fish in air keeps over 1 s after release from a bent pose (two muscles
+shortened), and the largest joint separation after every substep of 2 s of swimming.
 """
 
 from __future__ import annotations
@@ -27,7 +32,10 @@ import datetime
 import numpy as np
 
 import warpfish
+from warpfish.analysis import joint_errors, mechanical_energy
 from warpfish.kinematics import summarize
+from warpfish.simulate import OpenLoopRun
+from warpfish.solver import XPBDSolver
 from warpfish.warp_init import init_warp
 
 GAIT = {"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15}
@@ -82,6 +90,46 @@ def report(name: str, speeds: dict[float, float]) -> None:
     print(f"largest dt within 1 %: {max(ok) * 1e3:g} ms" if ok else "no dt within 1 %")
 
 
+def energy_kept(dt: float, seconds: float = 1.0) -> tuple[float, float, float]:
+    """(E(seconds) / E0, min, max over 20 samples) of the undamped fish released bent."""
+    scene = warpfish.load_scene("fukumoto2009.toml").replace("water", enabled=False)
+    scene = scene.replace("world", gravity=[0.0, 0.0, 0.0]).replace("joints", hinge_damping=0.0)
+    scene = scene.replace("muscles", damping=0.0).replace("solver", dt=dt)
+    model = warpfish.build_model(scene, 1, "cpu")
+    state, control = model.state(), model.control()
+    rest = control.muscle_rest_length.numpy()
+    rest[0, 0] *= 0.85
+    rest[0, 2] *= 0.9
+    control.muscle_rest_length.assign(rest)
+    solver = XPBDSolver.from_scene(model, scene)
+
+    def energy() -> float:
+        p = state.world_poses()
+        v, w = state.plate_v.numpy().astype(np.float64), state.plate_w.numpy().astype(np.float64)
+        return float(mechanical_energy(model, p[..., :3], p[..., 3:], v, w, rest)[0])
+
+    e0, kept = energy(), []
+    for _ in range(20):
+        solver.simulate(state, state, control, dt, round(seconds / dt) // 20)
+        kept.append(energy() / e0)
+    return kept[-1], min(kept), max(kept)
+
+
+def worst_joint_gap(drive: dict, seconds: float = 2.0) -> float:
+    """Largest joint separation (m) after every substep of ``seconds`` of the paper's scene."""
+    scene = warpfish.load_scene("fukumoto2009.toml")
+    if drive:
+        scene = scene.replace("drive", **drive)
+    model = warpfish.build_model(scene, 1, "cpu")
+    run = OpenLoopRun(model, scene, use_graph=False)
+    worst = 0.0
+    for _ in range(round(seconds / run.dt)):
+        run.advance(1)
+        p = run.state.world_poses()
+        worst = max(worst, float(joint_errors(model, p[..., :3], p[..., 3:]).max()))
+    return worst
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dts", type=float, nargs="+", default=DTS, help="timesteps (s)")
@@ -93,6 +141,14 @@ def main() -> None:
     day = datetime.date.today().isoformat()
     print(f"{day}, CPU; gait {GAIT}, speed over the last {args.window:g} of {args.seconds:g} s")
     report("warpfish", {dt: warpfish_speed(dt, args.seconds, args.window) for dt in args.dts})
+    print("\nwarpfish at the scene's settings:")
+    for dt in (5e-4, 1e-3):
+        last, lo, hi = energy_kept(dt)
+        kept = f"{last * 100:.1f} % of its energy after 1 s ({lo * 100:.1f}-{hi * 100:.1f} %)"
+        print(f"- undamped fish, dt {dt * 1e3:g} ms: {kept}")
+    for name, drive in (("square (the paper's)", {}), ("sine, lag 1, alpha 0.15", GAIT)):
+        gap = worst_joint_gap(drive) * 1e6
+        print(f"- largest joint separation after every substep of 2 s, {name} drive: {gap:.2f} um")
     if not args.no_mujoco:
         for integrator in ("implicitfast", "Euler"):
             report(
