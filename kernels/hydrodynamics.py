@@ -56,12 +56,26 @@ def implicit_plate_drag(
     Returns (v', w').
     """
     x = wp.vec3(v[1], w[0], w[2])
-    K = wp.mat33(0.0)
+    # K = sum_q b_q j_q j_q^T with j_q = (1, -z_q, x_q): its six distinct entries
+    k00 = wp.float32(0.0)
+    k01 = wp.float32(0.0)
+    k02 = wp.float32(0.0)
+    k11 = wp.float32(0.0)
+    k12 = wp.float32(0.0)
+    k22 = wp.float32(0.0)
     for q in range(drag_point.shape[1]):
         r = drag_point[plate, q]
-        j = wp.vec3(1.0, -r[2], r[0])
-        u = wp.dot(j, x)
-        K += wp.outer(j, j) * (pressure_coeff * drag_area[plate, q] * wp.abs(u))
+        u = x[0] - r[2] * x[1] + r[0] * x[2]
+        b = pressure_coeff * drag_area[plate, q] * wp.abs(u)
+        bz = b * r[2]
+        bx = b * r[0]
+        k00 += b
+        k01 -= bz
+        k02 += bx
+        k11 += bz * r[2]
+        k12 -= bz * r[0]
+        k22 += bx * r[0]
+    K = wp.mat33(k00, k01, k02, k01, k11, k12, k02, k12, k22)
     A = wp.mat33(
         inv_mass[1], 0.0, 0.0,
         0.0, inv_inertia[0, 0], inv_inertia[0, 2],

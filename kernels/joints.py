@@ -96,27 +96,24 @@ def plane_inv_masses(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e1
 
 
 @wp.func
-def joint_levers(m: FishModel, k: int, plane: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, q0: PlateQuat):
-    """The four lever terms of loop joint ``k``'s Jacobians in one plane (:func:`jacobians`):
-    in-plane ``(n x ra).e1, (n x ra).e2, (n x rb).e1, (n x rb).e2``, out-of-plane
-    ``(ra x n).e1, (ra x n).e2, (rb x n).e1, (rb x n).e2``, with ``ra``, ``rb`` the anchors'
-    levers from the centres of mass of plates ``a`` (loop position ``k``) and ``b`` (``k + 1``).
+def joint_levers(m: FishModel, k: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, q0: PlateQuat):
+    """The lever terms of loop joint ``k``'s Jacobians (:func:`plane_mul`), in-plane
+    ``(n x ra).e1, (n x ra).e2, (n x rb).e1, (n x rb).e2``, with ``ra``, ``rb`` the anchors'
+    levers from the centres of mass of plates ``a`` (loop position ``k``) and ``b`` (``k + 1``);
+    out of plane they are ``(ra x n).e1, ...``, the same terms negated.
 
     Taken at the orientations ``q0`` of the substep's start, not at the predicted ones: the
     corrections then act along the constraint gradients of the start of the step, as in SHAKE
     (Ryckaert et al. 1977), which keeps the scheme free of the energy loss of a projection
     along the end-of-step gradients (37 % of an undamped fish's energy in 1 s at dt 0.5 ms,
-    against < 1 % so, ``tests/test_accuracy.py``)."""
+    against < 1 % so, ``tests/test_accuracy.py``). Computed once per substep: the Newton steps
+    of both planes share them."""
     n_loop = m.loop_plate.shape[0]
     ra = wp.quat_rotate(q0[m.loop_plate[k]], m.loop_anchor_a[k])
     rb = wp.quat_rotate(q0[m.loop_plate[(k + 1) % n_loop]], m.loop_anchor_b[k])
-    if plane == PLANE_IN:
-        ca = wp.cross(n, ra)
-        cb = wp.cross(n, rb)
-        return wp.vec4(wp.dot(ca, e1), wp.dot(ca, e2), wp.dot(cb, e1), wp.dot(cb, e2))
-    da = wp.cross(ra, n)
-    db = wp.cross(rb, n)
-    return wp.vec4(wp.dot(da, e1), wp.dot(da, e2), wp.dot(db, e1), wp.dot(db, e2))
+    ca = wp.cross(n, ra)
+    cb = wp.cross(n, rb)
+    return wp.vec4(wp.dot(ca, e1), wp.dot(ca, e2), wp.dot(cb, e1), wp.dot(cb, e2))
 
 
 @wp.func
@@ -129,36 +126,82 @@ def row_mask(m: FishModel, k: int, plane: int) -> float:
 
 
 @wp.func
-def jacobians(c: wp.vec4, plane: int, s: float):
-    """Loop joint's Jacobians ``Ja``, ``Jb`` (3 x 3) with respect to the coordinates of one
-    plane (:func:`plane_inv_masses`) of its plates ``a`` and ``b``, from its lever terms ``c``
-    (:func:`joint_levers`) and row mask ``s`` (:func:`row_mask`).
+def plane_mul(plane: int, c0: float, c1: float, s: float, A: wp.mat33) -> wp.mat33:
+    """``M A`` for one plate's side ``M`` of a loop joint's Jacobian in one plane (``Ja = -M``
+    with plate ``a``'s lever terms ``c0, c1`` = ``c[0], c[1]``, ``Jb = M`` with plate ``b``'s,
+    ``c[2], c[3]``; :func:`joint_levers`), applied as row operations (``M`` is the identity
+    but for the levers):
 
-    In-plane rows: the anchor gap ``g`` along e1 and e2, and for a fixed joint the rotation
-    error about n. Out-of-plane rows: ``g`` along n and the rotation error along e1, e2."""
+    - in-plane ``M = [[1, 0, c0], [0, 1, c1], [0, 0, s]]``: the anchor gap along e1 and e2
+      (translation plus the lever's turn about n) and, with the row mask ``s`` = 1
+      (:func:`row_mask`), a fixed joint's rotation error about n;
+    - out-of-plane ``M = [[1, c0, c1], [0, 1, 0], [0, 0, 1]]``: the gap along n and the
+      rotation error along e1, e2.
+
+    Written out because a general 3 x 3 product costs 27 multiplications where these cost 6."""
+    r0 = wp.vec3(A[0, 0], A[0, 1], A[0, 2])
+    r1 = wp.vec3(A[1, 0], A[1, 1], A[1, 2])
+    r2 = wp.vec3(A[2, 0], A[2, 1], A[2, 2])
     if plane == PLANE_IN:
-        Ja = wp.mat33(-1.0, 0.0, -c[0], 0.0, -1.0, -c[1], 0.0, 0.0, -s)
-        Jb = wp.mat33(1.0, 0.0, c[2], 0.0, 1.0, c[3], 0.0, 0.0, s)
-        return Ja, Jb
-    Ja = wp.mat33(-1.0, -c[0], -c[1], 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)
-    Jb = wp.mat33(1.0, c[2], c[3], 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-    return Ja, Jb
+        a = r0 + r2 * c0
+        b = r1 + r2 * c1
+        c = r2 * s
+        return wp.mat33(a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
+    a = r0 + r1 * c0 + r2 * c1
+    return wp.mat33(a[0], a[1], a[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2])
+
+
+@wp.func
+def plane_sandwich(plane: int, a0: float, a1: float, sa: float, W: wp.mat33, b0: float, b1: float, sb: float):
+    """``Ma W Mb^T`` for a symmetric ``W`` (a plate's inverse mass in one plane), ``Ma``,
+    ``Mb`` Jacobian sides (:func:`plane_mul`) with lever terms ``a0, a1`` / ``b0, b1`` and row
+    masks ``sa`` / ``sb``: ``Ma (Mb W)^T``."""
+    return plane_mul(plane, a0, a1, sa, wp.transpose(plane_mul(plane, b0, b1, sb, W)))
+
+
+@wp.func
+def plane_mul_t(plane: int, c0: float, c1: float, s: float, lam: wp.vec3) -> wp.vec3:
+    """``M^T lam`` (:func:`plane_mul`): a joint's multipliers as one plate's generalised
+    impulse in the plane's coordinates."""
+    if plane == PLANE_IN:
+        return wp.vec3(lam[0], lam[1], c0 * lam[0] + c1 * lam[1] + s * lam[2])
+    return wp.vec3(lam[0], c0 * lam[0] + lam[1], c1 * lam[0] + lam[2])
+
+
+@wp.func
+def sym_minus_product(D: wp.mat33, G: wp.mat33, B: wp.mat33) -> wp.mat33:
+    """``D - G B`` for a symmetric ``D`` where ``G B`` is symmetric too (a Schur complement,
+    ``G = B^T D_prev^-1``): the upper triangle, mirrored (18 multiplications, not 27)."""
+    c0 = wp.vec3(B[0, 0], B[1, 0], B[2, 0])
+    c1 = wp.vec3(B[0, 1], B[1, 1], B[2, 1])
+    c2 = wp.vec3(B[0, 2], B[1, 2], B[2, 2])
+    g0 = wp.vec3(G[0, 0], G[0, 1], G[0, 2])
+    g1 = wp.vec3(G[1, 0], G[1, 1], G[1, 2])
+    g2 = wp.vec3(G[2, 0], G[2, 1], G[2, 2])
+    d00 = D[0, 0] - wp.dot(g0, c0)
+    d01 = D[0, 1] - wp.dot(g0, c1)
+    d02 = D[0, 2] - wp.dot(g0, c2)
+    d11 = D[1, 1] - wp.dot(g1, c1)
+    d12 = D[1, 2] - wp.dot(g1, c2)
+    d22 = D[2, 2] - wp.dot(g2, c2)
+    return wp.mat33(d00, d01, d02, d01, d11, d12, d02, d12, d22)
 
 
 @wp.func
 def joint_error(m: FishModel, k: int, plane: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, x: PlateVec, q: PlateQuat):
     """Loop joint ``k``'s error in the three rows of one plane (m or rad; see
-    :func:`jacobians`) at the current poses ``x``, ``q``."""
+    :func:`plane_mul`) at the current poses ``x``, ``q`` (a hinge's in-plane third row, its
+    free rotation, is 0 and its rotation error is not computed)."""
     a = m.loop_plate[k]
     b = m.loop_plate[(k + 1) % m.loop_plate.shape[0]]
     g = (x[b] + wp.quat_rotate(q[b], m.loop_anchor_b[k])) - (x[a] + wp.quat_rotate(q[a], m.loop_anchor_a[k]))
     jt = m.loop_joint_type[k]
-    dphi = rotation_error(q[a], q[b], jt, m.loop_rel_rest[k], m.plate_axis[a], m.plate_axis[b])
     if plane == PLANE_IN:
-        s = 0.0
+        angle = 0.0
         if jt == JOINT_FIXED:
-            s = 1.0
-        return wp.vec3(wp.dot(g, e1), wp.dot(g, e2), s * wp.dot(dphi, n))
+            angle = wp.dot(rotation_error(q[a], q[b], jt, m.loop_rel_rest[k], m.plate_axis[a], m.plate_axis[b]), n)
+        return wp.vec3(wp.dot(g, e1), wp.dot(g, e2), angle)
+    dphi = rotation_error(q[a], q[b], jt, m.loop_rel_rest[k], m.plate_axis[a], m.plate_axis[b])
     return wp.vec3(wp.dot(g, n), wp.dot(dphi, e1), wp.dot(dphi, e2))
 
 
@@ -174,7 +217,6 @@ def newton_step(
     q: PlateQuat,
     v: PlateVec,
     w: PlateVec,
-    q0: PlateQuat,
     W: LoopMat,
     lever: LoopLever,
     Dinv: LoopMat,
@@ -183,20 +225,21 @@ def newton_step(
     lam: LoopVec,
 ):
     """One Newton step of one plane's joint rows over the whole loop: solve
-        ``(J W J^T) lam = -C`` and move every plate by ``W J^T lam`` (poses; velocities by that /
-        dt). ``W``, ``lever``, ``Dinv``, ``B``, ``F``, ``lam`` are work space (one fish's, reused
-    every step): ``W[k]`` the inverse mass of the plate at loop position ``k`` in this plane,
-    ``lever[k]`` joint ``k``'s lever terms (:func:`joint_levers`).
+    ``(J W J^T) lam = -C`` and move every plate by ``W J^T lam`` (poses; velocities by that /
+    dt). ``W[k]`` is the inverse mass of the plate at loop position ``k`` in this plane,
+    ``lever[k]`` joint ``k``'s in-plane lever terms (:func:`joint_levers`; out of plane they
+    are negated); ``Dinv``, ``B``, ``F``, ``lam`` are work space (one fish's, reused every step).
 
-        ``J W J^T`` is block tridiagonal: diagonal ``D[k] = Ja W_k Ja^T + Jb W_k+1 Jb^T`` and
-        ``A[k, k+1] = B[k] = Jb[k] W_k+1 Ja[k+1]^T`` (joints ``k`` and ``k + 1`` share the plate at
-        position ``k + 1``); a loop's in-plane rows also couple its last joint to its first
-        (``A[last, 0]``), a cyclic system. It is assembled block by block as the elimination runs
-        down the chain ``0 .. mc-1`` (``mc = rows - 1`` if cyclic, else ``rows``), storing only what
-        the back substitution needs: ``Dinv[i]`` (the eliminated diagonal block, inverted),
-        ``B[i]``, ``lam[i]`` (the eliminated right-hand side, then the multiplier) and, if cyclic,
-        ``F[i]`` (row ``i``'s coupling to the last block, which is eliminated as a border: its
-        Schur complement ``S`` is solved last)."""
+    Joint ``k``'s Jacobian is ``Ja = -Ma`` on plate ``a`` (loop position ``k``) and ``Jb = Mb``
+    on plate ``b`` (``k + 1``) (:func:`plane_mul`). ``J W J^T`` is block tridiagonal: diagonal
+    ``D[k] = Ma W_k Ma^T + Mb W_k+1 Mb^T`` and ``A[k, k+1] = B[k] = Jb[k] W_k+1 Ja[k+1]^T``
+    (joints ``k`` and ``k + 1`` share the plate at position ``k + 1``); a loop's in-plane rows
+    also couple its last joint to its first (``A[last, 0]``), a cyclic system. It is assembled
+    block by block as the elimination runs down the chain ``0 .. mc-1`` (``mc = rows - 1`` if
+    cyclic, else ``rows``), storing only what the back substitution needs: ``Dinv[i]`` (the
+    eliminated diagonal block, inverted), ``B[i]``, ``lam[i]`` (the eliminated right-hand side,
+    then the multiplier) and, if cyclic, ``F[i]`` (row ``i``'s coupling to the last block, which
+    is eliminated as a border: its Schur complement ``S`` is solved last)."""
     n_loop = m.loop_plate.shape[0]
     n_joints = m.loop_joint_type.shape[0]
     # a loop (as many joints as plates) is cyclic in-plane; out of plane its closing joint is
@@ -208,8 +251,9 @@ def newton_step(
         if plane == PLANE_OUT:
             n_rows = n_loop - 1
             cyclic = 0
-    for k in range(n_rows):
-        lever[k] = joint_levers(m, k, plane, n, e1, e2, q0)
+    sign = 1.0
+    if plane == PLANE_OUT:
+        sign = -1.0
     last = n_rows - 1
     mc = n_rows
     S = wp.mat33(0.0)
@@ -218,21 +262,25 @@ def newton_step(
     if cyclic != 0:  # the border: the last joint, from position `last` to position 0
         mc = n_rows - 1
         sl = row_mask(m, last, plane)
-        Ja, Jb = jacobians(lever[last], plane, sl)
-        S = Ja @ W[last] @ wp.transpose(Ja) + Jb @ W[0] @ wp.transpose(Jb) + wp.diag(wp.vec3(0.0, 0.0, 1.0 - sl))
+        cl = lever[last] * sign
+        c0 = lever[0] * sign
+        S = plane_sandwich(plane, cl[0], cl[1], sl, W[last], cl[0], cl[1], sl)
+        S = S + plane_sandwich(plane, cl[2], cl[3], sl, W[0], cl[2], cl[3], sl)
+        S = S + wp.diag(wp.vec3(0.0, 0.0, 1.0 - sl))
         s = -joint_error(m, last, plane, n, e1, e2, x, q)
-        Ja0, Jb0 = jacobians(lever[0], plane, row_mask(m, 0, plane))
-        B_last = Jb @ W[0] @ wp.transpose(Ja0)  # A[last, 0]
+        B_last = -plane_sandwich(plane, cl[2], cl[3], sl, W[0], c0[0], c0[1], row_mask(m, 0, plane))  # A[last, 0]
     for i in range(mc):
         si = row_mask(m, i, plane)
-        Ja, Jb = jacobians(lever[i], plane, si)
+        ci = lever[i] * sign
         W_next = W[(i + 1) % n_loop]
-        Di = Ja @ W[i] @ wp.transpose(Ja) + Jb @ W_next @ wp.transpose(Jb) + wp.diag(wp.vec3(0.0, 0.0, 1.0 - si))
+        Di = plane_sandwich(plane, ci[0], ci[1], si, W[i], ci[0], ci[1], si)
+        Di = Di + plane_sandwich(plane, ci[2], ci[3], si, W_next, ci[2], ci[3], si)
+        Di = Di + wp.diag(wp.vec3(0.0, 0.0, 1.0 - si))
         bi = -joint_error(m, i, plane, n, e1, e2, x, q)
         Bi = wp.mat33(0.0)
         if i + 1 < n_rows:
-            Ja_n, Jb_n = jacobians(lever[i + 1], plane, row_mask(m, i + 1, plane))
-            Bi = Jb @ W_next @ wp.transpose(Ja_n)
+            cn = lever[i + 1] * sign
+            Bi = -plane_sandwich(plane, ci[2], ci[3], si, W_next, cn[0], cn[1], row_mask(m, i + 1, plane))
         Fi = wp.mat33(0.0)
         if cyclic != 0:
             if i == 0:
@@ -241,7 +289,7 @@ def newton_step(
                 Fi = Fi + Bi  # row mc-1's coupling to the last block
         if i > 0:
             G = wp.transpose(B[i - 1]) @ Dinv[i - 1]
-            Di = Di - G @ B[i - 1]
+            Di = sym_minus_product(Di, G, B[i - 1])
             bi = bi - G @ lam[i - 1]
             if cyclic != 0:
                 Fi = Fi - G @ F[i - 1]
@@ -251,7 +299,7 @@ def newton_step(
         if cyclic != 0:
             F[i] = Fi
             H = wp.transpose(Fi) @ Dinv[i]
-            S = S - H @ Fi
+            S = sym_minus_product(S, H, Fi)
             s = s - H @ bi
     lam_last = wp.vec3(0.0)
     if cyclic != 0:
@@ -267,16 +315,17 @@ def newton_step(
             bi = bi - F[i] @ lam_last
         nxt = Dinv[i] @ bi
         lam[i] = nxt
-    # every plate moves by W J^T lam: it is plate a of joint k and plate b of joint k - 1
+    # every plate moves by W J^T lam: it is plate a of joint k (-Ma^T lam_k) and plate b of
+    # joint k - 1 (Mb^T lam_k-1)
     for k in range(n_loop):
         p = wp.vec3(0.0)
         if k < n_rows:
-            Ja, Jb = jacobians(lever[k], plane, row_mask(m, k, plane))
-            p = wp.transpose(Ja) @ lam[k]
+            ck = lever[k] * sign
+            p = -plane_mul_t(plane, ck[0], ck[1], row_mask(m, k, plane), lam[k])
         kp = (k + n_loop - 1) % n_loop
         if kp < n_rows:
-            Ja, Jb = jacobians(lever[kp], plane, row_mask(m, kp, plane))
-            p = p + wp.transpose(Jb) @ lam[kp]
+            cp = lever[kp] * sign
+            p = p + plane_mul_t(plane, cp[2], cp[3], row_mask(m, kp, plane), lam[kp])
         d = W[k] @ p
         dx = wp.vec3(0.0)
         dth = wp.vec3(0.0)
@@ -313,21 +362,23 @@ def solve_joints(
 ):
     """``iterations`` Newton steps (each in-plane, then out-of-plane) that bring the predicted
     poses ``x, q`` of one fish onto its joints, correcting ``v, w`` by the displacement / dt;
-    ``q0`` the orientations at the substep's start (the Jacobians', :func:`joint_levers`);
-    ``W_in``, ``W_out``, ``lever``, ``Dinv``, ``B``, ``F``, ``lam`` work space. The plane basis
-    and the plates' inverse masses in it are taken once, at ``q0``; the orientations are
-    renormalised after the steps."""
+    ``q0`` the orientations at the substep's start. The plane basis, the plates' inverse
+    masses in it and the joints' lever terms (the Jacobians, :func:`joint_levers`) are taken
+    once, at ``q0``, into the work space ``W_in``, ``W_out``, ``lever``; ``Dinv``, ``B``, ``F``,
+    ``lam`` are the elimination's. The orientations are renormalised after the steps."""
     inv_dt = 1.0 / dt
-    n, e1, e2 = plane_basis(m, q0)
     if m.loop_joint_type.shape[0] == 0:
         return
+    n, e1, e2 = plane_basis(m, q0)
     for k in range(m.loop_plate.shape[0]):
         i = m.loop_plate[k]
         wi, wo = plane_inv_masses(q0[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], n, e1, e2)
         W_in[k] = wi
         W_out[k] = wo
+    for k in range(m.loop_joint_type.shape[0]):
+        lever[k] = joint_levers(m, k, n, e1, e2, q0)
     for _it in range(iterations):
-        newton_step(m, PLANE_IN, inv_dt, n, e1, e2, x, q, v, w, q0, W_in, lever, Dinv, B, F, lam)
-        newton_step(m, PLANE_OUT, inv_dt, n, e1, e2, x, q, v, w, q0, W_out, lever, Dinv, B, F, lam)
+        newton_step(m, PLANE_IN, inv_dt, n, e1, e2, x, q, v, w, W_in, lever, Dinv, B, F, lam)
+        newton_step(m, PLANE_OUT, inv_dt, n, e1, e2, x, q, v, w, W_out, lever, Dinv, B, F, lam)
     for i in range(m.plate_inv_inertia.shape[0]):
         q[i] = wp.normalize(q[i])
