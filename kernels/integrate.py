@@ -28,9 +28,13 @@ PLATE_CAPACITY = 16
 MUSCLE_CAPACITY = 16
 """Most muscles per fish (the paper's fish has 8)."""
 
-PlateVec = wp.fixedarray(dtype=wp.vec3, shape=(PLATE_CAPACITY,))
-PlateQuat = wp.fixedarray(dtype=wp.quat, shape=(PLATE_CAPACITY,))
-MuscleScalar = wp.fixedarray(dtype=float, shape=(MUSCLE_CAPACITY,))
+# Parameter types of the ``wp.func``s that take one fish's local arrays. The kernel allocates
+# them as fixed-size local arrays (``wp.zeros(shape=PLATE_CAPACITY, ...)``); a function taking
+# them as plain arrays receives a view of the caller's storage (by reference), where a
+# ``wp.fixedarray`` parameter would be a by-value copy of the whole storage at every call.
+PlateVec = wp.array(dtype=wp.vec3)
+PlateQuat = wp.array(dtype=wp.quat)
+MuscleScalar = wp.array(dtype=float)
 
 
 @wp.func

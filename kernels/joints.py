@@ -34,14 +34,15 @@ tridiagonal system. Each step is O(plates) with no iteration inside it.
 import warp as wp
 
 from .fish_model import JOINT_FIXED, FishModel
-from .integrate import PLATE_CAPACITY, PlateQuat, PlateVec
+from .integrate import PlateQuat, PlateVec
 from .rigid import turn_by_impulse, world_inv_inertia, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
 
-LoopMat = wp.fixedarray(dtype=wp.mat33, shape=(PLATE_CAPACITY,))
-LoopVec = wp.fixedarray(dtype=wp.vec3, shape=(PLATE_CAPACITY,))
-LoopLever = wp.fixedarray(dtype=wp.vec4, shape=(PLATE_CAPACITY,))
+# work space of the solve: the kernel's fixed-size local arrays, taken by reference (see .integrate)
+LoopMat = wp.array(dtype=wp.mat33)
+LoopVec = wp.array(dtype=wp.vec3)
+LoopLever = wp.array(dtype=wp.vec4)
 
 PLANE_IN = wp.constant(0)  # the in-plane rows / motion (cyclic system)
 PLANE_OUT = wp.constant(1)  # the out-of-plane rows / motion (the chain without the closing joint)
