@@ -8,7 +8,8 @@ draws every plate as a segment along its length at several time codes.
 
 from __future__ import annotations
 
-import sys
+import argparse
+from pathlib import Path
 
 import matplotlib
 import numpy as np
@@ -35,8 +36,19 @@ def plates_at(stage: Usd.Stage, t: float) -> list[tuple[np.ndarray, np.ndarray]]
 
 
 def main() -> None:
-    src, dst = sys.argv[1], sys.argv[2]
-    stage = Usd.Stage.Open(src)
+    p = argparse.ArgumentParser(description="Top view of an exported USD file, read back through usd-core.")
+    p.add_argument("usd", help="the .usd/.usda/.usdc file (warpfish export / simulate --usd)")
+    p.add_argument("png", help="where to write the figure")
+    args = p.parse_args()
+    src, dst = args.usd, args.png
+    if not Path(src).is_file():
+        p.error(f"{src}: no such file")
+    try:
+        stage = Usd.Stage.Open(src)
+    except Exception:  # usd-core raises a Tf error for a file it cannot read
+        stage = None
+    if stage is None:
+        p.error(f"{src}: not a USD file usd-core can open")
     t0, t1 = stage.GetStartTimeCode(), stage.GetEndTimeCode()
     fig, ax = plt.subplots(figsize=(7, 7))
     cmap = plt.get_cmap("viridis")
