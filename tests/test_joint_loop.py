@@ -1,6 +1,7 @@
 """The direct joint solve's layout (``warpfish.joint_loop``) and the solve on a chain: the loop
-of the paper's fish walked once round, an open chain closed and conserving, and the joint
-graphs the solve cannot take refused with one clear message."""
+of the paper's fish walked once round, an open chain closed and conserving, the joint graphs
+the solve cannot take refused with one clear message, and one Newton step of the kernel
+against the same step built from dense float64 matrices."""
 
 from __future__ import annotations
 
@@ -10,7 +11,9 @@ import pytest
 import warpfish
 from warpfish import ModelBuilder, XPBDSolver
 from warpfish.analysis import joint_errors
-from warpfish.geometry import quat_rotate
+from warpfish.geometry import quat_conj, quat_mul, quat_rotate
+from warpfish.kernels.enums import JointType
+from warpfish.kernels.rigid import TURN_RENORMALISE
 from warpfish.scene import WaterSection
 
 IDENT = np.array([0.0, 0.0, 0.0, 1.0])
@@ -146,3 +149,132 @@ def test_hinges_along_the_plates_and_a_fixed_joint_beside_a_hinge_stay_closed(de
     b.add_joint("fixed", 0, 1, np.array([0.03, 0.0, 0.0]))
     b.add_joint("hinge", 1, 2, np.array([0.09, 0.0, 0.0]), (0.0, 1.0, 0.0), 0.005, 0.0)
     assert _closed_after_kick(b.finalize(device, 1), 2) < 2e-6
+
+
+def _rot(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of the unit quaternion q (x, y, z, w)."""
+    return np.stack([quat_rotate(q, e) for e in np.eye(3)], axis=-1)
+
+
+def _dense_newton_step(model, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One Newton step of the joint solve in float64 with dense matrices: the reference for
+    ``kernels/joints.py``, from the formulas of its docstrings (not its code). Poses ``x``
+    [P, 3], ``q`` [P, 4] at rest velocity (the substep's start and its prediction coincide),
+    so the Jacobians are taken at ``q``. In-plane rows first, then the out-of-plane rows with
+    the errors taken again at the corrected poses; ``J W J^T lam = -C`` solved as one matrix,
+    every plate moved by ``W J^T lam``."""
+    loop = model.joint_loop
+    P = len(loop.plate)
+    J_ = len(loop.joint_type)
+    q0 = q.copy()
+    n = sum(quat_rotate(q0[i], loop.plate_axis[i]) for i in range(P))
+    n /= np.linalg.norm(n)
+    r0 = quat_rotate(q0[loop.plate[0]], loop.reference)
+    e1 = r0 - n * (r0 @ n)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    inv_m = model.plate_body_inv_mass.numpy().astype(np.float64)
+    inv_I = model.plate_body_inv_inertia.numpy().astype(np.float64)
+    fixed = int(JointType.FIXED)
+
+    def levers(k):
+        a, b = loop.plate[k], loop.plate[(k + 1) % P]
+        return quat_rotate(q0[a], loop.anchor_a[k]), quat_rotate(q0[b], loop.anchor_b[k])
+
+    def errors(k, x, q):
+        a, b = loop.plate[k], loop.plate[(k + 1) % P]
+        g = (x[b] + quat_rotate(q[b], loop.anchor_b[k])) - (x[a] + quat_rotate(q[a], loop.anchor_a[k]))
+        if loop.joint_type[k] == fixed:
+            qe = quat_mul(q[b], quat_conj(quat_mul(q[a], loop.rel_rest[k])))
+            dphi = 2.0 * qe[:3] * (1.0 if qe[3] >= 0.0 else -1.0)
+        else:
+            dphi = np.cross(quat_rotate(q[a], loop.plate_axis[a]), quat_rotate(q[b], loop.plate_axis[b]))
+        return g, dphi
+
+    x, q = x.copy(), q.copy()
+    for plane in ("in", "out"):
+        # per plate: three coordinates (in: translation along e1, e2, rotation about n; out:
+        # translation along n, rotation about e1, e2), their inverse mass, and the rows
+        t_axes, r_axes = ((e1, e2), (n,)) if plane == "in" else ((n,), (e1, e2))
+        W = np.zeros((3 * P, 3 * P))
+        for k in range(P):
+            i = loop.plate[k]
+            R = _rot(q0[i])
+            Mw = R @ np.diag(inv_m[i]) @ R.T
+            Iw = R @ inv_I[i] @ R.T
+            basis = list(t_axes) + list(r_axes)
+            for u in range(3):
+                for v in range(3):
+                    tu, tv = u < len(t_axes), v < len(t_axes)
+                    if tu and tv:
+                        W[3 * k + u, 3 * k + v] = basis[u] @ Mw @ basis[v]
+                    elif not tu and not tv:
+                        W[3 * k + u, 3 * k + v] = basis[u] @ Iw @ basis[v]
+        rows, rhs = [], []
+        joints = range(J_) if (plane == "in" or J_ < P) else range(P - 1)  # the closing joint is redundant out of plane
+        for k in joints:
+            ra, rb = levers(k)
+            g, dphi = errors(k, x, q)
+            a_pos, b_pos = k, (k + 1) % P
+            # the gap's rows: translation of b minus a, plus each plate's turn about its lever
+            for d in t_axes if plane == "in" else (n,):
+                row = np.zeros(3 * P)
+                for pos, r, sign in ((a_pos, ra, -1.0), (b_pos, rb, 1.0)):
+                    for u, t in enumerate(t_axes):
+                        row[3 * pos + u] += sign * (t @ d)
+                    for u, w in enumerate(r_axes):
+                        row[3 * pos + len(t_axes) + u] += sign * (np.cross(w, r) @ d)
+                rows.append(row)
+                rhs.append(-(g @ d))
+            # the rotation rows: a fixed joint's angle about n in-plane; every joint's tilt out of plane
+            ang = (n,) if plane == "in" and loop.joint_type[k] == fixed else (() if plane == "in" else (e1, e2))
+            for d in ang:
+                row = np.zeros(3 * P)
+                for pos, sign in ((a_pos, -1.0), (b_pos, 1.0)):
+                    for u, w in enumerate(r_axes):
+                        row[3 * pos + len(t_axes) + u] += sign * (w @ d)
+                rows.append(row)
+                rhs.append(-(dphi @ d))
+        Jm = np.array(rows)
+        lam = np.linalg.solve(Jm @ W @ Jm.T, np.array(rhs))
+        delta = W @ Jm.T @ lam
+        for k in range(P):
+            i = loop.plate[k]
+            dk = delta[3 * k : 3 * k + 3]
+            dx = sum(dk[u] * t for u, t in enumerate(t_axes))
+            dth = sum(dk[len(t_axes) + u] * w for u, w in enumerate(r_axes))
+            x[i] = x[i] + dx
+            qn = q[i] + 0.5 * quat_mul(np.array([*dth, 0.0]), q[i])
+            q[i] = qn / np.linalg.norm(qn) if dth @ dth > TURN_RENORMALISE else qn
+    return x, q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def test_one_newton_step_matches_a_dense_reference(device, make_scene):
+    """The kernel's joint solve (block systems, Jacobian products written out for their
+    sparsity, the cyclic border) against the same Newton step built as dense float64 matrices
+    from the documented formulas: the paper's fish, every plate displaced ~0.1 mm and turned
+    ~1 mrad off its rest pose, no water, gravity or velocity, and a substep so short (1 ns) that
+    the loads move nothing (dt^2 F / m < 1e-14 m) and the substep is the solve alone. The poses
+    agree to float32 rounding (0.2 um, 2e-6), and the step closes the joints from 0.54 mm to
+    0.7 um, what a Newton step leaves (second order in the offsets)."""
+    scene = make_scene(water={"enabled": False}, world={"gravity": [0.0, 0.0, 0.0]})
+    model = warpfish.build_model(scene, 1, device)
+    rng = np.random.default_rng(3)
+    poses = model.rest_poses()[0].astype(np.float64)
+    poses[:, :3] += rng.normal(0.0, 1e-4, (len(poses), 3))
+    for i in range(len(poses)):
+        turn = rng.normal(0.0, 1e-3, 3)
+        qn = poses[i, 3:] + 0.5 * quat_mul(np.array([*turn, 0.0]), poses[i, 3:])
+        poses[i, 3:] = qn / np.linalg.norm(qn)
+    state = model.state(poses[None].astype(np.float32))
+    rel = state.plate_q.numpy()[0].astype(np.float64)  # relative to the fish's own origin, float32-rounded
+    before = joint_errors(model, rel[:, :3], rel[:, 3:]).max()
+    XPBDSolver(model, 1).simulate(state, state, model.control(), 1e-9, 1)
+    got = state.plate_q.numpy()[0].astype(np.float64)
+    x_ref, q_ref = _dense_newton_step(model, rel[:, :3], rel[:, 3:])
+    np.testing.assert_allclose(got[:, :3], x_ref, rtol=0, atol=2e-7)  # m
+    same_sign = np.sign(np.sum(got[:, 3:] * q_ref, axis=1, keepdims=True))  # q and -q are one rotation
+    np.testing.assert_allclose(got[:, 3:] * same_sign, q_ref, rtol=0, atol=2e-6)
+    after = joint_errors(model, got[:, :3], got[:, 3:]).max()
+    assert before > 1e-4  # m: the joints start open by 0.1 mm or more (0.54 mm)
+    assert after < before * 0.01 and after < 2e-6  # m: closed by one Newton step (0.7 um left)
