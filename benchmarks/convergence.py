@@ -101,7 +101,7 @@ def energy_kept(dt: float, seconds: float = 1.0) -> tuple[float, float, float]:
     rest[0, 0] *= 0.85
     rest[0, 2] *= 0.9
     control.muscle_rest_length.assign(rest)
-    solver = XPBDSolver.from_scene(model, scene)
+    solver = XPBDSolver.from_section(model, scene.solver)
 
     def energy() -> float:
         p = state.world_poses()

@@ -76,7 +76,7 @@ def run_kernel(
     scene = batch_scene(kernel)
     model = warpfish.build_model(scene, fish, "cuda:0")
     run = OpenLoopRun(model, scene, use_graph=False)
-    run.solver = XPBDSolver.from_scene(model, scene, block_dim=block_dim, max_blocks=max_blocks)
+    run.solver = XPBDSolver.from_section(model, scene.solver, block_dim=block_dim, max_blocks=max_blocks)
     run.advance(substeps)  # compile + warm
     wp.synchronize()
     run.advance(substeps)  # the profiled launch (ncu --launch-skip 1)

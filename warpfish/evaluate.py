@@ -182,7 +182,7 @@ class Evaluator:
         self.brain = Brain(self.scene.brain, self.scene.sensor, self.model, trials)
         self.config = self.brain.config
         self.dt = self.scene.solver.dt
-        self.solver = XPBDSolver.from_scene(self.model, self.scene)
+        self.solver = XPBDSolver.from_section(self.model, self.scene.solver)
         self.substeps = max(1, int(round(self.brain.control_dt / self.dt)))
         self.control_steps = int(round(self.scene.evolution.episode_seconds * self.config.control_rate))
         self.initial = self.model.state()

@@ -56,7 +56,7 @@ class OpenLoopRun:
             d.phase_lag if phase_lag is None else phase_lag,
             self.dt,
         )
-        self.solver = XPBDSolver.from_scene(model, scene)
+        self.solver = XPBDSolver.from_section(model, scene.solver)
         self.state = model.state() if state is None else state
         self.control = model.control()
         self.graphs = GraphCache(model.device, use_graph)

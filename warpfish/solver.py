@@ -19,7 +19,7 @@ from warpfish.kernels.substep import simulate_fish
 
 from .drive import OpenLoopDrive
 from .model import Control, Model, State
-from .scene import SOLVER_KERNELS, Scene
+from .scene import SOLVER_KERNELS, Scene, SolverSection
 
 __all__ = ["XPBDSolver", "scene_for_kernel"]
 
@@ -72,11 +72,16 @@ class XPBDSolver:
         self.max_blocks = int(max_blocks)
 
     @classmethod
+    def from_section(cls, model: Model, solver: SolverSection, **launch: int | None) -> XPBDSolver:
+        """The solver of a scene's ``[solver]`` section (``iterations``, ``kernel``; its ``dt``
+        is the caller's, handed to :meth:`step` / :meth:`simulate`); ``launch``: ``block_dim``
+        / ``max_blocks``."""
+        return cls(model, solver.iterations, kernel=solver.kernel, **launch)
+
+    @classmethod
     def from_scene(cls, model: Model, scene: Scene, **launch: int | None) -> XPBDSolver:
-        """The solver of ``scene``'s ``[solver]`` table (``iterations``, ``kernel``);
-        ``launch``: ``block_dim`` / ``max_blocks``."""
-        sol = scene.solver
-        return cls(model, sol.iterations, kernel=sol.kernel, **launch)
+        """:meth:`from_section` of ``scene.solver``."""
+        return cls.from_section(model, scene.solver, **launch)
 
     def step(self, state_in: State, state_out: State, control: Control, dt: float) -> None:
         """Advance every fish by one substep ``dt`` (s) from ``state_in`` into ``state_out``."""
