@@ -139,7 +139,7 @@ def plane_mul(plane: int, c0: float, c1: float, s: float, A: wp.mat33) -> wp.mat
     - out-of-plane ``M = [[1, c0, c1], [0, 1, 0], [0, 0, 1]]``: the gap along n and the
       rotation error along e1, e2.
 
-    Written out because a general 3 x 3 product costs 27 multiplications where these cost 6."""
+    Written out because a general 3 x 3 product costs 27 multiplications where these cost 6-9."""
     r0 = wp.vec3(A[0, 0], A[0, 1], A[0, 2])
     r1 = wp.vec3(A[1, 0], A[1, 1], A[1, 2])
     r2 = wp.vec3(A[2, 0], A[2, 1], A[2, 2])
