@@ -189,27 +189,66 @@ def sym_minus_product(D: wp.mat33, G: wp.mat33, B: wp.mat33) -> wp.mat33:
 
 
 @wp.func
-def joint_error(m: FishModel, k: int, plane: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, x: PlateVec, q: PlateQuat):
-    """Loop joint ``k``'s error in the three rows of one plane (m or rad; see
-    :func:`plane_mul`) at the current poses ``x``, ``q`` (a hinge's in-plane third row, its
-    free rotation, is 0 and its rotation error is not computed)."""
+def joint_errors(m: FishModel, k: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, x: PlateVec, q: PlateQuat):
+    """Loop joint ``k``'s error in the three rows of each plane (m or rad; see
+    :func:`plane_mul`) at the current poses ``x``, ``q``: in-plane (the anchor gap along e1,
+    e2; a fixed joint's rotation error about n, a hinge's free rotation 0), then out of plane
+    (the gap along n; the rotation error along e1, e2)."""
     a = m.loop_plate[k]
     b = m.loop_plate[(k + 1) % m.loop_plate.shape[0]]
     g = (x[b] + wp.quat_rotate(q[b], m.loop_anchor_b[k])) - (x[a] + wp.quat_rotate(q[a], m.loop_anchor_a[k]))
     jt = m.loop_joint_type[k]
-    if plane == PLANE_IN:
-        angle = 0.0
-        if jt == JOINT_FIXED:
-            angle = wp.dot(rotation_error(q[a], q[b], jt, m.loop_rel_rest[k], m.plate_axis[a], m.plate_axis[b]), n)
-        return wp.vec3(wp.dot(g, e1), wp.dot(g, e2), angle)
     dphi = rotation_error(q[a], q[b], jt, m.loop_rel_rest[k], m.plate_axis[a], m.plate_axis[b])
-    return wp.vec3(wp.dot(g, n), wp.dot(dphi, e1), wp.dot(dphi, e2))
+    angle = 0.0
+    if jt == JOINT_FIXED:
+        angle = wp.dot(dphi, n)
+    return wp.vec3(wp.dot(g, e1), wp.dot(g, e2), angle), wp.vec3(wp.dot(g, n), wp.dot(dphi, e1), wp.dot(dphi, e2))
+
+
+@wp.func
+def row_blocks(m: FishModel, plane: int, k: int, n_rows: int, W: LoopMat, lever: LoopLever):
+    """Row ``k`` of one plane's system ``J W J^T`` (:func:`newton_step`): its diagonal block
+    ``D[k] = Ma W_k Ma^T + Mb W_k+1 Mb^T`` (a masked row padded with a unit diagonal) and its
+    coupling to the next row ``B[k] = Jb[k] W_k+1 Ja[k+1]^T`` (zero for the plane's last row)."""
+    n_loop = m.loop_plate.shape[0]
+    sign = 1.0
+    if plane == PLANE_OUT:
+        sign = -1.0
+    sk = row_mask(m, k, plane)
+    ck = lever[k] * sign
+    W_next = W[(k + 1) % n_loop]
+    D = plane_sandwich(plane, ck[0], ck[1], sk, W[k], ck[0], ck[1], sk)
+    D = D + plane_sandwich(plane, ck[2], ck[3], sk, W_next, ck[2], ck[3], sk)
+    D = D + wp.diag(wp.vec3(0.0, 0.0, 1.0 - sk))
+    Bk = wp.mat33(0.0)
+    if k + 1 < n_rows:
+        cn = lever[k + 1] * sign
+        Bk = -plane_sandwich(plane, ck[2], ck[3], sk, W_next, cn[0], cn[1], row_mask(m, k + 1, plane))
+    return D, Bk
+
+
+@wp.func
+def plate_impulse(m: FishModel, plane: int, k: int, n_rows: int, lever: LoopLever, lam: LoopVec) -> wp.vec3:
+    """``J^T lam`` on the plate at loop position ``k`` in one plane's coordinates: it is plate
+    ``a`` of joint ``k`` (``-Ma^T lam_k``) and plate ``b`` of joint ``k - 1`` (``Mb^T lam_k-1``)."""
+    n_loop = m.loop_plate.shape[0]
+    sign = 1.0
+    if plane == PLANE_OUT:
+        sign = -1.0
+    p = wp.vec3(0.0)
+    if k < n_rows:
+        ck = lever[k] * sign
+        p = -plane_mul_t(plane, ck[0], ck[1], row_mask(m, k, plane), lam[k])
+    kp = (k + n_loop - 1) % n_loop
+    if kp < n_rows:
+        cp = lever[kp] * sign
+        p = p + plane_mul_t(plane, cp[2], cp[3], row_mask(m, kp, plane), lam[kp])
+    return p
 
 
 @wp.func
 def newton_step(
     m: FishModel,
-    plane: int,
     inv_dt: float,
     n: wp.vec3,
     e1: wp.vec3,
@@ -218,124 +257,123 @@ def newton_step(
     q: PlateQuat,
     v: PlateVec,
     w: PlateVec,
-    W: LoopMat,
+    W_in: LoopMat,
+    W_out: LoopMat,
     lever: LoopLever,
-    Dinv: LoopMat,
-    B: LoopMat,
+    Dinv_in: LoopMat,
+    B_in: LoopMat,
     F: LoopMat,
-    lam: LoopVec,
+    lam_in: LoopVec,
+    Dinv_out: LoopMat,
+    B_out: LoopMat,
+    lam_out: LoopVec,
 ):
-    """One Newton step of one plane's joint rows over the whole loop: solve
-    ``(J W J^T) lam = -C`` and move every plate by ``W J^T lam`` (poses; velocities by that /
-    dt). ``W[k]`` is the inverse mass of the plate at loop position ``k`` in this plane,
-    ``lever[k]`` joint ``k``'s in-plane lever terms (:func:`joint_levers`; out of plane they
-    are negated); ``Dinv``, ``B``, ``F``, ``lam`` are work space (one fish's, reused every step).
+    """One Newton step of the joint rows of both planes over the whole loop: solve
+    ``(J W J^T) lam = -C`` in each plane from the same poses and move every plate by the sum of
+    the two planes' ``W J^T lam`` (poses; velocities by that / dt). ``W_in[k]``, ``W_out[k]``
+    are the inverse masses of the plate at loop position ``k`` in each plane, ``lever[k]``
+    joint ``k``'s in-plane lever terms (:func:`joint_levers`; out of plane they are negated);
+    the rest is work space (one fish's, reused every step).
 
     Joint ``k``'s Jacobian is ``Ja = -Ma`` on plate ``a`` (loop position ``k``) and ``Jb = Mb``
-    on plate ``b`` (``k + 1``) (:func:`plane_mul`). ``J W J^T`` is block tridiagonal: diagonal
-    ``D[k] = Ma W_k Ma^T + Mb W_k+1 Mb^T`` and ``A[k, k+1] = B[k] = Jb[k] W_k+1 Ja[k+1]^T``
-    (joints ``k`` and ``k + 1`` share the plate at position ``k + 1``); a loop's in-plane rows
-    also couple its last joint to its first (``A[last, 0]``), a cyclic system. It is assembled
-    block by block as the elimination runs down the chain ``0 .. mc-1`` (``mc = rows - 1`` if
-    cyclic, else ``rows``), storing only what the back substitution needs: ``Dinv[i]`` (the
-    eliminated diagonal block, inverted), ``B[i]``, ``lam[i]`` (the eliminated right-hand side,
-    then the multiplier) and, if cyclic, ``F[i]`` (row ``i``'s coupling to the last block, which
-    is eliminated as a border: its Schur complement ``S`` is solved last)."""
+    on plate ``b`` (``k + 1``) (:func:`plane_mul`). ``J W J^T`` is block tridiagonal in each
+    plane (:func:`row_blocks`); a loop's in-plane rows also couple its last joint to its first
+    (``A[last, 0]``), a cyclic system. Out of plane a loop's closing joint is left out, so both
+    planes eliminate the same ``mc`` rows down the chain (``mc`` = the joints less one for a
+    loop, the joints for a chain), assembled block by block as the elimination runs, storing
+    only what the back substitution needs: ``Dinv`` (the eliminated diagonal block, inverted),
+    ``B``, ``lam`` (the eliminated right-hand side, then the multiplier) and, in-plane for a
+    loop, ``F[i]`` (row ``i``'s coupling to the last block, which is eliminated as a border:
+    its Schur complement ``S`` is solved last).
+
+    The two planes are eliminated side by side, row ``i`` of one beside row ``i`` of the other:
+    each row waits on the previous row's inverse, and two independent chains let the processor
+    overlap them. Taking both planes from the same poses (rather than the out-of-plane step
+    from the poses the in-plane step left) changes the step only through the planes' coupling,
+    which is zero for plates whose inertia has n as a principal axis (:mod:`.joints`)."""
     n_loop = m.loop_plate.shape[0]
     n_joints = m.loop_joint_type.shape[0]
-    # a loop (as many joints as plates) is cyclic in-plane; out of plane its closing joint is
-    # left out (redundant); a chain is a chain in both
-    n_rows = n_joints
+    rows_in = n_joints
+    rows_out = n_joints
     cyclic = 0
-    if n_joints == n_loop:
+    if n_joints == n_loop:  # a loop: cyclic in-plane, its closing joint left out of plane
         cyclic = 1
-        if plane == PLANE_OUT:
-            n_rows = n_loop - 1
-            cyclic = 0
-    sign = 1.0
-    if plane == PLANE_OUT:
-        sign = -1.0
-    last = n_rows - 1
-    mc = n_rows
+        rows_out = n_loop - 1
+    mc = rows_in - cyclic
+    last = rows_in - 1
     S = wp.mat33(0.0)
     s = wp.vec3(0.0)
     B_last = wp.mat33(0.0)
     if cyclic != 0:  # the border: the last joint, from position `last` to position 0
-        mc = n_rows - 1
-        sl = row_mask(m, last, plane)
-        cl = lever[last] * sign
-        c0 = lever[0] * sign
-        S = plane_sandwich(plane, cl[0], cl[1], sl, W[last], cl[0], cl[1], sl)
-        S = S + plane_sandwich(plane, cl[2], cl[3], sl, W[0], cl[2], cl[3], sl)
+        sl = row_mask(m, last, PLANE_IN)
+        cl = lever[last]
+        c0 = lever[0]
+        S = plane_sandwich(PLANE_IN, cl[0], cl[1], sl, W_in[last], cl[0], cl[1], sl)
+        S = S + plane_sandwich(PLANE_IN, cl[2], cl[3], sl, W_in[0], cl[2], cl[3], sl)
         S = S + wp.diag(wp.vec3(0.0, 0.0, 1.0 - sl))
-        s = -joint_error(m, last, plane, n, e1, e2, x, q)
-        B_last = -plane_sandwich(plane, cl[2], cl[3], sl, W[0], c0[0], c0[1], row_mask(m, 0, plane))  # A[last, 0]
+        err_last_in, _err_last_out = joint_errors(m, last, n, e1, e2, x, q)
+        s = -err_last_in
+        B_last = -plane_sandwich(PLANE_IN, cl[2], cl[3], sl, W_in[0], c0[0], c0[1], row_mask(m, 0, PLANE_IN))
     for i in range(mc):
-        si = row_mask(m, i, plane)
-        ci = lever[i] * sign
-        W_next = W[(i + 1) % n_loop]
-        Di = plane_sandwich(plane, ci[0], ci[1], si, W[i], ci[0], ci[1], si)
-        Di = Di + plane_sandwich(plane, ci[2], ci[3], si, W_next, ci[2], ci[3], si)
-        Di = Di + wp.diag(wp.vec3(0.0, 0.0, 1.0 - si))
-        bi = -joint_error(m, i, plane, n, e1, e2, x, q)
-        Bi = wp.mat33(0.0)
-        if i + 1 < n_rows:
-            cn = lever[i + 1] * sign
-            Bi = -plane_sandwich(plane, ci[2], ci[3], si, W_next, cn[0], cn[1], row_mask(m, i + 1, plane))
+        err_in, err_out = joint_errors(m, i, n, e1, e2, x, q)
+        # in-plane row i
+        Di, Bi = row_blocks(m, PLANE_IN, i, rows_in, W_in, lever)
+        bi = -err_in
         Fi = wp.mat33(0.0)
         if cyclic != 0:
             if i == 0:
                 Fi = wp.transpose(B_last)
             if i == mc - 1:
                 Fi = Fi + Bi  # row mc-1's coupling to the last block
+        # out-of-plane row i
+        Do, Bo = row_blocks(m, PLANE_OUT, i, rows_out, W_out, lever)
+        bo = -err_out
         if i > 0:
-            G = wp.transpose(B[i - 1]) @ Dinv[i - 1]
-            Di = sym_minus_product(Di, G, B[i - 1])
-            bi = bi - G @ lam[i - 1]
+            G = wp.transpose(B_in[i - 1]) @ Dinv_in[i - 1]
+            Di = sym_minus_product(Di, G, B_in[i - 1])
+            bi = bi - G @ lam_in[i - 1]
             if cyclic != 0:
                 Fi = Fi - G @ F[i - 1]
-        Dinv[i] = wp.inverse(Di)
-        lam[i] = bi
-        B[i] = Bi
+            Go = wp.transpose(B_out[i - 1]) @ Dinv_out[i - 1]
+            Do = sym_minus_product(Do, Go, B_out[i - 1])
+            bo = bo - Go @ lam_out[i - 1]
+        Dinv_in[i] = wp.inverse(Di)
+        lam_in[i] = bi
+        B_in[i] = Bi
+        Dinv_out[i] = wp.inverse(Do)
+        lam_out[i] = bo
+        B_out[i] = Bo
         if cyclic != 0:
             F[i] = Fi
-            H = wp.transpose(Fi) @ Dinv[i]
+            H = wp.transpose(Fi) @ Dinv_in[i]
             S = sym_minus_product(S, H, Fi)
             s = s - H @ bi
     lam_last = wp.vec3(0.0)
     if cyclic != 0:
         lam_last = wp.inverse(S) @ s
-        lam[last] = lam_last
-    nxt = wp.vec3(0.0)
+        lam_in[last] = lam_last
+    nxt_in = wp.vec3(0.0)
+    nxt_out = wp.vec3(0.0)
     for r in range(mc):
         i = mc - 1 - r
-        bi = lam[i]
+        bi = lam_in[i]
+        bo = lam_out[i]
         if i < mc - 1:
-            bi = bi - B[i] @ nxt
+            bi = bi - B_in[i] @ nxt_in
+            bo = bo - B_out[i] @ nxt_out
         if cyclic != 0:
             bi = bi - F[i] @ lam_last
-        nxt = Dinv[i] @ bi
-        lam[i] = nxt
-    # every plate moves by W J^T lam: it is plate a of joint k (-Ma^T lam_k) and plate b of
-    # joint k - 1 (Mb^T lam_k-1)
+        nxt_in = Dinv_in[i] @ bi
+        nxt_out = Dinv_out[i] @ bo
+        lam_in[i] = nxt_in
+        lam_out[i] = nxt_out
+    # every plate moves by the two planes' W J^T lam, in-plane (e1, e2; about n) and out of
+    # plane (along n; about e1, e2)
     for k in range(n_loop):
-        p = wp.vec3(0.0)
-        if k < n_rows:
-            ck = lever[k] * sign
-            p = -plane_mul_t(plane, ck[0], ck[1], row_mask(m, k, plane), lam[k])
-        kp = (k + n_loop - 1) % n_loop
-        if kp < n_rows:
-            cp = lever[kp] * sign
-            p = p + plane_mul_t(plane, cp[2], cp[3], row_mask(m, kp, plane), lam[kp])
-        d = W[k] @ p
-        dx = wp.vec3(0.0)
-        dth = wp.vec3(0.0)
-        if plane == PLANE_IN:
-            dx = e1 * d[0] + e2 * d[1]
-            dth = n * d[2]
-        else:
-            dx = n * d[0]
-            dth = e1 * d[1] + e2 * d[2]
+        d_in = W_in[k] @ plate_impulse(m, PLANE_IN, k, rows_in, lever, lam_in)
+        d_out = W_out[k] @ plate_impulse(m, PLANE_OUT, k, rows_out, lever, lam_out)
+        dx = e1 * d_in[0] + e2 * d_in[1] + n * d_out[0]
+        dth = n * d_in[2] + e1 * d_out[1] + e2 * d_out[2]
         i = m.loop_plate[k]
         x[i] = x[i] + dx
         q[i] = turn_by_impulse(q[i], dth)
@@ -356,17 +394,21 @@ def solve_joints(
     W_in: LoopMat,
     W_out: LoopMat,
     lever: LoopLever,
-    Dinv: LoopMat,
-    B: LoopMat,
+    Dinv_in: LoopMat,
+    B_in: LoopMat,
     F: LoopMat,
-    lam: LoopVec,
+    lam_in: LoopVec,
+    Dinv_out: LoopMat,
+    B_out: LoopMat,
+    lam_out: LoopVec,
 ):
-    """``iterations`` Newton steps (each in-plane, then out-of-plane) that bring the predicted
-    poses ``x, q`` of one fish onto its joints, correcting ``v, w`` by the displacement / dt;
-    ``q0`` the orientations at the substep's start. The plane basis, the plates' inverse
-    masses in it and the joints' lever terms (the Jacobians, :func:`joint_levers`) are taken
-    once, at ``q0``, into the work space ``W_in``, ``W_out``, ``lever``; ``Dinv``, ``B``, ``F``,
-    ``lam`` are the elimination's. The orientations are renormalised after the steps."""
+    """``iterations`` Newton steps (:func:`newton_step`, both planes at once) that bring the
+    predicted poses ``x, q`` of one fish onto its joints, correcting ``v, w`` by the
+    displacement / dt; ``q0`` the orientations at the substep's start. The plane basis, the
+    plates' inverse masses in it and the joints' lever terms (the Jacobians,
+    :func:`joint_levers`) are taken once, at ``q0``, into the work space ``W_in``, ``W_out``,
+    ``lever``; the rest is the elimination's. The orientations are renormalised after the
+    steps."""
     inv_dt = 1.0 / dt
     if m.loop_joint_type.shape[0] == 0:
         return
@@ -379,7 +421,8 @@ def solve_joints(
     for k in range(m.loop_joint_type.shape[0]):
         lever[k] = joint_levers(m, k, n, e1, e2, q0)
     for _it in range(iterations):
-        newton_step(m, PLANE_IN, inv_dt, n, e1, e2, x, q, v, w, W_in, lever, Dinv, B, F, lam)
-        newton_step(m, PLANE_OUT, inv_dt, n, e1, e2, x, q, v, w, W_out, lever, Dinv, B, F, lam)
+        newton_step(
+            m, inv_dt, n, e1, e2, x, q, v, w, W_in, W_out, lever, Dinv_in, B_in, F, lam_in, Dinv_out, B_out, lam_out
+        )
     for i in range(m.plate_inv_inertia.shape[0]):
         q[i] = wp.normalize(q[i])

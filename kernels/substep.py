@@ -29,7 +29,12 @@ from .fish_model import FishModel
 from .integrate import MUSCLE_CAPACITY, PLATE_CAPACITY, accumulate_loads, predict_plate
 from .joints import solve_joints
 
-wp.set_module_options({"enable_backward": False})
+# CPU build flags of this module: Warp 1.19's default (wp.config.cpu_compiler_flags) less its
+# "-mllvm=-slp-recursion-max-depth=4", so that LLVM's SLP vectoriser takes its default depth
+# over the joint solve's 3 x 3 blocks: 5.8 % more fish-substeps/s on the CPU, the same bits and
+# the same compile time (benchmarks/NOTES.md). Ignored on CUDA.
+CPU_COMPILER_FLAGS = "-march=native -mllvm=-inline-threshold=9000 -mllvm=-inline-cold-callsite-threshold=3000"
+wp.set_module_options({"enable_backward": False, "cpu_compiler_flags": CPU_COMPILER_FLAGS})
 
 RECENTRE = wp.constant(1.0)
 """m: how far the first plate may move from its fish's origin before the origin follows."""
@@ -66,10 +71,13 @@ def simulate_fish(
     W_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     W_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     lever = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec4)
-    Dinv = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
-    B = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    Dinv_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    B_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     F = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
-    lam = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
+    lam_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
+    Dinv_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    B_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    lam_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     v = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     w = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     force = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
@@ -106,7 +114,9 @@ def simulate_fish(
             q[i] = qi
             v[i] = vi
             w[i] = wi
-        solve_joints(m, iterations, dt, x, q, v, w, q0, W_in, W_out, lever, Dinv, B, F, lam)
+        solve_joints(
+            m, iterations, dt, x, q, v, w, q0, W_in, W_out, lever, Dinv_in, B_in, F, lam_in, Dinv_out, B_out, lam_out
+        )
         # the fish's own frame follows it: once its first plate is RECENTRE from the origin,
         # the origin (float64) moves there and the positions with it. Decided on the relative
         # state alone, at a substep, so no result depends on where the fish is or on how the

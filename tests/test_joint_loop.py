@@ -160,9 +160,9 @@ def _dense_newton_step(model, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray,
     """One Newton step of the joint solve in float64 with dense matrices: the reference for
     ``kernels/joints.py``, from the formulas of its docstrings (not its code). Poses ``x``
     [P, 3], ``q`` [P, 4] at rest velocity (the substep's start and its prediction coincide),
-    so the Jacobians are taken at ``q``. In-plane rows first, then the out-of-plane rows with
-    the errors taken again at the corrected poses; ``J W J^T lam = -C`` solved as one matrix,
-    every plate moved by ``W J^T lam``."""
+    so the Jacobians are taken at ``q``. The in-plane and the out-of-plane rows each from the
+    same poses, ``J W J^T lam = -C`` solved as one matrix per plane, every plate moved by the
+    sum of the two planes' ``W J^T lam``."""
     loop = model.joint_loop
     P = len(loop.plate)
     J_ = len(loop.joint_type)
@@ -192,6 +192,7 @@ def _dense_newton_step(model, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray,
         return g, dphi
 
     x, q = x.copy(), q.copy()
+    dx_sum, dth_sum = np.zeros((P, 3)), np.zeros((P, 3))
     for plane in ("in", "out"):
         # per plate: three coordinates (in: translation along e1, e2, rotation about n; out:
         # translation along n, rotation about e1, e2), their inverse mass, and the rows
@@ -239,13 +240,14 @@ def _dense_newton_step(model, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray,
         lam = np.linalg.solve(Jm @ W @ Jm.T, np.array(rhs))
         delta = W @ Jm.T @ lam
         for k in range(P):
-            i = loop.plate[k]
             dk = delta[3 * k : 3 * k + 3]
-            dx = sum(dk[u] * t for u, t in enumerate(t_axes))
-            dth = sum(dk[len(t_axes) + u] * w for u, w in enumerate(r_axes))
-            x[i] = x[i] + dx
-            qn = q[i] + 0.5 * quat_mul(np.array([*dth, 0.0]), q[i])
-            q[i] = qn / np.linalg.norm(qn) if dth @ dth > TURN_RENORMALISE else qn
+            dx_sum[k] += sum(dk[u] * t for u, t in enumerate(t_axes))
+            dth_sum[k] += sum(dk[len(t_axes) + u] * w for u, w in enumerate(r_axes))
+    for k in range(P):
+        i, dth = loop.plate[k], dth_sum[k]
+        x[i] = x[i] + dx_sum[k]
+        qn = q[i] + 0.5 * quat_mul(np.array([*dth, 0.0]), q[i])
+        q[i] = qn / np.linalg.norm(qn) if dth @ dth > TURN_RENORMALISE else qn
     return x, q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
