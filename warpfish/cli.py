@@ -48,6 +48,10 @@ def default_device() -> str:
     return "cpu"
 
 
+DEVICE_HELP = "Warp device (cpu, cuda, cuda:0); default: cpu, even where a GPU is present (docs/performance.md)"
+"""The ``--device`` help of every command, which says :func:`default_device`."""
+
+
 def resolve_device(name: str | None) -> str:
     """The Warp device ``--device name`` asks for (None: :func:`default_device`), refused with
     a :class:`~warpfish.errors.UsageError` if this machine has no such device."""
@@ -365,7 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fish", type=int, default=1, help="number of fish simulated together (same drive)")
     s.add_argument("--fps", type=float, default=100.0,
                    help="recorded frames per second (at most 1 / [solver] dt), default 100")  # fmt: skip
-    s.add_argument("--device", default=None, help="Warp device (cpu, cuda, cuda:0); default: cuda if present")
+    s.add_argument("--device", default=None, help=DEVICE_HELP)
     s.add_argument("--quiet", action="store_true", help="no progress line")
     _usd_arguments(s, "also write the trajectory to this USD file (.usdc/.usda)")
     _common(s)
@@ -384,7 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="evaluate on Ray actors: auto (a running cluster, else a local one) or a cluster address; "
                         "pip install 'warpfish[ray]'")  # fmt: skip
     e.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
-    e.add_argument("--device", default=None, help="Warp device; default: cuda if present")
+    e.add_argument("--device", default=None, help=DEVICE_HELP)
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     _usd_arguments(e, "at the end, export the champion's replay to this USD file")
     _common(e)
@@ -414,7 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("run", help="an evolve run directory (its best.npz is replayed)")
     m.add_argument("--out", default=None, help="the movie file, .gif or .mp4 (default: RUN/champion.gif)")
     m.add_argument("--fps", type=float, default=12.5, help="frames per second of simulated time (real-time playback)")
-    m.add_argument("--device", default=None, help="Warp device for the replay; default: cuda if present")
+    m.add_argument("--device", default=None, help="for the replay: " + DEVICE_HELP)
     _common(m)
     m.set_defaults(func=_movie)
 

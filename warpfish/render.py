@@ -415,6 +415,8 @@ def render(
 
 def add_arguments(p) -> None:
     """The ``warpfish render`` options on the argparse parser ``p``."""
+    from .cli import DEVICE_HELP
+
     p.add_argument("source", help="a run directory (its champion is exported first) or a .usd/.usda/.usdc/.usdz file")
     p.add_argument("--out", required=True, help="the image to write (.png or .jpg), with --movie too")
     p.add_argument("--frame", type=int, default=None, help="time code (= frame) of the image, default the last")
@@ -424,7 +426,7 @@ def add_arguments(p) -> None:
     p.add_argument("--fps", type=float, default=None, help="movie frame rate (default the stage's rate / stride)")
     p.add_argument("--size", default="640x360", help="WIDTHxHEIGHT pixels (default 640x360)")
     p.add_argument("--samples", type=int, default=16, help="Cycles samples per pixel (default 16, denoised)")
-    p.add_argument("--device", default=None, help="Warp device for a champion replay; default: cuda if present")
+    p.add_argument("--device", default=None, help="for a champion replay: " + DEVICE_HELP)
 
 
 def run_command(args) -> int:
