@@ -305,12 +305,10 @@ def newton_step(
     s = wp.vec3(0.0)
     B_last = wp.mat33(0.0)
     if cyclic != 0:  # the border: the last joint, from position `last` to position 0
+        S, _B = row_blocks(m, PLANE_IN, last, rows_in, W_in, lever)  # its diagonal block (no next row)
         sl = row_mask(m, last, PLANE_IN)
         cl = lever[last]
         c0 = lever[0]
-        S = plane_sandwich(PLANE_IN, cl[0], cl[1], sl, W_in[last], cl[0], cl[1], sl)
-        S = S + plane_sandwich(PLANE_IN, cl[2], cl[3], sl, W_in[0], cl[2], cl[3], sl)
-        S = S + wp.diag(wp.vec3(0.0, 0.0, 1.0 - sl))
         err_last_in, _err_last_out = joint_errors(m, last, n, e1, e2, x, q)
         s = -err_last_in
         B_last = -plane_sandwich(PLANE_IN, cl[2], cl[3], sl, W_in[0], c0[0], c0[1], row_mask(m, 0, PLANE_IN))
