@@ -118,6 +118,15 @@ def joint_levers(m: FishModel, k: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, q0:
 
 
 @wp.func
+def plane_sign(plane: int) -> float:
+    """The sign of the lever terms in ``plane``: the out-of-plane ones are the in-plane ones
+    (:func:`joint_levers`) negated."""
+    if plane == PLANE_OUT:
+        return -1.0
+    return 1.0
+
+
+@wp.func
 def row_mask(m: FishModel, k: int, plane: int) -> float:
     """1 if loop joint ``k`` uses the third row of ``plane`` (a fixed joint's in-plane angle,
     every joint's out-of-plane tilt), else 0 (a hinge's free in-plane rotation)."""
@@ -189,7 +198,7 @@ def sym_minus_product(D: wp.mat33, G: wp.mat33, B: wp.mat33) -> wp.mat33:
 
 
 @wp.func
-def joint_errors(m: FishModel, k: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, x: PlateVec, q: PlateQuat):
+def joint_row_errors(m: FishModel, k: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, x: PlateVec, q: PlateQuat):
     """Loop joint ``k``'s error in the three rows of each plane (m or rad; see
     :func:`plane_mul`) at the current poses ``x``, ``q``: in-plane (the anchor gap along e1,
     e2; a fixed joint's rotation error about n, a hinge's free rotation 0), then out of plane
@@ -211,9 +220,7 @@ def row_blocks(m: FishModel, plane: int, k: int, n_rows: int, W: LoopMat, lever:
     ``D[k] = Ma W_k Ma^T + Mb W_k+1 Mb^T`` (a masked row padded with a unit diagonal) and its
     coupling to the next row ``B[k] = Jb[k] W_k+1 Ja[k+1]^T`` (zero for the plane's last row)."""
     n_loop = m.loop_plate.shape[0]
-    sign = 1.0
-    if plane == PLANE_OUT:
-        sign = -1.0
+    sign = plane_sign(plane)
     sk = row_mask(m, k, plane)
     ck = lever[k] * sign
     W_next = W[(k + 1) % n_loop]
@@ -232,9 +239,7 @@ def plate_impulse(m: FishModel, plane: int, k: int, n_rows: int, lever: LoopLeve
     """``J^T lam`` on the plate at loop position ``k`` in one plane's coordinates: it is plate
     ``a`` of joint ``k`` (``-Ma^T lam_k``) and plate ``b`` of joint ``k - 1`` (``Mb^T lam_k-1``)."""
     n_loop = m.loop_plate.shape[0]
-    sign = 1.0
-    if plane == PLANE_OUT:
-        sign = -1.0
+    sign = plane_sign(plane)
     p = wp.vec3(0.0)
     if k < n_rows:
         ck = lever[k] * sign
@@ -309,11 +314,11 @@ def newton_step(
         sl = row_mask(m, last, PLANE_IN)
         cl = lever[last]
         c0 = lever[0]
-        err_last_in, _err_last_out = joint_errors(m, last, n, e1, e2, x, q)
+        err_last_in, _err_last_out = joint_row_errors(m, last, n, e1, e2, x, q)
         s = -err_last_in
         B_last = -plane_sandwich(PLANE_IN, cl[2], cl[3], sl, W_in[0], c0[0], c0[1], row_mask(m, 0, PLANE_IN))
     for i in range(mc):
-        err_in, err_out = joint_errors(m, i, n, e1, e2, x, q)
+        err_in, err_out = joint_row_errors(m, i, n, e1, e2, x, q)
         # in-plane row i
         Di, Bi = row_blocks(m, PLANE_IN, i, rows_in, W_in, lever)
         bi = -err_in
