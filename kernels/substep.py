@@ -29,11 +29,16 @@ from .fish_model import FishModel
 from .integrate import MUSCLE_CAPACITY, PLATE_CAPACITY, accumulate_loads, predict_plate
 from .joints import solve_joints
 
-# CPU build flags of this module: Warp 1.19's default (wp.config.cpu_compiler_flags) less its
-# "-mllvm=-slp-recursion-max-depth=4", so that LLVM's SLP vectoriser takes its default depth
-# over the joint solve's 3 x 3 blocks: 5.8 % more fish-substeps/s on the CPU, the same bits and
-# the same compile time (benchmarks/NOTES.md). Ignored on CUDA.
-CPU_COMPILER_FLAGS = "-march=native -mllvm=-inline-threshold=9000 -mllvm=-inline-cold-callsite-threshold=3000"
+SLP_DEPTH_LIMIT = "-mllvm=-slp-recursion-max-depth=4"
+"""The flag of Warp 1.19's default ``wp.config.cpu_compiler_flags`` that this module drops."""
+
+# CPU build flags of this module: Warp's configured flags (its default, or the user's) less
+# SLP_DEPTH_LIMIT, so that LLVM's SLP vectoriser takes its default depth over the joint solve's
+# 3 x 3 blocks: 5.8 % more fish-substeps/s on the CPU, the same bits and the same compile time
+# (benchmarks/NOTES.md). None (Warp's host detection alone) stays None. Ignored on CUDA.
+CPU_COMPILER_FLAGS = wp.config.cpu_compiler_flags
+if CPU_COMPILER_FLAGS:
+    CPU_COMPILER_FLAGS = " ".join(f for f in CPU_COMPILER_FLAGS.split() if f != SLP_DEPTH_LIMIT)
 wp.set_module_options({"enable_backward": False, "cpu_compiler_flags": CPU_COMPILER_FLAGS})
 
 RECENTRE = wp.constant(1.0)
