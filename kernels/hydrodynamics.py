@@ -76,15 +76,27 @@ def implicit_plate_drag(
         k12 -= bz * r[0]
         k22 += bx * r[0]
     K = wp.mat33(k00, k01, k02, k01, k11, k12, k02, k12, k22)
-    A = wp.mat33(
-        inv_mass[1], 0.0, 0.0,
-        0.0, inv_inertia[0, 0], inv_inertia[0, 2],
-        0.0, inv_inertia[2, 0], inv_inertia[2, 2],
+    # S = I + K A dt, with A = [[m, 0, 0], [0, I00, I02], [0, I20, I22]] (inverse mass along the
+    # normal, inverse inertia about the length and height axes) written out: 29 FLOPs, where
+    # the general product with the identity added was 63
+    a0 = inv_mass[1] * dt
+    i00 = inv_inertia[0, 0] * dt
+    i02 = inv_inertia[0, 2] * dt
+    i20 = inv_inertia[2, 0] * dt
+    i22 = inv_inertia[2, 2] * dt
+    S = wp.mat33(
+        1.0 + k00 * a0, k01 * i00 + k02 * i20, k01 * i02 + k02 * i22,
+        k01 * a0, 1.0 + (k11 * i00 + k12 * i20), k11 * i02 + k12 * i22,
+        k02 * a0, k12 * i00 + k22 * i20, 1.0 + (k12 * i02 + k22 * i22),
     )  # fmt: skip
-    S = wp.identity(n=3, dtype=float) + K @ A * dt
     y = wp.inverse(S) @ (K @ x) * dt
     v_new = v - wp.vec3(0.0, y[0] * inv_mass[1], 0.0)
-    w_new = w - inv_inertia @ wp.vec3(y[1], 0.0, y[2])
+    # inverse inertia times (y1, 0, y2): its first and last columns
+    w_new = w - wp.vec3(
+        inv_inertia[0, 0] * y[1] + inv_inertia[0, 2] * y[2],
+        inv_inertia[1, 0] * y[1] + inv_inertia[1, 2] * y[2],
+        inv_inertia[2, 0] * y[1] + inv_inertia[2, 2] * y[2],
+    )
     # skin friction on the tangential (in-plane) velocity of the centre
     ut = wp.vec3(v_new[0], 0.0, v_new[2])
     k = dt * friction_coeff * wp.length(ut)

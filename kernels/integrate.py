@@ -19,7 +19,7 @@ from .fish_model import JOINT_HINGE, FishModel
 from .hinges import hinge_torque
 from .hydrodynamics import buoyancy_force, implicit_plate_drag
 from .muscles import muscle_force
-from .rigid import integrate_rotation, world_inv_mass_mul
+from .rigid import integrate_rotation, rotation_matrix, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
 
@@ -46,7 +46,9 @@ def plate_weight(m: FishModel, i: int, qi: wp.quat):
     if m.water_enabled != 0:
         fb = buoyancy_force(m.plate_volume[i], m.water_density, m.gravity)
         fi += fb
-        ti += wp.cross(wp.quat_rotate(qi, m.plate_cob[i]), fb)
+        cob = m.plate_cob[i]
+        if cob[0] != 0.0 or cob[1] != 0.0 or cob[2] != 0.0:  # at the centre of mass (uniform plates): no torque
+            ti += wp.cross(wp.quat_rotate(qi, cob), fb)
     return fi, ti
 
 
@@ -141,15 +143,17 @@ def predict_plate(
     """
     inv_m = m.plate_inv_mass[i]
     inv_I = m.plate_inv_inertia[i]
-    vn = vi + world_inv_mass_mul(qi, inv_m * dt, force)
-    wl = wp.quat_rotate_inv(qi, wi)
-    tl = wp.quat_rotate_inv(qi, torque)
+    r = rotation_matrix(qi)  # five rotations by qi below: cheaper as one matrix
+    rt = wp.transpose(r)
+    vn = vi + world_inv_mass_mul(r, inv_m * dt, force)
+    wl = rt @ wi
+    tl = rt @ torque
     wl = wl + inv_I @ (tl - wp.cross(wl, m.plate_inertia[i] @ wl)) * dt
     if m.water_enabled != 0:  # implicit drag in the plate frame, relative to the current
-        vl = wp.quat_rotate_inv(qi, vn - m.water_current)
+        vl = rt @ (vn - m.water_current)
         fc = 0.5 * m.water_density * m.water_friction_coefficient * m.plate_friction_area[i]
         pc = 0.5 * m.water_density * m.water_drag_coefficient
         vl, wl = implicit_plate_drag(vl, wl, inv_m, inv_I, m.drag_point, m.drag_area, i, pc, fc, dt)
-        vn = wp.quat_rotate(qi, vl) + m.water_current
-    wn = wp.quat_rotate(qi, wl)
+        vn = r @ vl + m.water_current
+    wn = r @ wl
     return xi + vn * dt, integrate_rotation(qi, wn, dt), vn, wn

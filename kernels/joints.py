@@ -35,7 +35,7 @@ import warp as wp
 
 from .fish_model import JOINT_FIXED, FishModel
 from .integrate import PlateQuat, PlateVec
-from .rigid import turn_by_impulse, world_inv_inertia, world_inv_mass_mul
+from .rigid import rotation_matrix, turn_by_impulse
 
 wp.set_module_options({"enable_backward": False})
 
@@ -78,43 +78,59 @@ def plane_basis(m: FishModel, q: PlateQuat):
 
 
 @wp.func
-def plane_inv_masses(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e1: wp.vec3, e2: wp.vec3):
-    """A plate's inverse mass (``inv_m`` along the plate axes, ``inv_I`` in the plate frame,
-    orientation ``q``) restricted to each plane's three coordinates: in-plane (translation
-    along e1, e2, rotation about n) and out-of-plane (translation along n, rotation about e1,
-    e2); the couplings between the planes (zero for a plate whose inertia has n as a principal
-    axis) are left to the Newton steps."""
-    m1 = world_inv_mass_mul(q, inv_m, e1)
-    m2 = world_inv_mass_mul(q, inv_m, e2)
-    a12 = wp.dot(e2, m1)
-    t = wp.dot(n, world_inv_mass_mul(q, inv_m, n))
-    Iw = world_inv_inertia(q, inv_I)
-    i1 = Iw @ e1
-    b12 = wp.dot(e2, i1)
-    W_in = wp.mat33(wp.dot(e1, m1), a12, 0.0, a12, wp.dot(e2, m2), 0.0, 0.0, 0.0, wp.dot(n, Iw @ n))
-    W_out = wp.mat33(t, 0.0, 0.0, 0.0, wp.dot(e1, i1), b12, 0.0, b12, wp.dot(e2, Iw @ e2))
-    return W_in, W_out
+def plate_plane_terms(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e1: wp.vec3, e2: wp.vec3):
+    """What the solve needs of one plate (orientation ``q``; ``inv_m`` its inverse mass along
+    the plate axes, ``inv_I`` its inverse inertia in the plate frame), taken in the plate's own
+    frame, where its mass is constant: the plane basis there, ``n_l, e1_l, e2_l = R^T (n, e1,
+    e2)``, gives
+
+    - ``W_in``, ``W_out``: the inverse mass restricted to each plane's three coordinates,
+      in-plane (translation along e1, e2, rotation about n) and out-of-plane (translation along
+      n, rotation about e1, e2); the couplings between the planes (zero for a plate whose
+      inertia has n as a principal axis) are left to the Newton steps;
+    - ``e1_l``, ``e2_l``, from which :func:`joint_levers` takes the lever terms of the plate's
+      joint anchors.
+
+    One rotation matrix and three products in place of the world inverse inertia ``R I^-1 R^T``
+    and a rotation per lever (``benchmarks/flops_cpu.py``)."""
+    rt = wp.transpose(rotation_matrix(q))
+    n_l = rt @ n
+    e1_l = rt @ e1
+    e2_l = rt @ e2
+    m1 = wp.cw_mul(inv_m, e1_l)
+    i1 = inv_I @ e1_l
+    a12 = wp.dot(e2_l, m1)
+    b12 = wp.dot(e2_l, i1)
+    W_in = wp.mat33(
+        wp.dot(e1_l, m1), a12, 0.0,
+        a12, wp.dot(e2_l, wp.cw_mul(inv_m, e2_l)), 0.0,
+        0.0, 0.0, wp.dot(n_l, inv_I @ n_l),
+    )  # fmt: skip
+    W_out = wp.mat33(
+        wp.dot(n_l, wp.cw_mul(inv_m, n_l)), 0.0, 0.0,
+        0.0, wp.dot(e1_l, i1), b12,
+        0.0, b12, wp.dot(e2_l, inv_I @ e2_l),
+    )  # fmt: skip
+    return W_in, W_out, e1_l, e2_l
 
 
 @wp.func
-def joint_levers(m: FishModel, k: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, q0: PlateQuat):
-    """The lever terms of loop joint ``k``'s Jacobians (:func:`plane_mul`), in-plane
-    ``(n x ra).e1, (n x ra).e2, (n x rb).e1, (n x rb).e2``, with ``ra``, ``rb`` the anchors'
-    levers from the centres of mass of plates ``a`` (loop position ``k``) and ``b`` (``k + 1``);
-    out of plane they are ``(ra x n).e1, ...``, the same terms negated.
+def joint_levers(anchor: wp.vec3, e1_l: wp.vec3, e2_l: wp.vec3) -> wp.vec2:
+    """The two in-plane lever terms ``(n x r).e1, (n x r).e2`` of a joint anchor ``anchor``
+    (plate frame) on a plate whose frame holds the plane basis as ``e1_l``, ``e2_l``
+    (:func:`plate_plane_terms`), ``r = R anchor`` the anchor's world lever from the plate's
+    centre of mass: with ``e2 = n x e1``, ``(n x r).e1 = -r.e2 = -anchor.e2_l`` and
+    ``(n x r).e2 = r.e1 = anchor.e1_l``, two products in place of a rotation and a cross
+    product. Out of plane they are ``(r x n).e1, ...``, the same terms negated.
 
-    Taken at the orientations ``q0`` of the substep's start, not at the predicted ones: the
-    corrections then act along the constraint gradients of the start of the step, as in SHAKE
-    (Ryckaert et al. 1977), which keeps the scheme free of the energy loss of a projection
+    A loop joint ``k``'s Jacobians (:func:`plane_mul`) take ``lever[k] = (plate a's two, plate
+    b's two)``, at the orientations ``q0`` of the substep's start, not at the predicted ones:
+    the corrections then act along the constraint gradients of the start of the step, as in
+    SHAKE (Ryckaert et al. 1977), which keeps the scheme free of the energy loss of a projection
     along the end-of-step gradients (37 % of an undamped fish's energy in 1 s at dt 0.5 ms,
     against < 1 % so, ``tests/test_accuracy.py``). Computed once per substep: the Newton steps
     of both planes share them."""
-    n_loop = m.loop_plate.shape[0]
-    ra = wp.quat_rotate(q0[m.loop_plate[k]], m.loop_anchor_a[k])
-    rb = wp.quat_rotate(q0[m.loop_plate[(k + 1) % n_loop]], m.loop_anchor_b[k])
-    ca = wp.cross(n, ra)
-    cb = wp.cross(n, rb)
-    return wp.vec4(wp.dot(ca, e1), wp.dot(ca, e2), wp.dot(cb, e1), wp.dot(cb, e2))
+    return wp.vec2(-wp.dot(anchor, e2_l), wp.dot(anchor, e1_l))
 
 
 @wp.func
@@ -195,6 +211,23 @@ def sym_minus_product(D: wp.mat33, G: wp.mat33, B: wp.mat33) -> wp.mat33:
     d12 = D[1, 2] - wp.dot(g1, c2)
     d22 = D[2, 2] - wp.dot(g2, c2)
     return wp.mat33(d00, d01, d02, d01, d11, d12, d02, d12, d22)
+
+
+@wp.func
+def sym_inverse(A: wp.mat33) -> wp.mat33:
+    """The inverse of a symmetric ``A`` from its upper triangle: six cofactors, 30 FLOPs where
+    ``wp.inverse`` takes 50; zero for a singular ``A``, as ``wp.inverse``."""
+    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[1, 2]
+    c01 = A[0, 2] * A[1, 2] - A[0, 1] * A[2, 2]
+    c02 = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
+    c11 = A[0, 0] * A[2, 2] - A[0, 2] * A[0, 2]
+    c12 = A[0, 1] * A[0, 2] - A[0, 0] * A[1, 2]
+    c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[0, 1]
+    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    if det == 0.0:
+        return wp.mat33(0.0)
+    r = 1.0 / det
+    return wp.mat33(c00 * r, c01 * r, c02 * r, c01 * r, c11 * r, c12 * r, c02 * r, c12 * r, c22 * r)
 
 
 @wp.func
@@ -340,10 +373,10 @@ def newton_step(
             Go = wp.transpose(B_out[i - 1]) @ Dinv_out[i - 1]
             Do = sym_minus_product(Do, Go, B_out[i - 1])
             bo = bo - Go @ lam_out[i - 1]
-        Dinv_in[i] = wp.inverse(Di)
+        Dinv_in[i] = sym_inverse(Di)
         lam_in[i] = bi
         B_in[i] = Bi
-        Dinv_out[i] = wp.inverse(Do)
+        Dinv_out[i] = sym_inverse(Do)
         lam_out[i] = bo
         B_out[i] = Bo
         if cyclic != 0:
@@ -353,7 +386,7 @@ def newton_step(
             s = s - H @ bi
     lam_last = wp.vec3(0.0)
     if cyclic != 0:
-        lam_last = wp.inverse(S) @ s
+        lam_last = sym_inverse(S) @ s
         lam_in[last] = lam_last
     nxt_in = wp.vec3(0.0)
     nxt_out = wp.vec3(0.0)
@@ -416,13 +449,21 @@ def solve_joints(
     if m.loop_joint_type.shape[0] == 0:
         return
     n, e1, e2 = plane_basis(m, q0)
-    for k in range(m.loop_plate.shape[0]):
+    n_loop = m.loop_plate.shape[0]
+    n_joints = m.loop_joint_type.shape[0]
+    for k in range(n_loop):
         i = m.loop_plate[k]
-        wi, wo = plane_inv_masses(q0[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], n, e1, e2)
+        wi, wo, e1_l, e2_l = plate_plane_terms(q0[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], n, e1, e2)
         W_in[k] = wi
         W_out[k] = wo
-    for k in range(m.loop_joint_type.shape[0]):
-        lever[k] = joint_levers(m, k, n, e1, e2, q0)
+        # the plate at loop position k is plate a of joint k and plate b of joint k - 1
+        if k < n_joints:
+            la = joint_levers(m.loop_anchor_a[k], e1_l, e2_l)
+            lever[k] = wp.vec4(la[0], la[1], lever[k][2], lever[k][3])
+        kp = (k + n_loop - 1) % n_loop
+        if kp < n_joints and (k > 0 or n_joints == n_loop):
+            lb = joint_levers(m.loop_anchor_b[kp], e1_l, e2_l)
+            lever[kp] = wp.vec4(lever[kp][0], lever[kp][1], lb[0], lb[1])
     for _it in range(iterations):
         newton_step(
             m, inv_dt, n, e1, e2, x, q, v, w, W_in, W_out, lever, Dinv_in, B_in, F, lam_in, Dinv_out, B_out, lam_out

@@ -41,27 +41,43 @@ def turn_by_impulse(q: wp.quat, dphi: wp.vec3) -> wp.quat:
 
 
 @wp.func
-def world_inv_inertia(q: wp.quat, inv_inertia: wp.mat33) -> wp.mat33:
-    """R I^-1 R^T: the inverse inertia tensor in the world frame."""
-    r = wp.quat_to_matrix(q)
-    return r @ inv_inertia @ wp.transpose(r)
+def rotation_matrix(q: wp.quat) -> wp.mat33:
+    """The rotation matrix of a quaternion, 31 FLOPs and a division: ``wp.quat_to_matrix``
+    rotates the three unit vectors (~100 FLOPs, since a product with a literal 0 or 1 is not
+    folded away), and one ``wp.quat_rotate`` costs ~33, so two or more rotations by the same
+    ``q`` are cheaper as this matrix and its products (15 each; ``benchmarks/flops_cpu.py``).
+
+    Scaled by ``2 / |q|^2``, so that it is a rotation whatever ``q``'s length. A renormalised
+    float32 quaternion is still a few ulps off unit length, and the unit-quaternion formula
+    (``1 - 2 (y^2 + z^2)``, ...) then gives ``R R^T`` off the identity by as much: taking the
+    plates' angular velocities into their frames and back with it every substep added a bias
+    that grew with the number of substeps (+0.14 % swimming speed at dt 0.125 ms; ``NOTES.md``)."""
+    s = 2.0 / wp.dot(q, q)
+    x2 = q[0] * s
+    y2 = q[1] * s
+    z2 = q[2] * s
+    xx = q[0] * x2
+    yy = q[1] * y2
+    zz = q[2] * z2
+    xy = q[0] * y2
+    xz = q[0] * z2
+    yz = q[1] * z2
+    wx = q[3] * x2
+    wy = q[3] * y2
+    wz = q[3] * z2
+    return wp.mat33(
+        1.0 - (yy + zz), xy - wz, xz + wy,
+        xy + wz, 1.0 - (xx + zz), yz - wx,
+        xz - wy, yz + wx, 1.0 - (xx + yy),
+    )  # fmt: skip
 
 
 @wp.func
-def world_inv_mass_mul(q: wp.quat, inv_mass: wp.vec3, v: wp.vec3) -> wp.vec3:
-    """(R M^-1 R^T) v for a world vector v; ``inv_mass`` the diagonal inverse translational
-    mass along the plate axes (1/kg; anisotropic with added mass). An isotropic mass skips the
-    rotations, so equal and opposite impulses stay exactly opposite (momentum to the last bit)."""
+def world_inv_mass_mul(r: wp.mat33, inv_mass: wp.vec3, v: wp.vec3) -> wp.vec3:
+    """(R M^-1 R^T) v for a world vector v, ``r`` the plate's rotation matrix
+    (:func:`rotation_matrix`); ``inv_mass`` the diagonal inverse translational mass along the
+    plate axes (1/kg; anisotropic with added mass). An isotropic mass skips the rotations, so
+    equal and opposite impulses stay exactly opposite (momentum to the last bit)."""
     if inv_mass[0] == inv_mass[1] and inv_mass[1] == inv_mass[2]:
         return v * inv_mass[0]
-    return wp.quat_rotate(q, wp.cw_mul(inv_mass, wp.quat_rotate_inv(q, v)))
-
-
-@wp.func
-def inv_mass_quadratic(q: wp.quat, inv_mass: wp.vec3, d: wp.vec3) -> float:
-    """d . (R M^-1 R^T) d (m^2/kg) for a world vector d; ``inv_mass`` as in
-    :func:`world_inv_mass_mul` (an isotropic mass skips the rotation)."""
-    if inv_mass[0] == inv_mass[1] and inv_mass[1] == inv_mass[2]:
-        return inv_mass[0] * wp.dot(d, d)
-    dl = wp.quat_rotate_inv(q, d)
-    return wp.dot(dl, wp.cw_mul(inv_mass, dl))
+    return r @ wp.cw_mul(inv_mass, wp.transpose(r) @ v)
