@@ -12,7 +12,8 @@ from warpfish import ModelBuilder, XPBDSolver
 from warpfish.analysis import joint_errors
 from warpfish.drive import OpenLoopDrive
 from warpfish.geometry import quat_mul, quat_rotate
-from warpfish.kernels.rigid import TURN_RENORMALISE, turn_by_impulse
+from warpfish.kernels.joints import sym_inverse
+from warpfish.kernels.rigid import TURN_RENORMALISE, rotation_matrix, turn_by_impulse
 from warpfish.kinematics import summarize
 from warpfish.scene import WaterSection
 
@@ -135,6 +136,55 @@ def test_a_small_turn_stays_unit_to_float32_and_a_large_one_is_renormalised(devi
     assert np.abs(norm[small] - 1.0).max() < 2.5e-7
     assert np.abs(norm[~small] - 1.0).max() < 2.5e-7
     np.testing.assert_allclose(got / norm[:, None], ref, atol=3e-7)
+
+
+@wp.kernel
+def _rotation(q: wp.array(dtype=wp.quat), out: wp.array(dtype=wp.mat33)):
+    i = wp.tid()
+    out[i] = rotation_matrix(q[i])
+
+
+def test_rotation_matrix_is_a_rotation_whatever_the_quaternions_length(device):
+    """``rotation_matrix`` (the solver's rotations of a plate's vectors) is the rotation of
+    ``q / |q|`` for a quaternion off unit length: to float32 rounding (R R^T = I to 1e-6) at
+    |q| = 1 +- 1e-5, where the unit-quaternion formula is off the identity by up to 8e-5 (and a few
+    ulps off, as a renormalised float32 quaternion is, it biased the swimming speed by a
+    rounding error per substep: benchmarks/NOTES.md)."""
+    rng = np.random.default_rng(3)
+    n = 2000
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    scaled = q * (1.0 + rng.choice([-1e-5, 1e-5], size=n))[:, None]
+    out = wp.zeros(n, dtype=wp.mat33, device=device)
+    wp.launch(_rotation, n, [wp.array(scaled, dtype=wp.quat, device=device), out], device=device)
+    r = out.numpy().astype(np.float64)
+    np.testing.assert_allclose(r @ np.transpose(r, (0, 2, 1)), np.broadcast_to(np.eye(3), r.shape), atol=1e-6)
+    v = rng.normal(size=(n, 3))
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", r, v), quat_rotate(q, v), atol=1e-6 * 4)
+
+
+@wp.kernel
+def _sym_inverse(a: wp.array(dtype=wp.mat33), out: wp.array(dtype=wp.mat33)):
+    i = wp.tid()
+    out[i] = sym_inverse(a[i])
+
+
+def test_sym_inverse_inverts_symmetric_blocks(device):
+    """``sym_inverse`` (the joint solve's eliminated blocks) against numpy's float64 inverse, for
+    symmetric positive definite 3 x 3 matrices of condition number up to ~1e3; zero for a
+    singular one, as ``wp.inverse``."""
+    rng = np.random.default_rng(5)
+    n = 1000
+    m = rng.normal(size=(n, 3, 3))
+    a = m @ np.transpose(m, (0, 2, 1)) + 1e-2 * np.eye(3)
+    a[0] = np.outer([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])  # rank one: det exactly 0 in float32
+    out = wp.zeros(n, dtype=wp.mat33, device=device)
+    wp.launch(_sym_inverse, n, [wp.array(a, dtype=wp.mat33, device=device), out], device=device)
+    got = out.numpy().astype(np.float64)
+    assert np.all(got[0] == 0.0)
+    ok = np.linalg.cond(a[1:]) < 1e3
+    assert ok.sum() > 500
+    np.testing.assert_allclose(got[1:][ok] @ a[1:][ok], np.broadcast_to(np.eye(3), (ok.sum(), 3, 3)), atol=1e-3)
 
 
 def test_joints_pulled_far_apart_close_again(device, make_scene):
