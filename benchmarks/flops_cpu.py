@@ -45,7 +45,7 @@ FMA, which Valgrind executes."""
 LINE_TABLES = "-debug-info-kind=line-tables-only"
 """Added for ``--by-function``: line tables map each instruction to the generated source."""
 
-# mnemonic (AT&T or Intel spelling, VEX prefix stripped) -> (class, precision)
+# x86 floating-point arithmetic mnemonics (objdump's AT&T spelling, with or without the VEX v)
 ARITH = {"add": "add", "sub": "add", "mul": "mul", "div": "div", "sqrt": "sqrt", "min": "minmax", "max": "minmax"}
 FMA = re.compile(r"^v?f(n?)m(add|sub)(132|213|231)?(ss|sd|ps|pd)$")
 PLAIN = re.compile(r"^v?(add|sub|mul|div|sqrt|min|max)(ss|sd|ps|pd)$")
@@ -56,7 +56,8 @@ LIBM = re.compile(r"^_*(atan2f|atanf|sinf|cosf|tanf|expf|logf|powf|acosf|asinf)(
 
 
 def classify(mnemonic: str) -> tuple[str, str, int] | None:
-    """(class, precision 's'/'d', lanes) of an x86 floating-point arithmetic mnemonic, else None."""
+    """(class, precision 's'/'d', 1 if scalar else 0) of an x86 floating-point arithmetic
+    mnemonic, else None."""
     m = FMA.match(mnemonic)
     if m:
         kind = m.group(4)
@@ -248,7 +249,8 @@ def main() -> None:
         warm = [sys.executable, os.path.abspath(__file__), "--child", os.path.join(tmp, "w.json")]
         warm += ["--fish", "1", "--substeps", "1", "--iterations", str(args.iterations)]
         warm += ["--no-water"] * args.no_water + ["--by-function"] * args.by_function
-        subprocess.run(warm, check=True)
+        if subprocess.run(warm).returncode:
+            sys.exit("flops_cpu.py: building the counting module failed (its error is above)")
         one, calls1, info = counted(args, args.substeps, False, tmp)
         two, calls2, info2 = counted(args, args.substeps, True, tmp)
     insns, entry, name = object_code(info["object"])
