@@ -450,20 +450,30 @@ def solve_joints(
         return
     n, e1, e2 = plane_basis(m, q0)
     n_loop = m.loop_plate.shape[0]
-    n_joints = m.loop_joint_type.shape[0]
+    # joint k joins the plates at loop positions k (its plate a) and k + 1 (its plate b): its
+    # levers are written once both plates' frames are known, the closing joint's after the loop
+    first_e1 = wp.vec3(0.0)
+    first_e2 = wp.vec3(0.0)
+    prev_e1 = wp.vec3(0.0)
+    prev_e2 = wp.vec3(0.0)
     for k in range(n_loop):
         i = m.loop_plate[k]
         wi, wo, e1_l, e2_l = plate_plane_terms(q0[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], n, e1, e2)
         W_in[k] = wi
         W_out[k] = wo
-        # the plate at loop position k is plate a of joint k and plate b of joint k - 1
-        if k < n_joints:
-            la = joint_levers(m.loop_anchor_a[k], e1_l, e2_l)
-            lever[k] = wp.vec4(la[0], la[1], lever[k][2], lever[k][3])
-        kp = (k + n_loop - 1) % n_loop
-        if kp < n_joints and (k > 0 or n_joints == n_loop):
-            lb = joint_levers(m.loop_anchor_b[kp], e1_l, e2_l)
-            lever[kp] = wp.vec4(lever[kp][0], lever[kp][1], lb[0], lb[1])
+        if k == 0:
+            first_e1 = e1_l
+            first_e2 = e2_l
+        else:
+            la = joint_levers(m.loop_anchor_a[k - 1], prev_e1, prev_e2)
+            lb = joint_levers(m.loop_anchor_b[k - 1], e1_l, e2_l)
+            lever[k - 1] = wp.vec4(la[0], la[1], lb[0], lb[1])
+        prev_e1 = e1_l
+        prev_e2 = e2_l
+    if m.loop_joint_type.shape[0] == n_loop:  # a loop: its closing joint, from the last plate to the first
+        la = joint_levers(m.loop_anchor_a[n_loop - 1], prev_e1, prev_e2)
+        lb = joint_levers(m.loop_anchor_b[n_loop - 1], first_e1, first_e2)
+        lever[n_loop - 1] = wp.vec4(la[0], la[1], lb[0], lb[1])
     for _it in range(iterations):
         newton_step(
             m, inv_dt, n, e1, e2, x, q, v, w, W_in, W_out, lever, Dinv_in, B_in, F, lam_in, Dinv_out, B_out, lam_out
