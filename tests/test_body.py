@@ -160,7 +160,7 @@ def test_rotation_matrix_is_a_rotation_whatever_the_quaternions_length(device):
     r = out.numpy().astype(np.float64)
     np.testing.assert_allclose(r @ np.transpose(r, (0, 2, 1)), np.broadcast_to(np.eye(3), r.shape), atol=1e-6)
     v = rng.normal(size=(n, 3))
-    np.testing.assert_allclose(np.einsum("nij,nj->ni", r, v), quat_rotate(q, v), atol=1e-6 * 4)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", r, v), quat_rotate(q, v), atol=4e-6)
 
 
 @wp.kernel
@@ -170,9 +170,9 @@ def _sym_inverse(a: wp.array(dtype=wp.mat33), out: wp.array(dtype=wp.mat33)):
 
 
 def test_sym_inverse_inverts_symmetric_blocks(device):
-    """``sym_inverse`` (the joint solve's eliminated blocks) against numpy's float64 inverse, for
-    symmetric positive definite 3 x 3 matrices of condition number up to ~1e3; zero for a
-    singular one, as ``wp.inverse``."""
+    """``sym_inverse`` (the joint solve's eliminated blocks) times the matrix is the identity
+    (float64 product, to 1e-3) for symmetric positive definite 3 x 3 matrices of condition
+    number below 1e3; zero for a singular one, as ``wp.inverse``."""
     rng = np.random.default_rng(5)
     n = 1000
     m = rng.normal(size=(n, 3, 3))
