@@ -22,13 +22,23 @@ along ``e1``, ``e2`` perpendicular to ``n``, rotation about ``n``) and the out-o
 together across ``n``; for a fixed joint also the angle about ``n``) involve in-plane motion
 only, their out-of-plane rows (anchors together along ``n``, axes aligned) out-of-plane motion
 only (exactly for plates whose inertia has ``n`` as a principal axis and whose anchors lie at
-the centre of mass's height along ``n``; the Newton steps converge either way). Both systems
-are block tridiagonal over the loop, 3 x 3 blocks (a hinge's in-plane block is padded with a
-unit row). In-plane the loop closes: the last joint couples to the first, a cyclic system,
-solved by block elimination along the chain with the last block as a border (its Schur
-complement). Out of plane the loop's closing joint is redundant (the other joints already make
-every plate's axis the same and put the anchors at one height) and is left out: a plain block
-tridiagonal system. Each step is O(plates) with no iteration inside it.
+the centre of mass's height along ``n``; the Newton steps converge either way).
+
+In-plane the system is block tridiagonal over the loop, 3 x 3 blocks (a hinge's in-plane block
+is padded with a unit row), and the loop closes: the last joint couples to the first, a cyclic
+system, solved by block elimination along the chain with the last block as a border (its Schur
+complement).
+
+Out of plane the loop's closing joint is redundant (the other joints already make every
+plate's axis the same and put the anchors at one height) and is left out, and what is left is
+a chain whose every joint fixes all three of its coordinates: each plate's out-of-plane
+correction follows from the previous plate's and the joint's error, so the corrections that
+close the chain's joints are an affine function of the first plate's (a rigid out-of-plane
+motion of the whole fish plus a particular solution, :func:`chain_step`), and the
+mass-weighted smallest of them is a 3 x 3 solve (:func:`newton_step`). In exact arithmetic it
+is the same correction as that of the chain's ``(J W J^T) lam = -C`` (the smallest correction
+in the same norm among the same set), for a tenth of the block elimination's arithmetic.
+Each step is O(plates) with no iteration inside it.
 """
 
 import warp as wp
@@ -43,9 +53,8 @@ wp.set_module_options({"enable_backward": False})
 LoopMat = wp.array(dtype=wp.mat33)
 LoopVec = wp.array(dtype=wp.vec3)
 LoopLever = wp.array(dtype=wp.vec4)
-
-PLANE_IN = wp.constant(0)  # the in-plane rows / motion (cyclic system)
-PLANE_OUT = wp.constant(1)  # the out-of-plane rows / motion (the chain without the closing joint)
+LoopVec2 = wp.array(dtype=wp.vec2)
+LoopVec4 = wp.array(dtype=wp.vec4)
 
 
 @wp.func
@@ -84,15 +93,19 @@ def plate_plane_terms(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e
     frame, where its mass is constant: the plane basis there, ``n_l, e1_l, e2_l = R^T (n, e1,
     e2)``, gives
 
-    - ``W_in``, ``W_out``: the inverse mass restricted to each plane's three coordinates,
-      in-plane (translation along e1, e2, rotation about n) and out-of-plane (translation along
-      n, rotation about e1, e2); the couplings between the planes (zero for a plate whose
-      inertia has n as a principal axis) are left to the Newton steps;
+    - ``W_in``: the inverse mass restricted to the in-plane coordinates (translation along e1,
+      e2, rotation about n);
+    - ``M_out``: the inverse of the inverse mass restricted to the out-of-plane coordinates
+      (translation along n, rotation about e1, e2), ``[[mu, 0, 0], [0, P00, P01], [0, P01,
+      P11]]`` held as ``(mu, P00, P01, P11)`` (kg; kg m^2): the norm in which
+      :func:`newton_step` takes the smallest out-of-plane correction;
     - ``e1_l``, ``e2_l``, from which :func:`joint_levers` takes the lever terms of the plate's
       joint anchors.
 
-    One rotation matrix and three products in place of the world inverse inertia ``R I^-1 R^T``
-    and a rotation per lever (``benchmarks/flops_cpu.py``)."""
+    The couplings between the planes (zero for a plate whose inertia has n as a principal
+    axis) are left to the Newton steps. One rotation matrix and three products in place of the
+    world inverse inertia ``R I^-1 R^T`` and a rotation per lever; one division for both
+    inverses of ``M_out`` (``benchmarks/flops_cpu.py``)."""
     rt = wp.transpose(rotation_matrix(q))
     n_l = rt @ n
     e1_l = rt @ e1
@@ -100,18 +113,22 @@ def plate_plane_terms(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e
     m1 = wp.cw_mul(inv_m, e1_l)
     i1 = inv_I @ e1_l
     a12 = wp.dot(e2_l, m1)
-    b12 = wp.dot(e2_l, i1)
     W_in = wp.mat33(
         wp.dot(e1_l, m1), a12, 0.0,
         a12, wp.dot(e2_l, wp.cw_mul(inv_m, e2_l)), 0.0,
         0.0, 0.0, wp.dot(n_l, inv_I @ n_l),
     )  # fmt: skip
-    W_out = wp.mat33(
-        wp.dot(n_l, wp.cw_mul(inv_m, n_l)), 0.0, 0.0,
-        0.0, wp.dot(e1_l, i1), b12,
-        0.0, b12, wp.dot(e2_l, inv_I @ e2_l),
-    )  # fmt: skip
-    return W_in, W_out, e1_l, e2_l
+    # the out-of-plane inverse mass [[wn, 0, 0], [0, w11, w12], [0, w12, w22]], inverted with
+    # one division: 1 / (wn det) gives both 1 / wn and the 2 x 2 block's 1 / det
+    wn = wp.dot(n_l, wp.cw_mul(inv_m, n_l))
+    w11 = wp.dot(e1_l, i1)
+    w12 = wp.dot(e2_l, i1)
+    w22 = wp.dot(e2_l, inv_I @ e2_l)
+    det = w11 * w22 - w12 * w12
+    r = 1.0 / (wn * det)
+    rn = wn * r
+    M_out = wp.vec4(det * r, w22 * rn, -w12 * rn, w11 * rn)
+    return W_in, M_out, e1_l, e2_l
 
 
 @wp.func
@@ -121,77 +138,58 @@ def joint_levers(anchor: wp.vec3, e1_l: wp.vec3, e2_l: wp.vec3) -> wp.vec2:
     (:func:`plate_plane_terms`), ``r = R anchor`` the anchor's world lever from the plate's
     centre of mass: with ``e2 = n x e1``, ``(n x r).e1 = -r.e2 = -anchor.e2_l`` and
     ``(n x r).e2 = r.e1 = anchor.e1_l``, two products in place of a rotation and a cross
-    product. Out of plane they are ``(r x n).e1, ...``, the same terms negated.
+    product. Out of plane they are ``(r x n).e1, ...``, the same terms negated
+    (:func:`chain_step`).
 
-    A loop joint ``k``'s Jacobians (:func:`plane_mul`) take ``lever[k] = (plate a's two, plate
-    b's two)``, at the orientations ``q0`` of the substep's start, not at the predicted ones:
-    the corrections then act along the constraint gradients of the start of the step, as in
-    SHAKE (Ryckaert et al. 1977), which keeps the scheme free of the energy loss of a projection
-    along the end-of-step gradients (37 % of an undamped fish's energy in 1 s at dt 0.5 ms,
-    against < 1 % so, ``tests/test_accuracy.py``). Computed once per substep: the Newton steps
-    of both planes share them."""
+    A loop joint ``k``'s Jacobians (:func:`plane_mul`, :func:`chain_step`) take ``lever[k] =
+    (plate a's two, plate b's two)``, at the orientations ``q0`` of the substep's start, not at
+    the predicted ones: the corrections then act along the constraint gradients of the start of
+    the step, as in SHAKE (Ryckaert et al. 1977), which keeps the scheme free of the energy loss
+    of a projection along the end-of-step gradients (37 % of an undamped fish's energy in 1 s at
+    dt 0.5 ms, against < 1 % so, ``tests/test_accuracy.py``). Computed once per substep: the
+    Newton steps of both planes share them."""
     return wp.vec2(-wp.dot(anchor, e2_l), wp.dot(anchor, e1_l))
 
 
 @wp.func
-def plane_sign(plane: int) -> float:
-    """The sign of the lever terms in ``plane``: the out-of-plane ones are the in-plane ones
-    (:func:`joint_levers`) negated."""
-    if plane == PLANE_OUT:
-        return -1.0
-    return 1.0
-
-
-@wp.func
-def row_mask(m: FishModel, k: int, plane: int) -> float:
-    """1 if loop joint ``k`` uses the third row of ``plane`` (a fixed joint's in-plane angle,
-    every joint's out-of-plane tilt), else 0 (a hinge's free in-plane rotation)."""
-    if plane == PLANE_IN and m.loop_joint_type[k] != JOINT_FIXED:
+def row_mask(m: FishModel, k: int) -> float:
+    """1 if loop joint ``k`` uses the third in-plane row (a fixed joint's angle about n), else 0
+    (a hinge's free in-plane rotation)."""
+    if m.loop_joint_type[k] != JOINT_FIXED:
         return 0.0
     return 1.0
 
 
 @wp.func
-def plane_mul(plane: int, c0: float, c1: float, s: float, A: wp.mat33) -> wp.mat33:
-    """``M A`` for one plate's side ``M`` of a loop joint's Jacobian in one plane (``Ja = -M``
-    with plate ``a``'s lever terms ``c0, c1`` = ``c[0], c[1]``, ``Jb = M`` with plate ``b``'s,
-    ``c[2], c[3]``; :func:`joint_levers`), applied as row operations (``M`` is the identity
-    but for the levers):
-
-    - in-plane ``M = [[1, 0, c0], [0, 1, c1], [0, 0, s]]``: the anchor gap along e1 and e2
-      (translation plus the lever's turn about n) and, with the row mask ``s`` = 1
-      (:func:`row_mask`), a fixed joint's rotation error about n;
-    - out-of-plane ``M = [[1, c0, c1], [0, 1, 0], [0, 0, 1]]``: the gap along n and the
-      rotation error along e1, e2.
-
-    Written out because a general 3 x 3 product costs 27 multiplications where these cost 6-9."""
+def plane_mul(c0: float, c1: float, s: float, A: wp.mat33) -> wp.mat33:
+    """``M A`` for one plate's side ``M`` of a loop joint's in-plane Jacobian (``Ja = -M`` with
+    plate ``a``'s lever terms ``c0, c1`` = ``c[0], c[1]``, ``Jb = M`` with plate ``b``'s,
+    ``c[2], c[3]``; :func:`joint_levers`), applied as row operations: ``M = [[1, 0, c0], [0, 1,
+    c1], [0, 0, s]]``, the anchor gap along e1 and e2 (translation plus the lever's turn about
+    n) and, with the row mask ``s`` = 1 (:func:`row_mask`), a fixed joint's rotation error about
+    n. Written out because a general 3 x 3 product costs 27 multiplications where this costs 9."""
     r0 = wp.vec3(A[0, 0], A[0, 1], A[0, 2])
     r1 = wp.vec3(A[1, 0], A[1, 1], A[1, 2])
     r2 = wp.vec3(A[2, 0], A[2, 1], A[2, 2])
-    if plane == PLANE_IN:
-        a = r0 + r2 * c0
-        b = r1 + r2 * c1
-        c = r2 * s
-        return wp.mat33(a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
-    a = r0 + r1 * c0 + r2 * c1
-    return wp.mat33(a[0], a[1], a[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2])
+    a = r0 + r2 * c0
+    b = r1 + r2 * c1
+    c = r2 * s
+    return wp.mat33(a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
 
 
 @wp.func
-def plane_sandwich(plane: int, a0: float, a1: float, sa: float, W: wp.mat33, b0: float, b1: float, sb: float):
-    """``Ma W Mb^T`` for a symmetric ``W`` (a plate's inverse mass in one plane), ``Ma``,
-    ``Mb`` Jacobian sides (:func:`plane_mul`) with lever terms ``a0, a1`` / ``b0, b1`` and row
-    masks ``sa`` / ``sb``: ``Ma (Mb W)^T``."""
-    return plane_mul(plane, a0, a1, sa, wp.transpose(plane_mul(plane, b0, b1, sb, W)))
+def plane_sandwich(a0: float, a1: float, sa: float, W: wp.mat33, b0: float, b1: float, sb: float):
+    """``Ma W Mb^T`` for a symmetric ``W`` (a plate's in-plane inverse mass), ``Ma``, ``Mb``
+    Jacobian sides (:func:`plane_mul`) with lever terms ``a0, a1`` / ``b0, b1`` and row masks
+    ``sa`` / ``sb``: ``Ma (Mb W)^T``."""
+    return plane_mul(a0, a1, sa, wp.transpose(plane_mul(b0, b1, sb, W)))
 
 
 @wp.func
-def plane_mul_t(plane: int, c0: float, c1: float, s: float, lam: wp.vec3) -> wp.vec3:
-    """``M^T lam`` (:func:`plane_mul`): a joint's multipliers as one plate's generalised
-    impulse in the plane's coordinates."""
-    if plane == PLANE_IN:
-        return wp.vec3(lam[0], lam[1], c0 * lam[0] + c1 * lam[1] + s * lam[2])
-    return wp.vec3(lam[0], c0 * lam[0] + lam[1], c1 * lam[0] + lam[2])
+def plane_mul_t(c0: float, c1: float, s: float, lam: wp.vec3) -> wp.vec3:
+    """``M^T lam`` (:func:`plane_mul`): a joint's in-plane multipliers as one plate's
+    generalised impulse in the plane's coordinates."""
+    return wp.vec3(lam[0], lam[1], c0 * lam[0] + c1 * lam[1] + s * lam[2])
 
 
 @wp.func
@@ -248,40 +246,83 @@ def joint_row_errors(m: FishModel, k: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3,
 
 
 @wp.func
-def row_blocks(m: FishModel, plane: int, k: int, n_rows: int, W: LoopMat, lever: LoopLever):
-    """Row ``k`` of one plane's system ``J W J^T`` (:func:`newton_step`): its diagonal block
+def row_blocks(m: FishModel, k: int, n_rows: int, W: LoopMat, lever: LoopLever):
+    """Row ``k`` of the in-plane system ``J W J^T`` (:func:`newton_step`): its diagonal block
     ``D[k] = Ma W_k Ma^T + Mb W_k+1 Mb^T`` (a masked row padded with a unit diagonal) and its
-    coupling to the next row ``B[k] = Jb[k] W_k+1 Ja[k+1]^T`` (zero for the plane's last row)."""
+    coupling to the next row ``B[k] = Jb[k] W_k+1 Ja[k+1]^T`` (zero for the last row)."""
     n_loop = m.loop_plate.shape[0]
-    sign = plane_sign(plane)
-    sk = row_mask(m, k, plane)
-    ck = lever[k] * sign
+    sk = row_mask(m, k)
+    ck = lever[k]
     W_next = W[(k + 1) % n_loop]
-    D = plane_sandwich(plane, ck[0], ck[1], sk, W[k], ck[0], ck[1], sk)
-    D = D + plane_sandwich(plane, ck[2], ck[3], sk, W_next, ck[2], ck[3], sk)
+    D = plane_sandwich(ck[0], ck[1], sk, W[k], ck[0], ck[1], sk)
+    D = D + plane_sandwich(ck[2], ck[3], sk, W_next, ck[2], ck[3], sk)
     D = D + wp.diag(wp.vec3(0.0, 0.0, 1.0 - sk))
     Bk = wp.mat33(0.0)
     if k + 1 < n_rows:
-        cn = lever[k + 1] * sign
-        Bk = -plane_sandwich(plane, ck[2], ck[3], sk, W_next, cn[0], cn[1], row_mask(m, k + 1, plane))
+        cn = lever[k + 1]
+        Bk = -plane_sandwich(ck[2], ck[3], sk, W_next, cn[0], cn[1], row_mask(m, k + 1))
     return D, Bk
 
 
 @wp.func
-def plate_impulse(m: FishModel, plane: int, k: int, n_rows: int, lever: LoopLever, lam: LoopVec) -> wp.vec3:
-    """``J^T lam`` on the plate at loop position ``k`` in one plane's coordinates: it is plate
+def plate_impulse(m: FishModel, k: int, n_rows: int, lever: LoopLever, lam: LoopVec) -> wp.vec3:
+    """``J^T lam`` on the plate at loop position ``k`` in the in-plane coordinates: it is plate
     ``a`` of joint ``k`` (``-Ma^T lam_k``) and plate ``b`` of joint ``k - 1`` (``Mb^T lam_k-1``)."""
     n_loop = m.loop_plate.shape[0]
-    sign = plane_sign(plane)
     p = wp.vec3(0.0)
     if k < n_rows:
-        ck = lever[k] * sign
-        p = -plane_mul_t(plane, ck[0], ck[1], row_mask(m, k, plane), lam[k])
+        ck = lever[k]
+        p = -plane_mul_t(ck[0], ck[1], row_mask(m, k), lam[k])
     kp = (k + n_loop - 1) % n_loop
     if kp < n_rows:
-        cp = lever[kp] * sign
-        p = p + plane_mul_t(plane, cp[2], cp[3], row_mask(m, kp, plane), lam[kp])
+        cp = lever[kp]
+        p = p + plane_mul_t(cp[2], cp[3], row_mask(m, kp), lam[kp])
     return p
+
+
+@wp.func
+def chain_step(c: wp.vec4, t: wp.vec3, err: wp.vec3) -> wp.vec3:
+    """Out of plane, across one joint (lever terms ``c``, :func:`joint_levers`; row errors
+    ``err``, :func:`joint_row_errors`): the correction ``d_b`` of its plate ``b`` (translation
+    along n, rotation about e1, e2) that closes the joint's linearised rows, ``Mb d_b - Ma d_a =
+    -err``, given plate ``a``'s ``d_a``. With ``Ma = I + e_0 u_a^T`` (``u_a = (0, -c0, -c1)``,
+    the out-of-plane levers) and ``Mb = I + e_0 u_b^T`` (``u_b = (0, -c2, -c3)``), ``Mb^-1 =
+    I - e_0 u_b^T`` and
+
+        d_b = d_a - err + e_0 ((u_a - u_b) . d_a + u_b . err):
+
+    the tilts carry over less the joint's tilt error, the translation along n picks up the
+    tilts' turn about the two levers. Applied to the particular part ``t`` of ``d_a = T_a d_0 +
+    t`` (:func:`newton_step`); the part along ``d_0`` only adds ``u_a - u_b`` to ``T``'s first
+    row (``solve_joints``)."""
+    return wp.vec3(
+        t[0] - err[0] + (c[2] - c[0]) * t[1] + (c[3] - c[1]) * t[2] - (c[2] * err[1] + c[3] * err[2]),
+        t[1] - err[1],
+        t[2] - err[2],
+    )
+
+
+@wp.func
+def chain_plate_mass(M: wp.vec4, tau: wp.vec2) -> wp.mat33:
+    """``T^T M T``: one plate's out-of-plane mass ``M`` (:func:`plate_plane_terms`) seen from
+    the first plate's correction, ``T = [[1, tau0, tau1], [0, 1, 0], [0, 0, 1]]``
+    (:func:`chain_step`)."""
+    mt0 = M[0] * tau[0]
+    mt1 = M[0] * tau[1]
+    a01 = mt0 * tau[1] + M[2]
+    return wp.mat33(
+        M[0], mt0, mt1,
+        mt0, mt0 * tau[0] + M[1], a01,
+        mt1, a01, mt1 * tau[1] + M[3],
+    )  # fmt: skip
+
+
+@wp.func
+def chain_plate_impulse(M: wp.vec4, tau: wp.vec2, t: wp.vec3) -> wp.vec3:
+    """``T^T M t`` (:func:`chain_plate_mass`): one plate's part ``t`` of its out-of-plane
+    correction, weighted by its mass and seen from the first plate's correction."""
+    u = M[0] * t[0]
+    return wp.vec3(u, tau[0] * u + M[1] * t[1] + M[2] * t[2], tau[1] * u + M[2] * t[1] + M[3] * t[2])
 
 
 @wp.func
@@ -296,64 +337,67 @@ def newton_step(
     v: PlateVec,
     w: PlateVec,
     W_in: LoopMat,
-    W_out: LoopMat,
     lever: LoopLever,
+    M_out: LoopVec4,
+    tau: LoopVec2,
+    A_out_inv: wp.mat33,
     Dinv_in: LoopMat,
     B_in: LoopMat,
     F: LoopMat,
     lam_in: LoopVec,
-    Dinv_out: LoopMat,
-    B_out: LoopMat,
-    lam_out: LoopVec,
+    t_out: LoopVec,
 ):
-    """One Newton step of the joint rows of both planes over the whole loop: solve
-    ``(J W J^T) lam = -C`` in each plane from the same poses and move every plate by the sum of
-    the two planes' ``W J^T lam`` (poses; velocities by that / dt). ``W_in[k]``, ``W_out[k]``
-    are the inverse masses of the plate at loop position ``k`` in each plane, ``lever[k]``
-    joint ``k``'s in-plane lever terms (:func:`joint_levers`; out of plane they are negated);
-    the rest is work space (one fish's, reused every step).
+    """One Newton step of the joint rows of both planes over the whole loop, from the same
+    poses, every plate moved by the sum of the two planes' corrections (poses; velocities by
+    that / dt). ``W_in[k]``, ``M_out[k]``: the in-plane inverse mass and the out-of-plane mass
+    of the plate at loop position ``k`` (:func:`plate_plane_terms`); ``lever[k]``: joint
+    ``k``'s lever terms (:func:`joint_levers`); ``tau[k]``, ``A_out_inv``: the out-of-plane
+    chain's map from the first plate's correction and its mass seen from there, inverted
+    (:func:`solve_joints`); the rest is work space (one fish's, reused every step).
 
-    Joint ``k``'s Jacobian is ``Ja = -Ma`` on plate ``a`` (loop position ``k``) and ``Jb = Mb``
-    on plate ``b`` (``k + 1``) (:func:`plane_mul`). ``J W J^T`` is block tridiagonal in each
-    plane (:func:`row_blocks`); a loop's in-plane rows also couple its last joint to its first
-    (``A[last, 0]``), a cyclic system. Out of plane a loop's closing joint is left out, so both
-    planes eliminate the same ``mc`` rows down the chain (``mc`` = the joints less one for a
-    loop, the joints for a chain), assembled block by block as the elimination runs, storing
-    only what the back substitution needs: ``Dinv`` (the eliminated diagonal block, inverted),
-    ``B``, ``lam`` (the eliminated right-hand side, then the multiplier) and, in-plane for a
-    loop, ``F[i]`` (row ``i``'s coupling to the last block, which is eliminated as a border:
-    its Schur complement ``S`` is solved last).
+    In-plane: ``(J W J^T) lam = -C``, every plate moved by ``W J^T lam``. Joint ``k``'s Jacobian
+    is ``Ja = -Ma`` on plate ``a`` (loop position ``k``) and ``Jb = Mb`` on plate ``b`` (``k +
+    1``) (:func:`plane_mul`). ``J W J^T`` is block tridiagonal (:func:`row_blocks`); a loop's
+    rows also couple its last joint to its first (``A[last, 0]``), a cyclic system. The first
+    ``mc`` rows (the joints less one for a loop, the joints for a chain) are eliminated down the
+    chain, assembled block by block as the elimination runs, storing only what the back
+    substitution needs: ``Dinv`` (the eliminated diagonal block, inverted), ``B``, ``lam`` (the
+    eliminated right-hand side, then the multiplier) and, for a loop, ``F[i]`` (row ``i``'s
+    coupling to the last block, which is eliminated as a border: its Schur complement ``S`` is
+    solved last).
 
-    The two planes are eliminated side by side, row ``i`` of one beside row ``i`` of the other:
-    each row waits on the previous row's inverse, and two independent chains let the processor
-    overlap them. Taking both planes from the same poses (rather than the out-of-plane step
-    from the poses the in-plane step left) changes the step only through the planes' coupling,
-    which is zero for plates whose inertia has n as a principal axis (:mod:`.joints`)."""
+    Out of plane (the same ``mc`` joints, a chain; a loop's closing joint is redundant): every
+    correction that closes the chain's linearised rows is ``d_k = T_k d_0 + t_k``, ``t_k`` the
+    particular one with ``t_0 = 0`` (:func:`chain_step`, in the same pass as the elimination).
+    The mass-weighted smallest, ``min sum_k d_k^T M_k d_k``, has ``d_0 = -(sum_k T_k^T M_k
+    T_k)^-1 sum_k T_k^T M_k t_k``: the same correction as ``W J^T lam`` of the chain's ``(J W
+    J^T) lam = -C`` (``M_k = W_k^-1``), without its elimination."""
     n_loop = m.loop_plate.shape[0]
     n_joints = m.loop_joint_type.shape[0]
     rows_in = n_joints
-    rows_out = n_joints
     cyclic = 0
     if n_joints == n_loop:  # a loop: cyclic in-plane, its closing joint left out of plane
         cyclic = 1
-        rows_out = n_loop - 1
     mc = rows_in - cyclic
     last = rows_in - 1
     S = wp.mat33(0.0)
     s = wp.vec3(0.0)
     B_last = wp.mat33(0.0)
     if cyclic != 0:  # the border: the last joint, from position `last` to position 0
-        S, _B = row_blocks(m, PLANE_IN, last, rows_in, W_in, lever)  # its diagonal block (no next row)
-        sl = row_mask(m, last, PLANE_IN)
+        S, _B = row_blocks(m, last, rows_in, W_in, lever)  # its diagonal block (no next row)
+        sl = row_mask(m, last)
         cl = lever[last]
         c0 = lever[0]
         err_last_in, _err_last_out = joint_row_errors(m, last, n, e1, e2, x, q)
         s = -err_last_in
-        B_last = -plane_sandwich(PLANE_IN, cl[2], cl[3], sl, W_in[0], c0[0], c0[1], row_mask(m, 0, PLANE_IN))
+        B_last = -plane_sandwich(cl[2], cl[3], sl, W_in[0], c0[0], c0[1], row_mask(m, 0))
+    t = wp.vec3(0.0)  # the out-of-plane particular correction, plate 0's
+    t_out[0] = t
+    b_out = wp.vec3(0.0)  # sum_k T_k^T M_k t_k
     for i in range(mc):
         err_in, err_out = joint_row_errors(m, i, n, e1, e2, x, q)
         # in-plane row i
-        Di, Bi = row_blocks(m, PLANE_IN, i, rows_in, W_in, lever)
+        Di, Bi = row_blocks(m, i, rows_in, W_in, lever)
         bi = -err_in
         Fi = wp.mat33(0.0)
         if cyclic != 0:
@@ -361,53 +405,46 @@ def newton_step(
                 Fi = wp.transpose(B_last)
             if i == mc - 1:
                 Fi = Fi + Bi  # row mc-1's coupling to the last block
-        # out-of-plane row i
-        Do, Bo = row_blocks(m, PLANE_OUT, i, rows_out, W_out, lever)
-        bo = -err_out
         if i > 0:
             G = wp.transpose(B_in[i - 1]) @ Dinv_in[i - 1]
             Di = sym_minus_product(Di, G, B_in[i - 1])
             bi = bi - G @ lam_in[i - 1]
             if cyclic != 0:
                 Fi = Fi - G @ F[i - 1]
-            Go = wp.transpose(B_out[i - 1]) @ Dinv_out[i - 1]
-            Do = sym_minus_product(Do, Go, B_out[i - 1])
-            bo = bo - Go @ lam_out[i - 1]
         Dinv_in[i] = sym_inverse(Di)
         lam_in[i] = bi
         B_in[i] = Bi
-        Dinv_out[i] = sym_inverse(Do)
-        lam_out[i] = bo
-        B_out[i] = Bo
         if cyclic != 0:
             F[i] = Fi
             H = wp.transpose(Fi) @ Dinv_in[i]
             S = sym_minus_product(S, H, Fi)
             s = s - H @ bi
+        # out of plane: plate i + 1's particular correction, across joint i
+        t = chain_step(lever[i], t, err_out)
+        t_out[i + 1] = t
+        b_out = b_out + chain_plate_impulse(M_out[i + 1], tau[i + 1], t)
     lam_last = wp.vec3(0.0)
     if cyclic != 0:
         lam_last = sym_inverse(S) @ s
         lam_in[last] = lam_last
     nxt_in = wp.vec3(0.0)
-    nxt_out = wp.vec3(0.0)
     for r in range(mc):
         i = mc - 1 - r
         bi = lam_in[i]
-        bo = lam_out[i]
         if i < mc - 1:
             bi = bi - B_in[i] @ nxt_in
-            bo = bo - B_out[i] @ nxt_out
         if cyclic != 0:
             bi = bi - F[i] @ lam_last
         nxt_in = Dinv_in[i] @ bi
-        nxt_out = Dinv_out[i] @ bo
         lam_in[i] = nxt_in
-        lam_out[i] = nxt_out
-    # every plate moves by the two planes' W J^T lam, in-plane (e1, e2; about n) and out of
+    d0 = -(A_out_inv @ b_out)  # the first plate's out-of-plane correction
+    # every plate moves by the two planes' corrections, in-plane (e1, e2; about n) and out of
     # plane (along n; about e1, e2)
     for k in range(n_loop):
-        d_in = W_in[k] @ plate_impulse(m, PLANE_IN, k, rows_in, lever, lam_in)
-        d_out = W_out[k] @ plate_impulse(m, PLANE_OUT, k, rows_out, lever, lam_out)
+        d_in = W_in[k] @ plate_impulse(m, k, rows_in, lever, lam_in)
+        tk = tau[k]
+        t = t_out[k]
+        d_out = wp.vec3(d0[0] + tk[0] * d0[1] + tk[1] * d0[2] + t[0], d0[1] + t[1], d0[2] + t[2])
         dx = e1 * d_in[0] + e2 * d_in[1] + n * d_out[0]
         dth = n * d_in[2] + e1 * d_out[1] + e2 * d_out[2]
         i = m.loop_plate[k]
@@ -428,23 +465,23 @@ def solve_joints(
     w: PlateVec,
     q0: PlateQuat,
     W_in: LoopMat,
-    W_out: LoopMat,
     lever: LoopLever,
+    M_out: LoopVec4,
+    tau: LoopVec2,
     Dinv_in: LoopMat,
     B_in: LoopMat,
     F: LoopMat,
     lam_in: LoopVec,
-    Dinv_out: LoopMat,
-    B_out: LoopMat,
-    lam_out: LoopVec,
+    t_out: LoopVec,
 ):
     """``iterations`` Newton steps (:func:`newton_step`, both planes at once) that bring the
     predicted poses ``x, q`` of one fish onto its joints, correcting ``v, w`` by the
-    displacement / dt; ``q0`` the orientations at the substep's start. The plane basis, the
-    plates' inverse masses in it and the joints' lever terms (the Jacobians,
-    :func:`joint_levers`) are taken once, at ``q0``, into the work space ``W_in``, ``W_out``,
-    ``lever``; the rest is the elimination's. The orientations are renormalised after the
-    steps."""
+    displacement / dt; ``q0`` the orientations at the substep's start. What depends on ``q0``
+    alone is taken once, into the work space: the plane basis, the plates' masses in it
+    (``W_in``, ``M_out``), the joints' lever terms (the Jacobians, :func:`joint_levers`) and,
+    out of plane, the chain's map from the first plate's correction (``tau[k]``, the first row
+    of ``T_k``, :func:`chain_step`) and ``sum_k T_k^T M_k T_k``, inverted. The rest is the
+    elimination's. The orientations are renormalised after the steps."""
     inv_dt = 1.0 / dt
     if m.loop_joint_type.shape[0] == 0:
         return
@@ -456,11 +493,13 @@ def solve_joints(
     first_e2 = wp.vec3(0.0)
     prev_e1 = wp.vec3(0.0)
     prev_e2 = wp.vec3(0.0)
+    tk = wp.vec2(0.0)
+    A = wp.mat33(0.0)  # sum_k T_k^T M_k T_k
     for k in range(n_loop):
         i = m.loop_plate[k]
-        wi, wo, e1_l, e2_l = plate_plane_terms(q0[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], n, e1, e2)
+        wi, mo, e1_l, e2_l = plate_plane_terms(q0[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], n, e1, e2)
         W_in[k] = wi
-        W_out[k] = wo
+        M_out[k] = mo
         if k == 0:
             first_e1 = e1_l
             first_e2 = e2_l
@@ -468,15 +507,19 @@ def solve_joints(
             la = joint_levers(m.loop_anchor_a[k - 1], prev_e1, prev_e2)
             lb = joint_levers(m.loop_anchor_b[k - 1], e1_l, e2_l)
             lever[k - 1] = wp.vec4(la[0], la[1], lb[0], lb[1])
+            tk = tk + wp.vec2(lb[0] - la[0], lb[1] - la[1])  # T's first row grows by u_a - u_b
+        tau[k] = tk
+        A = A + chain_plate_mass(mo, tk)
         prev_e1 = e1_l
         prev_e2 = e2_l
     if m.loop_joint_type.shape[0] == n_loop:  # a loop: its closing joint, from the last plate to the first
         la = joint_levers(m.loop_anchor_a[n_loop - 1], prev_e1, prev_e2)
         lb = joint_levers(m.loop_anchor_b[n_loop - 1], first_e1, first_e2)
         lever[n_loop - 1] = wp.vec4(la[0], la[1], lb[0], lb[1])
+    A_out_inv = sym_inverse(A)
     for _it in range(iterations):
         newton_step(
-            m, inv_dt, n, e1, e2, x, q, v, w, W_in, W_out, lever, Dinv_in, B_in, F, lam_in, Dinv_out, B_out, lam_out
+            m, inv_dt, n, e1, e2, x, q, v, w, W_in, lever, M_out, tau, A_out_inv, Dinv_in, B_in, F, lam_in, t_out
         )
     for i in range(m.plate_inv_inertia.shape[0]):
         q[i] = wp.normalize(q[i])

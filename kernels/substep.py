@@ -74,15 +74,14 @@ def simulate_fish(
     q0 = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.quat)  # orientations at the substep's start
     # work space of the joint solve (kernels/joints.py), one per fish for the whole launch
     W_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
-    W_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     lever = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec4)
+    M_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec4)
+    tau = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec2)
     Dinv_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     B_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     F = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     lam_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
-    Dinv_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
-    B_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
-    lam_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
+    t_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     v = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     w = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     force = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
@@ -119,9 +118,7 @@ def simulate_fish(
             q[i] = qi
             v[i] = vi
             w[i] = wi
-        solve_joints(
-            m, iterations, dt, x, q, v, w, q0, W_in, W_out, lever, Dinv_in, B_in, F, lam_in, Dinv_out, B_out, lam_out
-        )
+        solve_joints(m, iterations, dt, x, q, v, w, q0, W_in, lever, M_out, tau, Dinv_in, B_in, F, lam_in, t_out)
         # the fish's own frame follows it: once its first plate is RECENTRE from the origin,
         # the origin (float64) moves there and the positions with it. Decided on the relative
         # state alone, at a substep, so no result depends on where the fish is or on how the

@@ -252,8 +252,9 @@ def _dense_newton_step(model, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray,
 
 
 def test_one_newton_step_matches_a_dense_reference(device, make_scene):
-    """The kernel's joint solve (block systems, Jacobian products written out for their
-    sparsity, the cyclic border) against the same Newton step built as dense float64 matrices
+    """The kernel's joint solve (the in-plane block system with its Jacobian products written
+    out for their sparsity and its cyclic border; the out-of-plane chain reduced to the first
+    plate's correction) against the same Newton step built as dense float64 matrices
     from the documented formulas: the paper's fish, every plate displaced ~0.1 mm and turned
     ~1 mrad off its rest pose, no water, gravity or velocity, and a substep so short (1 ns) that
     the loads move nothing (dt^2 F / m < 1e-14 m) and the substep is the solve alone. The poses
