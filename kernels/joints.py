@@ -193,6 +193,13 @@ def plane_mul_t(c0: float, c1: float, s: float, lam: wp.vec3) -> wp.vec3:
 
 
 @wp.func
+def plane_inv_mass_mul(W: wp.mat33, p: wp.vec3) -> wp.vec3:
+    """``W p`` for an in-plane inverse mass ``W = [[a, b, 0], [b, c, 0], [0, 0, d]]``
+    (:func:`plate_plane_terms`): 7 FLOPs of the general product's 15."""
+    return wp.vec3(W[0, 0] * p[0] + W[0, 1] * p[1], W[1, 0] * p[0] + W[1, 1] * p[1], W[2, 2] * p[2])
+
+
+@wp.func
 def sym_minus_product(D: wp.mat33, G: wp.mat33, B: wp.mat33) -> wp.mat33:
     """``D - G B`` for a symmetric ``D`` where ``G B`` is symmetric too (a Schur complement,
     ``G = B^T D_prev^-1``): the upper triangle, mirrored (18 multiplications, not 27)."""
@@ -441,7 +448,7 @@ def newton_step(
     # every plate moves by the two planes' corrections, in-plane (e1, e2; about n) and out of
     # plane (along n; about e1, e2)
     for k in range(n_loop):
-        d_in = W_in[k] @ plate_impulse(m, k, rows_in, lever, lam_in)
+        d_in = plane_inv_mass_mul(W_in[k], plate_impulse(m, k, rows_in, lever, lam_in))
         tk = tau[k]
         t = t_out[k]
         d_out = wp.vec3(d0[0] + tk[0] * d0[1] + tk[1] * d0[2] + t[0], d0[1] + t[1], d0[2] + t[2])

@@ -12,10 +12,19 @@ wp.set_module_options({"enable_backward": False})
 
 
 @wp.func
+def vector_times_quat(u: wp.vec3, q: wp.quat) -> wp.quat:
+    """The quaternion product ``[u, 0] q`` of a pure vector ``u`` and ``q``: ``(q_w u + u x
+    q_v, -u . q_v)``, 20 FLOPs where the general product with the literal 0 costs 28 (a product
+    with a literal 0 is not folded away; ``benchmarks/flops_cpu.py``)."""
+    qv = wp.vec3(q[0], q[1], q[2])
+    r = u * q[3] + wp.cross(u, qv)
+    return wp.quat(r[0], r[1], r[2], -wp.dot(u, qv))
+
+
+@wp.func
 def integrate_rotation(q: wp.quat, omega: wp.vec3, dt: float) -> wp.quat:
     """q + dt/2 [omega, 0] q, renormalised (world-frame omega, rad/s)."""
-    dq = wp.quat(omega[0], omega[1], omega[2], 0.0) * q
-    return wp.normalize(q + dq * (0.5 * dt))
+    return wp.normalize(q + vector_times_quat(omega, q) * (0.5 * dt))
 
 
 TURN_RENORMALISE = wp.constant(1.0e-6)
@@ -33,8 +42,7 @@ def turn_by_impulse(q: wp.quat, dphi: wp.vec3) -> wp.quat:
     after its Newton steps, instead of after each turn (the square root and division of each
     were ~8 % of a CPU substep with the earlier Gauss-Seidel passes, ``benchmarks/NOTES.md``). A large correction
     (a scene that starts far from closed joints) still renormalises at once."""
-    dq = wp.quat(dphi[0], dphi[1], dphi[2], 0.0) * q
-    qn = q + dq * 0.5
+    qn = q + vector_times_quat(dphi, q) * 0.5
     if wp.dot(dphi, dphi) > TURN_RENORMALISE:
         qn = wp.normalize(qn)
     return qn
