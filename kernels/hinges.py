@@ -21,6 +21,7 @@ def hinge_angle(q_parent: wp.quat, q_child: wp.quat, rel_rest: wp.quat, axis_chi
 def hinge_torque(
     q_parent: wp.quat,
     q_child: wp.quat,
+    r_child: wp.mat33,
     w_parent: wp.vec3,
     w_child: wp.vec3,
     rel_rest: wp.quat,
@@ -28,8 +29,9 @@ def hinge_torque(
     stiffness: float,
     damping: float,
 ) -> wp.vec3:
-    """Torque (N m, world) on the child; the parent receives its negative."""
-    axis = wp.quat_rotate(q_child, axis_child)
+    """Torque (N m, world) on the child (``r_child`` the rotation matrix of ``q_child``); the
+    parent receives its negative."""
+    axis = r_child @ axis_child
     theta = hinge_angle(q_parent, q_child, rel_rest, axis_child)
     rate = wp.dot(w_child - w_parent, axis)
     return axis * (-(stiffness * theta + damping * rate))

@@ -19,7 +19,7 @@ from .fish_model import JOINT_HINGE, FishModel
 from .hinges import hinge_torque
 from .hydrodynamics import buoyancy_force, implicit_plate_drag
 from .muscles import muscle_force
-from .rigid import integrate_rotation, rotation_matrix, world_inv_mass_mul
+from .rigid import integrate_rotation, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
 
@@ -34,13 +34,14 @@ MUSCLE_CAPACITY = 16
 # ``wp.fixedarray`` parameter would be a by-value copy of the whole storage at every call.
 PlateVec = wp.array(dtype=wp.vec3)
 PlateQuat = wp.array(dtype=wp.quat)
+PlateMat = wp.array(dtype=wp.mat33)
 MuscleScalar = wp.array(dtype=float)
 
 
 @wp.func
-def plate_weight(m: FishModel, i: int, qi: wp.quat):
-    """Gravity and buoyancy on plate ``i`` at orientation ``qi``: force (N) and torque about
-    the centre of mass (N m), world frame."""
+def plate_weight(m: FishModel, i: int, ri: wp.mat33):
+    """Gravity and buoyancy on plate ``i`` at orientation ``ri`` (its rotation matrix): force
+    (N) and torque about the centre of mass (N m), world frame."""
     fi = m.gravity * m.plate_mass[i]
     ti = wp.vec3(0.0)
     if m.water_enabled != 0:
@@ -48,7 +49,7 @@ def plate_weight(m: FishModel, i: int, qi: wp.quat):
         fi += fb
         cob = m.plate_cob[i]
         if cob[0] != 0.0 or cob[1] != 0.0 or cob[2] != 0.0:  # at the centre of mass (uniform plates): no torque
-            ti += wp.cross(wp.quat_rotate(qi, cob), fb)
+            ti += wp.cross(ri @ cob, fb)
     return fi, ti
 
 
@@ -58,19 +59,20 @@ def muscle_load(
     mu: int,
     rest_length: float,
     xa: wp.vec3,
-    qa: wp.quat,
+    ra_mat: wp.mat33,
     va: wp.vec3,
     wa: wp.vec3,
     xb: wp.vec3,
-    qb: wp.quat,
+    rb_mat: wp.mat33,
     vb: wp.vec3,
     wb: wp.vec3,
 ):
-    """Muscle ``mu`` between its plates ``a`` and ``b`` (poses and velocities given): the
+    """Muscle ``mu`` between its plates ``a`` and ``b`` (positions, rotation matrices and
+    velocities given): the
     force ``fa`` (N, world) on its anchor on ``a`` (``b``'s is ``-fa``) and the two world
     levers ``ra``, ``rb`` (m) from the plates' centres of mass to the anchors."""
-    ra = wp.quat_rotate(qa, m.muscle_anchor_a[mu])
-    rb = wp.quat_rotate(qb, m.muscle_anchor_b[mu])
+    ra = ra_mat @ m.muscle_anchor_a[mu]
+    rb = rb_mat @ m.muscle_anchor_b[mu]
     fa = muscle_force(
         xa + ra,
         va + wp.cross(wa, ra),
@@ -89,23 +91,25 @@ def accumulate_loads(
     rest_length: MuscleScalar,
     x: PlateVec,
     q: PlateQuat,
+    rot: PlateMat,
     v: PlateVec,
     w: PlateVec,
     force: PlateVec,
     torque: PlateVec,
 ):
-    """Force (N) and torque about the centre of mass (N m), world frame, on every plate.
+    """Force (N) and torque about the centre of mass (N m), world frame, on every plate, at the
+    poses ``x``, ``q`` (``rot``: the rotation matrices of ``q``, :func:`.rigid.rotation_matrix`).
 
     Each plate's sum runs in a fixed order (its weight, then the muscles, then the hinges, each
     in index order)."""
     for i in range(m.plate_mass.shape[0]):
-        fi, ti = plate_weight(m, i, q[i])
+        fi, ti = plate_weight(m, i, rot[i])
         force[i] = fi
         torque[i] = ti
     for mu in range(m.muscle_plate_a.shape[0]):
         a = m.muscle_plate_a[mu]
         b = m.muscle_plate_b[mu]
-        fa, ra, rb = muscle_load(m, mu, rest_length[mu], x[a], q[a], v[a], w[a], x[b], q[b], v[b], w[b])
+        fa, ra, rb = muscle_load(m, mu, rest_length[mu], x[a], rot[a], v[a], w[a], x[b], rot[b], v[b], w[b])
         force[a] = force[a] + fa
         torque[a] = torque[a] + wp.cross(ra, fa)
         force[b] = force[b] - fa
@@ -116,7 +120,15 @@ def accumulate_loads(
             chi = m.joint_child[j]
             rest_j = m.joint_rel_rest[j]
             tau = hinge_torque(
-                q[par], q[chi], w[par], w[chi], rest_j, m.joint_axis_child[j], m.joint_stiffness[j], m.joint_damping[j]
+                q[par],
+                q[chi],
+                rot[chi],
+                w[par],
+                w[chi],
+                rest_j,
+                m.joint_axis_child[j],
+                m.joint_stiffness[j],
+                m.joint_damping[j],
             )
             torque[chi] = torque[chi] + tau
             torque[par] = torque[par] - tau
@@ -131,10 +143,12 @@ def predict_plate(
     torque: wp.vec3,
     xi: wp.vec3,
     qi: wp.quat,
+    r: wp.mat33,
     vi: wp.vec3,
     wi: wp.vec3,
 ):
-    """Velocity update of plate ``i`` (pose ``xi, qi``, velocities ``vi, wi``) under ``force``
+    """Velocity update of plate ``i`` (pose ``xi, qi``, ``r`` the rotation matrix of ``qi``,
+    velocities ``vi, wi``) under ``force``
     / ``torque`` and the water, then its predicted pose; returns the new ``x, q, v, w``.
 
     ``m.plate_inv_mass`` / ``m.plate_inertia`` / ``m.plate_inv_inertia`` are the body's (added
@@ -143,7 +157,6 @@ def predict_plate(
     """
     inv_m = m.plate_inv_mass[i]
     inv_I = m.plate_inv_inertia[i]
-    r = rotation_matrix(qi)  # five rotations by qi below: cheaper as one matrix
     rt = wp.transpose(r)
     vn = vi + world_inv_mass_mul(r, inv_m * dt, force)
     wl = rt @ wi

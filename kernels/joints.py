@@ -44,7 +44,7 @@ Each step is O(plates) with no iteration inside it.
 import warp as wp
 
 from .fish_model import JOINT_FIXED, FishModel
-from .integrate import PlateQuat, PlateVec
+from .integrate import PlateMat, PlateQuat, PlateVec
 from .rigid import rotation_matrix, turn_by_impulse
 
 wp.set_module_options({"enable_backward": False})
@@ -58,12 +58,22 @@ LoopVec4 = wp.array(dtype=wp.vec4)
 
 
 @wp.func
-def rotation_error(qa: wp.quat, qb: wp.quat, joint_type: int, rel_rest: wp.quat, axis_a: wp.vec3, axis_b: wp.vec3):
+def rotation_error(
+    qa: wp.quat,
+    qb: wp.quat,
+    ra: wp.mat33,
+    rb: wp.mat33,
+    joint_type: int,
+    rel_rest: wp.quat,
+    axis_a: wp.vec3,
+    axis_b: wp.vec3,
+):
     """World rotation vector (rad) by which plate ``b`` is off its constrained orientation
-    relative to plate ``a``: for a hinge, ``n_a x n_b`` (the axes' misalignment; its component
-    along the axis is zero); for a fixed joint, the rotation from ``q_a rel_rest`` to ``q_b``."""
+    relative to plate ``a`` (orientations ``qa``, ``qb``; ``ra``, ``rb`` their rotation
+    matrices): for a hinge, ``n_a x n_b`` (the axes' misalignment; its component along the axis
+    is zero); for a fixed joint, the rotation from ``q_a rel_rest`` to ``q_b``."""
     if joint_type != JOINT_FIXED:
-        return wp.cross(wp.quat_rotate(qa, axis_a), wp.quat_rotate(qb, axis_b))
+        return wp.cross(ra @ axis_a, rb @ axis_b)
     qe = qb * wp.quat_inverse(qa * rel_rest)
     dphi = wp.vec3(qe[0], qe[1], qe[2]) * 2.0
     if qe[3] < 0.0:
@@ -72,23 +82,23 @@ def rotation_error(qa: wp.quat, qb: wp.quat, joint_type: int, rel_rest: wp.quat,
 
 
 @wp.func
-def plane_basis(m: FishModel, q: PlateQuat):
+def plane_basis(m: FishModel, rot: PlateMat):
     """The loop's hinge axis ``n`` (world, the plates' axes averaged) and two unit vectors
     ``e1``, ``e2`` spanning the plane across it (``e1`` along the first loop plate's
     ``m.loop_reference``, the axis of its frame least aligned with ``n``: its length for the
-    paper's fish)."""
+    paper's fish), from the plates' rotation matrices ``rot``."""
     s = wp.vec3(0.0)
     for i in range(m.plate_axis.shape[0]):
-        s += wp.quat_rotate(q[i], m.plate_axis[i])
+        s += rot[i] @ m.plate_axis[i]
     n = wp.normalize(s)
-    x0 = wp.quat_rotate(q[m.loop_plate[0]], m.loop_reference)
+    x0 = rot[m.loop_plate[0]] @ m.loop_reference
     e1 = wp.normalize(x0 - n * wp.dot(x0, n))
     return n, e1, wp.cross(n, e1)
 
 
 @wp.func
-def plate_plane_terms(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e1: wp.vec3, e2: wp.vec3):
-    """What the solve needs of one plate (orientation ``q``; ``inv_m`` its inverse mass along
+def plate_plane_terms(r: wp.mat33, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e1: wp.vec3, e2: wp.vec3):
+    """What the solve needs of one plate (rotation matrix ``r``; ``inv_m`` its inverse mass along
     the plate axes, ``inv_I`` its inverse inertia in the plate frame), taken in the plate's own
     frame, where its mass is constant: the plane basis there, ``n_l, e1_l, e2_l = R^T (n, e1,
     e2)``, gives
@@ -106,7 +116,7 @@ def plate_plane_terms(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e
     axis) are left to the Newton steps. One rotation matrix and three products in place of the
     world inverse inertia ``R I^-1 R^T`` and a rotation per lever; one division for both
     inverses of ``M_out`` (``benchmarks/flops_cpu.py``)."""
-    rt = wp.transpose(rotation_matrix(q))
+    rt = wp.transpose(r)
     n_l = rt @ n
     e1_l = rt @ e1
     e2_l = rt @ e2
@@ -125,9 +135,9 @@ def plate_plane_terms(q: wp.quat, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e
     w12 = wp.dot(e2_l, i1)
     w22 = wp.dot(e2_l, inv_I @ e2_l)
     det = w11 * w22 - w12 * w12
-    r = 1.0 / (wn * det)
-    rn = wn * r
-    M_out = wp.vec4(det * r, w22 * rn, -w12 * rn, w11 * rn)
+    rinv = 1.0 / (wn * det)
+    rn = wn * rinv
+    M_out = wp.vec4(det * rinv, w22 * rn, -w12 * rn, w11 * rn)
     return W_in, M_out, e1_l, e2_l
 
 
@@ -141,8 +151,8 @@ def joint_levers(anchor: wp.vec3, e1_l: wp.vec3, e2_l: wp.vec3) -> wp.vec2:
     product. Out of plane they are ``(r x n).e1, ...``, the same terms negated
     (:func:`chain_step`).
 
-    A loop joint ``k``'s Jacobians (:func:`plane_mul`, :func:`chain_step`) take ``lever[k] =
-    (plate a's two, plate b's two)``, at the orientations ``q0`` of the substep's start, not at
+    A loop joint ``k``'s Jacobians (:func:`plane_sandwich`, :func:`chain_step`) take ``lever[k] =
+    (plate a's two, plate b's two)``, at the orientations of the substep's start, not at
     the predicted ones: the corrections then act along the constraint gradients of the start of
     the step, as in SHAKE (Ryckaert et al. 1977), which keeps the scheme free of the energy loss
     of a projection along the end-of-step gradients (37 % of an undamped fish's energy in 1 s at
@@ -161,33 +171,32 @@ def row_mask(m: FishModel, k: int) -> float:
 
 
 @wp.func
-def plane_mul(c0: float, c1: float, s: float, A: wp.mat33) -> wp.mat33:
-    """``M A`` for one plate's side ``M`` of a loop joint's in-plane Jacobian (``Ja = -M`` with
-    plate ``a``'s lever terms ``c0, c1`` = ``c[0], c[1]``, ``Jb = M`` with plate ``b``'s,
-    ``c[2], c[3]``; :func:`joint_levers`), applied as row operations: ``M = [[1, 0, c0], [0, 1,
-    c1], [0, 0, s]]``, the anchor gap along e1 and e2 (translation plus the lever's turn about
-    n) and, with the row mask ``s`` = 1 (:func:`row_mask`), a fixed joint's rotation error about
-    n. Written out because a general 3 x 3 product costs 27 multiplications where this costs 9."""
-    r0 = wp.vec3(A[0, 0], A[0, 1], A[0, 2])
-    r1 = wp.vec3(A[1, 0], A[1, 1], A[1, 2])
-    r2 = wp.vec3(A[2, 0], A[2, 1], A[2, 2])
-    a = r0 + r2 * c0
-    b = r1 + r2 * c1
-    c = r2 * s
-    return wp.mat33(a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
-
-
-@wp.func
 def plane_sandwich(a0: float, a1: float, sa: float, W: wp.mat33, b0: float, b1: float, sb: float):
-    """``Ma W Mb^T`` for a symmetric ``W`` (a plate's in-plane inverse mass), ``Ma``, ``Mb``
-    Jacobian sides (:func:`plane_mul`) with lever terms ``a0, a1`` / ``b0, b1`` and row masks
-    ``sa`` / ``sb``: ``Ma (Mb W)^T``."""
-    return plane_mul(a0, a1, sa, wp.transpose(plane_mul(b0, b1, sb, W)))
+    """``Ma W Mb^T`` for two sides of loop joints' in-plane Jacobians and one plate's in-plane
+    inverse mass ``W = [[w00, w01, 0], [w01, w11, 0], [0, 0, d]]`` (:func:`plate_plane_terms`).
+
+    A joint's in-plane Jacobian is ``Ja = -M`` on its plate ``a`` (lever terms ``c[0], c[1]``,
+    :func:`joint_levers`) and ``Jb = M`` on its plate ``b`` (``c[2], c[3]``), ``M = [[1, 0,
+    c0], [0, 1, c1], [0, 0, s]]``: the anchor gap along e1 and e2 (translation plus the lever's
+    turn about n) and, with the row mask ``s`` = 1 (:func:`row_mask`), a fixed joint's rotation
+    error about n. Here ``Ma`` has lever terms ``a0, a1`` and mask ``sa``, ``Mb`` ``b0, b1`` and
+    ``sb``: with ``u = d (a0, a1, sa)``, ``Ma W Mb^T = [[w00 + u0 b0, w01 + u0 b1, u0 sb], [w01
+    + u1 b0, w11 + u1 b1, u1 sb], [u2 b0, u2 b1, u2 sb]]``, 16 FLOPs (as two row operations on a
+    general ``W``, 30)."""
+    d = W[2, 2]
+    u0 = a0 * d
+    u1 = a1 * d
+    u2 = sa * d
+    return wp.mat33(
+        W[0, 0] + u0 * b0, W[0, 1] + u0 * b1, u0 * sb,
+        W[1, 0] + u1 * b0, W[1, 1] + u1 * b1, u1 * sb,
+        u2 * b0, u2 * b1, u2 * sb,
+    )  # fmt: skip
 
 
 @wp.func
 def plane_mul_t(c0: float, c1: float, s: float, lam: wp.vec3) -> wp.vec3:
-    """``M^T lam`` (:func:`plane_mul`): a joint's in-plane multipliers as one plate's
+    """``M^T lam`` (:func:`plane_sandwich`): a joint's in-plane multipliers as one plate's
     generalised impulse in the plane's coordinates."""
     return wp.vec3(lam[0], lam[1], c0 * lam[0] + c1 * lam[1] + s * lam[2])
 
@@ -236,16 +245,117 @@ def sym_inverse(A: wp.mat33) -> wp.mat33:
 
 
 @wp.func
-def joint_row_errors(m: FishModel, k: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, x: PlateVec, q: PlateQuat):
+def row_full(m: FishModel, k: int) -> int:
+    """1 if in-plane row block ``k`` has all three rows (a fixed joint), 0 if only two (a hinge:
+    its third row is padding, a unit diagonal and zero couplings; :func:`row_blocks`)."""
+    if m.loop_joint_type[k] == JOINT_FIXED:
+        return 1
+    return 0
+
+
+@wp.func
+def mul_rows(A: wp.mat33, B: wp.mat33, inner3: int, rows3: int) -> wp.mat33:
+    """``A B`` for blocks of the in-plane elimination whose third inner index (``inner3`` = 0:
+    ``A``'s third column or ``B``'s third row is zero) or third row (``rows3`` = 0: ``A``'s
+    third row is zero) belongs to a hinge's padding (:func:`row_full`): those products are
+    skipped (18 FLOPs for a 2 x 2 product, 45 for the full one)."""
+    b0 = wp.vec3(B[0, 0], B[0, 1], B[0, 2])
+    b1 = wp.vec3(B[1, 0], B[1, 1], B[1, 2])
+    r0 = b0 * A[0, 0] + b1 * A[0, 1]
+    r1 = b0 * A[1, 0] + b1 * A[1, 1]
+    r2 = wp.vec3(0.0)
+    if rows3 != 0:
+        r2 = b0 * A[2, 0] + b1 * A[2, 1]
+    if inner3 != 0:
+        b2 = wp.vec3(B[2, 0], B[2, 1], B[2, 2])
+        r0 = r0 + b2 * A[0, 2]
+        r1 = r1 + b2 * A[1, 2]
+        if rows3 != 0:
+            r2 = r2 + b2 * A[2, 2]
+    return wp.mat33(r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2])
+
+
+@wp.func
+def mul_vec_rows(A: wp.mat33, v: wp.vec3, inner3: int, rows3: int) -> wp.vec3:
+    """``A v`` with the padding's products skipped as in :func:`mul_rows`."""
+    r0 = A[0, 0] * v[0] + A[0, 1] * v[1]
+    r1 = A[1, 0] * v[0] + A[1, 1] * v[1]
+    r2 = 0.0
+    if rows3 != 0:
+        r2 = A[2, 0] * v[0] + A[2, 1] * v[1]
+    if inner3 != 0:
+        r0 = r0 + A[0, 2] * v[2]
+        r1 = r1 + A[1, 2] * v[2]
+        if rows3 != 0:
+            r2 = r2 + A[2, 2] * v[2]
+    return wp.vec3(r0, r1, r2)
+
+
+@wp.func
+def dot_rows(a: wp.vec3, b: wp.vec3, inner3: int) -> float:
+    """``a . b``, its third term skipped for ``inner3`` = 0 (:func:`mul_rows`)."""
+    d = a[0] * b[0] + a[1] * b[1]
+    if inner3 != 0:
+        d = d + a[2] * b[2]
+    return d
+
+
+@wp.func
+def sym_minus_product_rows(D: wp.mat33, G: wp.mat33, B: wp.mat33, inner3: int, out3: int) -> wp.mat33:
+    """:func:`sym_minus_product` with the padding skipped: ``inner3`` = 0 drops the third inner
+    index, ``out3`` = 0 keeps ``D``'s third row and column (a hinge's padding, which the
+    product does not touch)."""
+    if inner3 != 0 and out3 != 0:
+        return sym_minus_product(D, G, B)
+    g0 = wp.vec3(G[0, 0], G[0, 1], G[0, 2])
+    g1 = wp.vec3(G[1, 0], G[1, 1], G[1, 2])
+    c0 = wp.vec3(B[0, 0], B[1, 0], B[2, 0])
+    c1 = wp.vec3(B[0, 1], B[1, 1], B[2, 1])
+    d00 = D[0, 0] - dot_rows(g0, c0, inner3)
+    d01 = D[0, 1] - dot_rows(g0, c1, inner3)
+    d11 = D[1, 1] - dot_rows(g1, c1, inner3)
+    d02 = D[0, 2]
+    d12 = D[1, 2]
+    d22 = D[2, 2]
+    if out3 != 0:
+        c2 = wp.vec3(B[0, 2], B[1, 2], B[2, 2])
+        g2 = wp.vec3(G[2, 0], G[2, 1], G[2, 2])
+        d02 = d02 - dot_rows(g0, c2, inner3)
+        d12 = d12 - dot_rows(g1, c2, inner3)
+        d22 = d22 - dot_rows(g2, c2, inner3)
+    return wp.mat33(d00, d01, d02, d01, d11, d12, d02, d12, d22)
+
+
+@wp.func
+def sym_inverse_rows(A: wp.mat33, full: int) -> wp.mat33:
+    """:func:`sym_inverse` of an in-plane diagonal block; a hinge's (``full`` = 0: ``[[a, b, 0],
+    [b, c, 0], [0, 0, 1]]``) as its 2 x 2 block's inverse and the unit padding."""
+    if full != 0:
+        return sym_inverse(A)
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[0, 1]
+    if det == 0.0:
+        return wp.mat33(0.0)
+    r = 1.0 / det
+    b = -A[0, 1] * r
+    return wp.mat33(A[1, 1] * r, b, 0.0, b, A[0, 0] * r, 0.0, 0.0, 0.0, 1.0)
+
+
+@wp.func
+def joint_row_errors(
+    m: FishModel, k: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3, x: PlateVec, q: PlateQuat, rot: PlateMat
+):
     """Loop joint ``k``'s error in the three rows of each plane (m or rad; see
-    :func:`plane_mul`) at the current poses ``x``, ``q``: in-plane (the anchor gap along e1,
-    e2; a fixed joint's rotation error about n, a hinge's free rotation 0), then out of plane
-    (the gap along n; the rotation error along e1, e2)."""
+    :func:`plane_sandwich`) at the current poses ``x``, ``q`` (``rot`` their rotation
+    matrices): in-plane (the anchor gap along e1, e2; a fixed joint's rotation error about n, a
+    hinge's free rotation 0), then out of plane (the gap along n; the rotation error along e1,
+    e2)."""
     a = m.loop_plate[k]
     b = m.loop_plate[(k + 1) % m.loop_plate.shape[0]]
-    g = (x[b] + wp.quat_rotate(q[b], m.loop_anchor_b[k])) - (x[a] + wp.quat_rotate(q[a], m.loop_anchor_a[k]))
+    ra = rot[a]
+    rb = rot[b]
+    g = (x[b] + rb @ m.loop_anchor_b[k]) - (x[a] + ra @ m.loop_anchor_a[k])
     jt = m.loop_joint_type[k]
-    dphi = rotation_error(q[a], q[b], jt, m.loop_rel_rest[k], m.plate_axis[a], m.plate_axis[b])
+    dphi = rotation_error(q[a], q[b], ra, rb, jt, m.loop_rel_rest[k], m.plate_axis[a], m.plate_axis[b])
     angle = 0.0
     if jt == JOINT_FIXED:
         angle = wp.dot(dphi, n)
@@ -263,7 +373,7 @@ def row_blocks(m: FishModel, k: int, n_rows: int, W: LoopMat, lever: LoopLever):
     W_next = W[(k + 1) % n_loop]
     D = plane_sandwich(ck[0], ck[1], sk, W[k], ck[0], ck[1], sk)
     D = D + plane_sandwich(ck[2], ck[3], sk, W_next, ck[2], ck[3], sk)
-    D = D + wp.diag(wp.vec3(0.0, 0.0, 1.0 - sk))
+    D = wp.mat33(D[0, 0], D[0, 1], D[0, 2], D[1, 0], D[1, 1], D[1, 2], D[2, 0], D[2, 1], D[2, 2] + (1.0 - sk))
     Bk = wp.mat33(0.0)
     if k + 1 < n_rows:
         cn = lever[k + 1]
@@ -343,6 +453,7 @@ def newton_step(
     q: PlateQuat,
     v: PlateVec,
     w: PlateVec,
+    rot: PlateMat,
     W_in: LoopMat,
     lever: LoopLever,
     M_out: LoopVec4,
@@ -364,7 +475,7 @@ def newton_step(
 
     In-plane: ``(J W J^T) lam = -C``, every plate moved by ``W J^T lam``. Joint ``k``'s Jacobian
     is ``Ja = -Ma`` on plate ``a`` (loop position ``k``) and ``Jb = Mb`` on plate ``b`` (``k +
-    1``) (:func:`plane_mul`). ``J W J^T`` is block tridiagonal (:func:`row_blocks`); a loop's
+    1``) (:func:`plane_sandwich`). ``J W J^T`` is block tridiagonal (:func:`row_blocks`); a loop's
     rows also couple its last joint to its first (``A[last, 0]``), a cyclic system. The first
     ``mc`` rows (the joints less one for a loop, the joints for a chain) are eliminated down the
     chain, assembled block by block as the elimination runs, storing only what the back
@@ -379,6 +490,8 @@ def newton_step(
     The mass-weighted smallest, ``min sum_k d_k^T M_k d_k``, has ``d_0 = -(sum_k T_k^T M_k
     T_k)^-1 sum_k T_k^T M_k t_k``: the same correction as ``W J^T lam`` of the chain's ``(J W
     J^T) lam = -C`` (``M_k = W_k^-1``), without its elimination."""
+    for i in range(m.plate_inv_inertia.shape[0]):  # the poses' rotation matrices, for the row errors
+        rot[i] = rotation_matrix(q[i])
     n_loop = m.loop_plate.shape[0]
     n_joints = m.loop_joint_type.shape[0]
     rows_in = n_joints
@@ -395,15 +508,18 @@ def newton_step(
         sl = row_mask(m, last)
         cl = lever[last]
         c0 = lever[0]
-        err_last_in, _err_last_out = joint_row_errors(m, last, n, e1, e2, x, q)
+        err_last_in, _err_last_out = joint_row_errors(m, last, n, e1, e2, x, q, rot)
         s = -err_last_in
         B_last = -plane_sandwich(cl[2], cl[3], sl, W_in[0], c0[0], c0[1], row_mask(m, 0))
     t = wp.vec3(0.0)  # the out-of-plane particular correction, plate 0's
     t_out[0] = t
     b_out = wp.vec3(0.0)  # sum_k T_k^T M_k t_k
+    full_last = row_full(m, last)
+    full_prev = wp.int32(0)  # changed in the loop: a dynamic variable
     for i in range(mc):
-        err_in, err_out = joint_row_errors(m, i, n, e1, e2, x, q)
-        # in-plane row i
+        err_in, err_out = joint_row_errors(m, i, n, e1, e2, x, q, rot)
+        # in-plane row i (its own rows full_i, the previous row's full_prev: a hinge's padding skipped)
+        full_i = row_full(m, i)
         Di, Bi = row_blocks(m, i, rows_in, W_in, lever)
         bi = -err_in
         Fi = wp.mat33(0.0)
@@ -413,37 +529,41 @@ def newton_step(
             if i == mc - 1:
                 Fi = Fi + Bi  # row mc-1's coupling to the last block
         if i > 0:
-            G = wp.transpose(B_in[i - 1]) @ Dinv_in[i - 1]
-            Di = sym_minus_product(Di, G, B_in[i - 1])
-            bi = bi - G @ lam_in[i - 1]
+            G = mul_rows(wp.transpose(B_in[i - 1]), Dinv_in[i - 1], full_prev, full_i)
+            Di = sym_minus_product_rows(Di, G, B_in[i - 1], full_prev, full_i)
+            bi = bi - mul_vec_rows(G, lam_in[i - 1], full_prev, full_i)
             if cyclic != 0:
-                Fi = Fi - G @ F[i - 1]
-        Dinv_in[i] = sym_inverse(Di)
+                Fi = Fi - mul_rows(G, F[i - 1], full_prev, full_i)
+        Dinv_in[i] = sym_inverse_rows(Di, full_i)
         lam_in[i] = bi
         B_in[i] = Bi
         if cyclic != 0:
             F[i] = Fi
-            H = wp.transpose(Fi) @ Dinv_in[i]
-            S = sym_minus_product(S, H, Fi)
-            s = s - H @ bi
+            H = mul_rows(wp.transpose(Fi), Dinv_in[i], full_i, full_last)
+            S = sym_minus_product_rows(S, H, Fi, full_i, full_last)
+            s = s - mul_vec_rows(H, bi, full_i, full_last)
+        full_prev = full_i
         # out of plane: plate i + 1's particular correction, across joint i
         t = chain_step(lever[i], t, err_out)
         t_out[i + 1] = t
         b_out = b_out + chain_plate_impulse(M_out[i + 1], tau[i + 1], t)
     lam_last = wp.vec3(0.0)
     if cyclic != 0:
-        lam_last = sym_inverse(S) @ s
+        lam_last = mul_vec_rows(sym_inverse_rows(S, full_last), s, full_last, full_last)
         lam_in[last] = lam_last
     nxt_in = wp.vec3(0.0)
+    full_next = wp.int32(0)
     for r in range(mc):
         i = mc - 1 - r
+        full_i = row_full(m, i)
         bi = lam_in[i]
         if i < mc - 1:
-            bi = bi - B_in[i] @ nxt_in
+            bi = bi - mul_vec_rows(B_in[i], nxt_in, full_next, full_i)
         if cyclic != 0:
-            bi = bi - F[i] @ lam_last
-        nxt_in = Dinv_in[i] @ bi
+            bi = bi - mul_vec_rows(F[i], lam_last, full_last, full_i)
+        nxt_in = mul_vec_rows(Dinv_in[i], bi, full_i, full_i)
         lam_in[i] = nxt_in
+        full_next = full_i
     d0 = -(A_out_inv @ b_out)  # the first plate's out-of-plane correction
     # every plate moves by the two planes' corrections, in-plane (e1, e2; about n) and out of
     # plane (along n; about e1, e2)
@@ -470,7 +590,7 @@ def solve_joints(
     q: PlateQuat,
     v: PlateVec,
     w: PlateVec,
-    q0: PlateQuat,
+    rot: PlateMat,
     W_in: LoopMat,
     lever: LoopLever,
     M_out: LoopVec4,
@@ -483,7 +603,7 @@ def solve_joints(
 ):
     """``iterations`` Newton steps (:func:`newton_step`, both planes at once) that bring the
     predicted poses ``x, q`` of one fish onto its joints, correcting ``v, w`` by the
-    displacement / dt; ``q0`` the orientations at the substep's start. What depends on ``q0``
+    displacement / dt; ``rot`` the plates' rotation matrices at the substep's start. What depends on them
     alone is taken once, into the work space: the plane basis, the plates' masses in it
     (``W_in``, ``M_out``), the joints' lever terms (the Jacobians, :func:`joint_levers`) and,
     out of plane, the chain's map from the first plate's correction (``tau[k]``, the first row
@@ -492,7 +612,7 @@ def solve_joints(
     inv_dt = 1.0 / dt
     if m.loop_joint_type.shape[0] == 0:
         return
-    n, e1, e2 = plane_basis(m, q0)
+    n, e1, e2 = plane_basis(m, rot)
     n_loop = m.loop_plate.shape[0]
     # joint k joins the plates at loop positions k (its plate a) and k + 1 (its plate b): its
     # levers are written once both plates' frames are known, the closing joint's after the loop
@@ -504,7 +624,7 @@ def solve_joints(
     A = wp.mat33(0.0)  # sum_k T_k^T M_k T_k
     for k in range(n_loop):
         i = m.loop_plate[k]
-        wi, mo, e1_l, e2_l = plate_plane_terms(q0[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], n, e1, e2)
+        wi, mo, e1_l, e2_l = plate_plane_terms(rot[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], n, e1, e2)
         W_in[k] = wi
         M_out[k] = mo
         if k == 0:
@@ -526,7 +646,7 @@ def solve_joints(
     A_out_inv = sym_inverse(A)
     for _it in range(iterations):
         newton_step(
-            m, inv_dt, n, e1, e2, x, q, v, w, W_in, lever, M_out, tau, A_out_inv, Dinv_in, B_in, F, lam_in, t_out
+            m, inv_dt, n, e1, e2, x, q, v, w, rot, W_in, lever, M_out, tau, A_out_inv, Dinv_in, B_in, F, lam_in, t_out
         )
     for i in range(m.plate_inv_inertia.shape[0]):
         q[i] = wp.normalize(q[i])

@@ -28,6 +28,7 @@ from .enums import Waveform
 from .fish_model import FishModel
 from .integrate import MUSCLE_CAPACITY, PLATE_CAPACITY, accumulate_loads, predict_plate
 from .joints import solve_joints
+from .rigid import rotation_matrix
 
 SLP_DEPTH_LIMIT = "-mllvm=-slp-recursion-max-depth=4"
 """The flag of Warp 1.19's default ``wp.config.cpu_compiler_flags`` that this module drops."""
@@ -71,7 +72,7 @@ def simulate_fish(
     fish_id = wp.tid()
     x = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     q = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.quat)
-    q0 = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.quat)  # orientations at the substep's start
+    rot = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)  # rotation matrices at the substep's start
     # work space of the joint solve (kernels/joints.py), one per fish for the whole launch
     W_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     lever = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec4)
@@ -110,15 +111,16 @@ def simulate_fish(
                 rest[mu] = drive_rest_length(
                     drive, fish_id, time, m.muscle_pair[mu], m.muscle_sign[mu], m.muscle_natural_length[mu]
                 )
-        accumulate_loads(m, rest, x, q, v, w, force, torque)
+        for i in range(n_plates):  # one matrix per plate for the loads, the predict step and the solve
+            rot[i] = rotation_matrix(q[i])
+        accumulate_loads(m, rest, x, q, rot, v, w, force, torque)
         for i in range(n_plates):
-            q0[i] = q[i]
-            xi, qi, vi, wi = predict_plate(i, m, dt, force[i], torque[i], x[i], q[i], v[i], w[i])
+            xi, qi, vi, wi = predict_plate(i, m, dt, force[i], torque[i], x[i], q[i], rot[i], v[i], w[i])
             x[i] = xi
             q[i] = qi
             v[i] = vi
             w[i] = wi
-        solve_joints(m, iterations, dt, x, q, v, w, q0, W_in, lever, M_out, tau, Dinv_in, B_in, F, lam_in, t_out)
+        solve_joints(m, iterations, dt, x, q, v, w, rot, W_in, lever, M_out, tau, Dinv_in, B_in, F, lam_in, t_out)
         # the fish's own frame follows it: once its first plate is RECENTRE from the origin,
         # the origin (float64) moves there and the positions with it. Decided on the relative
         # state alone, at a substep, so no result depends on where the fish is or on how the

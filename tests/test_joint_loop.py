@@ -260,8 +260,8 @@ def test_one_newton_step_matches_a_dense_reference(device, make_scene):
     the loads move nothing (dt^2 F / m < 1e-14 m) and the substep is the solve alone. The poses
     agree to float32 rounding (positions to 0.02 um, asserted to 0.1 um: the out-of-plane step
     taken from the in-plane step's poses instead, as an earlier kernel did, is 0.21 um off;
-    quaternions to 3.5e-7, asserted to 2e-6), and the step closes the joints from 0.54 mm to
-    0.7 um, what a Newton step leaves (second order in the offsets)."""
+    quaternions to 2.9e-7, asserted to 2e-6), and the step closes the joints from 0.54 mm to
+    0.26 um, what a Newton step leaves (second order in the offsets)."""
     scene = make_scene(water={"enabled": False}, world={"gravity": [0.0, 0.0, 0.0]})
     model = warpfish.build_model(scene, 1, device)
     rng = np.random.default_rng(3)
@@ -279,7 +279,7 @@ def test_one_newton_step_matches_a_dense_reference(device, make_scene):
     x_ref, q_ref = _dense_newton_step(model, rel[:, :3], rel[:, 3:])
     np.testing.assert_allclose(got[:, :3], x_ref, rtol=0, atol=1e-7)  # m (measured 1.7e-8)
     same_sign = np.sign(np.sum(got[:, 3:] * q_ref, axis=1, keepdims=True))  # q and -q are one rotation
-    np.testing.assert_allclose(got[:, 3:] * same_sign, q_ref, rtol=0, atol=2e-6)  # measured 3.5e-7
+    np.testing.assert_allclose(got[:, 3:] * same_sign, q_ref, rtol=0, atol=2e-6)  # measured 2.9e-7
     after = joint_errors(model, got[:, :3], got[:, 3:]).max()
     assert before > 1e-4  # m: the joints start open by 0.1 mm or more (0.54 mm)
-    assert after < before * 0.01 and after < 2e-6  # m: closed by one Newton step (0.7 um left)
+    assert after < before * 0.01 and after < 2e-6  # m: closed by one Newton step (0.26 um left)
