@@ -25,9 +25,9 @@ only (exactly for plates whose inertia has ``n`` as a principal axis and whose a
 the centre of mass's height along ``n``; the Newton steps converge either way).
 
 In-plane the system is block tridiagonal over the loop, 3 x 3 blocks (a hinge's in-plane block
-is padded with a unit row), and the loop closes: the last joint couples to the first, a cyclic
-system, solved by block elimination along the chain with the last block as a border (its Schur
-complement).
+is padded with a unit row, whose products the elimination skips: :func:`mul_rows`), and the loop
+closes: the last joint couples to the first, a cyclic system, solved by block elimination along
+the chain with the last block as a border (its Schur complement).
 
 Out of plane the loop's closing joint is redundant (the other joints already make every
 plate's axis the same and put the anchors at one height) and is left out, and what is left is

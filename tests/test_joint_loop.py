@@ -251,20 +251,9 @@ def _dense_newton_step(model, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray,
     return x, q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
-def test_one_newton_step_matches_a_dense_reference(device, make_scene):
-    """The kernel's joint solve (the in-plane block system with its Jacobian products written
-    out for their sparsity and its cyclic border; the out-of-plane chain reduced to the first
-    plate's correction) against the same Newton step built as dense float64 matrices
-    from the documented formulas: the paper's fish, every plate displaced ~0.1 mm and turned
-    ~1 mrad off its rest pose, no water, gravity or velocity, and a substep so short (1 ns) that
-    the loads move nothing (dt^2 F / m < 1e-14 m) and the substep is the solve alone. The poses
-    agree to float32 rounding (positions to 0.02 um, asserted to 0.1 um: the out-of-plane step
-    taken from the in-plane step's poses instead, as an earlier kernel did, is 0.21 um off;
-    quaternions to 2.9e-7, asserted to 2e-6), and the step closes the joints from 0.54 mm to
-    0.26 um, what a Newton step leaves (second order in the offsets)."""
-    scene = make_scene(water={"enabled": False}, world={"gravity": [0.0, 0.0, 0.0]})
-    model = warpfish.build_model(scene, 1, device)
-    rng = np.random.default_rng(3)
+def _displaced(model, rng) -> tuple[object, np.ndarray]:
+    """A state of ``model`` with every plate displaced ~0.1 mm and turned ~1 mrad off its rest
+    pose, and its poses relative to the fish's own origin (float32-rounded, float64)."""
     poses = model.rest_poses()[0].astype(np.float64)
     poses[:, :3] += rng.normal(0.0, 1e-4, (len(poses), 3))
     for i in range(len(poses)):
@@ -272,14 +261,61 @@ def test_one_newton_step_matches_a_dense_reference(device, make_scene):
         qn = poses[i, 3:] + 0.5 * quat_mul(np.array([*turn, 0.0]), poses[i, 3:])
         poses[i, 3:] = qn / np.linalg.norm(qn)
     state = model.state(poses[None].astype(np.float32))
-    rel = state.plate_q.numpy()[0].astype(np.float64)  # relative to the fish's own origin, float32-rounded
+    return state, state.plate_q.numpy()[0].astype(np.float64)
+
+
+def _newton_step_against_the_dense_reference(model, rng) -> tuple[float, float]:
+    """One substep of 1 ns, so short that the loads move nothing (dt^2 F / m < 1e-14 m) and the
+    substep is the joint solve alone, against :func:`_dense_newton_step` from the same displaced
+    poses (:func:`_displaced`): positions asserted to 0.1 um, quaternions to 2e-6. Returns the
+    largest joint separation (m) before and after."""
+    state, rel = _displaced(model, rng)
     before = joint_errors(model, rel[:, :3], rel[:, 3:]).max()
     XPBDSolver(model, 1).simulate(state, state, model.control(), 1e-9, 1)
     got = state.plate_q.numpy()[0].astype(np.float64)
     x_ref, q_ref = _dense_newton_step(model, rel[:, :3], rel[:, 3:])
-    np.testing.assert_allclose(got[:, :3], x_ref, rtol=0, atol=1e-7)  # m (measured 1.7e-8)
+    np.testing.assert_allclose(got[:, :3], x_ref, rtol=0, atol=1e-7)  # m
     same_sign = np.sign(np.sum(got[:, 3:] * q_ref, axis=1, keepdims=True))  # q and -q are one rotation
-    np.testing.assert_allclose(got[:, 3:] * same_sign, q_ref, rtol=0, atol=2e-6)  # measured 2.9e-7
-    after = joint_errors(model, got[:, :3], got[:, 3:]).max()
+    np.testing.assert_allclose(got[:, 3:] * same_sign, q_ref, rtol=0, atol=2e-6)
+    return before, joint_errors(model, got[:, :3], got[:, 3:]).max()
+
+
+def test_one_newton_step_matches_a_dense_reference(device, make_scene):
+    """The kernel's joint solve (the in-plane block system with its Jacobian products written
+    out for their sparsity, a hinge's padded row skipped, and its cyclic border; the
+    out-of-plane chain reduced to the first plate's correction) against the same Newton step
+    built as dense float64 matrices from the documented formulas: the paper's fish, every plate
+    displaced ~0.1 mm and turned ~1 mrad off its rest pose, no water, gravity or velocity. The
+    poses agree to float32 rounding (positions to 0.02 um: the out-of-plane step taken from the
+    in-plane step's poses instead, as an earlier kernel did, is 0.21 um off; quaternions to
+    2.9e-7), and the step closes the joints from 0.54 mm to 0.26 um, what a Newton step leaves
+    (second order in the offsets)."""
+    scene = make_scene(water={"enabled": False}, world={"gravity": [0.0, 0.0, 0.0]})
+    model = warpfish.build_model(scene, 1, device)
+    before, after = _newton_step_against_the_dense_reference(model, np.random.default_rng(3))
     assert before > 1e-4  # m: the joints start open by 0.1 mm or more (0.54 mm)
     assert after < before * 0.01 and after < 2e-6  # m: closed by one Newton step (0.26 um left)
+
+
+def test_a_loop_closed_by_a_fixed_joint_matches_the_dense_reference(device):
+    """The paper's fish closes its loop with a hinge. A ring of four plates (the walls of a 60
+    mm square, hinged about the vertical at three corners and welded at the fourth) is walked
+    from plate 0 along a hinge and closed by the weld, so the cyclic border is a full 3-row
+    block that the hinges' padded rows meet in the elimination: the same Newton step as the
+    dense float64 reference, to float32 rounding, and the joints closed by it."""
+    b = ModelBuilder(gravity=(0.0, 0.0, 0.0), water=WaterSection(enabled=False))
+    side = 0.06
+    quarter = np.array([0.0, 0.0, np.sin(np.pi / 4), np.cos(np.pi / 4)])  # 90 degrees about z
+    b.add_plate("S", (side, 0.005, 0.1), 1000.0, np.array([side / 2, 0.0, 0.0]), IDENT)
+    b.add_plate("E", (side, 0.005, 0.1), 1000.0, np.array([side, side / 2, 0.0]), quarter)
+    b.add_plate("N", (side, 0.005, 0.1), 1000.0, np.array([side / 2, side, 0.0]), IDENT)
+    b.add_plate("W", (side, 0.005, 0.1), 1000.0, np.array([0.0, side / 2, 0.0]), quarter)
+    b.add_joint("hinge", 0, 1, np.array([side, 0.0, 0.0]), (0.0, 0.0, 1.0), 0.005, 0.0)
+    b.add_joint("hinge", 1, 2, np.array([side, side, 0.0]), (0.0, 0.0, 1.0), 0.005, 0.0)
+    b.add_joint("hinge", 2, 3, np.array([0.0, side, 0.0]), (0.0, 0.0, 1.0), 0.005, 0.0)
+    b.add_joint("fixed", 3, 0, np.array([0.0, 0.0, 0.0]))
+    model = b.finalize(device, 1)
+    assert list(model.joint_loop.joint_type) == [int(JointType.HINGE)] * 3 + [int(JointType.FIXED)]
+    before, after = _newton_step_against_the_dense_reference(model, np.random.default_rng(5))
+    assert before > 1e-4  # m
+    assert after < before * 0.01 and after < 2e-6  # m
