@@ -68,9 +68,9 @@ def muscle_load(
     wb: wp.vec3,
 ):
     """Muscle ``mu`` between its plates ``a`` and ``b`` (positions, rotation matrices and
-    velocities given): the
-    force ``fa`` (N, world) on its anchor on ``a`` (``b``'s is ``-fa``) and the two world
-    levers ``ra``, ``rb`` (m) from the plates' centres of mass to the anchors."""
+    velocities given): the force ``fa`` (N, world) on its anchor on ``a`` (``b``'s is ``-fa``)
+    and the two world levers ``ra``, ``rb`` (m) from the plates' centres of mass to the
+    anchors."""
     ra = ra_mat @ m.muscle_anchor_a[mu]
     rb = rb_mat @ m.muscle_anchor_b[mu]
     fa = muscle_force(
@@ -148,8 +148,8 @@ def predict_plate(
     wi: wp.vec3,
 ):
     """Velocity update of plate ``i`` (pose ``xi, qi``, ``r`` the rotation matrix of ``qi``,
-    velocities ``vi, wi``) under ``force``
-    / ``torque`` and the water, then its predicted pose; returns the new ``x, q, v, w``.
+    velocities ``vi, wi``) under ``force`` / ``torque`` and the water, then its predicted pose;
+    returns the new ``x, q, v, w``.
 
     ``m.plate_inv_mass`` / ``m.plate_inertia`` / ``m.plate_inv_inertia`` are the body's (added
     mass included): the added mass is part of the mass matrix the update divides by, which is the

@@ -471,7 +471,8 @@ def newton_step(
     of the plate at loop position ``k`` (:func:`plate_plane_terms`); ``lever[k]``: joint
     ``k``'s lever terms (:func:`joint_levers`); ``tau[k]``, ``A_out_inv``: the out-of-plane
     chain's map from the first plate's correction and its mass seen from there, inverted
-    (:func:`solve_joints`); the rest is work space (one fish's, reused every step).
+    (:func:`solve_joints`); the rest is work space (one fish's, reused every step), ``rot``
+    first: the rotation matrices of the poses ``q``, for the joints' row errors.
 
     In-plane: ``(J W J^T) lam = -C``, every plate moved by ``W J^T lam``. Joint ``k``'s Jacobian
     is ``Ja = -Ma`` on plate ``a`` (loop position ``k``) and ``Jb = Mb`` on plate ``b`` (``k +
@@ -603,12 +604,14 @@ def solve_joints(
 ):
     """``iterations`` Newton steps (:func:`newton_step`, both planes at once) that bring the
     predicted poses ``x, q`` of one fish onto its joints, correcting ``v, w`` by the
-    displacement / dt; ``rot`` the plates' rotation matrices at the substep's start. What depends on them
-    alone is taken once, into the work space: the plane basis, the plates' masses in it
-    (``W_in``, ``M_out``), the joints' lever terms (the Jacobians, :func:`joint_levers`) and,
-    out of plane, the chain's map from the first plate's correction (``tau[k]``, the first row
-    of ``T_k``, :func:`chain_step`) and ``sum_k T_k^T M_k T_k``, inverted. The rest is the
-    elimination's. The orientations are renormalised after the steps."""
+    displacement / dt; ``rot`` the plates' rotation matrices at the substep's start. What
+    depends on them alone is taken once, into the work space: the plane basis, the plates'
+    masses in it (``W_in``, ``M_out``), the joints' lever terms (the Jacobians,
+    :func:`joint_levers`) and, out of plane, the chain's map from the first plate's correction
+    (``tau[k]``, the first row of ``T_k``, :func:`chain_step`) and ``sum_k T_k^T M_k T_k``,
+    inverted. Then ``rot`` is work space too: each Newton step overwrites it with the matrices
+    of the poses it corrects (:func:`newton_step`). The orientations are renormalised after the
+    steps."""
     inv_dt = 1.0 / dt
     if m.loop_joint_type.shape[0] == 0:
         return

@@ -72,7 +72,8 @@ def simulate_fish(
     fish_id = wp.tid()
     x = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     q = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.quat)
-    rot = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)  # rotation matrices at the substep's start
+    # rotation matrices at the substep's start (the joint solve then overwrites them with the predicted poses')
+    rot = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     # work space of the joint solve (kernels/joints.py), one per fish for the whole launch
     W_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     lever = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec4)
