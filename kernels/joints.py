@@ -162,12 +162,19 @@ def joint_levers(anchor: wp.vec3, e1_l: wp.vec3, e2_l: wp.vec3) -> wp.vec2:
 
 
 @wp.func
+def row_full(m: FishModel, k: int) -> int:
+    """1 if loop joint ``k`` uses the third in-plane row (a fixed joint's angle about n), 0 if
+    not (a hinge's free in-plane rotation: its block's third row is padding, a unit diagonal
+    and zero couplings, :func:`row_blocks`, which the elimination skips, :func:`mul_rows`)."""
+    if m.loop_joint_type[k] == JOINT_FIXED:
+        return 1
+    return 0
+
+
+@wp.func
 def row_mask(m: FishModel, k: int) -> float:
-    """1 if loop joint ``k`` uses the third in-plane row (a fixed joint's angle about n), else 0
-    (a hinge's free in-plane rotation)."""
-    if m.loop_joint_type[k] != JOINT_FIXED:
-        return 0.0
-    return 1.0
+    """:func:`row_full` as the Jacobian's factor on the third row (1.0 or 0.0)."""
+    return float(row_full(m, k))
 
 
 @wp.func
@@ -242,15 +249,6 @@ def sym_inverse(A: wp.mat33) -> wp.mat33:
         return wp.mat33(0.0)
     r = 1.0 / det
     return wp.mat33(c00 * r, c01 * r, c02 * r, c01 * r, c11 * r, c12 * r, c02 * r, c12 * r, c22 * r)
-
-
-@wp.func
-def row_full(m: FishModel, k: int) -> int:
-    """1 if in-plane row block ``k`` has all three rows (a fixed joint), 0 if only two (a hinge:
-    its third row is padding, a unit diagonal and zero couplings; :func:`row_blocks`)."""
-    if m.loop_joint_type[k] == JOINT_FIXED:
-        return 1
-    return 0
 
 
 @wp.func
