@@ -37,8 +37,9 @@ close the chain's joints are an affine function of the first plate's (a rigid ou
 motion of the whole fish plus a particular solution, :func:`chain_step`), and the
 mass-weighted smallest of them is a 3 x 3 solve (:func:`newton_step`). In exact arithmetic it
 is the same correction as that of the chain's ``(J W J^T) lam = -C`` (the smallest correction
-in the same norm among the same set), for a tenth of the block elimination's arithmetic.
-Each step is O(plates) with no iteration inside it.
+in the same norm among the same set), for about a quarter of the block elimination's arithmetic
+(~590 FLOPs a substep against ~2,630, ``benchmarks/NOTES.md``). Each step is O(plates) with no
+iteration inside it.
 """
 
 import warp as wp
