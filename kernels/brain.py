@@ -186,7 +186,7 @@ def proprioception_inputs(
             if m.joint_type[j] == JointType.HINGE:
                 qp = wp.transform_get_rotation(plate_q[fish, m.joint_parent[j]])
                 qc = wp.transform_get_rotation(plate_q[fish, m.joint_child[j]])
-                data.activations[fish, 0, k] = 2.0 * hinge_angle(qp, qc, m.joint_rel_rest[j], m.joint_axis_child[j])
+                data.activations[fish, 0, k] = 2.0 * hinge_angle(qp, qc, m.joint_angle_sin[j], m.joint_angle_cos[j])
                 k += 1
     if net.proprioception == Proprioception.MUSCLES:
         for mu in range(m.muscle_natural_length.shape[0]):

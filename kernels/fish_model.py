@@ -6,7 +6,19 @@ joints); every field is the :class:`warpfish.Model` attribute of the same name (
 ``plate_axis`` fields: those of ``Model.joint_loop``, :mod:`warpfish.joint_loop`), except that
 ``plate_inv_mass`` / ``plate_inertia`` / ``plate_inv_inertia`` are the body's (the plate plus
 the water's added mass and inertia: ``Model.plate_body_*``), while ``plate_mass`` is the
-plate's own (it feels gravity).
+plate's own (it feels gravity), and except the fields marked *derived*, which
+:attr:`warpfish.Model.kernel_model` computes once from the model's (in float64, stored as
+float32) so that no substep recomputes them:
+
+- ``drag_coefficient`` [P, L, H] (kg/m): ``1/2 rho C_D`` times ``drag_area``, the pressure
+  drag's ``c_ab`` (:mod:`.hydrodynamics`);
+- ``drag_mass`` [P] ``(m_n, M11, M12, M22)`` (kg; kg m^2): the body's generalised mass in the
+  normal velocity and the angular velocities about the length and height axes, the inverse of
+  its inverse mass there; ``drag_spin`` [P]: the angular velocity about the normal's response
+  to those two (:func:`.hydrodynamics.implicit_plate_drag`);
+- ``friction_coefficient`` [P] (kg/m): ``1/2 rho C_f`` times ``plate_friction_area``;
+- ``joint_angle_sin`` / ``joint_angle_cos`` [J]: the two rows that take the hinge angle's
+  half-angle sine and cosine from ``q_parent^-1 q_child`` (:func:`.hinges.hinge_angle`).
 """
 
 import warp as wp
@@ -30,9 +42,12 @@ class FishModel:
     plate_inv_inertia: wp.array(dtype=wp.mat33)  # [P]
     plate_volume: wp.array(dtype=float)  # [P] m^3
     plate_cob: wp.array(dtype=wp.vec3)  # [P] m, plate frame
-    plate_friction_area: wp.array(dtype=float)  # [P] m^2
-    drag_point: wp.array2d(dtype=wp.vec3)  # [P, Q] m, plate frame
-    drag_area: wp.array2d(dtype=float)  # [P, Q] m^2
+    drag_length: wp.array2d(dtype=float)  # [P, L] m, plate frame x of the drag points
+    drag_height: wp.array2d(dtype=float)  # [P, H] m, plate frame z of the drag points
+    drag_coefficient: wp.array3d(dtype=float)  # [P, L, H] kg/m, derived
+    drag_mass: wp.array(dtype=wp.vec4)  # [P] kg, kg m^2, derived
+    drag_spin: wp.array(dtype=wp.vec2)  # [P] derived
+    friction_coefficient: wp.array(dtype=float)  # [P] kg/m, derived
     muscle_plate_a: wp.array(dtype=int)  # [M]
     muscle_plate_b: wp.array(dtype=int)  # [M]
     muscle_anchor_a: wp.array(dtype=wp.vec3)  # [M] m, plate frame
@@ -47,7 +62,8 @@ class FishModel:
     joint_child: wp.array(dtype=int)  # [J]
     joint_anchor_parent: wp.array(dtype=wp.vec3)  # [J] m, parent frame
     joint_anchor_child: wp.array(dtype=wp.vec3)  # [J] m, child frame
-    joint_rel_rest: wp.array(dtype=wp.quat)  # [J]
+    joint_angle_sin: wp.array(dtype=wp.vec4)  # [J] derived
+    joint_angle_cos: wp.array(dtype=wp.vec4)  # [J] derived
     joint_axis_parent: wp.array(dtype=wp.vec3)  # [J]
     joint_axis_child: wp.array(dtype=wp.vec3)  # [J]
     joint_stiffness: wp.array(dtype=float)  # [J] N m/rad
@@ -62,6 +78,4 @@ class FishModel:
     gravity: wp.vec3  # m/s^2
     water_enabled: int
     water_density: float  # kg/m^3
-    water_drag_coefficient: float
-    water_friction_coefficient: float
     water_current: wp.vec3  # m/s, world

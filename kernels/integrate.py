@@ -118,14 +118,14 @@ def accumulate_loads(
         if m.joint_type[j] == JOINT_HINGE:
             par = m.joint_parent[j]
             chi = m.joint_child[j]
-            rest_j = m.joint_rel_rest[j]
             tau = hinge_torque(
                 q[par],
                 q[chi],
                 rot[chi],
                 w[par],
                 w[chi],
-                rest_j,
+                m.joint_angle_sin[j],
+                m.joint_angle_cos[j],
                 m.joint_axis_child[j],
                 m.joint_stiffness[j],
                 m.joint_damping[j],
@@ -156,17 +156,28 @@ def predict_plate(
     implicit treatment of the reaction ``-m_a dv_n/dt`` (stable however large ``m_a / m``).
     """
     inv_m = m.plate_inv_mass[i]
-    inv_I = m.plate_inv_inertia[i]
     rt = wp.transpose(r)
-    vn = vi + world_inv_mass_mul(r, inv_m * dt, force)
     wl = rt @ wi
     tl = rt @ torque
-    wl = wl + inv_I @ (tl - wp.cross(wl, m.plate_inertia[i] @ wl)) * dt
-    if m.water_enabled != 0:  # implicit drag in the plate frame, relative to the current
-        vl = rt @ (vn - m.water_current)
-        fc = 0.5 * m.water_density * m.water_friction_coefficient * m.plate_friction_area[i]
-        pc = 0.5 * m.water_density * m.water_drag_coefficient
-        vl, wl = implicit_plate_drag(vl, wl, inv_m, inv_I, m.drag_point, m.drag_area, i, pc, fc, dt)
+    wl = wl + m.plate_inv_inertia[i] @ (tl - wp.cross(wl, m.plate_inertia[i] @ wl)) * dt
+    vn = vi
+    if m.water_enabled != 0:  # in the plate frame, relative to the current: the loads, then the implicit drag
+        vl = rt @ (vi - m.water_current) + wp.cw_mul(inv_m * dt, rt @ force)
+        vl, wl = implicit_plate_drag(
+            vl,
+            wl,
+            m.drag_length,
+            m.drag_height,
+            m.drag_coefficient,
+            m.drag_mass[i],
+            m.drag_spin[i],
+            m.friction_coefficient[i],
+            inv_m,
+            i,
+            dt,
+        )
         vn = r @ vl + m.water_current
+    else:
+        vn = vi + world_inv_mass_mul(r, inv_m * dt, force)
     wn = r @ wl
     return xi + vn * dt, integrate_rotation(qi, wn, dt), vn, wn

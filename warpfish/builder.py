@@ -269,14 +269,14 @@ class ModelBuilder:
         nl, nh = self.water.quadrature
         gl, wl = np.polynomial.legendre.leggauss(nl)
         gh, wh = np.polynomial.legendre.leggauss(nh)
-        drag_point = np.zeros((P, nl * nh, 3))
-        drag_area = np.zeros((P, nl * nh))
+        drag_length = np.zeros((P, nl))
+        drag_height = np.zeros((P, nh))
+        drag_area = np.zeros((P, nl, nh))
         for i, s in enumerate(size):
             length, _, height = s
-            pts = [(0.5 * length * a, 0.0, 0.5 * height * b) for a in gl for b in gh]
-            wts = [0.25 * wa * wb for wa in wl for wb in wh]
-            drag_point[i] = pts
-            drag_area[i] = np.asarray(wts) * length * height
+            drag_length[i] = 0.5 * length * gl
+            drag_height[i] = 0.5 * height * gh
+            drag_area[i] = 0.25 * np.outer(wl, wh) * length * height
         friction_area = np.array([2.0 * s[0] * s[2] for s in size])
 
         added_mass, added_inertia = self._added_mass(size)
@@ -316,7 +316,8 @@ class ModelBuilder:
             plate_body_inv_inertia=arr(np.linalg.inv(body_inertia), wp.mat33),
             plate_size=np.asarray(size),
             plate_rest=np.asarray(rest),
-            drag_point=arr(drag_point, wp.vec3),
+            drag_length=arr(drag_length, float),
+            drag_height=arr(drag_height, float),
             drag_area=arr(drag_area, float),
             joint_type=col(self.joints, "type", int),
             joint_parent=col(self.joints, "parent", int),

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import warp as wp
@@ -96,8 +96,10 @@ class Model:
     x, y (normal), z), ``plate_body_inertia`` / ``plate_body_inv_inertia`` (``mat33``: inertia
     plus added inertia, plate frame). Gravity and buoyancy act on ``plate_mass`` alone.
 
-    Drag quadrature [plate_count, Q]: ``drag_point`` (``vec3``, m, plate frame),
-    ``drag_area`` (m^2: plate area times the normalised Gauss weight).
+    Drag quadrature, a tensor Gauss-Legendre rule over each plate's mid-plane (``[water]
+    quadrature`` = L, H points): ``drag_length`` [plate_count, L] (m, the points' plate-frame
+    x), ``drag_height`` [plate_count, H] (m, their z), ``drag_area`` [plate_count, L, H] (m^2:
+    plate area times the product of the normalised Gauss weights).
 
     Joints [joint_count]: ``joint_type`` (:data:`JOINT_FIXED`, :data:`JOINT_HINGE`), ``joint_parent``,
     ``joint_child``, ``joint_anchor_parent`` / ``joint_anchor_child`` (m, plate frames),
@@ -136,7 +138,8 @@ class Model:
     plate_body_inv_inertia: wp.array
     plate_size: np.ndarray
     plate_rest: np.ndarray
-    drag_point: wp.array
+    drag_length: wp.array
+    drag_height: wp.array
     drag_area: wp.array
     joint_type: wp.array
     joint_parent: wp.array
@@ -202,8 +205,12 @@ class Model:
             "loop_rel_rest": (loop.rel_rest, wp.quat),
             "plate_axis": (loop.plate_axis, wp.vec3),
         }
+        derived = self._kernel_derived()
         for name in FishModel.vars:
-            if name in loop_arrays:
+            if name in derived:
+                data, dtype = derived[name]
+                setattr(k, name, wp.array(data.astype(np.float32), dtype=dtype, device=self.device))
+            elif name in loop_arrays:
                 data, dtype = loop_arrays[name]
                 np_dtype = np.int32 if dtype is int else np.float32
                 setattr(k, name, wp.array(data.astype(np_dtype), dtype=dtype, device=self.device))
@@ -218,6 +225,33 @@ class Model:
             else:
                 setattr(k, name, getattr(self, name))
         return k
+
+    def _kernel_derived(self) -> dict[str, tuple[np.ndarray, Any]]:
+        """The kernel model's derived fields (:mod:`warpfish.kernels.fish_model`), computed in
+        float64 from this model's arrays: name -> (values, Warp dtype)."""
+        from warpfish.kernels.hinges import hinge_angle_rows
+
+        half_rho = 0.5 * float(self.water_density)
+        area = self.drag_area.numpy().astype(np.float64)
+        drag_coefficient = half_rho * float(self.water_drag_coefficient) * area
+        wetted = self.plate_friction_area.numpy().astype(np.float64)
+        friction = half_rho * float(self.water_friction_coefficient) * wetted
+        inv_m = self.plate_body_inv_mass.numpy().astype(np.float64)  # [P, 3]
+        inv_I = self.plate_body_inv_inertia.numpy().astype(np.float64)  # [P, 3, 3]
+        # the inverse inertia's block about the length (x) and height (z) axes, inverted
+        block = inv_I[:, [0, 2]][:, :, [0, 2]]
+        m_block = np.linalg.inv(block)
+        drag_mass = np.stack([1.0 / inv_m[:, 1], m_block[:, 0, 0], m_block[:, 0, 1], m_block[:, 1, 1]], axis=1)
+        drag_spin = np.einsum("pi,pij->pj", inv_I[:, 1, [0, 2]], m_block)
+        angle_sin, angle_cos = hinge_angle_rows(self.joint_rel_rest.numpy(), self.joint_axis_child.numpy())
+        return {
+            "drag_coefficient": (drag_coefficient, float),
+            "friction_coefficient": (friction, float),
+            "drag_mass": (drag_mass, wp.vec4),
+            "drag_spin": (drag_spin, wp.vec2),
+            "joint_angle_sin": (angle_sin, wp.vec4),
+            "joint_angle_cos": (angle_cos, wp.vec4),
+        }
 
     def rest_poses(self) -> np.ndarray:
         """Plate poses [fish, plate, 7] (world) of every fish in its rest pose."""
