@@ -10,6 +10,9 @@ plate's own (it feels gravity), and except the fields marked *derived*, which
 :attr:`warpfish.Model.kernel_model` computes once from the model's (in float64, stored as
 float32) so that no substep recomputes them:
 
+- ``plate_principal`` [P]: 1 where the body's inertia and inverse inertia have no
+  off-diagonal entry (the plate's axes are principal), 0 elsewhere
+  (:func:`.rigid.inertia_mul`);
 - ``drag_coefficient`` [P, L, H] (kg/m): ``1/2 rho C_D`` times ``drag_area``, the pressure
   drag's ``c_ab`` (:mod:`.hydrodynamics`);
 - ``drag_mass`` [P] ``(m_n, M11, M12, M22)`` (kg; kg m^2): the body's generalised mass in the
@@ -17,6 +20,8 @@ float32) so that no substep recomputes them:
   its inverse mass there; ``drag_spin`` [P]: the angular velocity about the normal's response
   to those two (:func:`.hydrodynamics.implicit_plate_drag`);
 - ``friction_coefficient`` [P] (kg/m): ``1/2 rho C_f`` times ``plate_friction_area``;
+- ``joint_axis_column`` [J] / ``plate_axis_column`` [P]: which unit vector of the plate frame
+  ``joint_axis_child`` / ``plate_axis`` is (0, 1, 2), -1 if none (:func:`.rigid.rotate_axis`);
 - ``joint_angle_sin`` / ``joint_angle_cos`` [J]: the two rows that take the hinge angle's
   half-angle sine and cosine from ``q_parent^-1 q_child`` (:func:`.hinges.hinge_angle`).
 """
@@ -40,6 +45,7 @@ class FishModel:
     plate_inv_mass: wp.array(dtype=wp.vec3)  # [P] 1/kg along the plate axes
     plate_inertia: wp.array(dtype=wp.mat33)  # [P] kg m^2, plate frame
     plate_inv_inertia: wp.array(dtype=wp.mat33)  # [P]
+    plate_principal: wp.array(dtype=int)  # [P] derived
     plate_volume: wp.array(dtype=float)  # [P] m^3
     plate_cob: wp.array(dtype=wp.vec3)  # [P] m, plate frame
     drag_length: wp.array2d(dtype=float)  # [P, L] m, plate frame x of the drag points
@@ -66,6 +72,7 @@ class FishModel:
     joint_angle_cos: wp.array(dtype=wp.vec4)  # [J] derived
     joint_axis_parent: wp.array(dtype=wp.vec3)  # [J]
     joint_axis_child: wp.array(dtype=wp.vec3)  # [J]
+    joint_axis_column: wp.array(dtype=int)  # [J] derived
     joint_stiffness: wp.array(dtype=float)  # [J] N m/rad
     joint_damping: wp.array(dtype=float)  # [J] N m s/rad
     loop_plate: wp.array(dtype=int)  # [P] plate at each loop position (warpfish.joint_loop)
@@ -74,6 +81,7 @@ class FishModel:
     loop_anchor_b: wp.array(dtype=wp.vec3)  # [J] m, frame of plate k + 1
     loop_rel_rest: wp.array(dtype=wp.quat)  # [J] q_a^-1 q_b at rest
     plate_axis: wp.array(dtype=wp.vec3)  # [P] the hinge axis in each plate's frame
+    plate_axis_column: wp.array(dtype=int)  # [P] derived
     loop_reference: wp.vec3  # frame of plate loop_plate[0]: the in-plane basis's first direction
     gravity: wp.vec3  # m/s^2
     water_enabled: int

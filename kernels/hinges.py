@@ -3,6 +3,8 @@
 import numpy as np
 import warp as wp
 
+from .rigid import rotate_axis
+
 wp.set_module_options({"enable_backward": False})
 
 
@@ -34,13 +36,14 @@ def hinge_torque(
     angle_sin: wp.vec4,
     angle_cos: wp.vec4,
     axis_child: wp.vec3,
+    axis_column: int,
     stiffness: float,
     damping: float,
 ) -> wp.vec3:
     """Torque (N m, world) on the child (``r_child`` the rotation matrix of ``q_child``;
     ``angle_sin``, ``angle_cos``: :func:`hinge_angle`; ``axis_child`` the hinge axis, child
-    frame); the parent receives its negative."""
-    axis = r_child @ axis_child
+    frame, ``axis_column`` as in :func:`.rigid.rotate_axis`); the parent receives its negative."""
+    axis = rotate_axis(r_child, axis_child, axis_column)
     theta = hinge_angle(q_parent, q_child, angle_sin, angle_cos)
     rate = wp.dot(w_child - w_parent, axis)
     return axis * (-(stiffness * theta + damping * rate))

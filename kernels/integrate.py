@@ -19,7 +19,7 @@ from .fish_model import JOINT_HINGE, FishModel
 from .hinges import hinge_torque
 from .hydrodynamics import buoyancy_force, implicit_plate_drag
 from .muscles import muscle_force
-from .rigid import integrate_rotation, world_inv_mass_mul
+from .rigid import inertia_mul, integrate_rotation, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
 
@@ -127,6 +127,7 @@ def accumulate_loads(
                 m.joint_angle_sin[j],
                 m.joint_angle_cos[j],
                 m.joint_axis_child[j],
+                m.joint_axis_column[j],
                 m.joint_stiffness[j],
                 m.joint_damping[j],
             )
@@ -157,12 +158,13 @@ def predict_plate(
     """
     inv_m = m.plate_inv_mass[i]
     rt = wp.transpose(r)
+    vn = vi + world_inv_mass_mul(r, inv_m * dt, force)
     wl = rt @ wi
     tl = rt @ torque
-    wl = wl + m.plate_inv_inertia[i] @ (tl - wp.cross(wl, m.plate_inertia[i] @ wl)) * dt
-    vn = vi
-    if m.water_enabled != 0:  # in the plate frame, relative to the current: the loads, then the implicit drag
-        vl = rt @ (vi - m.water_current) + wp.cw_mul(inv_m * dt, rt @ force)
+    pa = m.plate_principal[i]
+    wl = wl + inertia_mul(m.plate_inv_inertia[i], pa, tl - wp.cross(wl, inertia_mul(m.plate_inertia[i], pa, wl))) * dt
+    if m.water_enabled != 0:  # implicit drag in the plate frame, relative to the current
+        vl = rt @ (vn - m.water_current)
         vl, wl = implicit_plate_drag(
             vl,
             wl,
@@ -177,7 +179,5 @@ def predict_plate(
             dt,
         )
         vn = r @ vl + m.water_current
-    else:
-        vn = vi + world_inv_mass_mul(r, inv_m * dt, force)
     wn = r @ wl
     return xi + vn * dt, integrate_rotation(qi, wn, dt), vn, wn

@@ -46,7 +46,7 @@ import warp as wp
 
 from .fish_model import JOINT_FIXED, FishModel
 from .integrate import PlateMat, PlateQuat, PlateVec
-from .rigid import rotation_matrix, turn_by_impulse
+from .rigid import inertia_mul, rotate_axis, rotation_matrix, turn_by_impulse
 
 wp.set_module_options({"enable_backward": False})
 
@@ -68,13 +68,15 @@ def rotation_error(
     rel_rest: wp.quat,
     axis_a: wp.vec3,
     axis_b: wp.vec3,
+    column_a: int,
+    column_b: int,
 ):
     """World rotation vector (rad) by which plate ``b`` is off its constrained orientation
     relative to plate ``a`` (orientations ``qa``, ``qb``; ``ra``, ``rb`` their rotation
     matrices): for a hinge, ``n_a x n_b`` (the axes' misalignment; its component along the axis
     is zero); for a fixed joint, the rotation from ``q_a rel_rest`` to ``q_b``."""
     if joint_type != JOINT_FIXED:
-        return wp.cross(ra @ axis_a, rb @ axis_b)
+        return wp.cross(rotate_axis(ra, axis_a, column_a), rotate_axis(rb, axis_b, column_b))
     qe = qb * wp.quat_inverse(qa * rel_rest)
     dphi = wp.vec3(qe[0], qe[1], qe[2]) * 2.0
     if qe[3] < 0.0:
@@ -90,7 +92,7 @@ def plane_basis(m: FishModel, rot: PlateMat):
     paper's fish), from the plates' rotation matrices ``rot``."""
     s = wp.vec3(0.0)
     for i in range(m.plate_axis.shape[0]):
-        s += rot[i] @ m.plate_axis[i]
+        s += rotate_axis(rot[i], m.plate_axis[i], m.plate_axis_column[i])
     n = wp.normalize(s)
     x0 = rot[m.loop_plate[0]] @ m.loop_reference
     e1 = wp.normalize(x0 - n * wp.dot(x0, n))
@@ -98,11 +100,13 @@ def plane_basis(m: FishModel, rot: PlateMat):
 
 
 @wp.func
-def plate_plane_terms(r: wp.mat33, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, e1: wp.vec3, e2: wp.vec3):
+def plate_plane_terms(
+    r: wp.mat33, inv_m: wp.vec3, inv_I: wp.mat33, principal: int, n: wp.vec3, e1: wp.vec3, e2: wp.vec3
+):
     """What the solve needs of one plate (rotation matrix ``r``; ``inv_m`` its inverse mass along
-    the plate axes, ``inv_I`` its inverse inertia in the plate frame), taken in the plate's own
-    frame, where its mass is constant: the plane basis there, ``n_l, e1_l, e2_l = R^T (n, e1,
-    e2)``, gives
+    the plate axes, ``inv_I`` its inverse inertia in the plate frame, ``principal`` as in
+    :func:`.rigid.inertia_mul`), taken in the plate's own frame, where its mass is constant: the
+    plane basis there, ``n_l, e1_l, e2_l = R^T (n, e1, e2)`` (``e2_l = n_l x e1_l``), gives
 
     - ``W_in``: the inverse mass restricted to the in-plane coordinates (translation along e1,
       e2, rotation about n);
@@ -120,21 +124,21 @@ def plate_plane_terms(r: wp.mat33, inv_m: wp.vec3, inv_I: wp.mat33, n: wp.vec3, 
     rt = wp.transpose(r)
     n_l = rt @ n
     e1_l = rt @ e1
-    e2_l = rt @ e2
+    e2_l = wp.cross(n_l, e1_l)  # R^T (n x e1) for a rotation R
     m1 = wp.cw_mul(inv_m, e1_l)
-    i1 = inv_I @ e1_l
+    i1 = inertia_mul(inv_I, principal, e1_l)
     a12 = wp.dot(e2_l, m1)
     W_in = wp.mat33(
         wp.dot(e1_l, m1), a12, 0.0,
         a12, wp.dot(e2_l, wp.cw_mul(inv_m, e2_l)), 0.0,
-        0.0, 0.0, wp.dot(n_l, inv_I @ n_l),
+        0.0, 0.0, wp.dot(n_l, inertia_mul(inv_I, principal, n_l)),
     )  # fmt: skip
     # the out-of-plane inverse mass [[wn, 0, 0], [0, w11, w12], [0, w12, w22]], inverted with
     # one division: 1 / (wn det) gives both 1 / wn and the 2 x 2 block's 1 / det
     wn = wp.dot(n_l, wp.cw_mul(inv_m, n_l))
     w11 = wp.dot(e1_l, i1)
     w12 = wp.dot(e2_l, i1)
-    w22 = wp.dot(e2_l, inv_I @ e2_l)
+    w22 = wp.dot(e2_l, inertia_mul(inv_I, principal, e2_l))
     det = w11 * w22 - w12 * w12
     rinv = 1.0 / (wn * det)
     rn = wn * rinv
@@ -354,7 +358,18 @@ def joint_row_errors(
     rb = rot[b]
     g = (x[b] + rb @ m.loop_anchor_b[k]) - (x[a] + ra @ m.loop_anchor_a[k])
     jt = m.loop_joint_type[k]
-    dphi = rotation_error(q[a], q[b], ra, rb, jt, m.loop_rel_rest[k], m.plate_axis[a], m.plate_axis[b])
+    dphi = rotation_error(
+        q[a],
+        q[b],
+        ra,
+        rb,
+        jt,
+        m.loop_rel_rest[k],
+        m.plate_axis[a],
+        m.plate_axis[b],
+        m.plate_axis_column[a],
+        m.plate_axis_column[b],
+    )
     angle = 0.0
     if jt == JOINT_FIXED:
         angle = wp.dot(dphi, n)
@@ -626,7 +641,9 @@ def solve_joints(
     A = wp.mat33(0.0)  # sum_k T_k^T M_k T_k
     for k in range(n_loop):
         i = m.loop_plate[k]
-        wi, mo, e1_l, e2_l = plate_plane_terms(rot[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], n, e1, e2)
+        wi, mo, e1_l, e2_l = plate_plane_terms(
+            rot[i], m.plate_inv_mass[i], m.plate_inv_inertia[i], m.plate_principal[i], n, e1, e2
+        )
         W_in[k] = wi
         M_out[k] = mo
         if k == 0:

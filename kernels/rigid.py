@@ -81,6 +81,28 @@ def rotation_matrix(q: wp.quat) -> wp.mat33:
 
 
 @wp.func
+def inertia_mul(inertia: wp.mat33, principal: int, v: wp.vec3) -> wp.vec3:
+    """``inertia @ v`` for a plate-frame inertia or inverse inertia; ``principal`` = 1 when
+    every off-diagonal entry of it is zero (the plate's axes are principal, as for every box
+    plate: ``FishModel.plate_principal``): three products in place of the general product's 15
+    FLOPs, the same bits (a product with an exact zero adds nothing)."""
+    if principal != 0:
+        return wp.vec3(inertia[0, 0] * v[0], inertia[1, 1] * v[1], inertia[2, 2] * v[2])
+    return inertia @ v
+
+
+@wp.func
+def rotate_axis(r: wp.mat33, axis: wp.vec3, column: int) -> wp.vec3:
+    """``r @ axis`` for a plate-frame axis; ``column`` = 0, 1 or 2 when ``axis`` is that unit
+    vector of the plate frame (every hinge axis of the paper's fish is its plates' z:
+    ``FishModel.plate_axis_column``, ``joint_axis_column``), -1 for any other: the matrix's
+    column, the same bits as the product's 15 FLOPs."""
+    if column >= 0:
+        return wp.vec3(r[0, column], r[1, column], r[2, column])
+    return r @ axis
+
+
+@wp.func
 def world_inv_mass_mul(r: wp.mat33, inv_mass: wp.vec3, v: wp.vec3) -> wp.vec3:
     """(R M^-1 R^T) v for a world vector v, ``r`` the plate's rotation matrix
     (:func:`rotation_matrix`); ``inv_mass`` the diagonal inverse translational mass along the

@@ -209,7 +209,8 @@ class Model:
         for name in FishModel.vars:
             if name in derived:
                 data, dtype = derived[name]
-                setattr(k, name, wp.array(data.astype(np.float32), dtype=dtype, device=self.device))
+                np_dtype = np.int32 if dtype is int else np.float32
+                setattr(k, name, wp.array(data.astype(np_dtype), dtype=dtype, device=self.device))
             elif name in loop_arrays:
                 data, dtype = loop_arrays[name]
                 np_dtype = np.int32 if dtype is int else np.float32
@@ -243,8 +244,22 @@ class Model:
         m_block = np.linalg.inv(block)
         drag_mass = np.stack([1.0 / inv_m[:, 1], m_block[:, 0, 0], m_block[:, 0, 1], m_block[:, 1, 1]], axis=1)
         drag_spin = np.einsum("pi,pij->pj", inv_I[:, 1, [0, 2]], m_block)
+        off_diagonal = ~np.eye(3, dtype=bool)
+        body_inertia = self.plate_body_inertia.numpy()
+        principal = np.all(body_inertia[:, off_diagonal] == 0.0, axis=1) & np.all(inv_I[:, off_diagonal] == 0.0, axis=1)
+
+        def axis_column(axes: np.ndarray) -> np.ndarray:
+            """The unit vector of the plate frame each axis is (0, 1, 2), else -1."""
+            axes = np.asarray(axes).reshape(-1, 3)
+            unit = np.eye(3, dtype=axes.dtype)
+            hit = np.all(axes[:, None, :] == unit[None, :, :], axis=2)  # [n, 3]
+            return np.where(hit.any(axis=1), hit.argmax(axis=1), -1).astype(np.int32)
+
         angle_sin, angle_cos = hinge_angle_rows(self.joint_rel_rest.numpy(), self.joint_axis_child.numpy())
         return {
+            "plate_principal": (principal.astype(np.int32), int),
+            "joint_axis_column": (axis_column(self.joint_axis_child.numpy()), int),
+            "plate_axis_column": (axis_column(self.joint_loop.plate_axis.astype(np.float32)), int),
             "drag_coefficient": (drag_coefficient, float),
             "friction_coefficient": (friction, float),
             "drag_mass": (drag_mass, wp.vec4),
