@@ -11,7 +11,8 @@ import warpfish
 from warpfish import ModelBuilder, XPBDSolver
 from warpfish.analysis import joint_errors
 from warpfish.drive import OpenLoopDrive
-from warpfish.geometry import quat_mul, quat_rotate
+from warpfish.geometry import quat_conj, quat_mul, quat_rotate
+from warpfish.kernels.hinges import hinge_angle, hinge_angle_rows
 from warpfish.kernels.joints import sym_inverse
 from warpfish.kernels.rigid import TURN_RENORMALISE, rotation_matrix, turn_by_impulse
 from warpfish.kinematics import summarize
@@ -161,6 +162,59 @@ def test_rotation_matrix_is_a_rotation_whatever_the_quaternions_length(device):
     np.testing.assert_allclose(r @ np.transpose(r, (0, 2, 1)), np.broadcast_to(np.eye(3), r.shape), atol=1e-6)
     v = rng.normal(size=(n, 3))
     np.testing.assert_allclose(np.einsum("nij,nj->ni", r, v), quat_rotate(q, v), atol=4e-6)
+
+
+@wp.kernel
+def _hinge_angle(
+    qp: wp.array(dtype=wp.quat),
+    qc: wp.array(dtype=wp.quat),
+    angle_sin: wp.array(dtype=wp.vec4),
+    angle_cos: wp.array(dtype=wp.vec4),
+    out: wp.array(dtype=float),
+):
+    i = wp.tid()
+    out[i] = hinge_angle(qp[i], qc[i], angle_sin[i], angle_cos[i])
+
+
+def test_hinge_angle_is_the_rotation_about_the_axis_from_rest(device):
+    """``hinge_angle`` (the hinge springs' and the brain's angle, from two rows derived once of
+    the rest rotation and the axis) is the angle theta of ``q_child = q_parent r exp(theta a / 2)``
+    for random parent orientations, rest rotations ``r``, axes ``a`` and theta in (-pi, pi), to
+    float32 rounding (2e-5 rad); a swing about an axis across ``a`` leaves it alone to first
+    order; and it is the full product's ``2 atan2(a . e_v, e_w)``, ``e = r^-1 q_parent^-1 q_child``,
+    to 2e-5 rad with the swing."""
+    rng = np.random.default_rng(11)
+    n = 2000
+
+    def unit(x):
+        return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+    def about(axis, angle):
+        return np.concatenate([axis * np.sin(angle / 2)[:, None], np.cos(angle / 2)[:, None]], axis=1)
+
+    qp = unit(rng.normal(size=(n, 4)))
+    rest = unit(rng.normal(size=(n, 4)))
+    axis = unit(rng.normal(size=(n, 3)))
+    theta = rng.uniform(-3.0, 3.0, n)
+    across = unit(np.cross(axis, rng.normal(size=(n, 3))))
+    swing = about(across, rng.uniform(-1e-3, 1e-3, n))
+    angle_sin, angle_cos = hinge_angle_rows(rest, axis)
+    results = []
+    for s in (np.broadcast_to([0.0, 0.0, 0.0, 1.0], (n, 4)), swing):
+        qc = quat_mul(quat_mul(quat_mul(qp, rest), about(axis, theta)), s)
+        out = wp.zeros(n, dtype=float, device=device)
+        args = [wp.array(a, dtype=t, device=device) for a, t in ((qp, wp.quat), (qc, wp.quat))]
+        args += [wp.array(a, dtype=wp.vec4, device=device) for a in (angle_sin, angle_cos)]
+        wp.launch(_hinge_angle, n, [*args, out], device=device)
+        e = quat_mul(quat_conj(rest), quat_mul(quat_conj(qp), qc))
+        full = 2.0 * np.arctan2(np.sum(axis * e[:, :3], axis=1), e[:, 3])
+        results.append((out.numpy().astype(np.float64), full))
+    got, full = results[0]
+    np.testing.assert_allclose(got, theta, atol=2e-5)
+    np.testing.assert_allclose(full, theta, atol=1e-12)
+    got, full = results[1]
+    np.testing.assert_allclose(got, full, atol=2e-5)
+    np.testing.assert_allclose(got, theta, atol=1e-5 + 1e-3 * 1e-3)
 
 
 @wp.kernel

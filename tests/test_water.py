@@ -96,3 +96,61 @@ def test_fish_of_other_density_leaves_its_depth(make_scene, density):
     state = run(model, model.state(), 2.0, scene.solver.dt, iterations=scene.solver.iterations)
     dz = state.positions()[0, :, 2].mean() - model.rest_poses()[0, :, 2].mean()
     assert abs(dz) > 0.01 and np.sign(dz) == (1 if density < 1000 else -1)
+
+
+@pytest.mark.parametrize("added_mass", [False, True])
+def test_a_plate_whose_axes_are_not_principal_takes_the_implicit_drag_step(device, added_mass):
+    """One substep of a spinning, tumbling plate whose mesh is turned in its frame (its inertia
+    has every off-diagonal entry, so the kernels take the general products and the drag's
+    ``omega_y`` coupling): the velocities match a float64 reference of the step written the other
+    way, ``(I + dt K A) y = dt K x``, ``x' = x - A y`` (the kernel solves ``(M + dt K) x' = M x``),
+    after the explicit gyroscopic update, with skin friction on the tangential velocity, to
+    float32 rounding (2e-6 relative)."""
+    import trimesh
+
+    from warpfish.scene import WaterSection
+
+    size = np.array([0.06, 0.005, 0.1])
+    axis = np.array([1.0, 2.0, 0.5]) / np.linalg.norm([1.0, 2.0, 0.5])
+    mesh = trimesh.creation.box(extents=size)
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(0.4, axis))
+    water = WaterSection(added_mass=added_mass)
+    b = warpfish.ModelBuilder(gravity=(0.0, 0.0, 0.0), water=water)
+    b.add_plate("P", tuple(size), 1000.0, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), mesh=mesh)
+    model = b.finalize(device, 1)
+    assert model.kernel_model.plate_principal.numpy()[0] == 0
+    inertia = model.plate_body_inertia.numpy()[0].astype(np.float64)
+    assert np.abs(inertia[0, 1]) > 1e-3 * inertia[0, 0] and np.abs(inertia[1, 2]) > 1e-3 * inertia[0, 0]
+    inv_inertia = model.plate_body_inv_inertia.numpy()[0].astype(np.float64)
+    inv_mass = model.plate_body_inv_mass.numpy()[0].astype(np.float64)
+    v0 = np.array([0.05, 0.2, -0.03])
+    w0 = np.array([3.0, -2.0, 6.0])
+    state = model.state()
+    set_velocity(state, v=v0, w=w0)
+    dt = 1e-3
+    state = run(model, state, dt, dt)
+
+    # the reference: plate frame = world frame here; the explicit (gyroscopic) update, then the drag
+    w = w0 + inv_inertia @ (-np.cross(w0, inertia @ w0)) * dt
+    x = np.array([v0[1], w[0], w[2]])
+    gl, wl = np.polynomial.legendre.leggauss(water.quadrature[0])
+    gh, wh = np.polynomial.legendre.leggauss(water.quadrature[1])
+    K = np.zeros((3, 3))
+    for xa, wa in zip(0.5 * size[0] * gl, wl, strict=True):
+        for zb, wb in zip(0.5 * size[2] * gh, wh, strict=True):
+            c = 0.5 * water.density * water.drag_coefficient * 0.25 * wa * wb * size[0] * size[2]
+            j = np.array([1.0, -zb, xa])
+            K += c * abs(j @ x) * np.outer(j, j)
+    A = np.zeros((3, 3))
+    A[0, 0] = inv_mass[1]
+    A[1:, 1:] = inv_inertia[np.ix_([0, 2], [0, 2])]
+    y = np.linalg.solve(np.eye(3) + dt * K @ A, dt * K @ x)
+    v = v0 - np.array([0.0, y[0] * inv_mass[1], 0.0])
+    turn = inv_inertia[:, [0, 2]] @ y[1:]  # the drag's change of the spin, omega_y's through the couplings
+    w = w - turn
+    fc = 0.5 * water.density * water.friction_coefficient * 2.0 * size[0] * size[2]
+    k = dt * fc * np.hypot(v[0], v[2])
+    v = np.array([v[0] / (1.0 + k * inv_mass[0]), v[1], v[2] / (1.0 + k * inv_mass[2])])
+    assert np.abs(turn[1]) > 1e-4 * np.abs(w).max()  # 50x the tolerance: the coupling is tested
+    np.testing.assert_allclose(state.plate_v.numpy()[0, 0], v, rtol=2e-6, atol=1e-9)
+    np.testing.assert_allclose(state.plate_w.numpy()[0, 0], w, rtol=2e-6, atol=1e-7)
