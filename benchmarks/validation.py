@@ -24,7 +24,7 @@ import datetime
 import numpy as np
 
 import warpfish
-from warpfish.kinematics import analyze
+from warpfish.kinematics import UNDEFINED, analyze
 from warpfish.warp_init import init_warp
 
 BIOLOGY = "| fish (biology) | cruising | | 0.2 (p-p) | 0.2-0.4 | 0.5-0.8 | |"
@@ -37,7 +37,8 @@ def regime(scene, added: bool):
 def row(name: str, f, lag, k, i) -> str:
     return (
         f"| {name} | {f} | {lag} | {k.speed_bl[i]:+.3f} | {k.frequency[i]:.2f} | {k.amplitude_bl[i]:.3f} | "
-        f"{k.strouhal[i]:.2f} | {k.stride_bl[i]:.3f} | {k.cost_of_transport[i]:.2f} |"
+        f"{k.table_cell('strouhal', i, '.2f')} | {k.table_cell('stride_bl', i, '.3f')} | "
+        f"{k.table_cell('cost_of_transport', i, '.2f')} |"
     )
 
 
@@ -61,6 +62,7 @@ def main() -> None:
     print("| regime | drive f (Hz) | lag (rad) | U (BL/s) | tail-beat f (Hz) | A tail (BL, p-p) | St | stride (BL) "
           "| CoT (J/(kg m)) |")  # fmt: skip
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    undefined = False
     for added in (False, True):
         scene = regime(base, added)
         model = warpfish.build_model(scene, f.size, args.device)
@@ -71,6 +73,7 @@ def main() -> None:
         name = "reactive (added mass)" if added else "resistive (paper)"
         for i, (fi, li) in enumerate(zip(f.ravel(), lag.ravel(), strict=True)):
             print(row(name, f"{fi:g}", f"{li:g}", k, i))
+        undefined |= not all(np.isfinite(x).all() for x in (k.strouhal, k.stride_bl, k.cost_of_transport))
     for run_dir in args.champions:
         from warpfish.evolve import champion_held_out
 
@@ -90,6 +93,8 @@ def main() -> None:
         )
         print(f"| evolved champion, {name}: median of {traj.fish_count} replays | brain | - | {cells} | - | - |")
     print(BIOLOGY)
+    if undefined:
+        print(UNDEFINED)
 
 
 if __name__ == "__main__":

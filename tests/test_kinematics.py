@@ -47,6 +47,16 @@ def test_analyze_recovers_a_synthetic_swimmer(f, a_tail, U):
     assert np.isnan(k.cost_of_transport).all()  # no scene, no rest lengths: no muscle work
 
 
+def test_a_glide_has_no_tail_beat_and_no_stride():
+    """A bent body gliding at 0.12 m/s with no beat (f = 0): frequency 0, Strouhal 0, the stride
+    (distance per beat) undefined, and a table prints it as '-', not 'nan'."""
+    k = analyze(synthetic(0.0, 0.03, 0.12))
+    assert k.frequency[0] == 0.0 and k.strouhal[0] == 0.0
+    assert np.isnan(k.stride_bl[0])
+    np.testing.assert_allclose(k.speed, 0.12, rtol=0.01)
+    assert k.table_cell("stride_bl", 0, ".3f") == "-" and k.table_cell("speed_bl", 0, ".3f") == "0.400"
+
+
 def test_driven_fish_does_muscle_work_and_a_resting_one_none(make_scene, tmp_path):
     scene = make_scene(drive={"waveform": "sine", "frequency": 3.0, "phase_lag": 0.8, "amplitude": 0.1})
     model = warpfish.build_model(scene, 2, "cpu")
@@ -62,7 +72,8 @@ def test_analyze_command_prints_the_table_and_writes_the_plot(tmp_path, capsys):
     traj.save(tmp_path / "trajectory.npz")
     assert main(["analyze", str(tmp_path / "trajectory.npz"), "--out", str(tmp_path / "a")]) == 0
     out = capsys.readouterr().out
-    assert "| 0 | 0.400 | 2.50 | 0.197 | 1.23 | 0.160 | nan | nan |" in out  # 0.2 BL p-p within 2 %
+    assert "| 0 | 0.400 | 2.50 | 0.197 | 1.23 | 0.160 | - | - |" in out  # 0.2 BL p-p within 2 %
+    assert "-: undefined" in out and "no muscle rest lengths" in out  # the synthetic file has none
     assert (tmp_path / "a" / "envelope.png").stat().st_size > 10_000
     assert (tmp_path / "a" / "kinematics.json").exists()
     assert main(["analyze", str(tmp_path / "missing.npz")]) == 2

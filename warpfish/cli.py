@@ -276,7 +276,7 @@ def _analyze(args: argparse.Namespace) -> int:
     import json
 
     from .errors import UsageError, check_positive
-    from .kinematics import AnalysisError, analyze
+    from .kinematics import UNDEFINED, AnalysisError, analyze
     from .outputs import CreatedDirs, atomic_write_text, check_dir, remove_stale_temp_files
     from .plots import plot_envelope
 
@@ -292,14 +292,17 @@ def _analyze(args: argparse.Namespace) -> int:
         if window is not None and str(exc).startswith("window"):
             raise UsageError(f"--window {args.window!r}: {exc}") from exc
         raise AnalysisError(f"{src}: {exc}") from exc
-    rows = kin.rows()
     print(f"{src}: {traj.fish_count} fish, window {kin.window[0]:.2f}-{kin.window[1]:.2f} s, "
           f"body length {traj.body_length * 1000:.0f} mm")  # fmt: skip
     print("| fish | U (BL/s) | f (Hz) | A tail p-p (BL) | St | stride (BL) | muscle work (J) | CoT (J/(kg m)) |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-    for i, r in enumerate(rows):
-        print(f"| {i} | {r['speed_bl']:.3f} | {r['frequency']:.2f} | {r['amplitude_bl']:.3f} | {r['strouhal']:.2f} "
-              f"| {r['stride_bl']:.3f} | {r['muscle_work']:.4f} | {r['cost_of_transport']:.2f} |")  # fmt: skip
+    cols = (("speed_bl", ".3f"), ("frequency", ".2f"), ("amplitude_bl", ".3f"), ("strouhal", ".2f"),
+            ("stride_bl", ".3f"), ("muscle_work", ".4f"), ("cost_of_transport", ".2f"))  # fmt: skip
+    cells = [[kin.table_cell(name, i, spec) for name, spec in cols] for i in range(traj.fish_count)]
+    for i, row in enumerate(cells):
+        print(f"| {i} | " + " | ".join(row) + " |")
+    if any("-" in row for row in cells):
+        print(UNDEFINED)
     try:
         with CreatedDirs() as made:
             made.make(out)

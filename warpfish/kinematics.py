@@ -28,7 +28,8 @@ second half, ``(t[-1] - t[0]) / 2``); arrays [fish], SI units:
   lateral excursion (0 with fewer than two);
 - ``strouhal`` = f A / |U| (A the peak-to-peak tail amplitude; Triantafyllou et al. 1991;
   infinite for a fish that does not move);
-- ``stride_bl`` = U / (f L): distance per tail beat in body lengths;
+- ``stride_bl`` = U / (f L): distance per tail beat in body lengths (NaN where no tail beat
+  was found, f = 0);
 - ``muscle_work`` (J): positive work of the muscle forces on the body, the sum over the window
   of max(0, -T dL) per muscle and frame interval, with the tension T = k (L - L0) + c dL/dt at
   the interval's midpoint; needs the recorded rest lengths (NaN without);
@@ -93,10 +94,22 @@ class SwimKinematics:
         names = [f.name for f in fields(self) if f.name != "window"]
         return [{k: float(getattr(self, k)[i]) for k in names} for i in range(len(self.speed))]
 
+    def table_cell(self, name: str, i: int, spec: str) -> str:
+        """Figure ``name`` of fish ``i`` formatted with ``spec`` for a table; ``-`` where it is
+        undefined (NaN or infinite: see :data:`UNDEFINED`)."""
+        v = float(getattr(self, name)[i])
+        return format(v, spec) if math.isfinite(v) else "-"
+
     def json_rows(self) -> list[dict]:
         """:meth:`rows` for JSON: an undefined figure (NaN, infinite) is ``None`` (``null``)."""
         return [{k: v if math.isfinite(v) else None for k, v in row.items()} for row in self.rows()]
 
+
+UNDEFINED = (
+    "-: undefined (stride: no tail beat; St: a fish that does not move; muscle work and CoT: no "
+    "muscle rest lengths recorded, or no distance swum)"
+)
+"""The footnote of a table whose cells :meth:`SwimKinematics.table_cell` wrote."""
 
 SwimSummary = SwimKinematics
 """The name :func:`summarize` and ``warpfish.SwimSummary`` give :class:`SwimKinematics`."""
