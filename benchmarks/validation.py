@@ -34,12 +34,20 @@ def regime(scene, added: bool):
     return scene.replace("water", added_mass=bool(added))
 
 
-def row(name: str, f, lag, k, i) -> str:
-    return (
-        f"| {name} | {f} | {lag} | {k.speed_bl[i]:+.3f} | {k.frequency[i]:.2f} | {k.amplitude_bl[i]:.3f} | "
-        f"{k.table_cell('strouhal', i, '.2f')} | {k.table_cell('stride_bl', i, '.3f')} | "
-        f"{k.table_cell('cost_of_transport', i, '.2f')} |"
-    )
+COLUMNS = (
+    ("speed_bl", "+.3f"),
+    ("frequency", ".2f"),
+    ("amplitude_bl", ".3f"),
+    ("strouhal", ".2f"),
+    ("stride_bl", ".3f"),
+    ("cost_of_transport", ".2f"),
+)
+"""The driven rows' figures (``SwimKinematics`` fields) and their formats."""
+
+
+def row_cells(k, i: int) -> list[str]:
+    """Fish ``i``'s figures for a row; ``-`` where one is undefined (``SwimKinematics.table_cell``)."""
+    return [k.table_cell(name, i, spec) for name, spec in COLUMNS]
 
 
 def main() -> None:
@@ -72,8 +80,9 @@ def main() -> None:
         k = analyze(traj)
         name = "reactive (added mass)" if added else "resistive (paper)"
         for i, (fi, li) in enumerate(zip(f.ravel(), lag.ravel(), strict=True)):
-            print(row(name, f"{fi:g}", f"{li:g}", k, i))
-        undefined |= not all(np.isfinite(x).all() for x in (k.strouhal, k.stride_bl, k.cost_of_transport))
+            cells = row_cells(k, i)
+            undefined |= "-" in cells
+            print(f"| {name} | {fi:g} | {li:g} | " + " | ".join(cells) + " |")
     for run_dir in args.champions:
         from warpfish.evolve import champion_held_out
 
