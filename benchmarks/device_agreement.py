@@ -76,11 +76,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="cuda", help="the device compared (compare only; default cuda)")
     p.add_argument("--opt-level", type=int, choices=range(4), default=None, help="wp.config.optimization_level")
     p.add_argument("--debug", action="store_true", help="wp.config.mode = 'debug' (bounds checks, no optimisation)")
+    p.add_argument(
+        "--no-fuse", action="store_true", help="the substep module built without FMA contraction (fuse_fp off)"
+    )
     args = p.parse_args(argv)
     if args.opt_level is not None:
         wp.config.optimization_level = args.opt_level
     if args.debug:
         wp.config.mode = "debug"
+    if args.no_fuse:
+        import warpfish.kernels.substep as substep
+
+        wp.set_module_options({"fuse_fp": False}, module=substep)
     init_warp()
     if args.action == "save":
         ref = record("cpu")
@@ -93,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"device_agreement.py: cannot read {args.path}: {exc}", file=sys.stderr)
         return 2
     got = record(args.device)
-    build = f"optimization_level {wp.config.optimization_level}, mode {wp.config.mode}"
+    build = f"optimization_level {wp.config.optimization_level}, mode {wp.config.mode}, fuse_fp {not args.no_fuse}"
     print(f"{args.device} ({wp.get_device(args.device).name}, {build}) against the CPU reference {args.path}")
     print("largest |difference| from the CPU (positions m | velocities m/s) after n substeps")
     print(f"{'case':>11} " + " ".join(f"{n:>17}" for n in REPORT) + f" {'after ' + str(SHORT + LONG):>17} finite")
