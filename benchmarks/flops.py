@@ -5,8 +5,8 @@ the GPU's fp32 peak that a measured rate reaches.
     python benchmarks/flops.py --rate 2.0e8     # + fraction of peak at that fish-substeps/s
     python benchmarks/flops.py --ncu --sections # + Nsight Compute's launch, occupancy, memory
                                                 #   and warp-stall sections for the same launch
-    python benchmarks/flops.py --ptx            # no GPU needed: the kernels' sm_90 PTX, their
-                                                #   local-memory frames and local loads/stores
+    python benchmarks/flops.py --ptx            # no GPU needed: the kernel's sm_90 PTX and cubin:
+                                                #   local-memory frame, registers, SASS mix
 
 One launch of ``simulate_fish`` (``--fish`` fish x ``--substeps`` substeps of the paper's
 open-loop scene) is profiled with the SASS instruction counters
@@ -25,6 +25,7 @@ import io
 import os
 import re
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -38,11 +39,74 @@ METRICS = {
 PEAK_FP32 = {"H100": 66.9e12, "H200": 66.9e12}
 
 
+def cubin_resources(cubin: bytes) -> dict[str, int]:
+    """Registers per thread and stack frame (bytes per thread) of a cubin's kernel, from its
+    ``.nv.info`` attributes (EIATTR_REGCOUNT 0x2f, EIATTR_FRAME_SIZE 0x11: records of
+    ``format 0x04, attribute, u16 size, u32 symbol, u32 value``), the figures ``ptxas -v``
+    prints; the kernel's symbol is the one ``EIATTR_REGCOUNT`` names."""
+    shoff = struct.unpack_from("<Q", cubin, 0x28)[0]
+    shentsize, shnum, shstrndx = struct.unpack_from("<HHH", cubin, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", cubin, shoff + i * shentsize) for i in range(shnum)]
+    names = sections[shstrndx][4]
+    found: dict[int, dict[int, int]] = {}
+    for sec in sections:
+        name = cubin[names + sec[0] : cubin.index(b"\0", names + sec[0])]
+        if name != b".nv.info":
+            continue
+        pos, end = sec[4], sec[4] + sec[5]
+        while pos < end:
+            fmt, attr = cubin[pos], cubin[pos + 1]
+            pos += 2
+            if fmt == 0x04:  # EIFMT_SVAL: u16 size, then the value
+                size = struct.unpack_from("<H", cubin, pos)[0]
+                if size == 8:
+                    symbol, value = struct.unpack_from("<II", cubin, pos + 2)
+                    found.setdefault(attr, {})[symbol] = value
+                pos += 2 + size
+            elif fmt in (0x01, 0x02, 0x03):  # no value, a byte, a u16: two bytes either way
+                pos += 2
+            else:
+                break
+    ((kernel, registers),) = found[0x2F].items()
+    return {"registers": registers, "frame": found[0x11][kernel]}
+
+
+def sass_histogram(cubin_path: str) -> dict[str, int] | None:
+    """Static SASS instruction counts by opcode (the part before the first '.'), from
+    ``nvdisasm`` (on PATH, or the ``nvidia-cuda-nvdisasm`` wheel of the ``bench`` extra);
+    None where it is not installed."""
+    tool = shutil.which("nvdisasm")
+    if tool is None:
+        try:
+            import nvidia  # the wheels' namespace package (nvidia/cu13/bin/nvdisasm)
+        except ImportError:
+            return None
+        tools = sorted(glob.glob(os.path.join(p, "cu*", "bin", "nvdisasm")) for p in nvidia.__path__)
+        tools = [t for group in tools for t in group]
+        if not tools:
+            return None
+        tool = tools[-1]
+    out = subprocess.run([tool, "-c", cubin_path], capture_output=True, text=True, check=True).stdout
+    counts: dict[str, int] = {}
+    for m in re.finditer(r"/\*[0-9a-f]{4,}\*/\s+(?:@!?U?P[0-9T]\s+)?([A-Z][A-Z0-9_]*)", out):
+        counts[m.group(1)] = counts.get(m.group(1), 0) + 1
+    return counts
+
+
+def occupancy(registers: int) -> float:
+    """Fraction of an sm_90 SM's 2,048 thread slots that a kernel with ``registers`` per thread
+    can fill (65,536 registers per SM, allocated per warp in units of 256, 64 warps at most)."""
+    per_warp = -(-registers * 32 // 256) * 256
+    return min(65536 // per_warp, 64) / 64
+
+
 def ptx_report(arch: int = 90) -> None:
-    """Compile the substep kernel's module to PTX for ``sm_<arch>`` (Warp's NVRTC, no
-    driver needed) and print each kernel's local-memory frame, its local loads/stores (static
-    instruction counts: the arrays a run-time index keeps out of registers) and its block
-    barriers."""
+    """Compile the substep kernel's module for ``sm_<arch>`` with Warp's NVRTC (no driver
+    needed) and print, from the PTX, its local-memory frame, local loads/stores (static
+    instruction counts: the arrays a run-time index keeps out of registers) and block
+    barriers; from the cubin (the code a GPU runs, where Warp loads NVRTC's cubin: it does on
+    a driver older than its bundled toolkit), registers per thread, the stack frame and the
+    occupancy the registers allow; and, with ``nvdisasm``, the SASS's static instruction mix."""
     import warp as wp
 
     import warpfish.kernels.substep as substep
@@ -53,12 +117,30 @@ def ptx_report(arch: int = 90) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             (path,) = wp.compile_aot_module(module, arch=arch, use_ptx=True, module_dir=tmp)
             ptx = path.read_text()
+            (cubin_path,) = wp.compile_aot_module(module, arch=arch, use_ptx=False, module_dir=tmp)
+            res = cubin_resources(cubin_path.read_bytes())
+            mix = sass_histogram(str(cubin_path))
         if ptx.count(".entry") != 1:  # each module holds its kernel alone
             sys.exit(f"expected one kernel in {path.name}, found {ptx.count('.entry')}")
         frame = re.search(r"__local_depot\d+\[(\d+)\]", ptx)
         print(f"{name}, sm_{arch} PTX (Warp {wp.__version__}): local-memory frame "
               f"{int(frame.group(1)) if frame else 0:,} bytes per thread, {ptx.count('ld.local'):,} ld.local and "
               f"{ptx.count('st.local'):,} st.local instructions, {ptx.count('bar.sync'):,} bar.sync")  # fmt: skip
+        print(f"{name}, sm_{arch} cubin: {res['registers']} registers per thread (occupancy at most "
+              f"{occupancy(res['registers']):.1%}), stack frame {res['frame']:,} bytes per thread")  # fmt: skip
+        if mix is None:
+            print("(no nvdisasm: `pip install nvidia-cuda-nvdisasm` for the SASS instruction mix)")
+            continue
+        groups = {
+            "local LDL / STL": ("LDL", "STL"),
+            "generic LD / ST": ("LD", "ST"),
+            "global LDG / STG": ("LDG", "STG"),
+            "FFMA / FMUL / FADD": ("FFMA", "FMUL", "FADD"),
+            "MUFU": ("MUFU",),
+            "CALL": ("CALL",),
+        }
+        cells = ", ".join(f"{label} {' / '.join(f'{mix.get(op, 0):,}' for op in ops)}" for label, ops in groups.items())
+        print(f"{name}, SASS static instructions: {sum(mix.values()):,} in all; {cells}")
 
 
 def run_kernel(
