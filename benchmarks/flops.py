@@ -40,35 +40,39 @@ PEAK_FP32 = {"H100": 66.9e12, "H200": 66.9e12}
 
 
 def cubin_resources(cubin: bytes) -> dict[str, int]:
-    """Registers per thread and stack frame (bytes per thread) of a cubin's kernel, from its
-    ``.nv.info`` attributes (EIATTR_REGCOUNT 0x2f, EIATTR_FRAME_SIZE 0x11: records of
-    ``format 0x04, attribute, u16 size, u32 symbol, u32 value``), the figures ``ptxas -v``
-    prints; the kernel's symbol is the one ``EIATTR_REGCOUNT`` names."""
+    """Registers per thread and stack frame (bytes per thread) of a cubin's forward kernel
+    (the symbol ending ``_cuda_kernel_forward``), from its ``.nv.info`` attributes
+    (EIATTR_REGCOUNT 0x2f, EIATTR_FRAME_SIZE 0x11: records of ``format 0x04, attribute, u16
+    size, u32 symbol, u32 value``), the figures ``ptxas -v`` prints."""
     shoff = struct.unpack_from("<Q", cubin, 0x28)[0]
     shentsize, shnum, shstrndx = struct.unpack_from("<HHH", cubin, 0x3A)
     sections = [struct.unpack_from("<IIQQQQIIQQ", cubin, shoff + i * shentsize) for i in range(shnum)]
-    names = sections[shstrndx][4]
+
+    def name_at(table: int, offset: int) -> bytes:
+        return cubin[table + offset : cubin.index(b"\0", table + offset)]
+
+    by_name = {name_at(sections[shstrndx][4], sec[0]): sec for sec in sections}
+    symtab, strtab = by_name[b".symtab"], by_name[b".strtab"]
+    symbols = [
+        name_at(strtab[4], struct.unpack_from("<I", cubin, symtab[4] + i * 24)[0]) for i in range(symtab[5] // 24)
+    ]
     found: dict[int, dict[int, int]] = {}
-    for sec in sections:
-        name = cubin[names + sec[0] : cubin.index(b"\0", names + sec[0])]
-        if name != b".nv.info":
-            continue
-        pos, end = sec[4], sec[4] + sec[5]
-        while pos < end:
-            fmt, attr = cubin[pos], cubin[pos + 1]
+    pos, end = by_name[b".nv.info"][4], by_name[b".nv.info"][4] + by_name[b".nv.info"][5]
+    while pos < end:
+        fmt, attr = cubin[pos], cubin[pos + 1]
+        pos += 2
+        if fmt == 0x04:  # EIFMT_SVAL: u16 size, then the value
+            size = struct.unpack_from("<H", cubin, pos)[0]
+            if size == 8:
+                symbol, value = struct.unpack_from("<II", cubin, pos + 2)
+                found.setdefault(attr, {})[symbol] = value
+            pos += 2 + size
+        elif fmt in (0x01, 0x02, 0x03):  # no value, a byte, a u16: two bytes either way
             pos += 2
-            if fmt == 0x04:  # EIFMT_SVAL: u16 size, then the value
-                size = struct.unpack_from("<H", cubin, pos)[0]
-                if size == 8:
-                    symbol, value = struct.unpack_from("<II", cubin, pos + 2)
-                    found.setdefault(attr, {})[symbol] = value
-                pos += 2 + size
-            elif fmt in (0x01, 0x02, 0x03):  # no value, a byte, a u16: two bytes either way
-                pos += 2
-            else:
-                break
-    ((kernel, registers),) = found[0x2F].items()
-    return {"registers": registers, "frame": found[0x11][kernel]}
+        else:
+            break
+    (kernel,) = (i for i in found[0x2F] if symbols[i].endswith(b"_cuda_kernel_forward"))
+    return {"registers": found[0x2F][kernel], "frame": found[0x11][kernel]}
 
 
 def sass_histogram(cubin_path: str) -> dict[str, int] | None:
@@ -100,20 +104,23 @@ def occupancy(registers: int) -> float:
     return min(65536 // per_warp, 64) / 64
 
 
-def ptx_report(arch: int = 90) -> None:
-    """Compile the substep kernel's module for ``sm_<arch>`` with Warp's NVRTC (no driver
-    needed) and print, from the PTX, its local-memory frame, local loads/stores (static
-    instruction counts: the arrays a run-time index keeps out of registers) and block
-    barriers; from the cubin (the code a GPU runs, where Warp loads NVRTC's cubin: it does on
-    a driver older than its bundled toolkit), registers per thread, the stack frame and the
-    occupancy the registers allow; and, with ``nvdisasm``, the SASS's static instruction mix."""
+def ptx_report(max_registers: list[int], arch: int = 90) -> None:
+    """Compile the substep kernel for ``sm_<arch>`` with Warp's NVRTC (no driver needed) and
+    print, from the PTX, its local-memory frame, local loads/stores (static instruction counts:
+    the arrays a run-time index keeps out of registers) and block barriers; from the cubin
+    (the code a GPU runs where Warp loads NVRTC's cubin, as it does on a driver older than its
+    bundled toolkit), registers per thread, the stack frame and the occupancy the registers
+    allow; and, with ``nvdisasm``, the SASS's static instruction mix. ``max_registers``: the
+    register-bound variants to report (0: the kernel as ptxas builds it)."""
     import warp as wp
 
-    import warpfish.kernels.substep as substep
+    from warpfish.kernels.substep import simulate_fish_kernel
     from warpfish.warp_init import init_warp
 
     init_warp()
-    for name, module in (("simulate_fish", substep),):
+    name = "simulate_fish"
+    for bound in max_registers:
+        module = simulate_fish_kernel(bound or None).module
         with tempfile.TemporaryDirectory() as tmp:
             (path,) = wp.compile_aot_module(module, arch=arch, use_ptx=True, module_dir=tmp)
             ptx = path.read_text()
@@ -122,11 +129,13 @@ def ptx_report(arch: int = 90) -> None:
             mix = sass_histogram(str(cubin_path))
         if ptx.count(".entry") != 1:  # each module holds its kernel alone
             sys.exit(f"expected one kernel in {path.name}, found {ptx.count('.entry')}")
-        frame = re.search(r"__local_depot\d+\[(\d+)\]", ptx)
-        print(f"{name}, sm_{arch} PTX (Warp {wp.__version__}): local-memory frame "
-              f"{int(frame.group(1)) if frame else 0:,} bytes per thread, {ptx.count('ld.local'):,} ld.local and "
-              f"{ptx.count('st.local'):,} st.local instructions, {ptx.count('bar.sync'):,} bar.sync")  # fmt: skip
-        print(f"{name}, sm_{arch} cubin: {res['registers']} registers per thread (occupancy at most "
+        label = f"{name} (max_registers {bound})" if bound else name
+        if not bound:
+            frame = re.search(r"__local_depot\d+\[(\d+)\]", ptx)
+            print(f"{label}, sm_{arch} PTX (Warp {wp.__version__}): local-memory frame "
+                  f"{int(frame.group(1)) if frame else 0:,} bytes per thread, {ptx.count('ld.local'):,} ld.local and "
+                  f"{ptx.count('st.local'):,} st.local instructions, {ptx.count('bar.sync'):,} bar.sync")  # fmt: skip
+        print(f"{label}, sm_{arch} cubin: {res['registers']} registers per thread (occupancy at most "
               f"{occupancy(res['registers']):.1%}), stack frame {res['frame']:,} bytes per thread")  # fmt: skip
         if mix is None:
             print("(no nvdisasm: `pip install nvidia-cuda-nvdisasm` for the SASS instruction mix)")
@@ -139,8 +148,8 @@ def ptx_report(arch: int = 90) -> None:
             "MUFU": ("MUFU",),
             "CALL": ("CALL",),
         }
-        cells = ", ".join(f"{label} {' / '.join(f'{mix.get(op, 0):,}' for op in ops)}" for label, ops in groups.items())
-        print(f"{name}, SASS static instructions: {sum(mix.values()):,} in all; {cells}")
+        cells = ", ".join(f"{what} {' / '.join(f'{mix.get(op, 0):,}' for op in ops)}" for what, ops in groups.items())
+        print(f"{label}, SASS static instructions: {sum(mix.values()):,} in all; {cells}")
 
 
 def run_kernel(
@@ -177,9 +186,12 @@ def main() -> None:
     p.add_argument("--max-blocks", type=int, default=0, help="CUDA blocks (default 0: one thread per fish)")
     p.add_argument("--ptx", action="store_true", help="print the kernels' local-memory use from their PTX (no GPU)")
     p.add_argument("--kernel", default="fish", choices=("fish",), help="the solver kernel to profile")
+    p.add_argument(
+        "--max-registers", type=int, nargs="+", default=[0], help="with --ptx: register bounds (0: ptxas's choice)"
+    )
     args = p.parse_args()
     if args.ptx:
-        ptx_report()
+        ptx_report(args.max_registers)
         return
     if not args.ncu:
         run_kernel(args.fish, args.substeps, args.block_dim, args.max_blocks, args.kernel)

@@ -1,12 +1,16 @@
 """Open-loop fish-substeps/s of the fused kernel for several CUDA launch shapes, same run.
 
     python benchmarks/launch_config.py --fish 65536 --block-dim 64 128 256 --max-blocks 0 264
+    python benchmarks/launch_config.py --fish 65536 --block-dim 128 --max-registers 0 168 128
 
 ``--block-dim``: threads per block (each value is its own module variant, compiled once on
 first use). ``--max-blocks``: blocks in the grid (0: one thread per fish; fewer: a smaller,
 persistent grid in which each thread loops over several fish, which keeps fewer fishes' local
-arrays resident at a time). The trajectories do not depend on either (one thread per fish):
-the script checks that every variant ends in the same state as the first, bit for bit.
+arrays resident at a time). ``--max-registers``: the kernel variant whose threads use at most
+that many registers (0: ptxas's choice, 255 on sm_90; fewer raise the occupancy, 128 to 25 %,
+and move what does not fit to local memory: ``flops.py --ptx --max-registers``). The
+trajectories depend on none of them (one thread per fish, the same arithmetic): the script
+checks that every variant ends in the same state as the first, bit for bit.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ def main() -> None:
     p.add_argument("--fish", type=int, nargs="+", default=[65536])
     p.add_argument("--block-dim", type=int, nargs="+", default=[32, 64, 128, 256])
     p.add_argument("--max-blocks", type=int, nargs="+", default=[0])
+    p.add_argument("--max-registers", type=int, nargs="+", default=[0], help="0: ptxas's choice")
     p.add_argument("--block", type=int, default=100, help="substeps per launch")
     p.add_argument("--seconds", type=float, default=1.0)
     add_kernel_argument(p, " (max_blocks: fish only)")
@@ -38,20 +43,22 @@ def main() -> None:
     scene = batch_scene(args.kernel)
     print(version_line(device))
     print(f"kernel {args.kernel}")
-    print("| fish | block_dim | max_blocks | fish-substeps/s | same final state as the first |")
-    print("| ---: | ---: | ---: | ---: | --- |")
+    print("| fish | block_dim | max_blocks | max_registers | fish-substeps/s | same final state as the first |")
+    print("| ---: | ---: | ---: | ---: | ---: | --- |")
     for n in args.fish:
         reference = None
         for bd in args.block_dim:
             for mb in args.max_blocks:
-                run = OpenLoopRun(warpfish.build_model(scene, n, device), scene)
-                run.solver = XPBDSolver.from_scene(run.model, scene, block_dim=bd, max_blocks=mb)
-                run.advance(args.block)
-                final = run.state.plate_q.numpy().copy()
-                same = "-" if reference is None else str(bool(np.array_equal(final, reference)))
-                reference = final if reference is None else reference
-                rate = n * timed(lambda run=run: run.advance(args.block), args.block, args.seconds, device)
-                print(f"| {n} | {bd} | {mb or '-'} | {rate:,.0f} | {same} |", flush=True)
+                for mr in args.max_registers:
+                    run = OpenLoopRun(warpfish.build_model(scene, n, device), scene)
+                    launch = {"block_dim": bd, "max_blocks": mb, "max_registers": mr or None}
+                    run.solver = XPBDSolver.from_scene(run.model, scene, **launch)
+                    run.advance(args.block)
+                    final = run.state.plate_q.numpy().copy()
+                    same = "-" if reference is None else str(bool(np.array_equal(final, reference)))
+                    reference = final if reference is None else reference
+                    rate = n * timed(lambda run=run: run.advance(args.block), args.block, args.seconds, device)
+                    print(f"| {n} | {bd} | {mb or '-'} | {mr or '-'} | {rate:,.0f} | {same} |", flush=True)
 
 
 if __name__ == "__main__":

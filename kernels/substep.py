@@ -140,3 +140,21 @@ def simulate_fish(
     if drive.waveform != Waveform.NONE:  # the control shows the rest lengths of the last substep
         for mu in range(n_muscles):
             muscle_rest_length[fish_id, mu] = rest[mu]
+
+
+_REGISTER_VARIANTS: dict[int, wp.Kernel] = {}
+
+
+def simulate_fish_kernel(max_registers: int | None = None) -> wp.Kernel:
+    """:func:`simulate_fish`, or (``max_registers``: registers per thread, CUDA only) its
+    variant built with that ``__maxnreg__`` bound: the same code and arithmetic (ptxas then
+    keeps what does not fit in local memory, so the results are the same bits), a module of
+    its own, compiled on first use and kept. ``None``: the kernel itself (ptxas's choice, 255
+    registers on sm_90, ``benchmarks/flops.py --ptx``)."""
+    if max_registers is None:
+        return simulate_fish
+    if max_registers not in _REGISTER_VARIANTS:
+        _REGISTER_VARIANTS[max_registers] = wp.kernel(
+            simulate_fish.func, enable_backward=False, cuda_max_registers=max_registers, module="unique"
+        )
+    return _REGISTER_VARIANTS[max_registers]

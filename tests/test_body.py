@@ -352,19 +352,24 @@ def test_one_launch_of_n_substeps_equals_n_single_substeps(device, make_scene):
 @pytest.mark.skipif(wp.get_cuda_device_count() == 0, reason="the launch shape exists only on CUDA")
 def test_launch_shape_leaves_the_state_unchanged(make_scene):
     """The CUDA launch shape (threads per block; a grid smaller than the fish count, in which
-    each thread loops over several fish) changes nothing: one thread still owns one fish at a
-    time. (On the CPU both settings are ignored, so there is nothing to test there.)"""
+    each thread loops over several fish; a register bound that makes ptxas keep part of a
+    thread's values in local memory) changes nothing: one thread still owns one fish at a time,
+    with the same arithmetic. (On the CPU these settings are ignored, so there is nothing to
+    test there.)"""
     scene = make_scene(drive={"waveform": "sine", "frequency": 3.0}, fish={"spacing": 0.2})  # 300 fish over 60 m
     model = warpfish.build_model(scene, 300, "cuda:0")
     d, dt = scene.drive, scene.solver.dt
     finals = []
-    for block_dim, max_blocks in ((None, 0), (64, 2)):
-        solver = XPBDSolver(model, scene.solver.iterations, block_dim=block_dim, max_blocks=max_blocks)
+    for block_dim, max_blocks, max_registers in ((None, 0, None), (64, 2, None), (None, 0, 128)):
+        solver = XPBDSolver(
+            model, scene.solver.iterations, block_dim=block_dim, max_blocks=max_blocks, max_registers=max_registers
+        )
         state, drive = model.state(), OpenLoopDrive(model, "sine", d.frequency, d.amplitude, d.phase_lag, dt)
         solver.simulate(state, state, model.control(), dt, 20, drive)
         finals.append(state.plate_q.numpy())
     assert np.abs(finals[0] - model.state().plate_q.numpy()).max() > 1e-6  # it moved
     np.testing.assert_array_equal(finals[0], finals[1])
+    np.testing.assert_array_equal(finals[0], finals[2])
 
 
 def test_solver_refuses_a_launch_shape_that_is_not_one(device, make_scene):
@@ -372,6 +377,9 @@ def test_solver_refuses_a_launch_shape_that_is_not_one(device, make_scene):
     for bad in ({"block_dim": 0}, {"max_blocks": -1}):
         with pytest.raises(ValueError, match="block_dim must be >= 1 and max_blocks >= 0"):
             XPBDSolver(model, **bad)
+    for bad in (8, 256):
+        with pytest.raises(ValueError, match="max_registers must be in 16..255"):
+            XPBDSolver(model, max_registers=bad)
 
 
 def test_solver_refuses_a_fish_larger_than_its_local_arrays(device):

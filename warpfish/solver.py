@@ -15,7 +15,7 @@ from __future__ import annotations
 import warp as wp
 
 from warpfish.kernels.integrate import MUSCLE_CAPACITY, PLATE_CAPACITY
-from warpfish.kernels.substep import simulate_fish
+from warpfish.kernels.substep import simulate_fish_kernel
 
 from .drive import OpenLoopDrive
 from .model import Control, Model, State
@@ -48,11 +48,14 @@ class XPBDSolver:
         kernel: str = "fish",
         block_dim: int | None = None,
         max_blocks: int = 0,
+        max_registers: int | None = None,
     ):
         if iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {iterations}")
         if (block_dim is not None and block_dim < 1) or max_blocks < 0:
             raise ValueError(f"block_dim must be >= 1 and max_blocks >= 0, got {block_dim} and {max_blocks}")
+        if max_registers is not None and not 16 <= max_registers <= 255:
+            raise ValueError(f"max_registers must be in 16..255, got {max_registers}")
         if kernel not in SOLVER_KERNELS:
             raise ValueError(f"kernel must be one of {SOLVER_KERNELS}, got {kernel!r}")
         if model.plate_count > PLATE_CAPACITY or model.muscle_count > MUSCLE_CAPACITY:
@@ -67,15 +70,18 @@ class XPBDSolver:
         # The CUDA launch shape (benchmarks/launch_config.py), ignored on the CPU; it never
         # changes the result. block_dim: threads per block (None: Warp's default, 256; each
         # value compiles its own module variant). max_blocks: blocks in the grid (0: one
-        # thread per fish; fewer: each thread loops over several fish).
+        # thread per fish; fewer: each thread loops over several fish). max_registers: the
+        # kernel variant whose threads use at most that many registers (None: the kernel as
+        # ptxas builds it; each value compiles its own module).
         self.block_dim = block_dim
         self.max_blocks = int(max_blocks)
+        self.max_registers = max_registers
 
     @classmethod
     def from_section(cls, model: Model, solver: SolverSection, **launch: int | None) -> XPBDSolver:
         """The solver of a scene's ``[solver]`` section (``iterations``, ``kernel``; its ``dt``
         is the caller's, handed to :meth:`step` / :meth:`simulate`); ``launch``: ``block_dim``
-        / ``max_blocks``."""
+        / ``max_blocks`` / ``max_registers``."""
         return cls(model, solver.iterations, kernel=solver.kernel, **launch)
 
     @classmethod
@@ -109,7 +115,7 @@ class XPBDSolver:
         inputs += [state_in.origin, state_in.plate_q, state_in.plate_v, state_in.plate_w]
         outputs = [state_out.origin, state_out.plate_q, state_out.plate_v, state_out.plate_w]
         wp.launch(
-            simulate_fish,
+            simulate_fish_kernel(self.max_registers if m.device.is_cuda else None),
             dim=m.fish_count,
             inputs=inputs,
             outputs=outputs,
