@@ -96,9 +96,14 @@ def rotate_axis(r: wp.mat33, axis: wp.vec3, column: int) -> wp.vec3:
     """``r @ axis`` for a plate-frame axis; ``column`` = 0, 1 or 2 when ``axis`` is that unit
     vector of the plate frame (every hinge axis of the paper's fish is its plates' z:
     ``FishModel.plate_axis_column``, ``joint_axis_column``), -1 for any other: the matrix's
-    column, the same bits as the product's 15 FLOPs."""
-    if column >= 0:
-        return wp.vec3(r[0, column], r[1, column], r[2, column])
+    column, the same bits as the product's 15 FLOPs. Each column is read at a constant index
+    (a run-time index would make CUDA store the matrix to local memory to read it back)."""
+    if column == 0:
+        return wp.vec3(r[0, 0], r[1, 0], r[2, 0])
+    if column == 1:
+        return wp.vec3(r[0, 1], r[1, 1], r[2, 1])
+    if column == 2:
+        return wp.vec3(r[0, 2], r[1, 2], r[2, 2])
     return r @ axis
 
 
