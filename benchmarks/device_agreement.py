@@ -55,7 +55,8 @@ def snapshot(run: OpenLoopRun) -> np.ndarray:
     return np.concatenate([s.plate_q.numpy(), s.plate_v.numpy(), s.plate_w.numpy()], axis=-1).astype(np.float64)
 
 
-def record(device: str) -> dict[str, np.ndarray]:
+def record(device: str, long: bool = True) -> dict[str, np.ndarray]:
+    """Every case's ``SHORT`` substeps one at a time and (``long``) its state ``LONG`` substeps later."""
     out = {}
     for case in CASES:
         run = case_run(case, device)
@@ -63,9 +64,10 @@ def record(device: str) -> dict[str, np.ndarray]:
         for _ in range(SHORT):
             run.advance(1)
             frames.append(snapshot(run))
-        run.advance(LONG)
         out[case + "_short"] = np.stack(frames)
-        out[case + "_long"] = snapshot(run)
+        if long:
+            run.advance(LONG)
+            out[case + "_long"] = snapshot(run)
     return out
 
 
@@ -76,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="cuda", help="the device compared (compare only; default cuda)")
     p.add_argument("--opt-level", type=int, choices=range(4), default=None, help="wp.config.optimization_level")
     p.add_argument("--debug", action="store_true", help="wp.config.mode = 'debug' (bounds checks, no optimisation)")
+    p.add_argument(
+        "--short", action="store_true", help=f"compare the first {SHORT} substeps only (e.g. under compute-sanitizer)"
+    )
     p.add_argument(
         "--no-fuse", action="store_true", help="the substep module built without FMA contraction (fuse_fp off)"
     )
@@ -99,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"device_agreement.py: cannot read {args.path}: {exc}", file=sys.stderr)
         return 2
-    got = record(args.device)
+    got = record(args.device, long=not args.short)
     build = f"optimization_level {wp.config.optimization_level}, mode {wp.config.mode}, fuse_fp {not args.no_fuse}"
     print(f"{args.device} ({wp.get_device(args.device).name}, {build}) against the CPU reference {args.path}")
     print("largest |difference| from the CPU (positions m | velocities m/s) after n substeps")
@@ -111,10 +116,15 @@ def main(argv: list[str] | None = None) -> int:
         for n in REPORT:
             d = np.abs(a[n - 1] - b[n - 1])
             cells.append(f"{d[..., :3].max():8.1e}|{d[..., 7:10].max():8.1e}")
-        d = np.abs(got[case + "_long"] - ref[case + "_long"])
-        finite = bool(np.isfinite(got[case + "_long"]).all() and np.isfinite(a).all())
-        cells.append(f"{d[..., :3].max():8.1e}|{d[..., 7:10].max():8.1e}")
-        bad |= not finite or not d[..., :3].max() <= 1e-3
+        finite = bool(np.isfinite(a).all())
+        if args.short:
+            cells.append("-")
+            bad |= not finite or not np.abs(a - b)[..., :3].max() <= 1e-3
+        else:
+            d = np.abs(got[case + "_long"] - ref[case + "_long"])
+            finite &= bool(np.isfinite(got[case + "_long"]).all())
+            cells.append(f"{d[..., :3].max():8.1e}|{d[..., 7:10].max():8.1e}")
+            bad |= not finite or not d[..., :3].max() <= 1e-3
         print(f"{case:>11} " + " ".join(f"{c:>17}" for c in cells) + f" {finite}")
     print("verdict:", "DIVERGES" if bad else "agrees (to rounding)")
     return 1 if bad else 0
