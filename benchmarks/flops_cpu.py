@@ -4,6 +4,7 @@ Valgrind (no GPU, no hardware counters needed).
     python benchmarks/flops_cpu.py                      # the paper's open-loop scene
     python benchmarks/flops_cpu.py --iterations 2       # + one more Newton step (its cost)
     python benchmarks/flops_cpu.py --no-water           # the water's share, by difference
+    python benchmarks/flops_cpu.py --body rigid-pairs-proxy   # 10 plates, 10 hinges (rigid_pairs.py)
 
 Method. The substep module is built for counting with LLVM's vectorisers off
 (``-fno-vectorize -fno-slp-vectorize`` added to Warp's CPU flags), so every floating-point
@@ -90,7 +91,12 @@ def child(args: argparse.Namespace) -> None:
         scene = scene.replace("water", enabled=False)
     if args.iterations != scene.solver.iterations:
         scene = scene.replace("solver", iterations=args.iterations)
-    model = warpfish.build_model(scene, args.fish, "cpu")
+    if args.body == "fish":
+        model = warpfish.build_model(scene, args.fish, "cpu")
+    else:
+        from rigid_pairs import body_model  # benchmarks/rigid_pairs.py
+
+        model = body_model(args.body, scene, args.fish, "cpu")
     run = OpenLoopRun(model, scene)
     run.advance(args.substeps)  # the counted launch(es): S substeps, or S and S again
     if args.twice:
@@ -154,6 +160,7 @@ def counted(args: argparse.Namespace, substeps: int, twice: bool, tmp: str) -> t
     cmd = [sys.executable, os.path.abspath(__file__), "--child", info_path, "--fish", str(args.fish)]
     cmd += ["--substeps", str(substeps), "--iterations", str(args.iterations)]
     cmd += ["--no-water"] * args.no_water + ["--twice"] * twice + ["--by-function"] * args.by_function
+    cmd += ["--body", args.body]
     vg = ["valgrind", "--tool=callgrind", "--dump-instr=yes", "--compress-pos=no", "--compress-strings=no"]
     vg += [f"--callgrind-out-file={out}"]
     done = subprocess.run(vg + cmd, capture_output=True, text=True)
@@ -233,6 +240,12 @@ def main() -> None:
     p.add_argument("--iterations", type=int, default=1, help="Newton steps of the joint solve per substep")
     p.add_argument("--no-water", action="store_true", help="[water] enabled = false")
     p.add_argument(
+        "--body",
+        default="fish",
+        choices=("fish", "rigid-pairs-proxy"),
+        help="the paper's fish, or the cost proxy of rigid nose and tail pairs (benchmarks/rigid_pairs.py)",
+    )
+    p.add_argument(
         "--by-function", action="store_true", help="also the FLOPs of each wp.func (its own lines), from line tables"
     )
     p.add_argument("--child", help=argparse.SUPPRESS)
@@ -248,7 +261,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         warm = [sys.executable, os.path.abspath(__file__), "--child", os.path.join(tmp, "w.json")]
         warm += ["--fish", "1", "--substeps", "1", "--iterations", str(args.iterations)]
-        warm += ["--no-water"] * args.no_water + ["--by-function"] * args.by_function
+        warm += ["--no-water"] * args.no_water + ["--by-function"] * args.by_function + ["--body", args.body]
         if subprocess.run(warm).returncode:
             sys.exit("flops_cpu.py: building the counting module failed (its error is above)")
         one, calls1, info = counted(args, args.substeps, False, tmp)
@@ -264,7 +277,8 @@ def main() -> None:
         return per.get((kind, prec, 1), 0.0)
 
     water = "water off" if args.no_water else "water on"
-    print(f"{name}: {args.fish} fish x {args.substeps} substeps (paper scene, every fish at one start, {water}, "
+    body = "paper scene" if args.body == "fish" else "paper scene, rigid-pairs proxy body"
+    print(f"{name}: {args.fish} fish x {args.substeps} substeps ({body}, every fish at one start, {water}, "
           f"{args.iterations} Newton step(s)), CPU build with {NO_VECTOR}")  # fmt: skip
     print("| per fish-substep | add/sub | mul | fma | FLOPs (add + mul + 2 fma) | div | sqrt | min/max |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
