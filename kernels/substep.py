@@ -147,9 +147,10 @@ _REGISTER_VARIANTS: dict[int, wp.Kernel] = {}
 
 def simulate_fish_kernel(max_registers: int | None = None) -> wp.Kernel:
     """:func:`simulate_fish`, or (``max_registers``: registers per thread, CUDA only) its
-    variant built with that ``__maxnreg__`` bound: the same code and arithmetic (ptxas then
-    keeps what does not fit in local memory, so the results are the same bits), a module of
-    its own, compiled on first use and kept. ``None``: the kernel itself (ptxas's choice, 255
+    variant built with that ``__maxnreg__`` bound: the same code and arithmetic (ptxas keeps
+    what does not fit in local memory; its SASS has the same FFMA / FMUL / FADD, so the same
+    multiplies and adds are fused; the bits are checked on CUDA by ``tests/test_body.py``), a
+    module of its own, compiled on first use and kept. ``None``: the kernel itself (ptxas's choice, 255
     registers on sm_90, ``benchmarks/flops.py --ptx``)."""
     if max_registers is None:
         return simulate_fish
