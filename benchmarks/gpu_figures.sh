@@ -5,7 +5,8 @@
 #
 # REF.npz is the CPU trajectory recorded beforehand with
 # `python benchmarks/device_agreement.py save REF.npz` (a GPU machine without Warp's CPU
-# compiler cannot record it). First the agreement of CUDA with the CPU; only if CUDA agrees:
+# compiler cannot record it); `bash benchmarks/gpu_carry.sh` records it and gathers the wheels
+# such a machine lacks, with a run.sh that installs them and calls this script. First the agreement of CUDA with the CPU; only if CUDA agrees:
 # fish-substeps/s at 4,096-262,144 fish (step.py), the launch shapes and register bounds at
 # 65,536 (launch_config.py), FLOPs per fish-substep (flops.py --ncu), warpfish against MuJoCo
 # Warp (gpu_peers.py, needs mujoco and mujoco_warp) and Nsight Compute's sections at 65,536
