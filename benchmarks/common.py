@@ -6,6 +6,8 @@ folder is on ``sys.path`` and they import it as ``from common import ...``.
   batch), set up for one solver kernel;
 - :func:`add_kernel_argument`: the ``--kernel`` flag;
 - :func:`version_line`: warpfish and Warp versions, the date and the device, for a header;
+- :func:`finite_state`: whether a run's plates are still finite (a rate of a state that is not
+  is a rate of garbage: the tables mark it);
 - :data:`EQUAL_ACCURACY_DT`: the dt each simulator needs for its swimming speed within 1 % of
   its dt -> 0 limit, for the speed ratios per simulated second at equal accuracy.
 """
@@ -16,13 +18,22 @@ import argparse
 import datetime
 import time
 
+import numpy as np
 import warp as wp
 
 import warpfish
 from warpfish.scene import SOLVER_KERNELS, Scene
 from warpfish.solver import scene_for_kernel
 
-__all__ = ["EQUAL_ACCURACY_DT", "add_kernel_argument", "batch_scene", "timed", "version_line"]
+__all__ = [
+    "EQUAL_ACCURACY_DT",
+    "add_kernel_argument",
+    "batch_scene",
+    "NON_FINITE",
+    "finite_state",
+    "timed",
+    "version_line",
+]
 
 EQUAL_ACCURACY_DT = {"warpfish": 1.0e-3, "implicitfast": 1.25e-4, "Euler": 5.0e-4}
 """s: the largest dt of 2, 1, 0.5, ... ms at which each simulator's travelling-wave swimmer is
@@ -61,6 +72,15 @@ def add_kernel_argument(p: argparse.ArgumentParser, note: str = "") -> None:
         choices=SOLVER_KERNELS,
         help="the solver kernel ([solver] kernel)" + note,
     )
+
+
+def finite_state(state) -> bool:
+    """Whether every plate pose and velocity of ``state`` (a :class:`warpfish.State`) is finite."""
+    return all(np.isfinite(a.numpy()).all() for a in (state.plate_q, state.plate_v, state.plate_w))
+
+
+NON_FINITE = " (non-finite state: a rate of garbage)"
+"""What a table appends to a rate measured on a state that is not finite."""
 
 
 def version_line(device) -> str:

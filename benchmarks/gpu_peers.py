@@ -29,7 +29,15 @@ import argparse
 
 import numpy as np
 import warp as wp
-from common import EQUAL_ACCURACY_DT, add_kernel_argument, batch_scene, timed, version_line  # benchmarks/common.py
+from common import (  # benchmarks/common.py
+    EQUAL_ACCURACY_DT,
+    NON_FINITE,
+    add_kernel_argument,
+    batch_scene,
+    finite_state,
+    timed,
+    version_line,
+)
 
 import warpfish
 from warpfish.evaluate import Evaluator, trial_lights
@@ -38,19 +46,21 @@ from warpfish.solver import scene_for_kernel
 from warpfish.warp_init import init_warp
 
 
-def warpfish_open_loop(scene, fish: int, device, block: int, seconds: float) -> float:
+def warpfish_open_loop(scene, fish: int, device, block: int, seconds: float) -> tuple[float, bool]:
+    """(fish-substeps/s, whether the state stayed finite)."""
     model = warpfish.build_model(scene, fish, device)
     run = OpenLoopRun(model, scene)
-    return fish * timed(lambda: run.advance(block), block, seconds, device)
+    return fish * timed(lambda: run.advance(block), block, seconds, device), finite_state(run.state)
 
 
-def warpfish_brain(scene, fish: int, device, seconds: float) -> float:
+def warpfish_brain(scene, fish: int, device, seconds: float) -> tuple[float, bool]:
+    """(fish-substeps/s, whether the state stayed finite) of the evolution's model."""
     ev = Evaluator(scene, fish, 1, device)
     genomes = np.random.default_rng(0).normal(0.0, 0.5, (fish, ev.config.genome_size)).astype(np.float32)
     lights = np.repeat(trial_lights(ev.scene, 0, 0, 1), fish, axis=0)
     ev.brain.set_genomes(genomes)
     ev.brain.reset(lights, np.arange(fish))
-    return fish * timed(ev._advance, ev.substeps, seconds, device)
+    return fish * timed(ev._advance, ev.substeps, seconds, device), finite_state(ev.state)
 
 
 def mujoco_warp_rate(scene, fish: int, device, seconds: float) -> float:
@@ -110,9 +120,9 @@ def main() -> None:
           "| x per step | x per simulated s | same, at equal accuracy |")  # fmt: skip
     print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for n in args.fish:
-        ol = warpfish_open_loop(body, n, device, args.block, args.seconds)
-        br = warpfish_brain(evo, n, device, args.seconds)
-        row = f"| {n} | {ol:,.0f} | {br:,.0f} |"
+        ol, ol_ok = warpfish_open_loop(body, n, device, args.block, args.seconds)
+        br, br_ok = warpfish_brain(evo, n, device, args.seconds)
+        row = f"| {n} | {ol:,.0f}{'' if ol_ok else NON_FINITE} | {br:,.0f}{'' if br_ok else NON_FINITE} |"
         if args.no_mujoco_warp:
             row += " - | - | - | - |"
         else:

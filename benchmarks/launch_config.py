@@ -19,7 +19,14 @@ import argparse
 
 import numpy as np
 import warp as wp
-from common import add_kernel_argument, batch_scene, timed, version_line  # benchmarks/common.py
+from common import (
+    NON_FINITE,
+    add_kernel_argument,
+    batch_scene,
+    finite_state,
+    timed,
+    version_line,
+)  # benchmarks/common.py
 
 import warpfish
 from warpfish.simulate import OpenLoopRun
@@ -58,7 +65,8 @@ def main() -> None:
                     same = "-" if reference is None else str(bool(np.array_equal(final, reference)))
                     reference = final if reference is None else reference
                     rate = n * timed(lambda run=run: run.advance(args.block), args.block, args.seconds, device)
-                    print(f"| {n} | {bd} | {mb or '-'} | {mr or '-'} | {rate:,.0f} | {same} |", flush=True)
+                    bad = "" if finite_state(run.state) else NON_FINITE
+                    print(f"| {n} | {bd} | {mb or '-'} | {mr or '-'} | {rate:,.0f}{bad} | {same} |", flush=True)
 
 
 if __name__ == "__main__":

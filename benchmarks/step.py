@@ -31,10 +31,11 @@ import datetime
 import multiprocessing as mp
 import os
 import platform
+import sys
 import time
 
 import warp as wp
-from common import EQUAL_ACCURACY_DT, add_kernel_argument  # benchmarks/common.py
+from common import EQUAL_ACCURACY_DT, NON_FINITE, add_kernel_argument, finite_state  # benchmarks/common.py
 
 import warpfish
 from warpfish.simulate import OpenLoopRun
@@ -55,8 +56,8 @@ def device_name(device: str) -> str:
     return platform.processor() or "cpu"
 
 
-def warpfish_rate(scene, fish: int, device: str, min_seconds: float, block: int = 100) -> tuple[float, int]:
-    """(fish-substeps per second, substeps timed) for ``fish`` fish."""
+def warpfish_rate(scene, fish: int, device: str, min_seconds: float, block: int = 100) -> tuple[float, int, bool]:
+    """(fish-substeps per second, substeps timed, whether the state stayed finite) for ``fish`` fish."""
     model = warpfish.build_model(scene, fish, device)
     run = OpenLoopRun(model, scene)
     run.advance(block)  # compile, load, capture
@@ -72,7 +73,7 @@ def warpfish_rate(scene, fish: int, device: str, min_seconds: float, block: int 
                 break
     wp.synchronize_device(device)
     elapsed = time.perf_counter() - t0
-    return fish * steps / elapsed, steps
+    return fish * steps / elapsed, steps, finite_state(run.state)
 
 
 def _worker(args) -> float:
@@ -133,14 +134,14 @@ def main() -> None:
 
     cores = args.processes
     mj_rounds: list[float] = []
-    rounds: dict[int, list[tuple[float, int | str]]] = {n: [] for n in args.fish}
+    rounds: dict[int, list[tuple[float, int | str, bool]]] = {n: [] for n in args.fish}
     for _ in range(max(args.rounds, 1)):
         if mj_rate is not None:
             mj_rounds.append(mj_rate())
         for n in args.fish:
             if cores > 1:
                 rate = parallel_rate(args.scene, args.iterations, args.kernel, n, args.device, args.seconds, cores)
-                rounds[n].append((rate, "-"))
+                rounds[n].append((rate, "-", True))  # the CPU's workers (the CPU passes every accuracy test)
             else:
                 rounds[n].append(warpfish_rate(scene, n, args.device, args.seconds))
 
@@ -169,14 +170,17 @@ def main() -> None:
     print(head)
     print(rule)
     for n in args.fish:
-        rate, steps = max(rounds[n], key=lambda r: r[0])
+        rate, steps, _ = max(rounds[n], key=lambda r: r[0])
         slowest = min(r[0] for r in rounds[n])
-        row = f"| {n} | {steps} | {rate:,.0f} | {slowest:,.0f} | {rate * dt:,.1f} |"
+        bad = "" if all(r[2] for r in rounds[n]) else NON_FINITE
+        row = f"| {n}{bad} | {steps} | {rate:,.0f} | {slowest:,.0f} | {rate * dt:,.1f} |"
         if mj is not None:
             same = EQUAL_ACCURACY_DT["warpfish"] / EQUAL_ACCURACY_DT["implicitfast"]
             per_step = rate / (cores * mj)
             row += f" {per_step:.2f} | {rate * dt / (cores * mj * mj_dt):.2f} | {per_step * same:.1f} |"
         print(row, flush=True)
+    if not all(r[2] for n in args.fish for r in rounds[n]):
+        sys.exit("step.py: a state became non-finite; its rate measures no simulation")
 
 
 if __name__ == "__main__":
