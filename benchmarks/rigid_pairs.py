@@ -28,8 +28,7 @@ from common import batch_scene, timed, version_line  # benchmarks/common.py
 
 import warpfish
 from warpfish.builder import ModelBuilder
-from warpfish.fish import fish_origins, scene_outline
-from warpfish.geometry import quat_from_matrix
+from warpfish.fish import fish_origins, fish_plates
 from warpfish.scene import Scene
 from warpfish.simulate import OpenLoopRun
 from warpfish.warp_init import init_warp
@@ -39,25 +38,19 @@ def rigid_pair_proxy(scene: Scene) -> ModelBuilder:
     """The cost proxy of the rigid pairs: :func:`warpfish.fish.fish_builder`'s fish with the
     right nose and tail plates removed, their joints and muscles moved to L1 and Ln (the same
     points); 2 n - 2 plates in one loop of 2 n - 2 hinges."""
-    b, jt, mu = scene.body, scene.joints, scene.muscles
-    outline = scene_outline(scene)
+    jt, mu = scene.joints, scene.muscles
+    outline, plates = fish_plates(scene)
     n = len(outline.widths)
     builder = ModelBuilder(gravity=scene.world.gravity, water=scene.water, body_length=outline.body_length)
     z = np.array([0.0, 0.0, 1.0])
     nodes = {+1: outline.nodes(+1), -1: outline.nodes(-1)}
     index = {}
-    for side, tag in ((+1, "L"), (-1, "R")):
-        nd = nodes[side]
-        for i in range(n):
-            if side < 0 and i in (0, n - 1):
-                index[(side, i)] = index[(+1, i)]  # the pair's body: the left plate
-                continue
-            a = (nd[i + 1] - nd[i]) / outline.widths[i]
-            quat = quat_from_matrix(np.stack([a, np.cross(z, a), z], axis=1))
-            size = (outline.widths[i], b.plate_thickness, b.plate_height)
-            index[(side, i)] = builder.add_plate(
-                f"{tag}{i + 1}", size, b.plate_density, 0.5 * (nd[i] + nd[i + 1]), quat
-            )
+    for pl in plates:  # left first, so a removed right plate's body is known
+        key = (pl["side"], pl["i"])
+        if pl["side"] < 0 and pl["i"] in (0, n - 1):
+            index[key] = index[(+1, pl["i"])]  # the pair's body: the left plate
+        else:
+            index[key] = builder.add_plate(pl["name"], pl["size"], scene.body.plate_density, pl["pos"], pl["quat"])
     left = [index[(+1, i)] for i in range(n)]
     right = [index[(-1, i)] for i in range(n)]
     k, c = jt.hinge_stiffness, jt.hinge_damping

@@ -20,7 +20,7 @@ from .geometry import Outline, fish_outline, quat_from_matrix
 from .model import Model
 from .scene import Scene, SceneError
 
-__all__ = ["fish_builder", "build_model", "fish_origins", "plate_mesh", "scene_outline"]
+__all__ = ["fish_builder", "build_model", "fish_origins", "fish_plates", "plate_mesh", "scene_outline"]
 
 
 def scene_outline(scene: Scene) -> Outline:
@@ -32,29 +32,36 @@ def scene_outline(scene: Scene) -> Outline:
         raise SceneError(f"{scene.path}: [body]/[muscles]: {exc}") from exc
 
 
+def fish_plates(scene: Scene) -> tuple[Outline, list[dict]]:
+    """The scene's outline and its fish's plates in the straight rest pose, left side (head to
+    tail) then right: each ``{"side": +1 / -1, "i": position on its side, "name", "size"
+    (length, thickness, height; m), "pos" (m, fish frame), "quat"}``, the arguments of
+    :meth:`ModelBuilder.add_plate`."""
+    b = scene.body
+    outline = scene_outline(scene)
+    z = np.array([0.0, 0.0, 1.0])
+    plates = []
+    for side, tag in ((+1, "L"), (-1, "R")):
+        nd = outline.nodes(side)
+        for i, width in enumerate(outline.widths):
+            a = (nd[i + 1] - nd[i]) / width  # along the plate, tailward
+            quat = quat_from_matrix(np.stack([a, np.cross(z, a), z], axis=1))
+            size = (width, b.plate_thickness, b.plate_height)
+            plates.append({"side": side, "i": i, "name": f"{tag}{i + 1}", "size": size,
+                           "pos": 0.5 * (nd[i] + nd[i + 1]), "quat": quat})  # fmt: skip
+    return outline, plates
+
+
 def fish_builder(scene: Scene) -> ModelBuilder:
     """A ``ModelBuilder`` holding one fish of the scene, in its straight rest pose."""
     b, jt, mu = scene.body, scene.joints, scene.muscles
-    outline = scene_outline(scene)
+    outline, plates = fish_plates(scene)
     n = len(outline.widths)
     builder = ModelBuilder(gravity=scene.world.gravity, water=scene.water, body_length=outline.body_length)
     z = np.array([0.0, 0.0, 1.0])
     nodes = {+1: outline.nodes(+1), -1: outline.nodes(-1)}
-    meshes = [plate_mesh(scene, k) for k in range(2 * n)]
-    for side, tag in ((+1, "L"), (-1, "R")):
-        nd = nodes[side]
-        for i in range(n):
-            a = (nd[i + 1] - nd[i]) / outline.widths[i]  # along the plate, tailward
-            y = np.cross(z, a)
-            quat = quat_from_matrix(np.stack([a, y, z], axis=1))
-            builder.add_plate(
-                f"{tag}{i + 1}",
-                (outline.widths[i], b.plate_thickness, b.plate_height),
-                b.plate_density,
-                0.5 * (nd[i] + nd[i + 1]),
-                quat,
-                mesh=meshes[i if side > 0 else n + i],
-            )
+    for k, pl in enumerate(plates):
+        builder.add_plate(pl["name"], pl["size"], b.plate_density, pl["pos"], pl["quat"], mesh=plate_mesh(scene, k))
     left = list(range(n))
     right = list(range(n, 2 * n))
     builder.sides = (left, right)
