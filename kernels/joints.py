@@ -625,7 +625,8 @@ def solve_joints(
     (``tau[k]``, the first row of ``T_k``, :func:`chain_step`) and ``sum_k T_k^T M_k T_k``,
     inverted. Then ``rot`` is work space too: each Newton step overwrites it with the matrices
     of the poses it corrects (:func:`newton_step`). The orientations are renormalised after the
-    steps."""
+    steps. ``lam_in`` and ``t_out`` are work space that each Newton step writes before it reads,
+    so they may be any arrays whose contents are dead (the kernel passes its load arrays)."""
     inv_dt = 1.0 / dt
     if m.loop_joint_type.shape[0] == 0:
         return

@@ -82,10 +82,10 @@ def simulate_fish(
     Dinv_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     B_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     F = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
-    lam_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
-    t_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     v = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     w = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
+    # the loads (N, N m), dead once the plates are predicted: then the joint solve's lam_in and
+    # t_out, which it writes before it reads (one array pair fewer in each thread's frame)
     force = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     torque = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
     rest = wp.zeros(shape=MUSCLE_CAPACITY, dtype=float)
@@ -121,7 +121,7 @@ def simulate_fish(
             q[i] = qi
             v[i] = vi
             w[i] = wi
-        solve_joints(m, iterations, dt, x, q, v, w, rot, W_in, lever, M_out, tau, Dinv_in, B_in, F, lam_in, t_out)
+        solve_joints(m, iterations, dt, x, q, v, w, rot, W_in, lever, M_out, tau, Dinv_in, B_in, F, force, torque)
         # the fish's own frame follows it: once its first plate is RECENTRE from the origin,
         # the origin (float64) moves there and the positions with it. Decided on the relative
         # state alone, at a substep, so no result depends on where the fish is or on how the
