@@ -50,8 +50,13 @@ from .rigid import inertia_mul, rotate_axis, rotation_matrix, turn_by_impulse
 
 wp.set_module_options({"enable_backward": False})
 
+SymMat = wp.types.vector(length=6, dtype=wp.float32)
+"""A symmetric 3 x 3 held as its upper triangle ``(a00, a01, a02, a11, a12, a22)``
+(:func:`sym_pack`, :func:`sym_unpack`)."""
+
 # work space of the solve: the kernel's fixed-size local arrays, taken by reference (see .integrate)
 LoopMat = wp.array(dtype=wp.mat33)
+LoopSym = wp.array(dtype=SymMat)
 LoopVec = wp.array(dtype=wp.vec3)
 LoopLever = wp.array(dtype=wp.vec4)
 LoopVec2 = wp.array(dtype=wp.vec2)
@@ -109,7 +114,8 @@ def plate_plane_terms(
     plane basis there, ``n_l, e1_l, e2_l = R^T (n, e1, e2)`` (``e2_l = n_l x e1_l``), gives
 
     - ``W_in``: the inverse mass restricted to the in-plane coordinates (translation along e1,
-      e2, rotation about n);
+      e2, rotation about n), ``[[w00, w01, 0], [w01, w11, 0], [0, 0, d]]`` held as ``(w00,
+      w01, w11, d)``;
     - ``M_out``: the inverse of the inverse mass restricted to the out-of-plane coordinates
       (translation along n, rotation about e1, e2), ``[[mu, 0, 0], [0, P00, P01], [0, P01,
       P11]]`` held as ``(mu, P00, P01, P11)`` (kg; kg m^2): the norm in which
@@ -127,12 +133,12 @@ def plate_plane_terms(
     e2_l = wp.cross(n_l, e1_l)  # R^T (n x e1) for a rotation R
     m1 = wp.cw_mul(inv_m, e1_l)
     i1 = inertia_mul(inv_I, principal, e1_l)
-    a12 = wp.dot(e2_l, m1)
-    W_in = wp.mat33(
-        wp.dot(e1_l, m1), a12, 0.0,
-        a12, wp.dot(e2_l, wp.cw_mul(inv_m, e2_l)), 0.0,
-        0.0, 0.0, wp.dot(n_l, inertia_mul(inv_I, principal, n_l)),
-    )  # fmt: skip
+    W_in = wp.vec4(
+        wp.dot(e1_l, m1),
+        wp.dot(e2_l, m1),
+        wp.dot(e2_l, wp.cw_mul(inv_m, e2_l)),
+        wp.dot(n_l, inertia_mul(inv_I, principal, n_l)),
+    )
     # the out-of-plane inverse mass [[wn, 0, 0], [0, w11, w12], [0, w12, w22]], inverted with
     # one division: 1 / (wn det) gives both 1 / wn and the 2 x 2 block's 1 / det
     wn = wp.dot(n_l, wp.cw_mul(inv_m, n_l))
@@ -183,9 +189,10 @@ def row_mask(m: FishModel, k: int) -> float:
 
 
 @wp.func
-def plane_sandwich(a0: float, a1: float, sa: float, W: wp.mat33, b0: float, b1: float, sb: float):
+def plane_sandwich(a0: float, a1: float, sa: float, W: wp.vec4, b0: float, b1: float, sb: float):
     """``Ma W Mb^T`` for two sides of loop joints' in-plane Jacobians and one plate's in-plane
-    inverse mass ``W = [[w00, w01, 0], [w01, w11, 0], [0, 0, d]]`` (:func:`plate_plane_terms`).
+    inverse mass ``W = [[w00, w01, 0], [w01, w11, 0], [0, 0, d]]``, held as ``(w00, w01, w11,
+    d)`` (:func:`plate_plane_terms`).
 
     A joint's in-plane Jacobian is ``Ja = -M`` on its plate ``a`` (lever terms ``c[0], c[1]``,
     :func:`joint_levers`) and ``Jb = M`` on its plate ``b`` (``c[2], c[3]``), ``M = [[1, 0,
@@ -195,13 +202,13 @@ def plane_sandwich(a0: float, a1: float, sa: float, W: wp.mat33, b0: float, b1: 
     ``sb``: with ``u = d (a0, a1, sa)``, ``Ma W Mb^T = [[w00 + u0 b0, w01 + u0 b1, u0 sb], [w01
     + u1 b0, w11 + u1 b1, u1 sb], [u2 b0, u2 b1, u2 sb]]``, 16 FLOPs (as two row operations on a
     general ``W``, 30)."""
-    d = W[2, 2]
+    d = W[3]
     u0 = a0 * d
     u1 = a1 * d
     u2 = sa * d
     return wp.mat33(
-        W[0, 0] + u0 * b0, W[0, 1] + u0 * b1, u0 * sb,
-        W[1, 0] + u1 * b0, W[1, 1] + u1 * b1, u1 * sb,
+        W[0] + u0 * b0, W[1] + u0 * b1, u0 * sb,
+        W[1] + u1 * b0, W[2] + u1 * b1, u1 * sb,
         u2 * b0, u2 * b1, u2 * sb,
     )  # fmt: skip
 
@@ -214,10 +221,22 @@ def plane_mul_t(c0: float, c1: float, s: float, lam: wp.vec3) -> wp.vec3:
 
 
 @wp.func
-def plane_inv_mass_mul(W: wp.mat33, p: wp.vec3) -> wp.vec3:
-    """``W p`` for an in-plane inverse mass ``W = [[a, b, 0], [b, c, 0], [0, 0, d]]``
-    (:func:`plate_plane_terms`): 7 FLOPs of the general product's 15."""
-    return wp.vec3(W[0, 0] * p[0] + W[0, 1] * p[1], W[1, 0] * p[0] + W[1, 1] * p[1], W[2, 2] * p[2])
+def plane_inv_mass_mul(W: wp.vec4, p: wp.vec3) -> wp.vec3:
+    """``W p`` for an in-plane inverse mass ``W = [[a, b, 0], [b, c, 0], [0, 0, d]]`` held as
+    ``(a, b, c, d)`` (:func:`plate_plane_terms`): 7 FLOPs of the general product's 15."""
+    return wp.vec3(W[0] * p[0] + W[1] * p[1], W[1] * p[0] + W[2] * p[1], W[3] * p[2])
+
+
+@wp.func
+def sym_pack(A: wp.mat33) -> SymMat:
+    """The upper triangle of a symmetric ``A`` (:data:`SymMat`)."""
+    return SymMat(A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2])
+
+
+@wp.func
+def sym_unpack(a: SymMat) -> wp.mat33:
+    """The symmetric 3 x 3 whose upper triangle is ``a`` (:func:`sym_pack`)."""
+    return wp.mat33(a[0], a[1], a[2], a[1], a[3], a[4], a[2], a[4], a[5])
 
 
 @wp.func
@@ -377,7 +396,7 @@ def joint_row_errors(
 
 
 @wp.func
-def row_blocks(m: FishModel, k: int, n_rows: int, W: LoopMat, lever: LoopLever):
+def row_blocks(m: FishModel, k: int, n_rows: int, W: LoopVec4, lever: LoopLever):
     """Row ``k`` of the in-plane system ``J W J^T`` (:func:`newton_step`): its diagonal block
     ``D[k] = Ma W_k Ma^T + Mb W_k+1 Mb^T`` (a masked row padded with a unit diagonal) and its
     coupling to the next row ``B[k] = Jb[k] W_k+1 Ja[k+1]^T`` (zero for the last row)."""
@@ -468,12 +487,12 @@ def newton_step(
     v: PlateVec,
     w: PlateVec,
     rot: PlateMat,
-    W_in: LoopMat,
+    W_in: LoopVec4,
     lever: LoopLever,
     M_out: LoopVec4,
     tau: LoopVec2,
     A_out_inv: wp.mat33,
-    Dinv_in: LoopMat,
+    Dinv_in: LoopSym,
     B_in: LoopMat,
     F: LoopMat,
     lam_in: LoopVec,
@@ -544,17 +563,18 @@ def newton_step(
             if i == mc - 1:
                 Fi = Fi + Bi  # row mc-1's coupling to the last block
         if i > 0:
-            G = mul_rows(wp.transpose(B_in[i - 1]), Dinv_in[i - 1], full_prev, full_i)
+            G = mul_rows(wp.transpose(B_in[i - 1]), sym_unpack(Dinv_in[i - 1]), full_prev, full_i)
             Di = sym_minus_product_rows(Di, G, B_in[i - 1], full_prev, full_i)
             bi = bi - mul_vec_rows(G, lam_in[i - 1], full_prev, full_i)
             if cyclic != 0:
                 Fi = Fi - mul_rows(G, F[i - 1], full_prev, full_i)
-        Dinv_in[i] = sym_inverse_rows(Di, full_i)
+        Dinv_i = sym_inverse_rows(Di, full_i)  # symmetric to the bit: kept as its upper triangle
+        Dinv_in[i] = sym_pack(Dinv_i)
         lam_in[i] = bi
         B_in[i] = Bi
         if cyclic != 0:
             F[i] = Fi
-            H = mul_rows(wp.transpose(Fi), Dinv_in[i], full_i, full_last)
+            H = mul_rows(wp.transpose(Fi), Dinv_i, full_i, full_last)
             S = sym_minus_product_rows(S, H, Fi, full_i, full_last)
             s = s - mul_vec_rows(H, bi, full_i, full_last)
         full_prev = full_i
@@ -576,7 +596,7 @@ def newton_step(
             bi = bi - mul_vec_rows(B_in[i], nxt_in, full_next, full_i)
         if cyclic != 0:
             bi = bi - mul_vec_rows(F[i], lam_last, full_last, full_i)
-        nxt_in = mul_vec_rows(Dinv_in[i], bi, full_i, full_i)
+        nxt_in = mul_vec_rows(sym_unpack(Dinv_in[i]), bi, full_i, full_i)
         lam_in[i] = nxt_in
         full_next = full_i
     d0 = -(A_out_inv @ b_out)  # the first plate's out-of-plane correction
@@ -606,11 +626,11 @@ def solve_joints(
     v: PlateVec,
     w: PlateVec,
     rot: PlateMat,
-    W_in: LoopMat,
+    W_in: LoopVec4,
     lever: LoopLever,
     M_out: LoopVec4,
     tau: LoopVec2,
-    Dinv_in: LoopMat,
+    Dinv_in: LoopSym,
     B_in: LoopMat,
     F: LoopMat,
     lam_in: LoopVec,

@@ -27,7 +27,7 @@ from .drive import Drive, drive_rest_length
 from .enums import Waveform
 from .fish_model import FishModel
 from .integrate import MUSCLE_CAPACITY, PLATE_CAPACITY, accumulate_loads, predict_plate
-from .joints import solve_joints
+from .joints import SymMat, solve_joints
 from .rigid import rotation_matrix
 
 SLP_DEPTH_LIMIT = "-mllvm=-slp-recursion-max-depth=4"
@@ -75,11 +75,11 @@ def simulate_fish(
     # rotation matrices at the substep's start (the joint solve then overwrites them with the predicted poses')
     rot = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     # work space of the joint solve (kernels/joints.py), one per fish for the whole launch
-    W_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    W_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec4)
     lever = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec4)
     M_out = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec4)
     tau = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec2)
-    Dinv_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
+    Dinv_in = wp.zeros(shape=PLATE_CAPACITY, dtype=SymMat)
     B_in = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     F = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.mat33)
     v = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
