@@ -13,12 +13,21 @@ and carried there.
 Cases (4 fish each, the paper's scene, every fish at one start):
 - ``rest``: no drive (muscles at their natural lengths), water on: the fish should stay put;
 - ``driven_dry``: the open-loop drive, water off: muscles, hinges and the joint solve;
-- ``driven``: the open-loop drive with the water: the full substep.
+- ``driven``: the open-loop drive with the water: the full substep;
+- ``brain`` and ``reactive`` (the evolution's path): one episode of ``light_seek.toml`` against
+  4 lights, the photosensor and the network at the control rate, one launch of the substeps a
+  control period (a CUDA graph on CUDA); ``brain``: the scene's network (a hidden layer) with 4
+  fixed random genomes; ``reactive``: the designed reactive controller
+  (:mod:`warpfish.baselines`, 3.5 Hz, lag 0.7, gain 4, steer 4.5), which swims to the lights.
+  Reported: the eye's path after 1, 10 and 50 control periods and at the episode's end, and the
+  final distance to the light.
 
 Rounding differs between devices (CUDA contracts multiply-adds into FMAs), so agreement means
 differences of float32 rounding growing slowly (~1e-6 m after a few substeps), not zero; a
 divergence shows as differences of order one or non-finite states. Exit status 1 if a case's
-state is non-finite or its positions are more than 1 mm off after the long run.
+state is non-finite or its positions are more than 1 mm off after the long run (the brain's
+eye path: more than 1 cm off at the episode's end, where the closed loop of sensor and network
+amplifies rounding as a swimmer's own noise would).
 """
 
 from __future__ import annotations
@@ -38,6 +47,7 @@ FISH = 4
 SHORT = 20  # substeps recorded one at a time
 LONG = 2000  # then this many more (1 s at the scene's dt), recorded at the end
 REPORT = (1, 2, 5, 10, 20)
+BRAIN_REPORT = (1, 10, 50)  # control periods
 
 
 def case_run(case: str, device: str) -> OpenLoopRun:
@@ -55,9 +65,33 @@ def snapshot(run: OpenLoopRun) -> np.ndarray:
     return np.concatenate([s.plate_q.numpy(), s.plate_v.numpy(), s.plate_w.numpy()], axis=-1).astype(np.float64)
 
 
-def record(device: str, long: bool = True) -> dict[str, np.ndarray]:
-    """Every case's ``SHORT`` substeps one at a time and (``long``) its state ``LONG`` substeps later."""
+BRAIN_CASES = ("brain", "reactive")
+
+
+def brain_episodes(device: str) -> dict[str, np.ndarray]:
+    """The ``brain`` and ``reactive`` cases: each one's eye path [control steps, fish, 3] (m,
+    world) over one episode and its final distances [fish] (m)."""
+    from warpfish.baselines import Gait, controller_scene, gait_genome
+    from warpfish.evaluate import Evaluator, trial_lights
+
     out = {}
+    scene = warpfish.load_scene("light_seek.toml")
+    for case in BRAIN_CASES:
+        ev = Evaluator(scene if case == "brain" else controller_scene(scene), FISH, 1, device)
+        if case == "brain":
+            genomes = np.random.default_rng(7).normal(0.0, 0.5, (FISH, ev.config.genome_size))
+        else:
+            genomes = np.tile(gait_genome(ev.config, Gait(3.5, 0.7, 4.0, 4.5)), (FISH, 1))
+        lights = trial_lights(ev.scene, 0, 0, FISH)
+        result = ev.run(genomes.astype(np.float32), lights, np.arange(FISH), record="path")
+        out[case + "_path"], out[case + "_final"] = result.path, result.final_distance
+    return out
+
+
+def record(device: str, long: bool = True) -> dict[str, np.ndarray]:
+    """Every case's ``SHORT`` substeps one at a time and (``long``) its state ``LONG`` substeps
+    later; and (``long``) the ``brain`` case's episode."""
+    out = brain_episodes(device) if long else {}
     for case in CASES:
         run = case_run(case, device)
         frames = []
@@ -97,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.action == "save":
         ref = record("cpu")
         np.savez(args.path, **ref)
-        print(f"saved {args.path}: {', '.join(CASES)} ({FISH} fish, {SHORT} + {LONG} substeps), {wp.__version__}")
+        cases = f"{', '.join(CASES)} ({FISH} fish, {SHORT} + {LONG} substeps), {', '.join(BRAIN_CASES)}"
+        print(f"saved {args.path}: {cases}, Warp {wp.__version__}")
         return 0
     try:
         ref = np.load(args.path)
@@ -126,6 +161,20 @@ def main(argv: list[str] | None = None) -> int:
             cells.append(f"{d[..., :3].max():8.1e}|{d[..., 7:10].max():8.1e}")
             bad |= not finite or not d[..., :3].max() <= 1e-3
         print(f"{case:>11} " + " ".join(f"{c:>17}" for c in cells) + f" {finite}")
+    for case in BRAIN_CASES if not args.short else ():
+        if case + "_path" not in ref:
+            print(f"{case}: not in {args.path} (recorded before the case existed)")
+            continue
+        a, b = got[case + "_path"], ref[case + "_path"]
+        cells = [f"{np.abs(a[n - 1] - b[n - 1]).max():.1e}" for n in BRAIN_REPORT if n <= len(b)]
+        end = np.abs(a[-1] - b[-1]).max()
+        finite = bool(np.isfinite(a).all() and np.isfinite(got[case + "_final"]).all())
+        dist = np.abs(got[case + "_final"] - ref[case + "_final"]).max()
+        travel = np.linalg.norm(b[-1] - b[0], axis=1).max()
+        bad |= not finite or not end <= 1e-2
+        print(f"{case}: eye path |difference| (m) after {', '.join(map(str, BRAIN_REPORT))} control periods "
+              f"{' '.join(cells)}, at the end ({len(b)}) {end:.1e} (the eye travels up to {travel:.2f} m); "
+              f"final distance {dist:.1e} m; finite {finite}")  # fmt: skip
     print("verdict:", "DIVERGES" if bad else "agrees (to rounding)")
     return 1 if bad else 0
 
