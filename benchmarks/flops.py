@@ -85,8 +85,7 @@ def sass_histogram(cubin_path: str) -> dict[str, int] | None:
             import nvidia  # the wheels' namespace package (nvidia/cu13/bin/nvdisasm)
         except ImportError:
             return None
-        tools = sorted(glob.glob(os.path.join(p, "cu*", "bin", "nvdisasm")) for p in nvidia.__path__)
-        tools = [t for group in tools for t in group]
+        tools = sorted(t for p in nvidia.__path__ for t in glob.glob(os.path.join(p, "cu*", "bin", "nvdisasm")))
         if not tools:
             return None
         tool = tools[-1]
