@@ -26,7 +26,7 @@ cat > "$dir/run.sh" <<EOF
 #!/usr/bin/env bash
 # made by benchmarks/gpu_carry.sh at $(git rev-parse --short HEAD) on $(date -u +%Y-%m-%d)
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site2 $dir/wheels/*.whl || echo "wheel install failed"
-export PYTHONPATH=\${PYTHONPATH:+\$PYTHONPATH:}/tmp/site2:\$PWD PYTHONUNBUFFERED=1
+export PYTHONPATH=/tmp/site:/tmp/site2:\$PWD\${PYTHONPATH:+:\$PYTHONPATH} PYTHONUNBUFFERED=1  # /tmp/site: Warp, where ../shared/tools/device-warp installs it
 git log --oneline -1 2>/dev/null
 bash benchmarks/gpu_figures.sh $dir/ref.npz \${OUT:-runs}/gpu \${1:-400}
 EOF
