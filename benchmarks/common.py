@@ -27,9 +27,9 @@ from warpfish.solver import scene_for_kernel
 
 __all__ = [
     "EQUAL_ACCURACY_DT",
+    "NON_FINITE",
     "add_kernel_argument",
     "batch_scene",
-    "NON_FINITE",
     "finite_state",
     "timed",
     "version_line",

@@ -89,8 +89,8 @@ def brain_episodes(device: str) -> dict[str, np.ndarray]:
 
 
 def record(device: str, long: bool = True) -> dict[str, np.ndarray]:
-    """Every case's ``SHORT`` substeps one at a time and (``long``) its state ``LONG`` substeps
-    later; and (``long``) the ``brain`` case's episode."""
+    """Every open-loop case's ``SHORT`` substeps one at a time and (``long``) its state
+    ``LONG`` substeps later; and (``long``) the episodes of :data:`BRAIN_CASES`."""
     out = brain_episodes(device) if long else {}
     for case in CASES:
         run = case_run(case, device)

@@ -6,11 +6,13 @@
 # REF.npz is the CPU trajectory recorded beforehand with
 # `python benchmarks/device_agreement.py save REF.npz` (a GPU machine without Warp's CPU
 # compiler cannot record it); `bash benchmarks/gpu_carry.sh` records it and gathers the wheels
-# such a machine lacks, with a run.sh that installs them and calls this script. First the agreement of CUDA with the CPU; only if CUDA agrees:
-# fish-substeps/s at 4,096-262,144 fish (step.py), the launch shapes and register bounds at
-# 65,536 (launch_config.py), FLOPs per fish-substep (flops.py --ncu), warpfish against MuJoCo
-# Warp (gpu_peers.py, needs mujoco and mujoco_warp) and Nsight Compute's sections at 65,536
-# fish. If CUDA does not agree: the comparison again without FMA contraction, a memcheck of a
+# such a machine lacks, with a run.sh that installs them and calls this script.
+# First the agreement of CUDA with the CPU; only if CUDA agrees: fish-substeps/s at 4,096-262,144
+# fish (step.py), the test suite's CUDA variants of the physics tests and the CUDA launch-shape
+# test (block size, persistent grid and register bound leave the bits unchanged), the launch
+# shapes and register bounds at 65,536 (launch_config.py), FLOPs per fish-substep (flops.py
+# --ncu), warpfish against MuJoCo Warp (gpu_peers.py, needs mujoco and mujoco_warp) and Nsight
+# Compute's sections at 65,536 fish. If CUDA does not agree: the comparison again without FMA contraction, a memcheck of a
 # few substeps (compute-sanitizer) and the comparison at optimization_level 1.
 # SECONDS (default 600) is the time the whole script may take: each later step runs only if
 # enough of it is left, so the first figures come back from a short lease too.
@@ -36,6 +38,8 @@ run() {
 nvidia-smi --query-gpu=name,driver_version,clocks.max.sm --format=csv 2>&1 | tee "$L/gpu.txt"
 if run 120 agree.txt $py benchmarks/device_agreement.py compare "$ref" --device cuda; then
   run 80 step.txt $py benchmarks/step.py --device cuda --fish 4096 65536 262144 --no-mujoco --seconds 0.5 --rounds 1
+  run 150 pytest.txt $py -m pytest -q -x -p no:cacheprovider -k "cuda or leaves_the_state_unchanged" tests/test_joint_loop.py \
+    tests/test_accuracy.py tests/test_frame.py tests/test_body.py
   run 90 launch.txt $py benchmarks/launch_config.py --fish 65536 --block-dim 128 --max-blocks 0 264 \
     --max-registers 0 128 --seconds 0.5
   run 60 flops.txt $py benchmarks/flops.py --ncu --fish 4096 --substeps 100

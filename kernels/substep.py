@@ -150,8 +150,8 @@ def simulate_fish_kernel(max_registers: int | None = None) -> wp.Kernel:
     variant built with that ``__maxnreg__`` bound: the same code and arithmetic (ptxas keeps
     what does not fit in local memory; its SASS has the same FFMA / FMUL / FADD, so the same
     multiplies and adds are fused; the bits are checked on CUDA by ``tests/test_body.py``), a
-    module of its own, compiled on first use and kept. ``None``: the kernel itself (ptxas's choice, 255
-    registers on sm_90, ``benchmarks/flops.py --ptx``)."""
+    module of its own, compiled on first use and kept. ``None``: the kernel itself, with as
+    many registers as ptxas chooses (``benchmarks/flops.py --ptx`` prints how many)."""
     if max_registers is None:
         return simulate_fish
     if max_registers not in _REGISTER_VARIANTS:
