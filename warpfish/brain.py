@@ -173,6 +173,7 @@ class Brain:
         if model.fish_count % trials:
             raise ValueError(f"fish_count {model.fish_count} is not a multiple of trials {trials}")
         self.model = model
+        model.kernel_model  # noqa: B018 (built here: its host copies would break a CUDA graph capture of apply())
         self.sensor = sensor
         self.config = BrainConfig.from_section(brain, model.description)
         self.trials = int(trials)

@@ -64,6 +64,7 @@ class XPBDSolver:
                 f"this model has {model.plate_count} plates and {model.muscle_count} muscles"
             )
         model.joint_loop  # noqa: B018 (raises ValueError here, not at the first launch, if the joints are no loop)
+        model.kernel_model  # noqa: B018 (built here: its host copies would break a CUDA graph capture of the first step)
         self.model = model
         self.iterations = int(iterations)
         self.kernel = kernel
