@@ -31,6 +31,7 @@ from .fish import build_model
 from .geometry import quat_rotate
 from .graphs import GraphCache
 from .scene import FITNESS_KINDS, Scene
+from .seeding import seed_sequence_words
 from .solver import XPBDSolver
 
 __all__ = [
@@ -163,12 +164,14 @@ def held_out_lights(scene: Scene) -> np.ndarray:
 
 
 def fish_seeds(seed: int, generation: int, genome_index: np.ndarray, trials: int) -> np.ndarray:
-    """Noise seeds [len(genome_index) * trials] from (seed, generation, genome, trial) alone."""
-    out = []
-    for g in np.asarray(genome_index).ravel():
-        for k in range(trials):
-            out.append(np.random.SeedSequence([seed, generation, int(g), k]).generate_state(1)[0] & 0x7FFFFFFF)
-    return np.asarray(out, dtype=np.int64)
+    """Noise seeds [len(genome_index) * trials] from (seed, generation, genome, trial) alone:
+    ``SeedSequence([seed, generation, genome, trial]).generate_state(1)[0] & 0x7FFFFFFF``,
+    computed for the whole batch at once (:mod:`warpfish.seeding`)."""
+    genomes = np.asarray(genome_index).ravel().astype(np.int64)
+    g = np.repeat(genomes, trials)
+    k = np.tile(np.arange(trials, dtype=np.int64), len(genomes))
+    words = seed_sequence_words([int(seed), int(generation)], g, k)[:, 0]
+    return (words & 0x7FFFFFFF).astype(np.int64)
 
 
 class Evaluator:
