@@ -11,7 +11,7 @@ the GPU's fp32 peak that a measured rate reaches.
 One launch of ``simulate_fish`` (``--fish`` fish x ``--substeps`` substeps of the paper's
 open-loop scene) is profiled with the SASS instruction counters
 ``smsp__sass_thread_inst_executed_op_{fadd,fmul,ffma}_pred_on.sum``; FLOPs = fadd + fmul +
-2 ffma (the special-function unit's sqrt / rcp / sin are counted apart, as MUFU instructions,
+2 ffma (the special-function unit's sqrt / rcp / sin are counted apart, as XU-pipe instructions,
 not FLOPs). The fp32 peak is 2 x cores x clock: for the H100 SXM5, 2 x 16,896 x 1.98 GHz =
 66.9 TFLOP/s (boost clock).
 """
@@ -34,7 +34,8 @@ METRICS = {
     "fadd": "smsp__sass_thread_inst_executed_op_fadd_pred_on.sum",
     "fmul": "smsp__sass_thread_inst_executed_op_fmul_pred_on.sum",
     "ffma": "smsp__sass_thread_inst_executed_op_ffma_pred_on.sum",
-    "mufu": "smsp__sass_inst_executed_op_mufu.sum",
+    # MUFU and conversions; not yet run (ncu on 2026-12-21 had no smsp__sass_inst_executed_op_mufu)
+    "xu": "smsp__inst_executed_pipe_xu.sum",
 }
 PEAK_FP32 = {"H100": 66.9e12, "H200": 66.9e12}
 
@@ -219,10 +220,10 @@ def main() -> None:
     n = args.fish * args.substeps
     flops = (counts["fadd"] + counts["fmul"] + 2 * counts["ffma"]) / n
     print(f"kernel {args.kernel}, {args.fish} fish x {args.substeps} substeps (paper scene, one Newton step):")
-    print("| per fish-substep | fadd | fmul | ffma | FLOPs (fadd + fmul + 2 ffma) | MUFU instructions (warp) |")
+    print("| per fish-substep | fadd | fmul | ffma | FLOPs (fadd + fmul + 2 ffma) | XU instructions (warp) |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     print(f"| count | {counts['fadd'] / n:,.0f} | {counts['fmul'] / n:,.0f} | {counts['ffma'] / n:,.0f} | "
-          f"{flops:,.0f} | {counts['mufu'] / n:,.1f} |")  # fmt: skip
+          f"{flops:,.0f} | {counts['xu'] / n:,.1f} |")  # fmt: skip
     peak = PEAK_FP32[args.gpu]
     print(f"1e9 fish-substeps/s would need {flops * 1e9 / 1e12:,.1f} TFLOP/s ({flops * 1e9 / peak:.0%} of the "
           f"{args.gpu} fp32 peak, {peak / 1e12:.1f} TFLOP/s)")  # fmt: skip

@@ -5,7 +5,8 @@
 #     bash benchmarks/gpu_carry.sh [FOLDER]
 #
 # - FOLDER/ref.npz: the CPU reference of device_agreement.py, recorded from this checkout;
-# - FOLDER/wheels/: trimesh (the package imports it), mujoco_core and mujoco_warp (gpu_peers.py;
+# - FOLDER/wheels/: trimesh (the package imports it), cmaes (the cma_es strategy: learning.py and
+#   gpu_evolve.py), mujoco_core and mujoco_warp (gpu_peers.py;
 #   mujoco_warp 4.1.0, the last release that accepts Warp 1.19, with the mujoco_core it was
 #   built against, 4.1.0: it fails on 4.2.0's model), for CPython 3.12 on x86-64
 #   Linux, without their dependencies (numpy, absl-py, etils: present on the GPU machine);
@@ -20,7 +21,7 @@ mkdir -p "$dir/wheels"
 if [ -d .git ] && ! grep -qx "/$dir/" .git/info/exclude 2>/dev/null; then echo "/$dir/" >> .git/info/exclude; fi
 plat="--platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64"
 $py -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp $plat \
-  -d "$dir/wheels" trimesh "mujoco-core==4.1.0" "mujoco-warp==4.1.0"
+  -d "$dir/wheels" trimesh cmaes "mujoco-core==4.1.0" "mujoco-warp==4.1.0"
 $py benchmarks/device_agreement.py save "$dir/ref.npz"
 cat > "$dir/run.sh" <<EOF
 #!/usr/bin/env bash

@@ -3,7 +3,9 @@
     python benchmarks/gpu_evolve.py --population 4096 --generations 30 --out runs/gpu
 
 Prints population, trials, generations, wall time, generations per hour, fish-substeps/s and
-the champion's success rate on the held-out lights.
+the champion's success rate on the held-out lights. As ``warpfish evolve`` does, a CUDA run
+takes the scene's ``[gpu]`` trials and generations (light_seek: 16 lights a genome); the
+population is ``--population``. (Until 2026-12-21 the table printed the scene's own trials.)
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import warp as wp
 from common import add_kernel_argument  # benchmarks/common.py
 
 import warpfish
-from warpfish.evolve import evolve
+from warpfish.evolve import evolve, scene_for_device
 from warpfish.solver import scene_for_kernel
 from warpfish.warp_init import init_warp
 
@@ -53,8 +55,8 @@ def main() -> None:
     rows = res.log
     evo_wall = sum(r["wall_s"] for r in rows)
     steps = [r["fish_steps_per_s"] for r in rows[1:]] or [rows[0]["fish_steps_per_s"]]
-    K = scene.evolution.trials
-    e = scene.evolution
+    e = scene_for_device(scene, args.device).evolution  # on CUDA the [gpu] table's trials, as evolve runs it
+    K = e.trials
     print(f"{datetime.date.today().isoformat()}, {wp.get_device(args.device).name}, scene {scene.path}, "
           f"strategy {e.strategy}")  # fmt: skip
     print("| population x trials | generations | wall (s), total / generations | generations/hour | "

@@ -41,14 +41,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def default_device() -> str:
-    """``cpu``, for now, even where Warp sees a GPU: the direct joint solve diverged on the one
-    H100 it has run on (2026-12-15, open loop and evolution alike, while it passes every test on
-    the CPU; ``benchmarks/NOTES.md``), so a GPU run must be asked for with ``--device cuda``
-    until that is understood. (Before: ``cuda`` when Warp saw a GPU.)"""
-    return "cpu"
+    """``cuda`` where Warp sees a GPU, else ``cpu``. (From 2026-12-15 to 12-21 it was ``cpu``
+    everywhere: the direct joint solve had diverged on the one H100 it had run on; at the
+    current kernel CUDA agrees with the CPU to rounding, ``benchmarks/device_agreement.py``,
+    2026-12-21.)"""
+    import warp as wp
+
+    return "cuda" if wp.get_cuda_device_count() > 0 else "cpu"
 
 
-DEVICE_HELP = "Warp device (cpu, cuda, cuda:0); default: cpu, even where a GPU is present (docs/performance.md)"
+DEVICE_HELP = "Warp device (cpu, cuda, cuda:0); default: cuda where Warp sees a GPU, else cpu"
 """The ``--device`` help of every command, which says :func:`default_device`."""
 
 
