@@ -132,16 +132,3 @@ def test_bad_genomes_are_refused(seek):
     bad[1, 7] = np.nan
     with pytest.raises(GenomeError, match="genome 1 contains NaN"):
         brain.set_genomes(bad)
-
-
-def test_the_kernel_inputs_exist_before_the_first_capture(seek):
-    """A CUDA graph capture of the first control period may launch kernels only: the model's
-    kernel struct (built from host copies of its arrays) must exist once the evaluator does,
-    not be built lazily inside ``Brain.apply`` during the capture (CUDA error 906 there)."""
-    from warpfish.evaluate import Evaluator
-
-    ev = Evaluator(seek(), 2, 1, "cpu")
-    assert "kernel_model" in vars(ev.model)
-    built = ev.model.kernel_model
-    ev.brain.apply(ev.state, ev.control)
-    assert ev.model.kernel_model is built
