@@ -65,3 +65,15 @@ def test_readme_python_example_runs():
     m = re.search(r"<!-- api-example -->\s*```python\n(.*?)```", text, re.S)
     assert m, "README lost its API example"
     exec(compile(m.group(1), "README.md", "exec"), {})
+
+
+def test_commands_default_to_the_gpu_where_warp_sees_one(monkeypatch):
+    """No --device: cuda where Warp sees a GPU, the CPU where it sees none."""
+    import warp as wp
+
+    from warpfish.cli import default_device, resolve_device
+
+    monkeypatch.setattr(wp, "get_cuda_device_count", lambda: 1)
+    assert default_device() == "cuda" and resolve_device(None) == "cuda"
+    monkeypatch.setattr(wp, "get_cuda_device_count", lambda: 0)
+    assert default_device() == "cpu" and resolve_device(None) == "cpu"
