@@ -11,7 +11,8 @@
 # fish (step.py), the test suite's CUDA variants of the physics tests and the CUDA launch-shape
 # test (block size, persistent grid and register bound leave the bits unchanged), the launch
 # shapes and register bounds at 65,536 (launch_config.py), FLOPs per fish-substep (flops.py
-# --ncu), warpfish against MuJoCo Warp (gpu_peers.py, needs mujoco and mujoco_warp) and Nsight
+# --ncu), warpfish against MuJoCo Warp (gpu_peers.py, needs mujoco and mujoco_warp), ten generations
+# of light_seek's GPU evolution, 1024 x 16 (gpu_evolve.py: seconds a generation) and Nsight
 # Compute's sections at 65,536 fish. If CUDA does not agree: the comparison again without FMA contraction, a memcheck of a
 # few substeps (compute-sanitizer) and the comparison at optimization_level 1.
 # SECONDS (default 600) is the time the whole script may take: each later step runs only if
@@ -44,6 +45,7 @@ if run 120 agree.txt $py benchmarks/device_agreement.py compare "$ref" --device 
     --max-registers 0 128 --seconds 0.5
   run 60 flops.txt $py benchmarks/flops.py --ncu --fish 4096 --substeps 100
   run 150 peers.txt $py benchmarks/gpu_peers.py --fish 65536 --seconds 0.5
+  run 90 evolve.txt $py benchmarks/gpu_evolve.py --population 1024 --generations 10 --out "$L/evolve"
   run 80 sections.txt $py benchmarks/flops.py --ncu --sections --fish 65536 --substeps 10 >/dev/null
   grep -iE "registers|occupancy|local|stall|throughput|duration|hit rate" "$L/sections.txt" | head -40
 else
