@@ -49,9 +49,12 @@ def _no_host_transfers(key):
         (wp_types.array, "list", refuse("array.list()")),
         (wp_types.array, "_init_from_data", refuse("an array built from host data")),
         (wp_types.array, "assign", assign),
-        (wp_context, "synchronize", refuse("synchronize()")),
-        (wp_context, "synchronize_device", refuse("synchronize_device()")),
     ]
+    for module in (wp, wp_context):  # `wp.synchronize` is a name of its own: patch it where it is called from
+        patches += [
+            (module, "synchronize", refuse("synchronize()")),
+            (module, "synchronize_device", refuse("synchronize_device()")),
+        ]
     saved = [(obj, name, getattr(obj, name)) for obj, name, _ in patches]
     try:
         for obj, name, fn in patches:
@@ -76,11 +79,6 @@ def strict_capture(monkeypatch):
     return runs
 
 
-def _seek():
-    scene = warpfish.load_scene("light_seek.toml")
-    return scene.replace("evolution", episode_seconds=0.1, trials=2)
-
-
 def test_the_guard_catches_a_host_copy(strict_capture):
     """The guard itself: a body that reads an array back to the host is refused."""
     cache = warpfish.graphs.GraphCache(wp.get_device("cpu"))
@@ -89,6 +87,10 @@ def test_the_guard_catches_a_host_copy(strict_capture):
         cache.run("read", lambda: a.numpy())
     with pytest.raises(HostTransferInCapture, match="host data"):
         cache.run("build", lambda: wp.array(np.ones(3, np.float32), dtype=float, device="cpu"))
+    with pytest.raises(HostTransferInCapture, match="synchronize_device"):
+        cache.run("sync", lambda: wp.synchronize_device("cpu"))
+    with pytest.raises(HostTransferInCapture, match="assign from host data"):
+        cache.run("upload", lambda: a.assign(np.ones(3, np.float32)))
     cache.run("device work", lambda: a.fill_(2.0))
     assert a.numpy().tolist() == [2.0, 2.0, 2.0]
 
@@ -96,8 +98,8 @@ def test_the_guard_catches_a_host_copy(strict_capture):
 def test_an_evaluator_episode_is_device_work_only(strict_capture):
     """An evolution's episode (the brain, its clock and the fused simulation a control period),
     its first period included, where the model's kernel struct used to be built."""
-    scene = _seek()
     P, K = 3, 2
+    scene = warpfish.load_scene("light_seek.toml").replace("evolution", episode_seconds=0.1, trials=K)
     ev = Evaluator(scene, P, K, "cpu")
     genomes = np.random.default_rng(0).normal(0, 0.5, (P, ev.config.genome_size)).astype(np.float32)
     lights = np.tile(trial_lights(scene, 0, 0, K), (P, 1))

@@ -46,3 +46,7 @@ def test_bad_entropy_is_refused():
         seed_sequence_words([1], np.array([2**32]))
     with pytest.raises(ValueError, match="one length"):
         seed_sequence_words([1], np.arange(3), np.arange(4))
+
+
+def test_no_entropy_at_all_is_numpys_empty_sequence():
+    np.testing.assert_array_equal(seed_sequence_words([], n_words=6)[0], np.random.SeedSequence([]).generate_state(6))

@@ -49,9 +49,7 @@ def seed_sequence_words(prefix: Sequence[int], *columns: np.ndarray, n_words: in
         raise ValueError("column entries must lie in 0 .. 2**32 - 1")
     with np.errstate(over="ignore"):
         entropy = [np.full(n, w, np.uint32) for p in prefix for w in _words(int(p))]
-        entropy += [c.astype(np.uint32) for c in cols]
-        if not entropy:
-            entropy = [np.zeros(n, np.uint32)]
+        entropy += [c.astype(np.uint32) for c in cols]  # empty: the pool is hashed from zeros, as NumPy's
         hash_const = np.uint32(_INIT_A)
         mult_a, shift = np.uint32(_MULT_A), np.uint32(_SHIFT)
         mix_l, mix_r = np.uint32(_MIX_L), np.uint32(_MIX_R)
