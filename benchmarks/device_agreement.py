@@ -72,7 +72,8 @@ def brain_episodes(device: str) -> dict[str, np.ndarray]:
     """The ``brain`` and ``reactive`` cases: each one's eye path [control steps, fish, 3] (m,
     world) over one episode and its final distances [fish] (m)."""
     from warpfish.baselines import Gait, controller_scene, gait_genome
-    from warpfish.evaluate import Evaluator, trial_lights
+    from warpfish.evaluate import Evaluator
+    from warpfish.lights import trial_lights
 
     out = {}
     scene = warpfish.load_scene("light_seek.toml")

@@ -40,7 +40,8 @@ from common import (  # benchmarks/common.py
 )
 
 import warpfish
-from warpfish.evaluate import Evaluator, trial_lights
+from warpfish.evaluate import Evaluator
+from warpfish.lights import trial_lights
 from warpfish.simulate import OpenLoopRun
 from warpfish.solver import scene_for_kernel
 from warpfish.warp_init import init_warp
@@ -57,7 +58,7 @@ def warpfish_brain(scene, fish: int, device, seconds: float) -> tuple[float, boo
     """(fish-substeps/s, whether the state stayed finite) of the evolution's model."""
     ev = Evaluator(scene, fish, 1, device)
     genomes = np.random.default_rng(0).normal(0.0, 0.5, (fish, ev.config.genome_size)).astype(np.float32)
-    lights = np.repeat(trial_lights(ev.scene, 0, 0, 1), fish, axis=0)
+    lights = trial_lights(ev.scene, 0, 0, 1).tile(fish)
     ev.brain.set_genomes(genomes)
     ev.brain.reset(lights, np.arange(fish))
     return fish * timed(ev._advance, ev.substeps, seconds, device), finite_state(ev.state)

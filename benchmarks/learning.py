@@ -8,9 +8,10 @@ For every scene: one ``warpfish evolve`` per seed (the scene as shipped; on CUDA
 scene's ``[gpu]`` settings, as the ``evolve`` command runs it), then
 
 - a table row per seed: the champion's held-out success (share of the 20 held-out lights its
-  eye came within one body length of), its median follow distance (mean eye-to-light distance
-  over the episode's second half, body lengths: how closely it follows a moving light), its
-  validation fitness, generations, wall time of the whole run and of its generations alone
+  eye came within one body length of), the share it *arrived* at (within a quarter body
+  length), its median closest approach and median follow distance (mean eye-to-light distance
+  over the episode's second half: how closely it follows a moving light), both in body lengths,
+  its validation fitness, generations, wall time of the whole run and of its generations alone
   (the difference is start-up, kernel compilation or loading, champion choice and figures);
   then the median and the range over seeds;
 - the baselines on the same held-out lights: the brainless straight swimmer (the gait that
@@ -66,6 +67,8 @@ def run_seed(scene, seed: int, device: str, out: Path, workers: int | None, fres
     return {
         "seed": seed,
         "success": float(held.success[0]),
+        "arrival": float(held.arrival[0]),
+        "closest": float(np.median(held.closest[0])),
         "follow": float(np.median(held.follow[0])),
         "validation": float(best["fitness"]),
         "generations": len(rows),
@@ -93,13 +96,22 @@ def baselines(scene, device: str, n_random: int) -> dict:
     reactive, fit = tune_reactive(scene, device)
     designed = evaluate_held_out(ctrl, np.stack([gait_genome(config, straight), gait_genome(config, reactive)]), device)
     rand = evaluate_held_out(scene, random_genomes(scene, n_random), device)
+
+    def figures(held, i: int) -> dict:
+        return {
+            "success": float(held.success[i]),
+            "arrival": float(held.arrival[i]),
+            "closest": float(np.median(held.closest[i])),
+            "follow": float(np.median(held.follow[i])),
+        }
+
     return {
-        "straight": {"gait": straight.__dict__, "distance_m": dist, "success": float(designed.success[0]),
-                     "follow": float(np.median(designed.follow[0]))},
-        "reactive": {"gait": reactive.__dict__, "validation": fit, "success": float(designed.success[1]),
-                     "follow": float(np.median(designed.follow[1]))},
+        "straight": {"gait": straight.__dict__, "distance_m": dist, **figures(designed, 0)},
+        "reactive": {"gait": reactive.__dict__, "validation": fit, **figures(designed, 1)},
         "random": {"n": n_random, "success_median": float(np.median(rand.success)),
                    "success_best": float(rand.success.max()),
+                   "arrival_median": float(np.median(rand.arrival)),
+                   "closest_median": float(np.median(np.median(rand.closest, axis=1))),
                    "follow_median": float(np.median(np.median(rand.follow, axis=1)))},
     }  # fmt: skip
 
@@ -110,28 +122,36 @@ def table(name: str, runs: list[dict], base: dict, device: str) -> str:
     lines = [
         f"**{name}** ({device})",
         "",
-        "| run | held-out success | follow (BL) | validation fitness | generations | wall (s) | generations (s) |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| run | held-out success | arrived | closest (BL) | follow (BL) | validation fitness | generations "
+        "| wall (s) | generations (s) |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in runs:
-        lines.append(f"| seed {r['seed']} | {pct(r['success'])} | {r['follow']:.2f} | {r['validation']:.3f} | "
-                     f"{r['generations']} | {r['wall_s']:.0f} | {r['generations_s']:.0f} |")  # fmt: skip
+        lines.append(f"| seed {r['seed']} | {pct(r['success'])} | {pct(r['arrival'])} | {r['closest']:.2f} | "
+                     f"{r['follow']:.2f} | {r['validation']:.3f} | {r['generations']} | {r['wall_s']:.0f} | "
+                     f"{r['generations_s']:.0f} |")  # fmt: skip
+    keys = ("success", "arrival", "closest", "follow", "validation", "wall_s", "generations_s")
     for label, fn in (("median", np.median), ("min", np.min), ("max", np.max)):
-        v = {k: fn([r[k] for r in runs]) for k in ("success", "follow", "validation", "wall_s", "generations_s")}
-        lines.append(f"| **{label}** over {len(runs)} seeds | {pct(v['success'])} | {v['follow']:.2f} | "
-                     f"{v['validation']:.3f} | | {v['wall_s']:.0f} | {v['generations_s']:.0f} |")  # fmt: skip
+        v = {k: fn([r[k] for r in runs]) for k in keys}
+        lines.append(f"| **{label}** over {len(runs)} seeds | {pct(v['success'])} | {pct(v['arrival'])} | "
+                     f"{v['closest']:.2f} | {v['follow']:.2f} | {v['validation']:.3f} | | {v['wall_s']:.0f} | "
+                     f"{v['generations_s']:.0f} |")  # fmt: skip
     s, rc, rn = base["straight"], base["reactive"], base["random"]
 
     def gait(g: dict) -> str:
         return f"{g['frequency']:g} Hz, lag {g['phase_lag']:g}, gain {g['gain']:g}"
 
+    def cells(b: dict) -> str:
+        return f"{pct(b['success'])} | {pct(b['arrival'])} | {b['closest']:.2f} | {b['follow']:.2f}"
+
     lines += [
         f"| baseline: straight swimmer ({gait(s['gait'])}; {s['distance_m']:.2f} m in one episode) "
-        f"| {pct(s['success'])} | {s['follow']:.2f} | | | | |",
+        f"| {cells(s)} | | | | |",
         f"| baseline: {rn['n']} random genomes, median / best | {pct(rn['success_median'])} / "
-        f"{pct(rn['success_best'])} | {rn['follow_median']:.2f} | | | | |",
+        f"{pct(rn['success_best'])} | {pct(rn['arrival_median'])} | {rn['closest_median']:.2f} | "
+        f"{rn['follow_median']:.2f} | | | | |",
         f"| baseline: reactive controller ({gait(rc['gait'])}, steer {rc['gait']['steer']:g}) "
-        f"| {pct(rc['success'])} | {rc['follow']:.2f} | {rc['validation']:.3f} | | | |",
+        f"| {cells(rc)} | {rc['validation']:.3f} | | | |",
     ]
     return "\n".join(lines)
 
@@ -208,7 +228,7 @@ def main() -> None:
         base = baselines(scene, args.device, args.random)
         e = scene.evolution
         name = (f"{stem}: {e.strategy}, {e.population} x {e.trials}, {e.generations} generations, "
-                f"fitness {e.fitness}")  # fmt: skip
+                f"{e.episode_seconds:g} s episodes, fitness {e.fitness}")  # fmt: skip
         texts.append(table(name, runs, base, stamp))
         print(texts[-1], "\n", flush=True)
         for r in runs:

@@ -4,48 +4,52 @@ evaluated once per control period (threads ``fish_id``).
 Parameters, grouped as the substep kernels group theirs (model in / data in / data out):
 ``m`` (:class:`.fish_model.FishModel`, the body), ``net`` (:class:`Network`: the layout and
 weights of the network), ``sensor`` (:class:`Sensor`: the eye), ``episode``
-(:class:`Episode`: each fish's light, noise seed and the control clock), the state's
+(:class:`Episode`: each fish's light path, noise seed and the control clock), the state's
 ``plate_q`` and ``origin``, ``data`` (:class:`BrainData`: the network's activations and
 memory and the distance record, in and out) and the control's ``muscle_rest_length`` (out).
 :class:`warpfish.brain.Brain` builds the structs once.
 
 Inputs, in order (see ``warpfish.brain`` for the genome layout):
-  0-3  photosensor: intensity, bearing / pi, elevation / (pi/2), distance / distance_scale
-       (all 0 when the light is outside the field of view), plus N(0, noise^2) each;
+  the photosensor: one input per entry of ``[sensor] inputs`` (:class:`.enums.SensorInput`:
+       intensity, bearing / pi, elevation / (pi/2), the light direction's forward, left and
+       up components in the head frame, distance / distance_scale; all 0 when the light is
+       outside the field of view), each plus N(0, noise^2);
   then proprioception: hinge angles * 2 (rad, the 10 hinges) or muscle strains
        (L / L0 - 1) / alpha (the 8 muscles), or nothing (:class:`.enums.Proprioception`);
-  then the clock: sin(2 pi f t), cos(2 pi f t), f = f_lo + (f_hi - f_lo) sigmoid(gene).
+  then the clock: sin(2 pi f t), cos(2 pi f t), f = f_lo + (f_hi - f_lo) sigmoid(gene);
+  then, with ``[brain] modulation``, every photosensor input times sin and times cos of the
+       clock (sigma-pi inputs: the eye sets the gait's amplitude and phase, not only its mean).
 Layers: dense, hidden activation tanh or relu (:class:`.enums.Activation`), output tanh;
 Elman recurrence adds ``R h0(t - 1)`` to the first hidden layer. Output ``u_k`` in [-1, 1]
 drives pair ``k``: rest length of a-b = L0 (1 + alpha u_k), of c-d = L0 (1 - alpha u_k).
 
-The light of fish ``f`` is at ``light[f] + light_velocity[f] t`` (m, world; ``t`` the episode
-time of the control step, s): a still light has velocity 0. The eye is computed from
-``plate_q``, whose translations are relative to the fish's ``origin`` (m, world,
-float64), so the light is brought into that frame first (:func:`eye_and_light`). Every
-evaluation adds the eye-to-light distance to ``distance_sum`` (for the time-averaged fitness)
-and keeps the smallest in ``min_distance``.
+The light of fish ``f`` (:func:`light_position`, float64, m, world) starts at
+``light_start[f]``; with ``light_speed`` > 0 it moves at that speed along a path of circular
+arcs, ``light_path[f, k]`` = (x, y, heading, turn rate) at the start of arc ``k``, each arc
+``light_interval`` s long (the last one open-ended; a turn rate of 0 is a straight line), at
+the start's height (:mod:`warpfish.lights` draws the paths). The eye is computed from
+``plate_q``, whose translations are relative to the fish's ``origin`` (m, world, float64), so
+the light is brought into that frame in float64 (:func:`eye_and_light`). Every evaluation adds
+the eye-to-light distance to ``distance_sum`` (for the time-averaged fitness) and keeps the
+smallest in ``min_distance``.
 
 A fish whose state is non-finite (or has left a 1 km box) is flagged ``unstable`` for good and
 its muscles relax; it never affects other fish.
 
 The body of the kernel is a sequence of ``wp.func``: :func:`state_is_bad`,
-:func:`sense` (:func:`eye_and_light`, then :func:`.sensor.photosensor`),
-:func:`proprioception_inputs`, :func:`clock_inputs`, :func:`dense_layers` and
-:func:`muscle_outputs`.
+:func:`sense` (:func:`eye_and_light`, then :func:`.sensor.photosensor` and
+:func:`sensor_input`), :func:`proprioception_inputs`, :func:`clock_inputs`,
+:func:`modulation_inputs`, :func:`dense_layers` and :func:`muscle_outputs`.
 """
 
 import warp as wp
 
-from .enums import Activation, JointType, Proprioception
+from .enums import Activation, JointType, Proprioception, SensorInput
 from .fish_model import FishModel
 from .hinges import hinge_angle
 from .sensor import head_frame, photosensor
 
 wp.set_module_options({"enable_backward": False})
-
-SENSOR_INPUTS = wp.constant(4)
-"""Photosensor inputs: intensity, bearing, elevation, distance (host: :data:`warpfish.brain.SENSOR_INPUTS`)."""
 
 
 @wp.struct
@@ -62,6 +66,7 @@ class Network:
     clock_hi: float  # Hz, at sigmoid(gene) = 1
     activation: int  # Activation of the hidden layers (the output layer is tanh)
     proprioception: int  # Proprioception: the inputs after the photosensor's
+    modulation: int  # 1: every photosensor input times each clock input, after the clock
     amplitude: float  # alpha: rest lengths L0 (1 +- alpha u); also scales the muscle-strain inputs
 
 
@@ -77,14 +82,17 @@ class Sensor:
     field_of_view: float  # rad: full angle of the cone about the heading that the eye sees
     falloff: float  # m: intensity 1 / (1 + (d / falloff)^2); 0: intensity 1 when seen
     noise: float  # standard deviation of the Gaussian noise on each photosensor input
+    inputs: wp.array(dtype=int)  # [n] SensorInput of each photosensor input, in order
 
 
 @wp.struct
 class Episode:
     """Each fish's episode (data in; set by :meth:`warpfish.brain.Brain.reset`)."""
 
-    light: wp.array(dtype=wp.vec3d)  # [F] m, world (float64): the light at time 0
-    light_velocity: wp.array(dtype=wp.vec3)  # [F] m/s, world
+    light_start: wp.array(dtype=wp.vec3d)  # [F] m, world (float64): the light at time 0
+    light_path: wp.array2d(dtype=wp.vec4d)  # [F, S] each arc's start: x, y (m, world), heading (rad), turn rate (rad/s)
+    light_speed: wp.float64  # m/s along the path; 0: the light stays at light_start
+    light_interval: wp.float64  # s: the duration of each arc (the last one has none)
     seed: wp.array(dtype=int)  # [F] noise seed
     control_step: wp.array(dtype=int)  # [1] control steps taken in the episode (the clock)
     control_dt: float  # s: one control period (episode time = control_step * control_dt)
@@ -123,6 +131,27 @@ def state_is_bad(plate_q: wp.array2d(dtype=wp.transform), fish: int) -> bool:
 
 
 @wp.func
+def light_position(episode: Episode, fish: int, t: wp.float64) -> wp.vec3d:
+    """The light of ``fish`` at episode time ``t`` (s): m, world, float64 (see the module doc)."""
+    start = episode.light_start[fish]
+    if episode.light_speed == wp.float64(0.0):
+        return start
+    interval = episode.light_interval
+    k = wp.min(int(t / interval), episode.light_path.shape[1] - 1)
+    arc = episode.light_path[fish, k]
+    s = t - wp.float64(k) * interval
+    v = episode.light_speed
+    heading = arc[2]
+    turn = arc[3]
+    dx = v * s * wp.cos(heading)
+    dy = v * s * wp.sin(heading)
+    if wp.abs(turn) > wp.float64(1.0e-9):
+        dx = v / turn * (wp.sin(heading + turn * s) - wp.sin(heading))
+        dy = v / turn * (wp.cos(heading) - wp.cos(heading + turn * s))
+    return wp.vec3d(arc[0] + dx, arc[1] + dy, start[2])
+
+
+@wp.func
 def eye_and_light(
     sensor: Sensor,
     episode: Episode,
@@ -139,10 +168,31 @@ def eye_and_light(
     )
     eye = nose - heading * sensor.eye_offset
     # the light's offset from the origin is taken in float64, so that the sensing is as fine
-    # 1,000 km out as at the origin; its motion since time 0 is small and added in float32
-    light = wp.vec3(episode.light[fish] - origin[fish])
-    light = light + episode.light_velocity[fish] * (float(step) * episode.control_dt)
+    # 1,000 km out as at the origin
+    t = wp.float64(step) * wp.float64(episode.control_dt)
+    light = wp.vec3(light_position(episode, fish, t) - origin[fish])
     return eye, heading, left, up, light
+
+
+@wp.func
+def sensor_input(
+    kind: int, intensity: float, bearing: float, elevation: float, dist: float, seen: float, distance_scale: float
+) -> float:
+    """One photosensor input (``kind``: :class:`.enums.SensorInput`), before noise; every one
+    but the intensity is multiplied by ``seen`` (0 outside the field of view)."""
+    if kind == SensorInput.INTENSITY:
+        return intensity
+    if kind == SensorInput.BEARING:
+        return seen * bearing / wp.pi
+    if kind == SensorInput.ELEVATION:
+        return seen * elevation / (0.5 * wp.pi)
+    if kind == SensorInput.DISTANCE:
+        return seen * dist / distance_scale
+    if kind == SensorInput.FORWARD:
+        return seen * wp.cos(elevation) * wp.cos(bearing)
+    if kind == SensorInput.LEFT:
+        return seen * wp.cos(elevation) * wp.sin(bearing)
+    return seen * wp.sin(elevation)  # SensorInput.UP
 
 
 @wp.func
@@ -154,9 +204,10 @@ def sense(
     fish: int,
     step: int,
     data: BrainData,
-):
-    """The photosensor: the four inputs ``data.activations[fish, 0, 0:4]`` (noise added,
-    seeded by the fish's seed and ``step``) and the distance record of ``data``."""
+) -> int:
+    """The photosensor: one input per ``sensor.inputs`` entry into ``data.activations[fish, 0]``
+    (noise added, seeded by the fish's seed and ``step``, in the inputs' order) and the distance
+    record of ``data``; returns the number of inputs written."""
     eye, heading, left, up, light = eye_and_light(sensor, episode, plate_q, origin, fish, step)
     intensity, bearing, elevation, dist = photosensor(
         eye, heading, left, up, light, sensor.field_of_view, sensor.falloff
@@ -167,10 +218,11 @@ def sense(
     seen = wp.where(intensity > 0.0, 1.0, 0.0)
     noise = sensor.noise
     rng = wp.rand_init(episode.seed[fish], step * 64)
-    data.activations[fish, 0, 0] = intensity + noise * wp.randn(rng)
-    data.activations[fish, 0, 1] = seen * bearing / wp.pi + noise * wp.randn(rng)
-    data.activations[fish, 0, 2] = seen * elevation / (0.5 * wp.pi) + noise * wp.randn(rng)
-    data.activations[fish, 0, 3] = seen * dist / sensor.distance_scale + noise * wp.randn(rng)
+    n = sensor.inputs.shape[0]
+    for i in range(n):
+        value = sensor_input(sensor.inputs[i], intensity, bearing, elevation, dist, seen, sensor.distance_scale)
+        data.activations[fish, 0, i] = value + noise * wp.randn(rng)
+    return n
 
 
 @wp.func
@@ -208,6 +260,17 @@ def clock_inputs(net: Network, g: int, step: int, control_dt: float, fish: int, 
         phase = 2.0 * wp.pi * f * float(step) * control_dt
         data.activations[fish, 0, k] = wp.sin(phase)
         data.activations[fish, 0, k + 1] = wp.cos(phase)
+
+
+@wp.func
+def modulation_inputs(net: Network, n_sensor: int, k: int, fish: int, data: BrainData):
+    """With ``net.modulation``: every photosensor input (``data.activations[fish, 0, 0:n_sensor]``)
+    times sin and times cos of the clock (at ``k``, ``k + 1``), into ``k + 2`` on, input by input."""
+    if net.modulation != 0 and net.clock_gene >= 0:
+        for i in range(n_sensor):
+            x = data.activations[fish, 0, i]
+            data.activations[fish, 0, k + 2 + 2 * i] = x * data.activations[fish, 0, k]
+            data.activations[fish, 0, k + 3 + 2 * i] = x * data.activations[fish, 0, k + 1]
 
 
 @wp.func
@@ -280,8 +343,9 @@ def brain_control(
 
     g = fish / net.trials
     step = episode.control_step[0]
-    sense(sensor, episode, plate_q, origin, fish, step, data)
-    k = proprioception_inputs(m, net, plate_q, fish, SENSOR_INPUTS, data)
+    n_sensor = sense(sensor, episode, plate_q, origin, fish, step, data)
+    k = proprioception_inputs(m, net, plate_q, fish, n_sensor, data)
     clock_inputs(net, g, step, episode.control_dt, fish, k, data)
+    modulation_inputs(net, n_sensor, k, fish, data)
     row = dense_layers(net, g, fish, data)
     muscle_outputs(m, net, fish, row, data, muscle_rest_length)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import enum
 from typing import Self
 
-__all__ = ["Activation", "JointType", "Proprioception", "SharedEnum", "Waveform"]
+__all__ = ["Activation", "JointType", "Proprioception", "SensorInput", "SharedEnum", "Waveform"]
 
 
 class SharedEnum(enum.IntEnum):
@@ -74,3 +74,21 @@ class Proprioception(SharedEnum):
     NONE = 0
     HINGES = 1
     MUSCLES = 2
+
+
+class SensorInput(SharedEnum):
+    """``[sensor] inputs``: what the photosensor gives the network, each one input, in the order
+    listed. ``intensity``; the light's direction as two angles, ``bearing`` / pi (+ to the
+    left, in (-1, 1]) and ``elevation`` / (pi/2); or as the three components of its unit
+    vector in the head frame, ``forward`` (cos elevation cos bearing), ``left`` (cos
+    elevation sin bearing) and ``up`` (sin elevation), which are continuous all round (the
+    bearing jumps from +1 to -1 behind the fish); ``distance`` / ``[sensor] distance_scale``.
+    Outside the field of view every input is 0."""
+
+    INTENSITY = 0
+    BEARING = 1
+    ELEVATION = 2
+    DISTANCE = 3
+    FORWARD = 4
+    LEFT = 5
+    UP = 6

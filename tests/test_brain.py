@@ -7,8 +7,8 @@ import pytest
 
 import warpfish
 from warpfish.brain import Brain, GenomeError, numpy_forward
-from warpfish.evaluate import eye_at_rest
 from warpfish.fish import fish_builder
+from warpfish.lights import eye_at_rest
 from warpfish.simulate import OpenLoopRun
 
 
@@ -65,21 +65,52 @@ def test_photosensor_reads_analytic_distance_bearing_elevation(device, seek):
     np.testing.assert_allclose(x[:, 4:14], 0.0, atol=1e-5)  # straight body: hinge angles 0
 
 
+def test_photosensor_gives_the_light_direction_as_a_unit_vector(device, seek):
+    """``[sensor] inputs`` in any order: the unit vector of the light in the head frame
+    (forward, left, up: continuous through the bearing's jump behind the fish), the distance
+    and the bearing, each as the analytic value; outside the field of view all 0."""
+    inputs = ["left", "forward", "distance", "up", "bearing"]
+    scene = seek(sensor={"noise": 0.0, "field_of_view": 6.25, "inputs": inputs})
+    yaws = np.array([0.0, 0.7, -2.0, 3.0, 1.0])
+    model, eye, heading = _placed(scene, device, yaws)
+    left = np.stack([-heading[:, 1], heading[:, 0], np.zeros(len(yaws))], axis=1)
+    dist = np.array([0.5, 1.2, 0.3, 0.8, 0.6])
+    bearing = np.array([3.1, -3.1, 0.9, -1.3, 0.0])  # the last is behind...
+    bearing[-1] = np.pi  # ...dead behind, outside the 6.25 rad field of view (half-angle 3.125)
+    elev = np.array([0.0, 0.2, -0.4, 0.6, 0.0])
+    unit = np.cos(elev)[:, None] * (np.cos(bearing)[:, None] * heading + np.sin(bearing)[:, None] * left)
+    unit += np.sin(elev)[:, None] * np.array([0.0, 0.0, 1.0])
+    brain = Brain(scene.brain, scene.sensor, model, 1)
+    assert brain.config.input_names()[:5] == inputs
+    brain.reset(eye + dist[:, None] * unit, np.zeros(len(yaws)))
+    brain.apply(model.state(), model.control())
+    x = brain.inputs()
+    seen = np.array([1, 1, 1, 1, 0])
+    expect = {"forward": np.cos(elev) * np.cos(bearing), "left": np.cos(elev) * np.sin(bearing), "up": np.sin(elev),
+              "distance": dist, "bearing": bearing / np.pi}  # fmt: skip
+    for i, name in enumerate(inputs):
+        np.testing.assert_allclose(x[:, i], seen * expect[name], atol=1e-5, err_msg=name)
+    assert abs(x[0, 4] - x[1, 4]) > 1.9 and abs(x[0, 0] - x[1, 0]) < 0.1  # the bearing jumps, the vector does not
+
+
 def _random_genomes(config, n, seed=0):
     return np.random.default_rng(seed).normal(0.0, 0.8, (n, config.genome_size)).astype(np.float32)
 
 
 @pytest.mark.parametrize(
-    "brain_table",
+    ("brain_table", "inputs"),
     [
-        {},
-        {"hidden": [8, 6], "activation": "relu", "proprioception": "muscles"},
-        {"hidden": [], "clock": False, "proprioception": "none"},
-        {"hidden": [7], "recurrence": "elman"},
+        ({}, None),
+        ({"hidden": [8, 6], "activation": "relu", "proprioception": "muscles"}, None),
+        ({"hidden": [], "clock": False, "proprioception": "none"}, None),
+        ({"hidden": [7], "recurrence": "elman"}, None),
+        ({"hidden": [], "proprioception": "none", "modulation": True}, ["forward", "left", "distance"]),
+        ({"hidden": [5], "proprioception": "hinges", "modulation": True}, ["left", "intensity"]),
     ],
 )
-def test_kernel_network_matches_numpy(device, seek, brain_table):
-    scene = seek(brain=brain_table, sensor={"noise": 0.0})
+def test_kernel_network_matches_numpy(device, seek, brain_table, inputs):
+    sensor = {"noise": 0.0} if inputs is None else {"noise": 0.0, "inputs": inputs}
+    scene = seek(brain=brain_table, sensor=sensor)
     n = 5
     model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), n, device)
     run = OpenLoopRun(model, scene, waveform="sine", frequency=2.0, phase_lag=0.8, amplitude=0.2)
@@ -98,7 +129,13 @@ def test_kernel_network_matches_numpy(device, seek, brain_table):
     for _ in range(2):  # twice: the Elman context must carry over
         brain.apply(run.state, control)
         x = brain.inputs()
-        assert cfg.proprio == 0 or np.abs(x[:, 4 : 4 + cfg.proprio]).max() > 1e-3
+        n = len(cfg.sensor_inputs)
+        assert cfg.proprio == 0 or np.abs(x[:, n : n + cfg.proprio]).max() > 1e-3
+        if cfg.modulation:  # the products: each photosensor input times sin, times cos of the clock
+            clock = x[:, n + cfg.proprio : n + cfg.proprio + 2]
+            products = (x[:, :n, None] * clock[:, None, :]).reshape(len(x), -1)
+            np.testing.assert_allclose(x[:, n + cfg.proprio + 2 :], products, rtol=1e-6, atol=1e-7)
+            assert np.abs(products).max() > 0.1
         rest = control.muscle_rest_length.numpy()
         for f in range(n):
             u, contexts[f] = numpy_forward(cfg, genomes[f], x[f], contexts[f])

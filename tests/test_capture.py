@@ -21,8 +21,9 @@ from warp._src import types as wp_types
 
 import warpfish
 import warpfish.graphs
-from warpfish.evaluate import Evaluator, fish_seeds, trial_lights
+from warpfish.evaluate import Evaluator, fish_seeds
 from warpfish.fish import fish_builder
+from warpfish.lights import trial_lights
 from warpfish.simulate import OpenLoopRun
 
 
@@ -102,7 +103,7 @@ def test_an_evaluator_episode_is_device_work_only(strict_capture):
     scene = warpfish.load_scene("light_seek.toml").replace("evolution", episode_seconds=0.1, trials=K)
     ev = Evaluator(scene, P, K, "cpu")
     genomes = np.random.default_rng(0).normal(0, 0.5, (P, ev.config.genome_size)).astype(np.float32)
-    lights = np.tile(trial_lights(scene, 0, 0, K), (P, 1))
+    lights = trial_lights(scene, 0, 0, K).tile(P)
     result = ev.run(genomes, lights, fish_seeds(0, 0, np.arange(P), K), record="path")
     assert strict_capture == ["period"] * ev.control_steps
     assert np.isfinite(result.final_distance).all()

@@ -8,13 +8,12 @@ import pytest
 import warp as wp
 
 from warpfish.kernels import fish_model
-from warpfish.kernels.brain import SENSOR_INPUTS
 from warpfish.kernels.drive import Drive
-from warpfish.kernels.enums import Activation, JointType, Proprioception, Waveform
+from warpfish.kernels.enums import Activation, JointType, Proprioception, SensorInput, Waveform
 from warpfish.model import JOINT_FIXED, JOINT_HINGE
 from warpfish.scene import SCHEMA
 
-ENUMS = (JointType, Waveform, Activation, Proprioception)
+ENUMS = (JointType, Waveform, Activation, Proprioception, SensorInput)
 
 
 @wp.kernel
@@ -30,10 +29,16 @@ def _read_enums_in_kernel(out: wp.array(dtype=int)):
     out[7] = Proprioception.NONE
     out[8] = Proprioception.HINGES
     out[9] = Proprioception.MUSCLES
+    out[10] = SensorInput.INTENSITY
+    out[11] = SensorInput.BEARING
+    out[12] = SensorInput.ELEVATION
+    out[13] = SensorInput.DISTANCE
+    out[14] = SensorInput.FORWARD
+    out[15] = SensorInput.LEFT
+    out[16] = SensorInput.UP
     # the module-level names that kernels import from fish_model
-    out[10] = fish_model.JOINT_FIXED
-    out[11] = fish_model.JOINT_HINGE
-    out[12] = SENSOR_INPUTS
+    out[17] = fish_model.JOINT_FIXED
+    out[18] = fish_model.JOINT_HINGE
 
 
 @wp.kernel
@@ -46,8 +51,8 @@ def _compare_struct_field(drive: Drive, out: wp.array(dtype=int)):
 
 def test_kernels_read_the_host_values(device):
     host = [int(m) for E in ENUMS for m in E]
-    assert len(host) == 10, "a member was added: spell it in _read_enums_in_kernel too"
-    host += [int(JointType.FIXED), int(JointType.HINGE), 4]
+    assert len(host) == 17, "a member was added: spell it in _read_enums_in_kernel too"
+    host += [int(JointType.FIXED), int(JointType.HINGE)]
     out = wp.full(len(host), -99, dtype=int, device=device)
     wp.launch(_read_enums_in_kernel, dim=1, inputs=[out], device=device)
     np.testing.assert_array_equal(out.numpy(), host)
@@ -67,6 +72,7 @@ def test_scene_names_are_the_enum_names():
     assert set(SCHEMA["drive"]["waveform"].choices) == set(Waveform.labels()) - {"none"}
     assert set(SCHEMA["brain"]["activation"].choices) == set(Activation.labels())
     assert set(SCHEMA["brain"]["proprioception"].choices) == set(Proprioception.labels())
+    assert SCHEMA["sensor"]["inputs"].choices == SensorInput.labels()
     assert Waveform.parse("sine") is Waveform.SINE and Waveform.SINE.label == "sine"
     for bad in ("Sine", "SINE", "triangle", ""):
         with pytest.raises(ValueError, match="Waveform must be one of"):

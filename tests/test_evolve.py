@@ -15,8 +15,9 @@ from helpers import wait_for_generation
 
 import warpfish
 from warpfish.checkpoint import CheckpointError, load_checkpoint, load_genome
-from warpfish.evaluate import Evaluator, fish_seeds, fitness_from, trial_lights
+from warpfish.evaluate import Evaluator, fish_seeds, fitness_from
 from warpfish.evolve import evolve, select_champion
+from warpfish.lights import trial_lights
 from warpfish.strategies import from_section
 from warpfish.workers import GenerationEvaluator
 
@@ -140,7 +141,7 @@ def test_unstable_fish_gets_the_worst_fitness_and_harms_no_other(tmp_path):
     P = 4
     ev = Evaluator(scene, P, 1, "cpu")
     genomes = np.random.default_rng(0).normal(0, 0.5, (P, ev.config.genome_size)).astype(np.float32)
-    lights = trial_lights(scene, 0, 0, 1).repeat(P, axis=0)
+    lights = trial_lights(scene, 0, 0, 1).tile(P)
     clean = ev.run(genomes, lights, np.arange(P))
     q = ev.initial.plate_q.numpy().copy()
     q[2, 5, 0] = np.nan  # fish 2 starts broken
@@ -165,7 +166,7 @@ def test_episodes_are_deterministic_and_batch_independent(device, tmp_path):
     P, K = 4, 2
     ev = Evaluator(scene, P, K, device)
     genomes = np.random.default_rng(5).normal(0, 0.5, (P, ev.config.genome_size)).astype(np.float32)
-    lights = np.tile(trial_lights(scene, 0, 0, K), (P, 1))
+    lights = trial_lights(scene, 0, 0, K).tile(P)
     seeds = fish_seeds(0, 0, np.arange(P), K)
     a = ev.run(genomes, lights, seeds)
     b = ev.run(genomes, lights, seeds)

@@ -8,8 +8,9 @@ from __future__ import annotations
 import numpy as np
 
 import warpfish
-from warpfish.evaluate import Evaluator, trial_lights
+from warpfish.evaluate import Evaluator
 from warpfish.kinematics import summarize
+from warpfish.lights import trial_lights
 
 FAR = 1.0e6  # m: 1,000 km, where float32 resolves 6 cm
 SWIM = {"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15}
@@ -72,7 +73,7 @@ def test_a_brain_1000_km_out_sees_and_scores_as_at_the_origin(device):
     for x0 in (0.0, FAR):
         scene = base.replace("fish", position=[x0, x0, -1.0])
         ev = Evaluator(scene, 4, 4, device)
-        lights = np.tile(trial_lights(ev.scene, 7, 0, 4), (4, 1))
+        lights = trial_lights(ev.scene, 7, 0, 4).tile(4)
         res = ev.run(genomes, lights, np.arange(16))
         out.append((res.final_distance, res.min_distance, res.start_distance))
     for a, b in zip(out[0], out[1], strict=True):

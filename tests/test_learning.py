@@ -1,4 +1,4 @@
-"""Learning to find the light: moving lights, the fitness kinds, the baselines' controllers,
+"""Learning to find the light: the fitness kinds, the baselines' controllers,
 the held-out evaluation, the GPU settings of a scene, CMA-ES runs that resume exactly, movies."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import warpfish
 from warpfish.baselines import Gait, controller_scene, gait_genome
 from warpfish.brain import BrainConfig, numpy_forward
 from warpfish.checkpoint import load_checkpoint
-from warpfish.evaluate import EpisodeResult, Evaluator, eye_at_rest, fitness_from, held_out_lights, light_velocities
+from warpfish.evaluate import EpisodeResult, fitness_from
 from warpfish.evolve import evolve, scene_for_device
 from warpfish.heldout import evaluate_held_out
 from warpfish.movie import MovieError, write_movie
@@ -23,42 +23,6 @@ def seek(**tables) -> warpfish.Scene:
     for table, values in tables.items():
         scene = scene.replace(table, **values)
     return scene
-
-
-def test_light_velocities_cross_the_line_of_sight_away_from_the_heading():
-    scene = seek(light={"speed": 0.04})
-    eye, heading = eye_at_rest(scene)
-    left = np.array([-heading[1], heading[0], 0.0])
-    lights = held_out_lights(scene)
-    v = light_velocities(scene, lights)
-    d = lights - eye
-    np.testing.assert_allclose(np.linalg.norm(v, axis=1), 0.04, rtol=1e-12)
-    np.testing.assert_allclose((v * d).sum(axis=1), 0.0, atol=1e-12)  # perpendicular to the line of sight
-    np.testing.assert_allclose(v[:, 2], 0.0)
-    side = np.sign(d @ left)
-    assert np.all(np.sign(v @ left) == side)  # a light on the left moves further left, and so on
-    mirrored = lights - 2 * np.outer(d @ left, left)  # each light mirrored across the start heading
-    np.testing.assert_allclose(light_velocities(scene, mirrored) @ left, -(v @ left), atol=1e-12)
-    assert not light_velocities(seek(), lights).any()  # still lights by default
-
-
-def test_the_kernel_follows_a_moving_light_and_averages_the_distance():
-    """The brain kernel's distances (final, closest, mean over the control steps) against the
-    recorded eye path and the light's analytic path p0 + v t."""
-    scene = seek(light={"speed": 0.1}, evolution={"episode_seconds": 0.6})
-    ev = Evaluator(scene, 2, 1, "cpu")
-    lights = held_out_lights(scene)[[3, 15]]
-    genomes = np.zeros((2, ev.config.genome_size), np.float32)
-    r = ev.run(genomes, lights, np.arange(2), record=True)
-    t = np.arange(ev.control_steps + 1) * ev.brain.control_dt
-    eye = np.concatenate([ev.eye0[None, None].repeat(2, axis=1), r.path])  # [T + 1, 2, 3]
-    light = lights[None] + t[:, None, None] * light_velocities(ev.scene, lights)[None]
-    d = np.linalg.norm(light - eye, axis=2)
-    still = np.linalg.norm(lights[None] - eye, axis=2)
-    assert np.abs(d - still).max(axis=0).min() > 1e-3  # 500 times the tolerance below: the light moved
-    np.testing.assert_allclose(r.final_distance, d[-1], atol=2e-6)
-    np.testing.assert_allclose(r.min_distance, d.min(axis=0), atol=2e-6)
-    np.testing.assert_allclose(r.mean_distance, d.mean(axis=0), atol=2e-6)
 
 
 def test_fitness_kinds_use_their_distance():

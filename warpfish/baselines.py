@@ -2,8 +2,9 @@
 controller written by hand.
 
 The designed controllers are genomes of the *controller network*: no hidden layer, no
-proprioception, inputs the photosensor (intensity, bearing / pi, elevation, distance) and the
-clock (sin, cos of 2 pi f t), so that pair ``k`` (head to tail) gets
+proprioception, no modulation, inputs the photosensor (intensity, bearing / pi, elevation,
+distance: the eye of the first light-seeking scenes, whatever the scene's ``[sensor] inputs``)
+and the clock (sin, cos of 2 pi f t), so that pair ``k`` (head to tail) gets
 
     u_k = tanh(gain sin(2 pi f t - k phase_lag) + steer bearing / pi)
 
@@ -26,12 +27,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .brain import BrainConfig
-from .evaluate import VALIDATION_LIGHTS, Evaluator, eye_at_rest, fitness_from, validation_lights
-from .scene import Scene
+from .evaluate import Evaluator, fitness_from
+from .lights import VALIDATION_LIGHTS, eye_at_rest, light_paths, validation_lights
+from .scene import SCHEMA, Scene
 
 __all__ = ["Gait", "best_straight_gait", "controller_scene", "gait_genome", "random_genomes", "tune_reactive"]
 
-CONTROLLER_BRAIN = {"hidden": [], "proprioception": "none", "recurrence": "none", "clock": True}
+CONTROLLER_BRAIN = {"hidden": [], "proprioception": "none", "recurrence": "none", "clock": True, "modulation": False}
+CONTROLLER_EYE = SCHEMA["sensor"]["inputs"].default  # intensity, bearing, elevation, distance
 
 
 @dataclass(frozen=True)
@@ -46,14 +49,16 @@ class Gait:
 
 
 def controller_scene(scene: Scene) -> Scene:
-    """``scene`` with the controller network (see the module doc) as its ``[brain]``."""
-    return scene.replace("brain", **CONTROLLER_BRAIN)
+    """``scene`` with the controller network (see the module doc) as its ``[brain]`` and its
+    eye's inputs as ``[sensor] inputs``."""
+    return scene.replace("brain", **CONTROLLER_BRAIN).replace("sensor", inputs=list(CONTROLLER_EYE))
 
 
 def gait_genome(config: BrainConfig, gait: Gait) -> np.ndarray:
     """The controller-network genome [G] (float32) of ``gait``; ``config`` must be the
     controller network's (:func:`controller_scene`)."""
-    if config.hidden or config.proprio or not config.clock:
+    names = config.input_names()
+    if config.hidden or config.proprio or not config.clock or config.modulation or "bearing" not in names:
         raise ValueError("gait genomes need the controller network (controller_scene)")
     lo, hi = config.clock_frequency
     if not lo < gait.frequency < hi:
@@ -62,9 +67,10 @@ def gait_genome(config: BrainConfig, gait: Gait) -> np.ndarray:
     genome = np.zeros(config.genome_size, dtype=np.float64)
     W = genome[: pairs * n_in].reshape(pairs, n_in)
     k = np.arange(pairs)
-    W[:, 1] = gait.steer  # bearing / pi
-    W[:, n_in - 2] = gait.gain * np.cos(k * gait.phase_lag)  # sin(wt - k lag) = sin wt cos(k lag) - cos wt sin(k lag)
-    W[:, n_in - 1] = -gait.gain * np.sin(k * gait.phase_lag)
+    W[:, names.index("bearing")] = gait.steer  # bearing / pi
+    # sin(wt - k lag) = sin wt cos(k lag) - cos wt sin(k lag)
+    W[:, names.index("clock_sin")] = gait.gain * np.cos(k * gait.phase_lag)
+    W[:, names.index("clock_cos")] = -gait.gain * np.sin(k * gait.phase_lag)
     s = (gait.frequency - lo) / (hi - lo)
     genome[-1] = np.log(s / (1.0 - s))  # the clock gene: f = lo + (hi - lo) sigmoid(c)
     return genome.astype(np.float32)
@@ -92,7 +98,7 @@ def best_straight_gait(scene: Scene, device: str = "cpu") -> tuple[Gait, float]:
     gaits = _grid(**STRAIGHT_GRID)
     ev = Evaluator(ctrl, len(gaits), 1, device)
     eye, heading = eye_at_rest(ev.scene)
-    far = np.tile(eye + 100.0 * heading, (len(gaits), 1))
+    far = light_paths(ev.scene, np.tile(eye + 100.0 * heading, (len(gaits), 1)))
     genomes = np.stack([gait_genome(ev.config, g) for g in gaits])
     r = ev.run(genomes, far, np.arange(len(gaits)))
     gain = np.where(r.unstable, -np.inf, r.start_distance - r.final_distance)
@@ -107,7 +113,7 @@ def tune_reactive(scene: Scene, device: str = "cpu") -> tuple[Gait, float]:
     gaits = _grid(**REACTIVE_GRID)
     V = VALIDATION_LIGHTS
     ev = Evaluator(ctrl, len(gaits), V, device)
-    lights = np.tile(validation_lights(ctrl), (len(gaits), 1))
+    lights = validation_lights(ctrl).tile(len(gaits))
     genomes = np.stack([gait_genome(ev.config, g) for g in gaits])
     r = ev.run(genomes, lights, np.arange(len(gaits) * V))
     fitness = fitness_from(r, V, ctrl.evolution.fitness)[0]

@@ -9,8 +9,10 @@ Genome layout (a flat float32 vector, ``genome_size`` long), in this order:
 3. with ``clock = true``: one gene ``c``; the clock frequency is
    ``f = f_lo + (f_hi - f_lo) sigmoid(c)`` (Hz).
 
-Inputs (``n_inputs``): 4 photosensor values, then 10 hinge angles or 8 muscle strains (or
-none), then sin and cos of the clock; see :mod:`warpfish.kernels.brain`.
+Inputs (``n_inputs``, named by :meth:`BrainConfig.input_names`): the photosensor values of
+``[sensor] inputs``, then 10 hinge angles or 8 muscle strains (or none), then sin and cos of
+the clock, then (``[brain] modulation``) each photosensor value times sin and times cos of the
+clock; see :mod:`warpfish.kernels.brain`.
 """
 
 from __future__ import annotations
@@ -20,12 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from warpfish.kernels.brain import SENSOR_INPUTS, BrainData, Episode, Network, Sensor, brain_control
+from warpfish.kernels.brain import BrainData, Episode, Network, Sensor, brain_control
 from warpfish.kernels.drive import advance_clock
-from warpfish.kernels.enums import Activation, Proprioception
+from warpfish.kernels.enums import Activation, Proprioception, SensorInput
 
+from .lights import LightPaths
 from .model import Model
-from .scene import BrainSection, Scene, SensorSection
+from .scene import BrainSection, LightSection, Scene, SensorSection
 from .trajectory import FishDescription
 
 __all__ = ["BrainConfig", "Brain", "GenomeError", "numpy_forward"]
@@ -38,7 +41,9 @@ class GenomeError(ValueError):
 @dataclass(frozen=True)
 class BrainConfig:
     """Network shape. ``hidden`` neuron counts; ``pairs`` outputs (one per muscle pair);
-    ``proprio`` input count (hinges or muscles); see the module docstring."""
+    ``proprio`` input count (hinges or muscles); ``sensor_inputs`` the photosensor's inputs
+    (``[sensor] inputs``); ``modulation`` their products with the clock; see the module
+    docstring."""
 
     hidden: tuple[int, ...]
     activation: str
@@ -50,11 +55,14 @@ class BrainConfig:
     pairs: int
     amplitude: float
     control_rate: float
+    sensor_inputs: tuple[str, ...] = ("intensity", "bearing", "elevation", "distance")
+    modulation: bool = False
 
     @classmethod
-    def from_section(cls, brain: BrainSection, fish: FishDescription) -> BrainConfig:
+    def from_section(cls, brain: BrainSection, fish: FishDescription, sensor: SensorSection) -> BrainConfig:
         """The network of a scene's ``[brain]`` section (checked when the section was made)
-        for the body ``fish`` describes (its hinges, muscles and muscle pairs)."""
+        for the body ``fish`` describes (its hinges, muscles and muscle pairs) and the eye of
+        its ``[sensor]`` section (which inputs it gives)."""
         hinges = int(fish.hinge.sum())
         proprio = {"hinges": hinges, "muscles": fish.muscle_count, "none": 0}[brain.proprioception]
         pairs = int(np.max(fish.muscle_pair)) + 1 if fish.muscle_count else 0
@@ -69,6 +77,8 @@ class BrainConfig:
             pairs=pairs,
             amplitude=brain.amplitude,
             control_rate=brain.control_rate,
+            sensor_inputs=tuple(sensor.inputs),
+            modulation=brain.modulation,
         )
 
     @classmethod
@@ -77,11 +87,25 @@ class BrainConfig:
         alone (:meth:`warpfish.ModelBuilder.describe`: no Warp model is built)."""
         from .fish import fish_builder
 
-        return cls.from_section(scene.brain, fish_builder(scene).describe())
+        return cls.from_section(scene.brain, fish_builder(scene).describe(), scene.sensor)
+
+    def input_names(self) -> list[str]:
+        """The name of every network input, in order: the photosensor's (``bearing``), the
+        proprioception's (``hinge3``, ``muscle7``), the clock's (``clock_sin``, ``clock_cos``),
+        the products (``bearing*clock_sin``)."""
+        names = list(self.sensor_inputs)
+        kind = {"hinges": "hinge", "muscles": "muscle"}.get(self.proprioception, "")
+        names += [f"{kind}{i}" for i in range(self.proprio)]
+        if self.clock:
+            names += ["clock_sin", "clock_cos"]
+            if self.modulation:
+                names += [f"{x}*{c}" for x in self.sensor_inputs for c in ("clock_sin", "clock_cos")]
+        return names
 
     @property
     def n_inputs(self) -> int:
-        return SENSOR_INPUTS + self.proprio + (2 if self.clock else 0)
+        n = len(self.sensor_inputs)
+        return n + self.proprio + ((2 + 2 * n * self.modulation) if self.clock else 0)
 
     @property
     def layer_sizes(self) -> list[int]:
@@ -125,7 +149,8 @@ class BrainConfig:
         if g.ndim != 2 or g.shape[1] != self.genome_size:
             raise GenomeError(
                 f"{where}: genome length {g.shape[-1]} does not match the scene's brain "
-                f"({self.genome_size} = layers {self.layer_sizes}, recurrence {self.recurrence}, clock {self.clock})"
+                f"({self.genome_size} = layers {self.layer_sizes}, recurrence {self.recurrence}, clock {self.clock}, "
+                f"modulation {self.modulation})"
             )
         bad = ~np.isfinite(g).all(axis=1)
         if bad.any():
@@ -158,24 +183,33 @@ class Brain:
 
     ``brain`` and ``sensor``: the scene's ``[brain]`` (the network) and ``[sensor]`` (the
     photosensor) sections. ``genomes`` [P, G] are shared by ``trials`` consecutive fish each
-    (fish ``f`` uses genome ``f // trials``); :meth:`reset` takes the light of every fish
-    [F, 3] (m, world).
+    (fish ``f`` uses genome ``f // trials``); :meth:`reset` takes the light of every fish.
 
     The kernel's structs (:mod:`warpfish.kernels.brain`) are built once, here, over the arrays
     below: ``kernel_network`` (:class:`~warpfish.kernels.brain.Network`), ``kernel_sensor``
     (:class:`~warpfish.kernels.brain.Sensor`), ``kernel_episode``
-    (:class:`~warpfish.kernels.brain.Episode`: ``fish_light``, ``fish_light_velocity``,
-    ``fish_seed``, ``control_step``) and ``kernel_data`` (:class:`~warpfish.kernels.brain.BrainData`:
-    ``context``, ``activations``, ``distance``, ``min_distance``, ``distance_sum``, ``unstable``).
+    (:class:`~warpfish.kernels.brain.Episode`: ``fish_light``, ``fish_light_path``,
+    ``fish_seed``, ``control_step``; the light's speed and arc length from ``light``, the
+    scene's ``[light]``, and room for ``arcs`` arcs a path) and ``kernel_data``
+    (:class:`~warpfish.kernels.brain.BrainData`: ``context``, ``activations``, ``distance``,
+    ``min_distance``, ``distance_sum``, ``unstable``).
     """
 
-    def __init__(self, brain: BrainSection, sensor: SensorSection, model: Model, trials: int = 1):
+    def __init__(
+        self,
+        brain: BrainSection,
+        sensor: SensorSection,
+        model: Model,
+        trials: int = 1,
+        light: LightSection | None = None,
+        arcs: int = 1,
+    ):
         if model.fish_count % trials:
             raise ValueError(f"fish_count {model.fish_count} is not a multiple of trials {trials}")
         self.model = model
         model.kernel_model  # noqa: B018 (built here: its host copies would break a CUDA graph capture of apply())
         self.sensor = sensor
-        self.config = BrainConfig.from_section(brain, model.description)
+        self.config = BrainConfig.from_section(brain, model.description, sensor)
         self.trials = int(trials)
         c, dev, F = self.config, model.device, model.fish_count
         self.control_dt = 1.0 / c.control_rate
@@ -186,8 +220,10 @@ class Brain:
         self.recurrent_offset = named.get("R", -1)
         self.clock_gene = named.get("clock", -1)
         self.genomes = wp.zeros((F // trials, c.genome_size), dtype=float, device=dev)
+        self.light_speed = float(light.speed) if light is not None else 0.0
+        self.light_interval = float(light.turn_interval) if light is not None else 1.0
         self.fish_light = wp.zeros(F, dtype=wp.vec3d, device=dev)
-        self.fish_light_velocity = wp.zeros(F, dtype=wp.vec3, device=dev)
+        self.fish_light_path = wp.zeros((F, max(1, int(arcs))), dtype=wp.vec4d, device=dev)
         self.fish_seed = wp.zeros(F, dtype=int, device=dev)
         self.control_step = wp.zeros(1, dtype=int, device=dev)
         width = max(c.layer_sizes)
@@ -197,6 +233,8 @@ class Brain:
         self.distance_sum = wp.zeros(F, dtype=float, device=dev)
         self.unstable = wp.zeros(F, dtype=int, device=dev)
         self.distance = wp.zeros(F, dtype=float, device=dev)
+        codes = [int(SensorInput.parse(name)) for name in c.sensor_inputs]
+        self.sensor_inputs = wp.array(np.asarray(codes, np.int32), dtype=int, device=dev)
         self.head_left, self.head_right = model.description.head
         self.head_half_length = float(model.plate_size[self.head_left, 0]) * 0.5
         self._build_structs()
@@ -211,6 +249,7 @@ class Brain:
         net.activation = int(Activation.parse(c.activation))
         net.proprioception = int(Proprioception.parse(c.proprioception))
         net.amplitude = c.amplitude
+        net.modulation = int(c.modulation)
         sensor = Sensor()
         sensor.head_left, sensor.head_right = self.head_left, self.head_right
         sensor.head_half_length = self.head_half_length
@@ -219,8 +258,10 @@ class Brain:
         sensor.field_of_view = s.field_of_view
         sensor.falloff = s.falloff
         sensor.noise = s.noise
+        sensor.inputs = self.sensor_inputs
         episode = Episode()
-        episode.light, episode.light_velocity = self.fish_light, self.fish_light_velocity
+        episode.light_start, episode.light_path = self.fish_light, self.fish_light_path
+        episode.light_speed, episode.light_interval = self.light_speed, self.light_interval
         episode.seed, episode.control_step, episode.control_dt = self.fish_seed, self.control_step, self.control_dt
         data = BrainData()
         data.context, data.activations, data.distance = self.context, self.activations, self.distance
@@ -234,14 +275,25 @@ class Brain:
             raise GenomeError(f"expected {self.genomes.shape[0]} genomes, got {g.shape[0]}")
         self.genomes.assign(g)
 
-    def reset(self, lights: np.ndarray, seeds: np.ndarray, velocities: np.ndarray | None = None) -> None:
-        """Start an episode: lights [F, 3] (m, world, at time 0), noise seeds [F] (int), light
-        velocities [F, 3] (m/s, world; None: still lights)."""
-        self.fish_light.assign(np.asarray(lights, np.float64).reshape(-1, 3))
-        if velocities is None:
-            self.fish_light_velocity.zero_()
-        else:
-            self.fish_light_velocity.assign(np.asarray(velocities, np.float32).reshape(-1, 3))
+    def reset(self, lights: LightPaths | np.ndarray, seeds: np.ndarray) -> None:
+        """Start an episode: every fish's light (:class:`~warpfish.lights.LightPaths` of F
+        lights, at the ``light`` section's speed and turn interval; or positions [F, 3], m, world:
+        still lights), noise seeds [F] (int)."""
+        if not isinstance(lights, LightPaths):
+            if self.light_speed:
+                raise ValueError("this brain's lights move: give their paths (warpfish.lights.LightPaths)")
+            start = np.asarray(lights, np.float64).reshape(-1, 3)
+            lights = LightPaths(start, np.zeros((len(start), 1, 4)), 0.0, self.light_interval)
+        if (lights.speed, lights.interval) != (self.light_speed, self.light_interval) and lights.moving:
+            raise ValueError(
+                f"light paths at {lights.speed} m/s, arcs of {lights.interval} s; this brain's lights move at "
+                f"{self.light_speed} m/s, arcs of {self.light_interval} s"
+            )
+        S = self.fish_light_path.shape[1]
+        if lights.arcs.shape[1] > S:
+            raise ValueError(f"light paths of {lights.arcs.shape[1]} arcs; this brain holds {S}")
+        self.fish_light.assign(lights.start)
+        self.fish_light_path.assign(lights.with_arcs(S).arcs)
         self.distance_sum.zero_()
         self.fish_seed.assign(np.asarray(seeds, np.int64).astype(np.int32))
         self.control_step.zero_()

@@ -204,7 +204,9 @@ def _evolve(args: argparse.Namespace) -> int:
     print(
         f"champion fitness {res.best_fitness:.3f} on the validation lights after {len(res.log)} generations "
         f"(last generation: best {last.get('best', float('nan')):.3f}, mean {last.get('mean', float('nan')):.3f}); "
-        f"champion reached {res.success_rate * 100:.0f}% of the held-out lights within one body length"
+        f"champion reached {res.success_rate * 100:.0f}% of the held-out lights within one body length "
+        f"and arrived at {res.arrival * 100:.0f}% (within a quarter), closest approach {res.closest:.2f} body lengths "
+        f"(median)"
         + (f", following them at {res.follow:.2f} body lengths (median)" if scene.light.speed > 0 else "")
         + f" [{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png, champion.gif]"
     )
@@ -229,7 +231,7 @@ def _export_run(run_dir: Path, usd: Path, device: str, layout: str, fps: float |
         made.make(usd.parent)
         remove_stale_temp_files(usd.parent)
         traj, lights = replay_champion(run_dir, device, champion)
-        info = export_usd(traj, usd, fps=fps, layout=layout, fish=sel, lights=lights[sel], physics=physics)
+        info = export_usd(traj, usd, fps=fps, layout=layout, fish=sel, lights=lights[..., sel, :], physics=physics)
     print(f"wrote {info.path}: the champion of {run_dir} swimming to {info.fish} held-out lights "
           f"({info.layout} layout, {info.frames} frames)")  # fmt: skip
 

@@ -34,8 +34,9 @@ from . import progress as progress_line
 from .brain import BrainConfig
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint, save_genome
 from .errors import UnstableError
-from .evaluate import VALIDATION_LIGHTS, Evaluator, fitness_from, trial_lights, validation_lights
-from .heldout import evaluate_held_out
+from .evaluate import Evaluator, fitness_from
+from .heldout import HeldOut, evaluate_held_out
+from .lights import VALIDATION_LIGHTS, trial_lights, validation_lights
 from .lock import RunLock
 from .outputs import CreatedDirs, atomic_write_text, remove_stale_temp_files
 from .scene import Scene, scene_from_dict
@@ -69,9 +70,11 @@ RESUME_MAY_CHANGE = ("generations", "workers")
 class EvolutionResult:
     """``best_genome`` [G] and ``best_fitness``: the champion and its validation fitness when
     ``finish``, else the best genome ever and its generation fitness; ``log`` the rows of
-    ``log.csv``; ``success_rate`` of the champion on the held-out lights and ``follow``, the
-    median over those lights of its mean distance to the light over the second half of the
-    episode (body lengths; None if not run)."""
+    ``log.csv``; of the champion on the held-out lights (None if not run): ``success_rate``
+    (the share reached within one body length), ``arrival`` (the share arrived at, within
+    :data:`~warpfish.heldout.ARRIVED` body lengths), ``closest`` (the median closest approach,
+    body lengths) and ``follow``, the median over those lights of its mean distance to the
+    light over the second half of the episode (body lengths)."""
 
     best_genome: np.ndarray
     best_fitness: float
@@ -79,6 +82,8 @@ class EvolutionResult:
     success_rate: float | None
     out: Path
     follow: float | None = None
+    arrival: float | None = None
+    closest: float | None = None
 
 
 def scene_for_device(scene: Scene, device: str) -> Scene:
@@ -315,8 +320,10 @@ def evolve(
         run.write_log(state.rows)
         if not finish:
             return EvolutionResult(state.strategy.best_genome, state.strategy.best_fitness, state.rows, None, out)
-        champion, fitness, success, follow = finish_run(scene, state, run, config, device, movie)
-        return EvolutionResult(champion, fitness, state.rows, success, out, follow)
+        champion, fitness, held = finish_run(scene, state, run, config, device, movie)
+        return EvolutionResult(champion, fitness, state.rows, float(held.success[0]), out,
+                               float(np.median(held.follow[0])), float(held.arrival[0]),
+                               float(np.median(held.closest[0])))  # fmt: skip
 
 
 def run_generations(scene: Scene, state: RunState, run: RunDirectory, device: str, ray: str | None = None,
@@ -388,12 +395,11 @@ def _generation(scene: Scene, state: RunState, gen_eval: GenerationEvaluator, va
 
 
 def finish_run(scene: Scene, state: RunState, run: RunDirectory, config: BrainConfig, device: str,
-               movie: bool = True) -> tuple[np.ndarray, float, float, float]:  # fmt: skip
+               movie: bool = True) -> tuple[np.ndarray, float, HeldOut]:  # fmt: skip
     """The end of a run: the champion chosen among the strategy's candidates on the validation
     lights (:func:`select_champion`), written to ``best.npz``, replayed to the held-out lights,
     and the figures (``fitness.png``, ``champion.png``, with ``movie`` ``champion.gif``).
-    Returns (champion [G], its validation fitness, its held-out success rate, its follow
-    distance)."""
+    Returns (champion [G], its validation fitness, its held-out results)."""
     champion, champion_fitness = select_champion(scene, state.strategy.candidates(CANDIDATES), device)
     if not np.isfinite(champion_fitness):
         raise UnstableError(
@@ -403,7 +409,7 @@ def finish_run(scene: Scene, state: RunState, run: RunDirectory, config: BrainCo
     run.write_champion(champion, champion_fitness, config, scene)
     held = evaluate_held_out(scene, champion, device, record=True)
     _figures(scene, held, state.rows, run.out, movie)
-    return champion, champion_fitness, float(held.success[0]), float(np.median(held.follow[0]))
+    return champion, champion_fitness, held
 
 
 def _figures(scene: Scene, held, rows: list[dict], out: Path, movie: bool) -> None:
@@ -414,7 +420,7 @@ def _figures(scene: Scene, held, rows: list[dict], out: Path, movie: bool) -> No
         _note(f"warpfish: no figures ({exc}); best.npz and log.csv are written")
         return
     plot_fitness(rows, out / "fitness.png", scene.evolution.fitness)
-    moving = held.light_path() if held.light_velocity.any() else None
+    moving = held.light_path() if held.moving else None
     plot_champion(held.paths[:, 0], held.lights, held.start, held.reached[0], scene, out / "champion.png",
                   light_paths=moving)  # fmt: skip
     if movie:
@@ -430,7 +436,7 @@ class Validator:
     def __init__(self, scene: Scene, n: int, device: str):
         self.n, self.V = int(n), VALIDATION_LIGHTS
         self.evaluator = Evaluator(scene, self.n, self.V, device)
-        self.lights = np.tile(validation_lights(scene), (self.n, 1))
+        self.lights = validation_lights(scene).tile(self.n)
 
     def fitness(self, genomes: np.ndarray) -> np.ndarray:
         r = self.evaluator.run(genomes, self.lights, np.arange(self.n * self.V))
@@ -465,6 +471,7 @@ def champion_held_out(run_dir: str | Path, device: str = "cpu", champion=None):
 
 def replay_champion(run_dir: str | Path, device: str = "cpu", champion=None):
     """Replay the champion of a run directory (or ``champion``, as :func:`champion_held_out`)
-    to every held-out light. Returns (Trajectory of H fish, lights [H, 3] (m, world, at time 0))."""
+    to every held-out light. Returns (Trajectory of H fish, lights: [H, 3] (m, world) still
+    lights, or [T + 1, H, 3] where they move, at the trajectory's frames)."""
     _, held = champion_held_out(run_dir, device, champion)
-    return held.trajectory(0), held.lights
+    return held.trajectory(0), (held.light_path() if held.moving else held.lights)

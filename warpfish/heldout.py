@@ -6,6 +6,9 @@ index) gives
 
 - ``reached`` [N, H]: the eye came within one body length of the light at some control step
   (the success rule, for still and moving lights alike);
+- ``closest`` [N, H]: the closest approach of the eye to the light, in body lengths, and
+  ``arrived``, whether it was within :data:`ARRIVED` (a quarter) body length: a fish that
+  arrives, not one that passes by at a body length;
 - ``follow`` [N, H]: the mean eye-to-light distance over the episode's second half, in body
   lengths (how closely the fish follows a moving light; Sims 1994 scored following so).
 
@@ -19,24 +22,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .evaluate import Evaluator, held_out_lights, light_velocities
+from .evaluate import Evaluator
+from .lights import LightPaths, held_out_lights
 from .scene import Scene
 
-__all__ = ["HeldOut", "evaluate_held_out"]
+__all__ = ["ARRIVED", "HeldOut", "evaluate_held_out"]
+
+ARRIVED = 0.25
+"""Body lengths: a light is *arrived* at when the eye comes this close (7.4 cm on the paper's fish)."""
 
 
 @dataclass
 class HeldOut:
-    """Results of N genomes on H held-out lights (see the module doc). ``lights`` [H, 3] (m,
-    world, at time 0) and ``light_velocity`` [H, 3] (m/s); ``start`` [3] the eye at rest (m);
-    ``time`` [T + 1] (s) the control steps; with ``record``: ``paths`` [T + 1, N, H, 3] (m) the
-    eye, ``poses`` [T + 1, N, H, plates, 7] the plates (position, quaternion xyzw)."""
+    """Results of N genomes on H held-out lights (see the module doc). ``light_paths`` the H
+    lights (:class:`~warpfish.lights.LightPaths`; ``lights`` [H, 3], m, world, where they are at
+    time 0); ``start`` [3] the eye at rest (m); ``time`` [T + 1] (s) the control steps; with
+    ``record``: ``paths`` [T + 1, N, H, 3] (m) the eye, ``poses`` [T + 1, N, H, plates, 7] the
+    plates (position, quaternion xyzw)."""
 
     reached: np.ndarray
+    closest: np.ndarray
     follow: np.ndarray
     unstable: np.ndarray
-    lights: np.ndarray
-    light_velocity: np.ndarray
+    light_paths: LightPaths
     start: np.ndarray
     time: np.ndarray
     body_length: float
@@ -50,9 +58,28 @@ class HeldOut:
         """Share of the held-out lights reached [N]."""
         return self.reached.mean(axis=1)
 
+    @property
+    def arrived(self) -> np.ndarray:
+        """[N, H]: the eye came within :data:`ARRIVED` body lengths of the light."""
+        return self.closest <= ARRIVED
+
+    @property
+    def arrival(self) -> np.ndarray:
+        """Share of the held-out lights arrived at [N]."""
+        return self.arrived.mean(axis=1)
+
+    @property
+    def lights(self) -> np.ndarray:
+        """Where the H lights are at time 0 [H, 3] (m, world)."""
+        return self.light_paths.start
+
+    @property
+    def moving(self) -> bool:
+        return self.light_paths.moving
+
     def light_path(self) -> np.ndarray:
         """Light positions [T + 1, H, 3] (m) at every control step."""
-        return self.lights[None] + self.time[:, None, None] * self.light_velocity[None]
+        return self.light_paths.at(self.time)
 
     def reached_at(self) -> np.ndarray:
         """First control step [N, H] at which the eye was within one body length (-1: never);
@@ -87,21 +114,20 @@ def evaluate_held_out(
     N, H = len(genomes), len(lights)
     ev = Evaluator(scene, N * H, 1, device)
     genomes = ev.config.check_genomes(genomes, where)
-    fish_lights = np.tile(lights, (N, 1))
+    fish_lights = lights.tile(N)
     # the eye path is needed for the follow distance; the whole state only for ``record``
     r = ev.run(np.repeat(genomes, H, axis=0), fish_lights, np.tile(np.arange(H), N), record=True if record else "path")
     steps = ev.control_steps
     time = np.arange(steps + 1) * ev.brain.control_dt
     eye = np.concatenate([np.broadcast_to(ev.eye0, (1, N * H, 3)), r.path], axis=0)  # [T + 1, N H, 3]
-    velocity = light_velocities(ev.scene, lights)
-    light_at = fish_lights[None] + time[:, None, None] * np.tile(velocity, (N, 1))[None]
-    dist = np.linalg.norm(eye - light_at, axis=2)  # [T + 1, N H]
+    dist = np.linalg.norm(eye - fish_lights.at(time), axis=2)  # [T + 1, N H]
     bl = ev.model.body_length
     unstable = r.unstable.reshape(N, H)
     reached = (r.min_distance <= bl).reshape(N, H) & ~unstable
+    closest = np.where(unstable, np.inf, r.min_distance.reshape(N, H) / bl)
     follow = dist[steps // 2 :].mean(axis=0).reshape(N, H) / bl
     follow = np.where(unstable, np.inf, follow)
-    out = HeldOut(reached, follow, unstable, lights, velocity, ev.eye0.copy(), time, bl)
+    out = HeldOut(reached, closest, follow, unstable, lights, ev.eye0.copy(), time, bl)
     if record:
         out.paths = eye.reshape(steps + 1, N, H, 3)
         out.poses = r.poses.reshape(steps + 1, N, H, *r.poses.shape[2:])

@@ -80,6 +80,8 @@ MAX_QUADRATURE = 16
 degree 31; every point is evaluated for every plate at every substep)."""
 FITNESS_KINDS = ("final", "closest", "mean")
 """``[evolution] fitness``: the distance a trial is scored by (see :mod:`warpfish.evaluate`)."""
+SENSOR_INPUTS = ("intensity", "bearing", "elevation", "distance", "forward", "left", "up")
+"""``[sensor] inputs``: the names of :class:`warpfish.kernels.enums.SensorInput`."""
 SOLVER_KERNELS = ("fish",)
 """``[solver] kernel``: ``fish``, one thread per fish (see :mod:`warpfish.solver`)."""
 
@@ -279,6 +281,15 @@ SCHEMA: dict[str, dict[str, Field]] = {
             _pos,
         ),
         "noise": Field("float", 0.0, "-", "standard deviation of Gaussian noise added to each sensor input", _nonneg),
+        "inputs": Field(
+            "strs",
+            ["intensity", "bearing", "elevation", "distance"],
+            "-",
+            "what the eye gives the network, one input each, in this order: intensity, bearing (/ pi, + left), "
+            "elevation (/ (pi/2)), the light direction's unit vector in the head frame as forward, left, up "
+            "(continuous all round, where the bearing jumps behind the fish), distance (/ distance_scale)",
+            choices=SENSOR_INPUTS,
+        ),
     },
     "brain": {
         "hidden": Field(
@@ -305,6 +316,13 @@ SCHEMA: dict[str, dict[str, Field]] = {
             choices=("hinges", "muscles", "none"),
         ),
         "clock": Field("bool", True, "-", "inputs sin and cos of 2 pi f t, f an evolvable frequency"),
+        "modulation": Field(
+            "bool",
+            False,
+            "-",
+            "also every photosensor input times sin and times cos of the clock (needs the clock): the eye sets "
+            "the gait's amplitude and phase (swim forward or backward, turn on the spot), not only its mean",
+        ),
         "clock_frequency": Field(
             "floats",
             [0.5, 4.0],
@@ -351,6 +369,15 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "away from the start heading (mirrored lights mirror it); 0 = a still light",
             _nonneg,
         ),
+        "turn_rate": Field(
+            "float",
+            0.0,
+            "rad/s",
+            "a moving light's path turns: arcs of turn_interval s, each at a turn rate drawn U(-turn_rate, "
+            "turn_rate) (seeded per light; a mirrored light turns mirrored); 0 = a straight line",
+            _nonneg,
+        ),
+        "turn_interval": Field("float", 1.0, "s", "duration of each arc of a turning light's path", _pos),
     },
     "evolution": {
         "strategy": Field(
@@ -444,6 +471,8 @@ are :func:`_cross_checks`."""
 def _brain_rules(b: Any) -> tuple[str, str] | None:
     if b.recurrence == "elman" and not b.hidden:
         return "recurrence", "elman recurrence needs at least one hidden layer"
+    if b.modulation and not b.clock:
+        return "modulation", "modulates the clock: needs clock = true"
     lo, hi = b.clock_frequency
     if not lo < hi:
         return "clock_frequency", f"needs low < high, got {list(b.clock_frequency)}"
@@ -668,6 +697,14 @@ def _coerce(f: Field, v: Any, where: str) -> Any:
     if f.kind == "strs":
         if not isinstance(v, list | tuple) or not all(isinstance(x, str) for x in v):
             raise bad(f"expected a list of strings, got {v!r}")
+        if f.choices:
+            for x in v:
+                if x not in f.choices:
+                    raise bad(f"each must be one of {', '.join(f.choices)}, got {x!r}")
+            if not v:
+                raise bad("needs at least one entry")
+            if len(set(v)) != len(v):
+                raise bad(f"lists an entry twice: {list(v)!r}")
         return list(v)
     if f.kind == "vec3s":
         if not isinstance(v, list | tuple):

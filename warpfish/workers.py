@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from .evaluate import EpisodeResult, Evaluator, evolution_scene, fish_seeds
+from .lights import LightPaths
 from .scene import Scene
 
 __all__ = ["GenerationEvaluator", "WorkerError", "ray_connect"]
@@ -330,11 +331,12 @@ class GenerationEvaluator:
     def live_workers(self) -> int:
         return 1 if self._backend is None else len(self._backend.alive)
 
-    def evaluate(self, genomes: np.ndarray, lights: np.ndarray, seed: int, generation: int) -> Evaluation:
-        """Genomes [P, G]; ``lights`` [trials, 3] (m, world), the same for every genome."""
+    def evaluate(self, genomes: np.ndarray, lights: LightPaths, seed: int, generation: int) -> Evaluation:
+        """Genomes [P, G]; ``lights`` the ``trials`` lights (:class:`~warpfish.lights.LightPaths`),
+        the same for every genome."""
         P, K = self.population, self.trials
         seeds = fish_seeds(seed, generation, np.arange(P), K)
-        fish_lights = np.tile(np.asarray(lights), (P, 1))
+        fish_lights = lights.tile(P)
         if self._local is not None:
             return Evaluation(self._local.run(genomes, fish_lights, seeds))
         jobs = []
