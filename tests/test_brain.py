@@ -15,10 +15,12 @@ from warpfish.simulate import OpenLoopRun
 @pytest.fixture
 def seek(make_scene):
     def make(**tables):
-        """light_seek.toml with a hidden layer and hinge proprioception (every input and layer
-        kind of the kernel in use; the shipped scene has neither), then ``tables``."""
+        """light_seek.toml with a hidden layer, hinge proprioception and the eye's four angle
+        inputs, no modulation (every input and layer kind of the kernel in use; the shipped
+        scene has none of them), then ``tables``."""
         merged = warpfish.load_scene("light_seek.toml").to_dict()
-        merged["brain"].update(hidden=[12], proprioception="hinges")
+        merged["brain"].update(hidden=[12], proprioception="hinges", modulation=False)
+        merged["sensor"].update(inputs=["intensity", "bearing", "elevation", "distance"])
         for t, v in tables.items():
             merged.setdefault(t, {}).update(v)
         return warpfish.scene_from_dict(merged, "<test>")

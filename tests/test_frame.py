@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 import warpfish
+from warpfish.brain import BrainConfig
 from warpfish.evaluate import Evaluator
 from warpfish.kinematics import summarize
 from warpfish.lights import trial_lights
@@ -68,7 +69,8 @@ def test_a_brain_1000_km_out_sees_and_scores_as_at_the_origin(device):
     lights, at the scene's start and 1,000 km away: the same distances to the light to 1e-6
     relative (the light's offset from the fish's origin is taken in float64)."""
     base = warpfish.load_scene("light_seek.toml").replace("evolution", episode_seconds=1.0)
-    genomes = np.random.default_rng(3).normal(0.0, 1.0, (4, 29)).astype(np.float32)
+    size = BrainConfig.from_scene(base).genome_size
+    genomes = np.random.default_rng(3).normal(0.0, 1.0, (4, size)).astype(np.float32)
     out = []
     for x0 in (0.0, FAR):
         scene = base.replace("fish", position=[x0, x0, -1.0])

@@ -63,8 +63,9 @@ def test_gait_genome_is_the_documented_controller():
 def test_steering_by_the_bearing_reaches_lights_a_straight_gait_misses():
     """On the held-out lights of light_seek.toml the reactive controller (the gait biased by the
     light's bearing) reaches far more lights than the same gait without steering (measured
-    2026-12-15: 19 of 20 against 7 of 20); and the fish steers towards the light, not away."""
-    scene = controller_scene(seek())
+    2026-12-15: 19 of 20 against 7 of 20, in the 5 s episodes of that day's scene); and the
+    fish steers towards the light, not away."""
+    scene = controller_scene(seek(evolution={"episode_seconds": 5.0}))
     config = BrainConfig.from_scene(scene)
     gaits = [REACTIVE, Gait(REACTIVE.frequency, REACTIVE.phase_lag, REACTIVE.gain, 0.0),
              Gait(REACTIVE.frequency, REACTIVE.phase_lag, REACTIVE.gain, -REACTIVE.steer)]  # fmt: skip
@@ -80,9 +81,10 @@ def test_scene_for_device_uses_the_gpu_table_only_on_cuda():
     gpu = scene_for_device(scene, "cuda:0")
     assert gpu.evolution.population == scene.gpu.population == 1024
     assert gpu.evolution.trials == scene.gpu.trials == 16
-    assert gpu.evolution.generations == scene.evolution.generations  # [gpu] generations 0: unchanged
+    assert gpu.evolution.generations == scene.gpu.generations == 25
+    assert scene_for_device(seek(gpu={"generations": 0}), "cuda").evolution.generations == 50  # 0: unchanged
     assert gpu.solver.kernel == scene.gpu.kernel == "fish"
-    same = scene_for_device(seek(gpu={"population": 0, "trials": 0}), "cuda")
+    same = scene_for_device(seek(gpu={"population": 0, "trials": 0, "generations": 0}), "cuda")
     assert same.evolution == scene.evolution and same.solver == scene.solver
 
 
@@ -96,7 +98,7 @@ def test_cma_es_run_resumes_to_the_same_genomes_and_history(tmp_path):
     np.testing.assert_array_equal(res.best_genome, ref.best_genome)
     assert [r["best"] for r in res.log] == [r["best"] for r in ref.log]
     a, b = load_checkpoint(tmp_path / "ref" / "checkpoint.npz"), load_checkpoint(tmp_path / "part" / "checkpoint.npz")
-    assert a["history"].shape == (3, 29)
+    assert a["history"].shape == (3, BrainConfig.from_scene(scene).genome_size)
     np.testing.assert_array_equal(a["history"], b["history"])
 
 
