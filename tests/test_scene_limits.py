@@ -1,5 +1,6 @@
 """The scene check's limits: the solver's capacity, iteration and quadrature caps, sampling
-rates, seeds and populations; a flag goes through the same check as its key."""
+rates, seeds and populations, float32's range, exact positions and clocks, the lights and
+mirrored trials; a flag goes through the same check as its key."""
 
 from __future__ import annotations
 
@@ -32,6 +33,34 @@ PAPER_WIDTHS = [0.060, 0.090, 0.050, 0.030, 0.020, 0.050]
         ({"evolution": {"population": 2}}, True, "", ""),
         ({"evolution": {"population": 1}}, False, "[evolution] population", ">= 2"),
         ({"drive": {"amplitude": 5.0}}, False, "[drive] amplitude", "must be in [0, 1), got 5.0"),
+        # numbers the float32 kernels cannot hold, or that make masses they cannot divide by
+        ({"body": {"plate_density": 1e308}}, False, "[body] plate_density", "beyond float32's range"),
+        ({"water": {"density": 1e308}}, False, "[water] density", "beyond float32's range"),
+        ({"joints": {"hinge_damping": 1e-40}}, False, "[joints] hinge_damping", "beyond float32's range"),
+        ({"body": {"plate_density": 1e-30}}, False, "[body] plate_density", "divide by masses and moments in float32"),
+        ({"body": {"plate_density": 1e30}}, True, "", ""),
+        # positions beyond those the float64 frame keeps exact
+        ({"fish": {"position": [9.0e6, 0.0, -1.0]}}, True, "", ""),
+        ({"fish": {"position": [1.0e12, 0.0, -1.0]}}, False, "[fish] position", "beyond 1e+07 m"),
+        ({"light": {"distance": [0.4, 1.0e12]}}, False, "[light] distance", "beyond 1e+07 m"),
+        # the lights: a range that runs backwards, a light at the eye
+        ({"light": {"distance": [0.7, 0.4]}}, False, "[light] distance", "needs low <= high, got [0.7, 0.4]"),
+        ({"light": {"distance": [1e-9, 1e-9]}}, False, "[light] distance", "at least 1 mm from the eye"),
+        ({"light": {"positions": [[0.5, 0.0, 0.0], [0.0, 0.0, 0.0]]}}, False, "[light] positions", "entry 1"),
+        # mirrored trials come in pairs (one trial is not mirrored)
+        ({"evolution": {"trials": 3}}, False, "[evolution] trials", "[light] mirror = true"),
+        ({"evolution": {"trials": 1}}, True, "", ""),
+        ({"evolution": {"trials": 3}, "light": {"mirror": False}}, True, "", ""),
+        ({"gpu": {"trials": 5}}, False, "[gpu] trials", "use an even number of trials"),
+        # the device clocks count exactly to 2^24 steps; an episode holds at least one control step
+        ({"evolution": {"episode_seconds": 1e9}}, False, "[evolution] episode_seconds", "float32 clock"),
+        ({"evolution": {"episode_seconds": 3.0e5}}, True, "", ""),
+        ({"evolution": {"episode_seconds": 0.001}}, False, "[evolution] episode_seconds", "one control period"),
+        ({"solver": {"dt": 1e-20}}, False, "[solver] dt", "substeps per control period"),
+        # genes drawn beyond float32 weights (CMA-ES asserts on means beyond 1e32)
+        ({"evolution": {"init_scale": 3e38}}, False, "[evolution] init_scale", "at most 1e+30"),
+        ({"evolution": {"sigma": 1e31}}, False, "[evolution] sigma", "at most 1e+30"),
+        ({"evolution": {"mutation_scale": 1e30}}, True, "", ""),
     ],
 )
 def test_limits(make_scene, tables, ok, field, words):

@@ -82,6 +82,27 @@ FITNESS_KINDS = ("final", "closest", "mean")
 """``[evolution] fitness``: the distance a trial is scored by (see :mod:`warpfish.evaluate`)."""
 SOLVER_KERNELS = ("fish",)
 """``[solver] kernel``: ``fish``, one thread per fish (see :mod:`warpfish.solver`)."""
+FLOAT32_MAX = 3.4028234663852886e38
+FLOAT32_TINY = 1.1754943508222875e-38
+"""The range of float32, in which the kernels compute: every float key is refused outside
+0 and ``FLOAT32_TINY .. FLOAT32_MAX`` in magnitude (it would become infinite or a denormal)."""
+MAX_POSITION = 1.0e7
+"""m: the farthest from the world origin a fish or a light may be placed. Each fish is
+simulated in its own frame with a float64 origin, which resolves 2 nm at 1e7 m (the same bits
+at 1,000 km as at the origin, ``tests/test_frame.py``); beyond it the world poses lose
+sub-micrometre detail and the float32 light distance, which the fitness measures, resolves
+less than a metre."""
+MIN_LIGHT_DISTANCE = 1.0e-3
+"""m: the nearest a light may start to the eye. The fitness is the progress towards it as a
+fraction of the start distance, and a light within reach of the eye's float32 resolution
+leaves nothing to measure (at 0, a division by zero)."""
+MAX_SCENE_BYTES = 16 * 2**20
+"""The largest scene file read (16 MiB: the shipped scenes are 5 KB; a list of fixed lights
+of a million points would still fit)."""
+MAX_CLOCK_STEPS = 2**24
+"""The most steps a device clock may count in one run: the drive's (substeps) and the brain's
+(control periods) time is ``float(step) * dt`` in float32, which tells every step from the
+next up to 2^24 steps (8,389 s of substeps at 0.5 ms, 3.9 days of control steps at 50 Hz)."""
 
 
 @dataclass(frozen=True)
@@ -133,6 +154,21 @@ def _iterations(v: Any) -> str | None:
 
 def _quadrature(v: Any) -> str | None:
     return None if all(1 <= x <= MAX_QUADRATURE for x in v) else f"each must be in 1..{MAX_QUADRATURE}"
+
+
+MAX_GENE_SCALE = 1.0e30
+"""The largest spread of genes a strategy may draw with (``init_scale``, ``sigma``,
+``mutation_scale``): genomes are float32 network weights, and CMA-ES (the cmaes library)
+refuses any mean or sample beyond 1e32."""
+
+
+def _gene_scale(check: Callable[[Any], str | None]) -> Callable[[Any], str | None]:
+    def rule(v: Any) -> str | None:
+        if v > MAX_GENE_SCALE:
+            return f"must be at most {MAX_GENE_SCALE:g} (genomes are float32 weights; CMA-ES refuses genes beyond 1e32)"
+        return check(v)
+
+    return rule
 
 
 def _seed(v: Any) -> str | None:
@@ -322,7 +358,12 @@ SCHEMA: dict[str, dict[str, Field]] = {
     },
     "light": {
         "distance": Field(
-            "floats", [0.5, 0.8], "m", "range of the light's distance from the eye at the start", _pos, length=2
+            "floats",
+            [0.5, 0.8],
+            "m",
+            "range (low <= high) of the light's distance from the eye at the start, at least 1 mm",
+            _pos,
+            length=2,
         ),
         "bearing": Field(
             "float", 1.5708, "rad", "lights are drawn within +- this bearing of the start heading", _nonneg
@@ -340,7 +381,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
             True,
             "-",
             "trials in mirrored pairs (bearing b and -b), so that steering to one "
-            "side only cannot score; needs an even number of trials",
+            "side only cannot score; needs an even number of trials (one trial is not mirrored)",
         ),
         "held_out": Field("int", 20, "-", "held-out lights for the champion's success rate", _at_least_one),
         "speed": Field(
@@ -399,9 +440,13 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "crossover_rate": Field("float", 0.5, "-", "GA: probability that a child is a crossover", _unit_interval),
         "blx_alpha": Field("float", 0.5, "-", "GA: BLX-alpha extension", _nonneg),
         "mutation_rate": Field("float", 0.1, "-", "GA: per-gene mutation probability", _nonneg),
-        "mutation_scale": Field("float", 0.1, "-", "GA: standard deviation of a mutation", _nonneg),
-        "init_scale": Field("float", 0.5, "-", "standard deviation of the initial genomes (ES: of the mean)", _nonneg),
-        "sigma": Field("float", 0.1, "-", "ES: perturbation standard deviation; CMA-ES: initial step size", _pos),
+        "mutation_scale": Field("float", 0.1, "-", "GA: standard deviation of a mutation", _gene_scale(_nonneg)),
+        "init_scale": Field(
+            "float", 0.5, "-", "standard deviation of the initial genomes (ES: of the mean)", _gene_scale(_nonneg)
+        ),
+        "sigma": Field(
+            "float", 0.1, "-", "ES: perturbation standard deviation; CMA-ES: initial step size", _gene_scale(_pos)
+        ),
         "separable": Field("bool", False, "-", "CMA-ES: diagonal covariance (sep-CMA-ES), for large genomes"),
         "learning_rate": Field("float", 0.03, "-", "ES: Adam step size", _pos),
         "weight_decay": Field("float", 0.005, "-", "ES: L2 decay of the mean", _nonneg),
@@ -421,7 +466,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         ),
     },
     "fish": {
-        "position": Field("vec3", [0.0, 0.0, -1.0], "m", "nose position of fish 0 at rest (world frame)"),
+        "position": Field(
+            "vec3", [0.0, 0.0, -1.0], "m", "nose position of fish 0 at rest (world frame), within 1e7 m of the origin"
+        ),
         "heading": Field("float", 0.0, "rad", "yaw of the body axis (nose direction) about +Z, 0 = +X"),
         "spacing": Field(
             "float",
@@ -463,7 +510,31 @@ def _evolution_rules(e: Any) -> tuple[str, str] | None:
     return None
 
 
-TABLE_CHECKS.update(brain=_brain_rules, evolution=_evolution_rules)
+_TOO_FAR = f"beyond {MAX_POSITION:g} m, as far as warpfish keeps positions exact (to 2 nm in float64)"
+
+
+def _light_rules(L: Any) -> tuple[str, str] | None:
+    lo, hi = L.distance
+    if not lo <= hi:
+        return "distance", f"needs low <= high, got {list(L.distance)}"
+    if lo < MIN_LIGHT_DISTANCE:
+        return "distance", (f"{lo:g} m: a light must start at least {MIN_LIGHT_DISTANCE * 1000:g} mm from the eye "
+                            f"(the fitness is progress as a fraction of the start distance)")  # fmt: skip
+    for i, p in enumerate(L.positions):
+        d = math.hypot(*p)
+        if d < MIN_LIGHT_DISTANCE:
+            return "positions", (f"entry {i} {list(p)} is {d:g} m from the eye: a light must start at least "
+                                 f"{MIN_LIGHT_DISTANCE * 1000:g} mm from it (the fitness is progress as a fraction "
+                                 f"of the start distance)")  # fmt: skip
+        if d > MAX_POSITION:
+            return "positions", f"entry {i} is {d:g} m from the eye, {_TOO_FAR}"
+    if hi > MAX_POSITION or L.depth > MAX_POSITION:
+        key = "distance" if hi > MAX_POSITION else "depth"
+        return key, f"{max(hi, L.depth):g} m, {_TOO_FAR}"
+    return None
+
+
+TABLE_CHECKS.update(brain=_brain_rules, evolution=_evolution_rules, light=_light_rules)
 
 
 # -- typed sections ------------------------------------------------------------------------------
@@ -647,6 +718,9 @@ def _coerce(f: Field, v: Any, where: str) -> Any:
             raise bad(f"expected a number, got {x!r}")
         if not math.isfinite(x):
             raise bad(f"must be finite, got {x!r}")
+        if abs(x) > FLOAT32_MAX or 0 < abs(x) < FLOAT32_TINY:
+            raise bad(f"{x!r} is beyond float32's range, in which the kernels compute (0, or 1.2e-38 to 3.4e+38 "
+                      f"in magnitude)")  # fmt: skip
         return float(x)
 
     if f.kind == "float":
@@ -739,10 +813,54 @@ def _cross_checks(scene: Scene) -> None:
         raise scene.error(
             "body", "plate_widths", f"{n} plates per side; the solver holds at most {PLATE_CAPACITY // 2} per side"
         )
+    _body_mass_checks(scene)
     from .stability import check_springs
 
     check_springs(scene)
     _rate_checks(scene)
+    _placement_checks(scene)
+    _trial_checks(scene)
+
+
+def _body_mass_checks(scene: Scene) -> None:
+    """Every plate's mass and moments of inertia (as a box of its width, height and thickness)
+    and their inverses must be float32 numbers, finite and not denormal: the kernels divide by
+    them in float32. (Each key is within float32's range; their products may not be.)"""
+    b = scene.body
+    for i, width in enumerate(b.plate_widths):
+        mass = b.plate_density * width * b.plate_height * b.plate_thickness
+        sides = sorted((width, b.plate_height, b.plate_thickness))
+        values = (mass, mass / 12.0 * (sides[0] ** 2 + sides[1] ** 2), mass / 12.0 * (sides[1] ** 2 + sides[2] ** 2))
+        if not all(FLOAT32_TINY <= v <= FLOAT32_MAX and FLOAT32_TINY <= 1.0 / v <= FLOAT32_MAX for v in values):
+            raise scene.error(
+                "body",
+                "plate_density",
+                f"{b.plate_density:g} kg/m^3 makes plate {i} weigh {mass:.3g} kg (least moment of inertia "
+                f"{values[1]:.3g} kg m^2): the kernels divide by masses and moments in float32, which holds "
+                f"them and their inverses only between 1.2e-38 and 3.4e+38",
+            )
+
+
+def _placement_checks(scene: Scene) -> None:
+    """The fish starts within :data:`MAX_POSITION` of the world origin."""
+    d = math.hypot(*scene.fish.position)
+    if d > MAX_POSITION:
+        raise scene.error("fish", "position", f"{d:g} m from the origin, {_TOO_FAR}")
+
+
+def _trial_checks(scene: Scene) -> None:
+    """Mirrored trials come in pairs: ``[light] mirror`` needs an even number of trials (one
+    trial is not mirrored), in ``[evolution]`` and, where it sets its own, in ``[gpu]``."""
+    if not scene.light.mirror:
+        return
+    for table, trials in (("evolution", scene.evolution.trials), ("gpu", scene.gpu.trials)):
+        if trials > 1 and trials % 2:
+            raise scene.error(
+                table,
+                "trials",
+                f"{trials} trials with [light] mirror = true leave one light without its mirror image; "
+                f"use an even number of trials (or one), or set [light] mirror = false",
+            )
 
 
 def _rate_checks(scene: Scene) -> None:
@@ -766,6 +884,30 @@ def _rate_checks(scene: Scene) -> None:
             "clock_frequency",
             f"{hi:g} Hz is not below {0.5 * rate:g} Hz, the Nyquist frequency of [brain] control_rate",
         )
+    per_period = 1.0 / (rate * dt)
+    if per_period > MAX_CLOCK_STEPS:
+        raise scene.error(
+            "solver",
+            "dt",
+            f"{dt:g} s makes {per_period:.3g} substeps per control period of [brain] control_rate {rate:g} Hz, "
+            f"more than the substep clock counts exactly ({MAX_CLOCK_STEPS:,})",
+        )
+    episode = scene.evolution.episode_seconds
+    steps = episode * rate
+    if round(steps) < 1:
+        raise scene.error(
+            "evolution",
+            "episode_seconds",
+            f"{episode:g} s is shorter than one control period (1 / [brain] control_rate = {1.0 / rate:g} s): "
+            f"the brain would never act",
+        )
+    if steps > MAX_CLOCK_STEPS:
+        raise scene.error(
+            "evolution",
+            "episode_seconds",
+            f"{episode:g} s is {steps:.3g} control steps at [brain] control_rate {rate:g} Hz, more than the "
+            f"brain's float32 clock tells apart ({MAX_CLOCK_STEPS:,}, {MAX_CLOCK_STEPS / rate:,.0f} s)",
+        )
 
 
 def load_scene(path: str | Path) -> Scene:
@@ -780,6 +922,11 @@ def load_scene(path: str | Path) -> Scene:
             raise SceneError(f"{path}: no such scene file")
     if p.is_dir():
         raise SceneError(f"{path}: is a directory, not a scene file")
+    if not p.is_file():  # a device or a pipe: reading it might never end
+        raise SceneError(f"{path}: not a regular file (a scene is a TOML file, or a run's scene.json)")
+    if p.stat().st_size > MAX_SCENE_BYTES:
+        raise SceneError(f"{path}: {p.stat().st_size:,} bytes, too large for a scene file (at most "
+                         f"{MAX_SCENE_BYTES:,})")  # fmt: skip
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
