@@ -5,11 +5,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import warp as wp
 
+from .budget import RECORDING_PEAK, Need, available_memory, simulate_fish_bytes
 from .drive import OpenLoopDrive
 from .errors import UsageError, check_positive
 from .graphs import GraphCache
@@ -18,7 +18,7 @@ from .scene import Scene
 from .solver import XPBDSolver
 from .trajectory import Trajectory
 
-__all__ = ["OpenLoopRun", "Recording", "Trajectory", "available_memory", "simulate"]
+__all__ = ["RECORDING_PEAK", "OpenLoopRun", "Recording", "Trajectory", "available_memory", "simulate"]
 
 
 class OpenLoopRun:
@@ -68,13 +68,6 @@ class OpenLoopRun:
             self.graphs.run(n, lambda: self.solver.simulate(s, s, self.control, self.dt, n, self.drive))
 
 
-RECORDING_PEAK = 5.0
-"""Peak memory of ``warpfish simulate`` per byte of the recorded trajectory (float64 poses and
-rest lengths): the frames as read (float32), stacked, widened to float64, then the summary's
-outline and joint arrays and the figure. Measured with tracemalloc (simulate, save, summarize,
-plot_midline; 1 s at 100 frames/s): 4.86 at 64 and at 256 fish; rounded up."""
-
-
 @dataclass(frozen=True)
 class Recording:
     """The frames ``simulate`` records: ``steps`` substeps, a frame every ``every`` of them
@@ -96,6 +89,13 @@ class Recording:
             raise UsageError(f"{sec_name} {seconds!r}: shorter than one substep ([solver] dt = {dt:g} s)")
         if fps > 1.0 / dt * (1 + 1e-9):
             raise UsageError(f"{fps_name} {fps!r}: faster than the substeps (1 / dt = {1.0 / dt:g} frames/s at most)")
+        from .scene import MAX_CLOCK_STEPS
+
+        if seconds / dt > MAX_CLOCK_STEPS:
+            raise UsageError(
+                f"{sec_name} {seconds!r}: {seconds / dt:.3g} substeps of [solver] dt {dt:g} s, more than the drive's "
+                f"float32 clock tells apart ({MAX_CLOCK_STEPS:,} substeps, {MAX_CLOCK_STEPS * dt:,.0f} s at this dt)"
+            )
         steps = int(round(seconds / dt))
         every = max(1, int(round(1.0 / (fps * dt))))
         return cls(steps, every, 1 + -(-steps // every))
@@ -104,39 +104,21 @@ class Recording:
         """Bytes of the recorded trajectory (float64 poses and rest lengths)."""
         return self.frames * fish * (7 * plates + muscles) * 8
 
-    def check_memory(self, fish: int, plates: int, muscles: int, prefix: str = "") -> None:
-        """Refuse (:class:`~warpfish.errors.UsageError`) a recording whose peak memory
-        (:data:`RECORDING_PEAK` times its size) exceeds what this machine has available."""
-        need = RECORDING_PEAK * self.bytes(fish, plates, muscles)
-        have = available_memory()
-        if have is not None and need > have:
-            raise UsageError(
-                f"recording {self.frames:,} frames of {fish:,} fish needs about {need / 1e9:,.1f} GB of memory "
-                f"({self.bytes(fish, plates, muscles) / 1e9:,.1f} GB of trajectory), more than the "
-                f"{have / 1e9:,.1f} GB available: record fewer frames ({prefix}fps), fewer fish ({prefix}fish) or "
-                f"fewer {prefix}seconds"
-            )
-
-
-def available_memory() -> int | None:
-    """Bytes of memory this process may still take: the kernel's MemAvailable, or less where
-    a cgroup (a container) limits it; None where neither can be read."""
-    have = None
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                have = int(line.split()[1]) * 1024
-    except (OSError, ValueError):
-        pass
-    try:
-        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
-        used = int(Path("/sys/fs/cgroup/memory.current").read_text())
-        if limit != "max":
-            room = max(0, int(limit) - used)
-            have = room if have is None else min(have, room)
-    except (OSError, ValueError):
-        pass
-    return have
+    def check_memory(self, fish: int, plates: int, muscles: int, prefix: str = "", device: str = "cpu") -> None:
+        """Refuse (:class:`~warpfish.errors.UsageError`) a run whose batch and recording
+        (:data:`~warpfish.budget.RECORDING_PEAK` times its size) need more memory than this
+        machine has available (on a GPU, the batch also against the device's free memory)."""
+        need = Need(f"recording {self.frames:,} frames of {fish:,} fish", device)
+        per_fish = simulate_fish_bytes(plates, muscles)
+        on_gpu = device.startswith("cuda")
+        batch = fish * per_fish
+        need.add(f"the batch of {fish:,} fish", 0.0 if on_gpu else 2.0 * batch, batch if on_gpu else 0.0,
+                 f"fewer fish ({prefix}fish)")  # fmt: skip
+        size = self.bytes(fish, plates, muscles)
+        need.add(f"the recorded trajectory ({size / 1e9:,.1f} GB of float64 poses, about {RECORDING_PEAK:g} times "
+                 f"that while it is summarised)", RECORDING_PEAK * size, 0.0,
+                 f"record fewer frames ({prefix}fps), fewer fish ({prefix}fish) or fewer {prefix}seconds")  # fmt: skip
+        need.check()
 
 
 def simulate(
