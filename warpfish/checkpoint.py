@@ -43,8 +43,15 @@ def atomic_write_npz(path: str | Path, **arrays: Any) -> None:
 
 
 def _read(path: Path, required: list[str]) -> dict[str, np.ndarray]:
+    from .budget import check_npz
+
     if not path.exists():
         raise CheckpointError(f"{path}: no such file")
+    if path.is_dir():
+        raise CheckpointError(f"{path}: is a directory, not a file")
+    if not path.is_file():  # a device or a pipe: reading it might never end
+        raise CheckpointError(f"{path}: not a regular file")
+    check_npz(path, CheckpointError)
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
@@ -93,7 +100,11 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         json.loads(str(state.get("rng", "{}")))
     except json.JSONDecodeError as exc:
         raise CheckpointError(f"{path}: a JSON field is corrupt ({exc})") from exc
-    generation = int(d["generation"])
+    if not isinstance(scene, dict) or not isinstance(scene.get("evolution"), dict):
+        raise CheckpointError(f"{path}: field scene: expected the run's scene tables, got {type(scene).__name__}")
+    if not isinstance(log, list) or not all(isinstance(row, dict) for row in log):
+        raise CheckpointError(f"{path}: field log: expected one row (a table) per generation")
+    generation, seed = _integer(path, d, "generation"), _integer(path, d, "seed")
     if generation != int(state.get("generation", -1)) or len(log) != generation:
         raise CheckpointError(
             f"{path}: field generation: {generation} disagrees with the strategy ({state.get('generation')}) "
@@ -102,7 +113,7 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     history = d.get("history")
     if history is not None and (history.ndim != 2 or len(history) != generation or not np.isfinite(history).all()):
         raise CheckpointError(f"{path}: field history: expected {generation} finite genomes, got shape {history.shape}")
-    return {"generation": generation, "seed": int(d["seed"]), "scene": scene, "log": log, "strategy": state,
+    return {"generation": generation, "seed": seed, "scene": scene, "log": log, "strategy": state,
             "history": history}  # fmt: skip
 
 
@@ -124,11 +135,24 @@ def load_genome(path: str | Path) -> dict[str, Any]:
     if str(d["format"]) != GENOME_FORMAT:
         raise CheckpointError(f"{path}: field format: expected {GENOME_FORMAT!r}, got {str(d['format'])!r}")
     g = d["genome"]
-    if g.ndim != 1 or not np.isfinite(g).all():
+    if g.dtype.kind not in "fiu" or g.ndim != 1 or not np.isfinite(g).all():
         raise CheckpointError(f"{path}: field genome: must be a finite 1-D vector")
-    return {
-        "genome": g.astype(np.float32),
-        "fitness": float(d["fitness"]),
-        "layout": json.loads(str(d["genome_layout"])),
-        "scene": json.loads(str(d["scene"])),
-    }
+    fitness = d["fitness"]
+    if fitness.dtype.kind not in "fiu" or fitness.size != 1:
+        raise CheckpointError(f"{path}: field fitness: expected one number, got {fitness.dtype} {fitness.shape}")
+    try:
+        layout = json.loads(str(d["genome_layout"]))
+        scene = json.loads(str(d["scene"]))
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"{path}: a JSON field is corrupt ({exc})") from exc
+    if not isinstance(scene, dict):
+        raise CheckpointError(f"{path}: field scene: expected the run's scene tables, got {type(scene).__name__}")
+    return {"genome": g.astype(np.float32), "fitness": float(fitness.reshape(())), "layout": layout, "scene": scene}
+
+
+def _integer(path: Path, d: dict[str, np.ndarray], key: str) -> int:
+    """Field ``key`` of a checkpoint as one integer, else a :class:`CheckpointError`."""
+    v = d[key]
+    if v.dtype.kind not in "iu" or v.size != 1:
+        raise CheckpointError(f"{path}: field {key}: expected one integer, got {v.dtype} {v.shape}")
+    return int(v.reshape(()))

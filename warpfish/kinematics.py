@@ -86,8 +86,16 @@ class SwimKinematics:
 
     @property
     def amplitude_ratio(self) -> np.ndarray:
-        """Tail over head peak-to-peak excursion [fish]."""
-        return self.amplitude / np.maximum(self.head_amplitude, 1e-12)
+        """Tail over head peak-to-peak excursion [fish]; NaN (undefined) where the head swings
+        by less than :data:`STILL`: a ratio of rounding noise is no measurement."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(self.head_amplitude >= STILL, self.amplitude / self.head_amplitude, np.nan)
+
+    @property
+    def still(self) -> np.ndarray:
+        """[fish] True where neither the tail nor the head swings by :data:`STILL` or more: a
+        fish that does not beat (its muscles hold it, or cannot move it)."""
+        return (self.amplitude < STILL) & (self.head_amplitude < STILL)
 
     def rows(self) -> list[dict]:
         """One dict per fish (for tables); a figure that is undefined is NaN or infinite."""
@@ -180,6 +188,13 @@ def analyze(traj: Trajectory, window: float | None = None) -> SwimKinematics:
     t = traj.time
     if len(t) < 3:
         raise AnalysisError("a trajectory needs at least 3 frames to analyze")
+    bad = traj.first_nonfinite()
+    if bad is not None:
+        fish, frame = bad
+        raise AnalysisError(
+            f"fish {fish} is non-finite from frame {frame} (t = {t[frame]:.4g} s) on: a fish that became unstable "
+            f"has no kinematics (the file holds {traj.fish_count} fish; every one must be finite)"
+        )
     if window is not None and not (math.isfinite(window) and window > 0):
         raise AnalysisError(f"window {window!r}: must be a finite number of seconds > 0")
     window = 0.5 * (t[-1] - t[0]) if window is None else float(window)

@@ -157,6 +157,36 @@ class FishDescription:
             a = getattr(self, name)
             if a.size and (a.min() < 0 or a.max() >= P):
                 raise ValueError(f"{name}: plate indices must be in 0..{P - 1}")
+        self._check_values()
+
+    def _check_values(self) -> None:
+        """The physical values a measurement divides by or sums over: every float finite;
+        masses, sizes, natural lengths and the body length > 0; moments, added masses,
+        stiffnesses and dampings >= 0 (``ValueError`` naming the field and the first entry)."""
+        if not (np.isfinite(self.body_length) and self.body_length > 0):
+            raise ValueError(f"body_length: must be a finite length > 0 (m), got {self.body_length!r}")
+        positive = ("plate_mass", "plate_size", "muscle_natural_length")
+        nonneg = ("plate_added_mass", "plate_added_inertia", "joint_stiffness", "joint_damping", "muscle_stiffness",
+                  "muscle_damping")  # fmt: skip
+        for name in (*_PLATE, *_JOINT, *_MUSCLE):
+            a = getattr(self, name)
+            if name in _INT or a.size == 0:
+                continue
+            bad = ~np.isfinite(a)
+            rule = "finite"
+            if name in positive:
+                bad |= ~(a > 0)
+                rule = "finite and > 0"
+            elif name in nonneg:
+                bad |= ~(a >= 0)
+                rule = "finite and >= 0"
+            if bad.any():
+                at = np.unravel_index(int(np.argmax(bad)), a.shape)
+                raise ValueError(f"{name}: must be {rule}, got {a[at]!r} at {list(map(int, at))}")
+        diag = np.diagonal(self.plate_inertia, axis1=1, axis2=2)
+        if not (diag > 0).all():
+            p = int(np.argmax(~(diag > 0).all(axis=1)))
+            raise ValueError(f"plate_inertia: plate {p}'s moments must be > 0, got {diag[p].tolist()}")
 
     @classmethod
     def free_plates(
@@ -307,6 +337,18 @@ def _plate_mesh(vertices, faces) -> PlateMesh:
     return PlateMesh(v, f)
 
 
+def _numbers(name: str, values, dtype=None) -> np.ndarray:
+    """``values`` as a numeric array (float64 with ``dtype``, else float as given), or a
+    ``ValueError`` naming ``name``."""
+    try:
+        a = np.asarray(values, dtype=dtype)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: expected numbers ({exc})") from None
+    if a.dtype.kind not in "fiu":
+        raise ValueError(f"{name}: expected numbers, got {a.dtype}")
+    return a
+
+
 @dataclass
 class Trajectory:
     """Recorded frames of ``fish_count`` copies of the fish ``fish``; arrays as in the module
@@ -321,10 +363,13 @@ class Trajectory:
     muscle_rest_length: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        self.time = np.asarray(self.time, dtype=np.float64)
-        self.plate_pos = np.asarray(self.plate_pos, dtype=np.float64)
-        self.plate_quat = np.asarray(self.plate_quat)
-        self.dt = float(self.dt)
+        self.time = _numbers("time", self.time, np.float64)
+        self.plate_pos = _numbers("plate_pos", self.plate_pos, np.float64)
+        self.plate_quat = _numbers("plate_quat", self.plate_quat)
+        dt = _numbers("dt", self.dt, np.float64)
+        if dt.size != 1:
+            raise ValueError(f"dt: expected one number (s), got shape {dt.shape}")
+        self.dt = float(dt.reshape(()))
         if not isinstance(self.fish, FishDescription):
             raise TypeError(f"fish: a FishDescription, got {type(self.fish).__name__}")
         F, P = len(self.time), self.fish.plate_count
@@ -332,6 +377,54 @@ class Trajectory:
             raise ValueError(f"plate_pos: shape {self.plate_pos.shape}, expected [{F} frames, fish, {P} plates, 3]")
         if self.plate_quat.shape != self.plate_pos.shape[:3] + (4,):
             raise ValueError(f"plate_quat: shape {self.plate_quat.shape}, expected {self.plate_pos.shape[:3] + (4,)}")
+        M = self.fish.muscle_count
+        if self.muscle_rest_length is not None:
+            self.muscle_rest_length = np.asarray(self.muscle_rest_length, dtype=np.float64)
+            want = self.plate_pos.shape[:2] + (M,)
+            if self.muscle_rest_length.shape != want:
+                raise ValueError(f"muscle_rest_length: shape {self.muscle_rest_length.shape}, expected {want}")
+        self._check_time()
+        self._check_quaternions()
+
+    def _check_time(self) -> None:
+        """``time``: one finite value per frame, strictly increasing; ``dt`` finite and >= 0."""
+        t = self.time
+        if t.ndim != 1:
+            raise ValueError(f"time: expected one value per frame, got shape {t.shape}")
+        if len(t) == 0:
+            raise ValueError("time: no frames (a trajectory holds at least its initial state)")
+        if not np.isfinite(t).all():
+            raise ValueError(f"time: frame {int(np.argmax(~np.isfinite(t)))} is {t[~np.isfinite(t)][0]!r}")
+        steps = np.diff(t)
+        if (steps <= 0).any():
+            i = int(np.argmax(steps <= 0))
+            raise ValueError(f"time: must increase from frame to frame; frame {i + 1} is at {t[i + 1]!r} s, "
+                             f"frame {i} at {t[i]!r} s")  # fmt: skip
+        if not (np.isfinite(self.dt) and self.dt >= 0):
+            raise ValueError(f"dt: must be a finite substep >= 0 (s), got {self.dt!r}")
+
+    QUAT_TOLERANCE = 1e-3
+    """How far from 1 the norm of a recorded quaternion may be (the kernels renormalise in
+    float32: ~1e-7); farther, it is no rotation."""
+
+    def _check_quaternions(self) -> None:
+        """Every finite orientation is a unit quaternion (a non-finite one is a fish that went
+        unstable: allowed here, refused by :func:`warpfish.kinematics.analyze`)."""
+        norm = np.linalg.norm(self.plate_quat, axis=-1)
+        bad = np.isfinite(norm) & (np.abs(norm - 1.0) > self.QUAT_TOLERANCE)
+        if bad.any():
+            f, n, p = np.unravel_index(int(np.argmax(bad)), bad.shape)
+            raise ValueError(f"plate_quat: frame {f}, fish {n}, plate {p} is {self.plate_quat[f, n, p].tolist()} "
+                             f"(norm {norm[f, n, p]:.6g}), not a unit quaternion (x, y, z, w)")  # fmt: skip
+
+    def first_nonfinite(self) -> tuple[int, int] | None:
+        """(fish, frame) of the first fish whose poses turn non-finite (by fish, then frame),
+        or None if every pose is finite."""
+        ok = np.isfinite(self.plate_pos).all(axis=(2, 3)) & np.isfinite(self.plate_quat).all(axis=(2, 3))  # [F, n]
+        if ok.all():
+            return None
+        fish = int(np.argmax(~ok.all(axis=0)))
+        return fish, int(np.argmax(~ok[:, fish]))
 
     @property
     def fish_count(self) -> int:
@@ -370,6 +463,12 @@ class Trajectory:
     def load(cls, path: str | Path) -> Trajectory:
         """Read a trajectory written by :meth:`save` (``allow_pickle=False``); a
         :class:`TrajectoryError` for a file that is not one, or of an older format."""
+        import zipfile
+
+        if not Path(path).is_file():  # a device or a pipe: reading it might never end
+            raise TrajectoryError(f"{path}: not a readable trajectory (not a regular file)")
+        if not zipfile.is_zipfile(path):
+            raise TrajectoryError(f"{path}: not a readable trajectory (not an npz archive, or a truncated one)")
         with np.load(path, allow_pickle=False) as z:
             files = set(z.files)
             missing = {"time", "plate_pos", "plate_quat"} - files
@@ -395,7 +494,7 @@ class Trajectory:
                     plate_pos=z["plate_pos"],
                     plate_quat=z["plate_quat"],
                     fish=fish,
-                    dt=float(z["dt"]) if "dt" in files else 0.0,
+                    dt=z["dt"] if "dt" in files else 0.0,
                     scene_json=str(z["scene"]) if "scene" in files else "{}",
                     muscle_rest_length=z["muscle_rest_length"] if "muscle_rest_length" in files else None,
                 )
