@@ -33,6 +33,8 @@ import multiprocessing as mp
 import os
 import secrets
 import signal
+import socket
+import sys
 import traceback
 from collections import deque
 from dataclasses import dataclass, field
@@ -44,7 +46,7 @@ import numpy as np
 from .evaluate import EpisodeResult, Evaluator, evolution_scene, fish_seeds
 from .scene import Scene
 
-__all__ = ["GenerationEvaluator", "WorkerError", "ray_connect"]
+__all__ = ["GenerationEvaluator", "WorkerError", "check_ray_address", "ray_connect"]
 
 KILL_ENV = "WARPFISH_KILL_WORKER"
 
@@ -73,6 +75,12 @@ def _merge(parts: list[EpisodeResult], keep: int) -> EpisodeResult:
     return EpisodeResult(**cat, fish_substeps=per_fish * keep, wall_seconds=max(p.wall_seconds for p in parts))
 
 
+def _last_line(text: str) -> str:
+    """The last non-empty line of a traceback: the exception itself."""
+    lines = [ln.strip() for ln in str(text).splitlines() if ln.strip()]
+    return lines[-1] if lines else "(no message)"
+
+
 def _kill_target() -> tuple[int, int] | None:
     spec = os.environ.get(KILL_ENV, "")
     if not spec:
@@ -82,9 +90,17 @@ def _kill_target() -> tuple[int, int] | None:
 
 
 # -- local processes ---------------------------------------------------------------------------
+def _stop_quietly(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def _process_main(conn, scene: Scene, genomes: int, trials: int, device: str) -> None:
     from .warp_init import init_warp
 
+    # SIGTERM or SIGHUP to the process group (a batch scheduler's, a closed terminal's) ends a
+    # worker as Ctrl-C does, quietly: the manager says what was saved
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _stop_quietly)
     init_warp()
     try:
         ev = Evaluator(scene, genomes, trials, device)
@@ -126,7 +142,7 @@ class _Processes:
         except (EOFError, OSError):
             return _Died()
         if kind == "error":
-            raise WorkerError(f"worker {w} ({self.names[w]}) failed:\n{payload}")
+            raise WorkerError(f"worker {w} ({self.names[w]}) failed: {_last_line(payload)}\n{payload}")
         return payload
 
     def start(self, w: int, job: tuple) -> None:
@@ -161,6 +177,95 @@ class _Processes:
 
 
 # -- Ray ---------------------------------------------------------------------------------------
+RAY_PROBE_SECONDS = 5.0
+"""How long :func:`check_ray_address` waits for the cluster's port to accept a connection."""
+RAY_CONNECT_SECONDS = 30.0
+"""How long :func:`ray_connect` waits for Ray to connect to a cluster that answers."""
+
+
+def check_ray_address(address: str) -> None:
+    """``--ray``: ``auto``, or ``HOST:PORT`` (``ray://HOST:PORT`` for a Ray client server)
+    whose port accepts a TCP connection within :data:`RAY_PROBE_SECONDS`; else a
+    :class:`WorkerError` naming the flag (before any work, and before Ray, which would retry for
+    minutes, is asked). Also refuses where Ray is not installed."""
+    try:
+        import ray  # noqa: F401
+    except ImportError as exc:
+        raise WorkerError("--ray needs Ray: pip install 'warpfish[ray]'") from exc
+    if address == "auto":
+        return
+    where = address.removeprefix("ray://")
+    host, sep, port_text = where.rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        raise WorkerError(
+            f"--ray {address!r}: expected auto or HOST:PORT (the head node's address, e.g. 10.0.0.5:6379, as "
+            f"`ray start --head` prints it)"
+        )
+    try:
+        with socket.create_connection((host, int(port_text)), timeout=RAY_PROBE_SECONDS):
+            pass
+    except OSError as exc:
+        why = f"no answer within {RAY_PROBE_SECONDS:g} s" if isinstance(exc, TimeoutError) else exc.strerror or exc
+        raise WorkerError(
+            f"--ray {address}: no Ray cluster answers there ({why}); start one with "
+            f"`ray start --head` on that host, or use --ray auto"
+        ) from None
+
+
+def _ray_init(address: str, **kwargs) -> None:
+    """``ray.init(address=...)`` given at most :data:`RAY_CONNECT_SECONDS`, its failures as
+    one :class:`WorkerError` line naming ``--ray`` (Ray's own log lines are not shown)."""
+    import logging
+    import tempfile
+    import threading
+
+    import ray
+
+    outcome: list[BaseException | None] = []
+
+    def connect() -> None:
+        try:
+            ray.init(address=address, logging_level="ERROR", log_to_driver=False, **kwargs)
+            outcome.append(None)
+        except BaseException as exc:  # noqa: BLE001 -- handed to the main thread
+            outcome.append(exc)
+
+    quiet = logging.getLogger("ray")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)  # a failure is reported once, below, as one line
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as log:  # Ray's C++ core logs its retries to fd 2: held back here
+        os.dup2(log.fileno(), 2)
+        try:
+            thread = threading.Thread(target=connect, name="warpfish-ray-init", daemon=True)
+            thread.start()
+            thread.join(RAY_CONNECT_SECONDS)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            quiet.setLevel(level)
+            log.seek(0)
+            said = log.read().decode(errors="replace")
+    if outcome and outcome[0] is None and said:  # connected: what Ray said may matter
+        sys.stderr.write(said)
+        sys.stderr.flush()
+    if not outcome:
+        raise WorkerError(
+            f"--ray {address}: the port answers, but no Ray cluster connected within {RAY_CONNECT_SECONDS:g} s "
+            f"(is it a Ray head node's GCS port, as `ray start --head` prints it?)"
+        )
+    exc = outcome[0]
+    if exc is None:
+        return
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    if "token" in text.lower():
+        text = ("the cluster asks for a token this client lacks, or has token authentication off (see Ray's "
+                "token authentication: RAY_AUTH_TOKEN, RAY_AUTH_MODE)")  # fmt: skip
+    raise WorkerError(f"--ray {address}: Ray could not connect: {text}") from exc
+
+
 def ray_connect(address: str, num_cpus: int | None = None) -> bool:
     """Connect to the Ray cluster at ``address`` ("auto": an existing cluster if one is found,
     else a new local one). Returns True when warpfish started the cluster itself (and so
@@ -179,7 +284,8 @@ def ray_connect(address: str, num_cpus: int | None = None) -> bool:
     if ray.is_initialized():
         return False
     if address != "auto":
-        ray.init(address=address, logging_level="WARNING", log_to_driver=False)
+        check_ray_address(address)
+        _ray_init(address)
         return False
     try:
         ray.init(address="auto", logging_level="WARNING", log_to_driver=False)
@@ -250,7 +356,7 @@ class _RayActors:
                 except (ray.exceptions.RayActorError, ray.exceptions.WorkerCrashedError):
                     done.append((w, _Died()))
                 except ray.exceptions.RayTaskError as exc:
-                    raise WorkerError(f"worker {w} ({self.names[w]}) failed:\n{exc}") from exc
+                    raise WorkerError(f"worker {w} ({self.names[w]}) failed: {_last_line(str(exc))}\n{exc}") from exc
         return done
 
     def kill(self, w: int) -> None:
