@@ -105,3 +105,111 @@ def test_the_run_directory_locks_and_takes_back_what_a_failed_fresh_run_wrote(tm
     assert sorted(p.name for p in out.iterdir()) == ["checkpoint.npz", "scene.json"]
     assert json.loads((out / "scene.json").read_text()) == scene.to_dict()
     assert load_checkpoint(out / "checkpoint.npz")["scene"] == scene.to_dict()
+
+
+# -- a run's record is never overwritten or rewritten --------------------------------------------
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Two finished tiny runs of one scene, seeds 0 and 1 (``a``, ``b``)."""
+    from warpfish.evolve import evolve
+
+    d = tmp_path_factory.mktemp("runs")
+    (d / "seek.toml").write_text(seek_text())
+    for name, seed in (("a", 0), ("b", 1)):
+        evolve(warpfish.load_scene(d / "seek.toml"), d / name, seed=seed, progress=False, movie=False)
+    return d
+
+
+def _copy(runs, tmp_path, name="a"):
+    import shutil
+
+    shutil.copy(runs / "seek.toml", tmp_path / "seek.toml")
+    shutil.copytree(runs / name, tmp_path / "run")
+    return tmp_path / "run"
+
+
+def _files(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.mark.parametrize(
+    "extra, remove, words",
+    [
+        ([], "checkpoint.npz", ["run: holds a finished run (best.npz, log.csv, fitness.png, champion.png)",
+                                "a fresh run would overwrite"]),
+        ([], "best.npz", ["run/checkpoint.npz: a run is already there; pass --resume"]),
+        (["--resume", "--generations", "1"], None, ["--generations 1: the run in run has done 2 generations",
+                                                     "resume with --generations 2 or more"]),
+        (["--resume"], None, ["run: the run is complete (2 generations", "nothing to resume"]),
+    ],
+)  # fmt: skip
+def test_a_run_is_never_overwritten_or_shortened(runs, tmp_path, capsys, monkeypatch, extra, remove, words):
+    """A fresh run into a finished run's directory (its best.npz and log.csv, no checkpoint), a
+    resume to fewer generations than are done, a resume of a complete run: refused, every file
+    as it was."""
+    run = _copy(runs, tmp_path)
+    if remove:
+        (run / remove).unlink()
+    before = _files(run)
+    monkeypatch.chdir(tmp_path)
+    rc = warpfish.cli.main(["evolve", "seek.toml", "--out", "run", "--quiet", *extra])
+    assert rc == 2
+    assert_one_line(capsys.readouterr().err, *words)
+    assert _files(run) == before
+
+
+def test_a_checkpoint_from_another_run_is_refused(runs, tmp_path, capsys, monkeypatch):
+    """Run b's checkpoint copied into run a: its scene is not a's scene.json; with b's scene.json
+    copied too, its log is not a's log.csv. Refused both times, a's record untouched."""
+    run = _copy(runs, tmp_path)
+    (run / "checkpoint.npz").write_bytes((runs / "b" / "checkpoint.npz").read_bytes())
+    monkeypatch.chdir(tmp_path)
+    args = ["evolve", "seek.toml", "--out", "run", "--quiet", "--seed", "1", "--resume", "--generations", "3"]
+    before = _files(run)
+    assert warpfish.cli.main(args) == 2
+    assert_one_line(capsys.readouterr().err, "run/checkpoint.npz: not this run's checkpoint",
+                    "[evolution] seed 0 in scene.json, 1 in the checkpoint")  # fmt: skip
+    assert _files(run) == before
+    (run / "scene.json").write_bytes((runs / "b" / "scene.json").read_bytes())
+    before = _files(run)
+    assert warpfish.cli.main(args) == 2
+    assert_one_line(capsys.readouterr().err, "run/checkpoint.npz: not this run's checkpoint", "generation 0 has best",
+                    "run/log.csv")  # fmt: skip
+    assert _files(run) == before
+
+
+def test_a_write_that_fails_mid_run_names_the_file_and_what_is_saved(tmp_path, capsys, monkeypatch):
+    """The run directory turning unwritable after generation 1 (the checkpoint's rename refused,
+    as on a read-only folder): one line names checkpoint.npz and the generation its previous
+    version holds, with the resume command; the lock file that cannot be removed is no error."""
+    import errno
+    from pathlib import Path
+
+    import warpfish.outputs as outputs
+
+    real_replace, real_unlink = os.replace, Path.unlink
+    writes = []
+
+    def replace(src, dst):
+        if str(dst).endswith("checkpoint.npz"):
+            writes.append(dst)
+            if len(writes) == 2:
+                raise PermissionError(errno.EACCES, "Permission denied", str(src))
+        return real_replace(src, dst)
+
+    def unlink(self, missing_ok=False):
+        if self.name == LOCK_NAME:
+            raise PermissionError(errno.EACCES, "Permission denied", str(self))
+        return real_unlink(self, missing_ok=missing_ok)
+
+    monkeypatch.setattr(outputs.os, "replace", replace)
+    monkeypatch.setattr(Path, "unlink", unlink)
+    (tmp_path / "seek.toml").write_text(seek_text())
+    monkeypatch.chdir(tmp_path)
+    rc = warpfish.cli.main(["evolve", "seek.toml", "--out", "run", "--quiet"])
+    assert rc == 2
+    line = assert_one_line(capsys.readouterr().err, "run/checkpoint.npz: cannot write it (Permission denied)",
+                           "holds generation 1 of 2")  # fmt: skip
+    assert line.endswith("continue with: warpfish evolve seek.toml --out run --resume --generations 2")
+    assert load_checkpoint(tmp_path / "run" / "checkpoint.npz")["generation"] == 1
+    assert not [p for p in (tmp_path / "run").iterdir() if ".tmp" in p.name]  # no temporary file left

@@ -23,7 +23,6 @@ import csv
 import io
 import json
 import os
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,8 +31,9 @@ import numpy as np
 
 from . import progress as progress_line
 from .brain import BrainConfig
+from .budget import evolution_need
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint, save_genome
-from .errors import UnstableError
+from .errors import UnstableError, UsageError
 from .evaluate import VALIDATION_LIGHTS, Evaluator, fitness_from, trial_lights, validation_lights
 from .heldout import evaluate_held_out
 from .lock import RunLock
@@ -47,6 +47,8 @@ __all__ = [
     "RunDirectory",
     "RunState",
     "champion_held_out",
+    "check_can_learn",
+    "check_run_directory",
     "evolve",
     "finish_run",
     "load_champion",
@@ -63,6 +65,15 @@ LOG_FIELDS = ["generation", "best", "mean", "median", "unstable", "validation", 
 
 RESUME_MAY_CHANGE = ("generations", "workers")
 """``[evolution]`` keys in which a resumed run may differ from the run it continues."""
+
+RUN_RECORD = ("checkpoint.npz", "best.npz", "log.csv", "fitness.png", "champion.png", "champion.gif")
+"""The files that make a run's record: a fresh run refuses a directory that holds any of them
+(``scene.json`` alone is what a run killed before its first generation leaves: it is
+overwritten)."""
+
+TIE = 1.0e-6
+"""Fitness spread (a fraction of the start distance) within which every genome of a generation
+counts as tied: then the fish's behaviour does not depend on the genome, and the run says so."""
 
 
 @dataclass
@@ -105,21 +116,54 @@ def _default_workers(device: str) -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def _progress(gen: int, total: int, row: dict, t0: float) -> None:
-    width = 24
-    done = int(width * gen / total)
-    eta = (time.perf_counter() - t0) / max(gen, 1) * (total - gen)
-    progress_line.show(
-        f"[{'#' * done}{'.' * (width - done)}] gen {gen}/{total} best {row['best']:+.3f} "
-        f"mean {row['mean']:+.3f} unstable {row['unstable']} {row['fish_steps_per_s']:,.0f} fish-steps/s "
-        f"eta {eta:5.0f}s "
-    )
+class EvolutionProgress:
+    """The progress line of a run: after each generation the bar (best, mean, unstable,
+    fish-steps/s and the time left, from the wall times of this process's generations after
+    its first, :func:`~warpfish.progress.eta_seconds`); between updates a
+    :class:`~warpfish.progress.Ticker` shows what is running and for how long (before the
+    first generation, that Warp is loading the kernels, compiled on the first run only).
+    Silent when not ``enabled``."""
+
+    def __init__(self, total: int, enabled: bool = True):
+        self.total, self.enabled = int(total), enabled
+        self.walls: list[float] = []
+        self.bar = ""
+        self.label = ""
+        self.ticker = progress_line.Ticker(self._text, enabled=enabled)
+
+    def _text(self) -> str:
+        return f"{self.bar} {self.label}".strip()
+
+    def running(self, label: str) -> None:
+        """``label`` is what runs now (the ticker shows it, with its time so far)."""
+        self.label = label
+        self.ticker.phase()
+
+    def done(self, gen: int, row: dict) -> None:
+        """Generation ``gen`` (1-based count done) ended with log row ``row``."""
+        self.walls.append(float(row["wall_s"]))
+        width = 24
+        filled = int(width * gen / max(self.total, 1))
+        eta = progress_line.eta_seconds(self.walls, self.total - gen)
+        self.bar = (f"[{'#' * filled}{'.' * (width - filled)}] gen {gen}/{self.total} best {row['best']:+.3f} "
+                    f"mean {row['mean']:+.3f} unstable {row['unstable']} {row['fish_steps_per_s']:,.0f} fish-steps/s "
+                    f"eta {progress_line.duration(eta)}")  # fmt: skip
+        self.label = ""
+        if self.enabled:
+            progress_line.show(self.bar + " ")
+
+    def __enter__(self) -> EvolutionProgress:
+        self.ticker.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.ticker.stop()
+        progress_line.end_line()
 
 
 def _note(message: str) -> None:
     """A line on stderr below the progress line."""
-    progress_line.end_line()
-    print(message, file=sys.stderr)
+    progress_line.note(message)
 
 
 def _run_scene(scene: Scene, overrides: dict[str, int | None]) -> Scene:
@@ -140,6 +184,15 @@ def _comparable(values: dict) -> dict:
     return v
 
 
+def _same_number(a, b) -> bool:
+    """Whether a log value read back from ``log.csv`` (text) is the checkpoint's (a number)."""
+    try:
+        x, y = float(a), float(b)
+    except (TypeError, ValueError):
+        return a == b
+    return x == y or (x != x and y != y)  # NaN == NaN here
+
+
 def _differences(given: dict, saved: dict) -> list[str]:
     out = []
     for section in sorted(set(given) | set(saved)):
@@ -158,6 +211,7 @@ class RunState:
     strategy: Strategy
     rows: list[dict] = field(default_factory=list)
     history: list[np.ndarray] = field(default_factory=list)
+    tied: int = 0  # generations of this process whose genomes all tied (reported once)
 
     def restore(self, checkpoint: dict, where: Path) -> None:
         """Continue from a loaded checkpoint (:func:`~warpfish.checkpoint.load_checkpoint`)."""
@@ -215,14 +269,16 @@ class RunDirectory:
     def resume_checkpoint(self, scene: Scene, flags: dict[str, int | None]) -> dict:
         """The checkpoint to resume, checked against the run: ``scene`` must be the run's own
         (bar :data:`RESUME_MAY_CHANGE`) and the ``flags`` given (``--population``,
-        ``--seed``) the run's values; else :class:`CheckpointError` lists the differences."""
+        ``--seed``) the run's values; else :class:`CheckpointError` lists the differences.
+        The checkpoint must be this run's (:meth:`check_own`), and ``scene``'s generations
+        no fewer than it holds (a resume never rewrites a run to say fewer)."""
         path = self.checkpoint
         if not path.exists():
             raise CheckpointError(f"{path}: no checkpoint to resume from")
         ck = load_checkpoint(path)
         saved = ck["scene"]
         for key, val in flags.items():
-            if val is not None and int(val) != saved["evolution"][key]:
+            if key != "generations" and val is not None and int(val) != saved["evolution"][key]:
                 raise CheckpointError(
                     f"{path}: the run has {key} {saved['evolution'][key]}; --{key} {val} cannot change on resume"
                 )
@@ -233,12 +289,81 @@ class RunDirectory:
                 f"{path}: the scene given is not the run's: {'; '.join(diff[:3])}{more}; "
                 f"resume with the run's own scene, {self.out / 'scene.json'}"
             )
+        self.check_own(ck)
+        done, want = ck["generation"], scene.evolution.generations
+        if want < done:
+            given = flags.get("generations")
+            where = f"--generations {given}" if given is not None else f"[evolution] generations {want} (the scene's)"
+            raise UsageError(
+                f"{where}: the run in {self.out} has done {done} generations already, and a resume does not "
+                f"shorten it; resume with --generations {done} or more"
+            )
+        if want == done and self._finished_at(done):
+            raise CheckpointError(
+                f"{self.out}: the run is complete ({done} generations, its champion in best.npz): nothing to resume; "
+                f"pass --generations N above {done} to extend it"
+            )
         return ck  # the scene given is then the run's, with its generations and workers
 
+    def _finished_at(self, generations: int) -> bool:
+        """Whether ``best.npz`` holds the champion of a run of ``generations`` generations (a
+        damaged one, or one of fewer generations, is to be written again)."""
+        from .checkpoint import load_genome
+
+        try:
+            best = load_genome(self.out / "best.npz")
+        except CheckpointError:
+            return False
+        return best["scene"].get("evolution", {}).get("generations") == generations
+
+    def check_own(self, ck: dict) -> None:
+        """The checkpoint belongs to the run in this directory: its scene is ``scene.json``'s
+        (bar :data:`RESUME_MAY_CHANGE`) and its log is ``log.csv``'s (which may hold one row
+        more: a run stopped between writing the two), where those files exist; else a
+        :class:`CheckpointError` (a checkpoint copied from another run would replace this
+        run's record)."""
+        path, scene_json, log_csv = self.checkpoint, self.out / "scene.json", self.out / "log.csv"
+        hint = "put this run's own checkpoint back, or resume that run in its own directory"
+        if scene_json.exists():
+            try:
+                own = json.loads(scene_json.read_text())
+            except (OSError, ValueError) as exc:
+                raise CheckpointError(f"{scene_json}: unreadable ({exc}); it is the run's record of its scene") from exc
+            diff = _differences(_comparable(ck["scene"]), _comparable(own)) if isinstance(own, dict) else ["?"]
+            if diff:
+                shown = "; ".join(d.replace(" in the run, ", " in scene.json, ").replace(" given", " in the checkpoint")
+                                  for d in diff[:2])  # fmt: skip
+                raise CheckpointError(f"{path}: not this run's checkpoint: its scene differs from {scene_json} "
+                                      f"({shown}); {hint}")  # fmt: skip
+        if log_csv.exists():
+            try:
+                with open(log_csv, newline="") as fh:
+                    rows = list(csv.DictReader(fh))
+            except (OSError, ValueError, csv.Error) as exc:
+                raise CheckpointError(f"{log_csv}: unreadable ({exc})") from exc
+            saved = ck["log"]
+            if not len(saved) <= len(rows) <= len(saved) + 1:
+                raise CheckpointError(f"{path}: not this run's checkpoint: it holds {len(saved)} generations, "
+                                      f"{log_csv} {len(rows)}; {hint}")  # fmt: skip
+            for g, (mine, theirs) in enumerate(zip(rows, saved, strict=False)):
+                same = all(_same_number(mine.get(k), theirs.get(k)) for k in ("generation", "best", "mean"))
+                if not same:
+                    raise CheckpointError(
+                        f"{path}: not this run's checkpoint: generation {g} has best {theirs.get('best')} in it, "
+                        f"{mine.get('best')} in {log_csv}; {hint}"
+                    )
+
     def refuse_existing(self) -> None:
-        """A fresh run does not start over a checkpoint."""
+        """A fresh run does not start over an earlier run's record (:data:`RUN_RECORD`)."""
         if self.checkpoint.exists():
             raise CheckpointError(f"{self.checkpoint}: a run is already there; pass --resume or choose another --out")
+        found = [name for name in RUN_RECORD if (self.out / name).exists()]
+        if found:
+            what = "a finished run" if "best.npz" in found else "an earlier run's record"
+            raise CheckpointError(
+                f"{self.out}: holds {what} ({', '.join(found)}), which a fresh run would overwrite; choose another "
+                f"--out (or move those files away)"
+            )
 
     def write_scene(self, scene: Scene) -> None:
         """``scene.json``: the run's scene (``log.csv`` is counted among the run's files from
@@ -300,10 +425,19 @@ def evolve(
     out = Path(out)
     overrides = {"generations": generations, "population": population, "seed": seed, "workers": workers}
     scene = _run_scene(scene_for_device(scene, device), overrides)
+    check_can_learn(scene)
+    if ray:
+        from .workers import check_ray_address
+
+        check_ray_address(ray)
+    n_workers = _worker_count(scene, device, ray)
+    local = 1 if ray or not n_workers else min(n_workers, scene.evolution.population)
+    evolution_need(scene, device, local).check()
     with RunDirectory(out, fresh=not resume) as run:
         checkpoint = None
         if resume:
-            checkpoint = run.resume_checkpoint(scene, {"population": population, "seed": seed})
+            checkpoint = run.resume_checkpoint(scene, {"population": population, "seed": seed,
+                                                       "generations": generations})  # fmt: skip
         else:
             run.refuse_existing()
         config = BrainConfig.from_scene(scene)
@@ -315,33 +449,72 @@ def evolve(
         run.write_log(state.rows)
         if not finish:
             return EvolutionResult(state.strategy.best_genome, state.strategy.best_fitness, state.rows, None, out)
-        champion, fitness, success, follow = finish_run(scene, state, run, config, device, movie)
+        label = (
+            f"choosing the champion on the validation lights and replaying it to the {scene.light.held_out} "
+            f"held-out lights, for best.npz, fitness.png, champion.png" + (", champion.gif" if movie else "")
+        )
+        with progress_line.Ticker(lambda: label, enabled=progress):
+            champion, fitness, success, follow = finish_run(scene, state, run, config, device, movie)
+        progress_line.end_line()
         return EvolutionResult(champion, fitness, state.rows, success, out, follow)
+
+
+def check_can_learn(scene: Scene) -> None:
+    """Refuse (:class:`~warpfish.scene.SceneError`) an evolution in which no genome can move the
+    fish, so that every genome would score the same: a brain whose outputs change no rest length
+    (``[brain] amplitude = 0``) or muscles that pull with no force (``[muscles] stiffness = 0``)."""
+    if scene.brain.amplitude == 0:
+        raise scene.error(
+            "brain",
+            "amplitude",
+            "0: the brain's outputs would change no muscle's rest length, so no genome could move the fish and "
+            "every genome would score the same: nothing to evolve",
+        )
+    if scene.muscles.stiffness == 0:
+        raise scene.error(
+            "muscles",
+            "stiffness",
+            "0 N/m: the muscles would pull with no force, so no genome could move the fish and every genome "
+            "would score the same: nothing to evolve",
+        )
+
+
+def _worker_count(scene: Scene, device: str, ray: str | None) -> int | None:
+    """The evaluation workers of a run: ``[evolution] workers``, or where 0 one per core on the
+    CPU, one per GPU on CUDA (None with Ray: one per GPU or CPU of its cluster)."""
+    n = scene.evolution.workers or None
+    if n is None and not ray:
+        n = _default_workers(device)
+    return n
 
 
 def run_generations(scene: Scene, state: RunState, run: RunDirectory, device: str, ray: str | None = None,
                     progress: bool = True) -> None:  # fmt: skip
     """The generation loop: from the strategy's generation to ``[evolution] generations``,
     each generation asked, evaluated (on the workers of ``[evolution] workers``, or Ray),
-    told, validated, logged and checkpointed into ``run``."""
+    told, validated, logged and checkpointed into ``run``; ``progress``: the progress line
+    (:class:`EvolutionProgress`) on stderr."""
     ev = scene.evolution
     strategy = state.strategy
     P, K, total = ev.population, ev.trials, ev.generations
-    n_workers = ev.workers or None
-    if n_workers is None and not ray:
-        n_workers = _default_workers(device)
-    t_start = time.perf_counter()
+    n_workers = _worker_count(scene, device, ray)
     if strategy.generation >= total:
         return
-    validator = Validator(scene, 1, device)
-    with GenerationEvaluator(scene, P, K, device, n_workers, ray=ray) as gen_eval:
-        while strategy.generation < total:
-            row = _generation(scene, state, gen_eval, validator, run.out)
-            run.write_log(state.rows)
-            run.write_checkpoint(state, scene)
-            if progress:
-                _progress(strategy.generation, total, row, t_start)
-    progress_line.end_line()
+    with EvolutionProgress(total, progress) as line:
+        starting = f"starting {n_workers} workers; " if n_workers and n_workers > 1 else ""
+        done = strategy.generation
+        filled = int(24 * done / total)
+        line.bar = f"[{'#' * filled}{'.' * (24 - filled)}] gen {done}/{total}:"
+        line.running(f"{starting}{progress_line.COMPILING}; then generation {done + 1}")
+        validator = Validator(scene, 1, device)
+        with GenerationEvaluator(scene, P, K, device, n_workers, ray=ray) as gen_eval:
+            while strategy.generation < total:
+                if line.walls:
+                    line.running(f"| generation {strategy.generation + 1}")
+                row = _generation(scene, state, gen_eval, validator, run.out)
+                run.write_log(state.rows)
+                run.write_checkpoint(state, scene)
+                line.done(strategy.generation, row)
 
 
 def _generation(scene: Scene, state: RunState, gen_eval: GenerationEvaluator, validator: Validator,
@@ -383,6 +556,15 @@ def _generation(scene: Scene, state: RunState, gen_eval: GenerationEvaluator, va
     }
     if row["unstable"]:
         _note(f"generation {g}: {row['unstable']} genome(s) unstable, given the worst fitness")
+    if ok.size > 1 and float(np.ptp(ok)) <= TIE:
+        state.tied += 1
+        if state.tied == 1:
+            _note(
+                f"warpfish: note: generation {g}: every genome scored the same fitness ({row['best']:.3g}, to within "
+                f"{TIE:g}): "
+                f"what the fish does does not depend on its genome, so selection has nothing to choose from "
+                f"(look at the scene's [brain], [sensor], [muscles] and [light]); later ties are not reported"
+            )
     state.rows.append(row)
     return row
 
@@ -443,6 +625,33 @@ def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -
     fitness = Validator(scene, len(candidates), device).fitness(candidates)
     i = int(np.argmax(fitness))
     return np.asarray(candidates[i], dtype=np.float32), float(fitness[i])
+
+
+def check_run_directory(run_dir: str | Path) -> Path:
+    """``run_dir`` as a finished run's directory (one that holds ``best.npz``), else a
+    :class:`CheckpointError` that says what it is: missing, a file, a run that has not finished
+    (with its checkpoint's generation and the command that finishes it), or no run at all.
+    ``flag`` (e.g. ``--usd``) is not used; the path is named as given."""
+    run = Path(run_dir)
+    if not run.exists():
+        raise CheckpointError(f"{run}: no such run directory" + (" (a dangling symlink)" if run.is_symlink() else ""))
+    if not run.is_dir():
+        raise CheckpointError(f"{run}: is a file, not a run directory")
+    if (run / "best.npz").is_file():
+        return run
+    ckpt = run / "checkpoint.npz"
+    if ckpt.is_file():
+        try:
+            ck = load_checkpoint(ckpt)
+        except CheckpointError as exc:
+            raise CheckpointError(f"{run}: the run has not finished (no best.npz), and its checkpoint is damaged: "
+                                  f"{exc}") from exc  # fmt: skip
+        total = ck["scene"].get("evolution", {}).get("generations", "?")
+        raise CheckpointError(
+            f"{run}: the run has not finished (no best.npz; its checkpoint holds generation {ck['generation']} of "
+            f"{total}); finish it with: warpfish evolve {run / 'scene.json'} --out {run} --resume"
+        )
+    raise CheckpointError(f"{run}: not a warpfish run directory (no best.npz, no checkpoint.npz)")
 
 
 def load_champion(run_dir: str | Path) -> tuple[Scene, np.ndarray, str]:

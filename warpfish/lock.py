@@ -3,7 +3,8 @@
 ``RunLock(folder)`` holds an exclusive ``flock`` on ``folder/.warpfish.lock`` (the file
 holds the owner's process id, for the message). The kernel drops the lock the moment its
 process ends, however it ends, so a lock left by a killed run never blocks the next one
-(``--resume``); the file itself is removed on release. A second run into a locked folder is
+(``--resume``); the file itself is removed on release (where the folder still allows it: a
+release never fails, so that the error that ended the run is the one reported). A second run into a locked folder is
 refused with :class:`RunLockedError`, naming the process that holds it.
 """
 
@@ -31,7 +32,13 @@ class RunLock:
 
     def acquire(self) -> RunLock:
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise RunLockedError(
+                    f"{self.path.parent}: cannot lock it for the run ({exc.strerror} creating {self.path.name}): the "
+                    f"run directory must be writable"
+                ) from exc
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -58,7 +65,7 @@ class RunLock:
             return
         try:
             self.path.unlink()
-        except FileNotFoundError:
+        except OSError:  # gone, or the folder turned read-only: a file left behind blocks nothing
             pass
         os.close(self._fd)  # closing drops the lock
         self._fd = None

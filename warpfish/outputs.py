@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import tempfile
@@ -35,6 +36,9 @@ __all__ = [
     "remove_stale_temp_files",
     "temp_path",
 ]
+
+_CANNOT_WRITE = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
+"""The errors of a write that the place refused (permissions, a read-only or full disk)."""
 
 TEMP_FILE = re.compile(r"^\..+\.(?P<pid>\d+)\.tmp(\.[A-Za-z0-9]+)?$")
 """The hidden temporary files of warpfish's atomic writes: ``.NAME.PID.tmp[.SUFFIX]``."""
@@ -68,9 +72,17 @@ def atomic_path(path: str | Path, *, durable: bool = False) -> Iterator[Path]:
             finally:
                 os.close(fd)
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.errno in _CANNOT_WRITE:  # name the file being written, not the hidden temporary one
+            raise OutputError(f"{path}: cannot write it ({exc.strerror}); the previous {path.name}, if any, is "
+                              f"unchanged") from exc  # fmt: skip
+        raise
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        try:
+            if tmp.exists():
+                tmp.unlink()
+        except OSError:  # a folder that turned read-only: the next command removes it (stale)
+            pass
     if durable:
         try:  # make the rename itself durable
             fd = os.open(path.parent, os.O_RDONLY)
@@ -94,11 +106,27 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
-def _nearest_existing(path: Path) -> Path:
+def _nearest_existing(path: Path, flag: str = "", given: Path | None = None) -> Path:
+    """The nearest folder (or file) on ``path`` that exists; a symlink on the way that leads
+    nowhere (dangling, or a loop) is an :class:`OutputError` naming ``flag`` and ``given``:
+    creating the folder there would fail with "File exists"."""
     p = path.absolute()
     while not p.exists() and p != p.parent:
+        if p.is_symlink():
+            raise OutputError(f"{flag} {given or path}: {_broken_link(p)}".strip())
         p = p.parent
     return p
+
+
+def _broken_link(p: Path) -> str:
+    """What is wrong with the symlink ``p`` that does not resolve."""
+    target = os.readlink(p)
+    try:
+        os.stat(p)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return f"{p} is a symlink that loops (to {target}), not a folder"
+    return f"{p} is a symlink to {target}, which does not exist (make the folder it points to, or remove the link)"
 
 
 def _writable(folder: Path) -> bool:
@@ -114,7 +142,7 @@ def _writable(folder: Path) -> bool:
 
 def _check_folder_path(folder: Path, flag: str, given: Path) -> None:
     """The nearest existing folder on ``folder`` is a folder this process can write into."""
-    near = _nearest_existing(folder)
+    near = _nearest_existing(folder, flag, given)
     if not near.is_dir():
         raise OutputError(f"{flag} {given}: {near} is a file, not a directory")
     if not _writable(near):

@@ -50,6 +50,12 @@ IMAGE_SUFFIXES = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG"}
 BPY_HINT = "pip install 'warpfish[blender]' (Blender 4.5 as a Python module; its wheels are for CPython 3.11)"
 
 
+RENDER_BYTES_PER_PIXEL = 256
+"""Bytes of memory Cycles takes per pixel of the image, counted generously: its combined,
+denoising albedo and normal passes (float32 RGBA, 16 bytes each), the denoiser's copies and the
+tiles in flight. Only for refusing a ``--size`` that cannot fit."""
+
+
 class RenderError(ExportError):
     """The render cannot be done as asked (missing input, no Blender, bad frame...)."""
 
@@ -356,8 +362,22 @@ def render(
         raise RenderError("--samples and --stride must be >= 1 and --fps > 0")
     if not src.exists():
         raise RenderError(f"{src}: no such file or run directory")
-    if src.is_dir() and not (src / "best.npz").exists():
-        raise RenderError(f"{src}: a run directory needs best.npz (the run has not finished)")
+    from .budget import Need
+
+    # Cycles' buffers: the combined and denoising passes, float32 RGBA each, and the denoiser's
+    need = Need(f"rendering {w:,} x {h:,} pixels", "cpu")
+    need.add(f"the {w * h:,} pixels' render buffers", RENDER_BYTES_PER_PIXEL * w * h, 0.0, "a smaller --size")
+    need.check()
+    if src.is_dir():
+        from .budget import replay_need
+        from .checkpoint import CheckpointError
+        from .evolve import check_run_directory, load_champion
+
+        try:
+            check_run_directory(src)
+        except CheckpointError as exc:
+            raise RenderError(str(exc)) from None
+        replay_need(load_champion(src)[0], 1, f"the champion of {src}").check()
     if not src.is_dir():
         _check_frames(stage_info(src), frame, frames)  # before Blender is loaded
     bpy = import_bpy()
