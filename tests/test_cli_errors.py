@@ -57,6 +57,22 @@ def place(tmp_path_factory):
     nine = "plate_widths = [0.060, 0.090, 0.050, 0.030, 0.020, 0.020, 0.020, 0.020, 0.050]"
     (d / "nine.toml").write_text(paper.replace("plate_widths = [0.060, 0.090, 0.050, 0.030, 0.020, 0.050]", nine))
     (d / "a_file").write_text("not a directory")
+    seek = seek_text()
+    hostile = {  # scenes refused before the work (more in tests/test_scene_limits.py)
+        "far.toml": paper.replace("position = [0.0, 0.0, -1.0]", "position = [1e12, 0.0, -1.0]"),
+        "dense.toml": paper.replace("plate_density = 1000.0", "plate_density = 1e308"),
+        "mirror_odd.toml": seek_text(trials=3),
+        "backwards.toml": seek.replace("distance = [0.4, 0.7]", "distance = [0.7, 0.4]"),
+        "at_the_eye.toml": seek.replace("distance = [0.4, 0.7]", "distance = [1e-9, 1e-9]"),
+        "long_episode.toml": seek_text(episode_seconds=1e9),
+        "numb.toml": seek.replace("amplitude = 0.2", "amplitude = 0.0"),
+        "limp.toml": seek.replace("stiffness = 100.0", "stiffness = 0.0"),
+        "held_out.toml": seek.replace("held_out = 20", "held_out = 10000000"),
+        "wide.toml": seek_text(strategy="cma_es").replace("hidden = []", "hidden = [100000]"),
+        "many_trials.toml": seek_text(trials=10_000_000),
+    }
+    for name, text in hostile.items():
+        (d / name).write_text(text)
     scene = warpfish.load_scene("fukumoto2009.toml")
     traj = warpfish.simulate(warpfish.build_model(scene, 5, "cpu"), scene, 0.3, fps=50.0)
     traj.save(d / "traj.npz")
@@ -117,6 +133,11 @@ SIMULATE = [
     (["--device", CUDA_MISSING], [f"--device {CUDA_MISSING}", "no such CUDA device"]),
     (["--usd", "fish.txt"], ["--usd fish.txt", ".usd, .usda or .usdc"]),
     (["--usd", "a_file/fish.usdc"], ["--usd a_file/fish.usdc", "is a file"]),
+    (["--seconds", "1e5"], ["--seconds 100000.0", "2e+08 substeps", "float32 clock", "8,389 s"]),
+    (["--fish", "100000000"], ["--fish 100000000", "5e+07 m from the origin", "[fish] spacing"]),
+    (["--out", "loop/o"], ["--out loop/o", "a symlink that loops"]),
+    (["--out", "dangling"], ["--out dangling", "a symlink to /nonexistent/warpfish, which does not exist"]),
+    (["--usd", "dangling/f.usdc"], ["--usd dangling/f.usdc", "which does not exist"]),
 ]
 
 
@@ -125,6 +146,8 @@ def test_simulate_refuses_bad_flags(place, tmp_path, capsys, monkeypatch, extra,
     work = tmp_path / "work"
     work.mkdir()
     (work / "a_file").write_text("x")
+    (work / "loop").symlink_to("loop")
+    (work / "dangling").symlink_to("/nonexistent/warpfish")
     before = listing(work)
     rc, out, err = run_cli(["simulate", "fukumoto2009.toml", "--out", "o/deep", *extra], work, capsys, monkeypatch)
     assert rc == 2 and out == ""
@@ -137,6 +160,8 @@ SCENES = [
     ("stiff.toml", ["[muscles] stiffness", "1e+12 N/m", "cannot be integrated"]),
     ("passes.toml", ["[solver] iterations", "<= 16"]),
     ("nine.toml", ["[body] plate_widths", "9 plates per side", "at most 8"]),
+    ("far.toml", ["far.toml: [fish] position", "1e+12 m from the origin", "beyond 1e+07 m"]),
+    ("dense.toml", ["dense.toml: [body] plate_density", "1e+308 is beyond float32's range"]),
     ("missing.toml", ["missing.toml", "no such scene file"]),
     (".", ["is a directory, not a scene file"]),
 ]
@@ -186,16 +211,50 @@ EVOLVE = [
     (["--device", "bogus"], ["--device 'bogus'"]),
     (["--resume"], ["no checkpoint to resume from"]),
     (["--population", "many"], ["--population", "invalid int"]),
+    (["--population", "100000000"], ["--population 100000000", "needs about", "GB of memory", "lower [evolution]"]),
+    (["--generations", "1000000000"], ["for 1,000,000,000 generations", "the run's record", "(--generations)"]),
+    (["--out", "dangling"], ["--out dangling", "which does not exist"]),
 ]
+if importlib.util.find_spec("ray") is not None:  # without Ray: "--ray needs Ray"
+    EVOLVE += [
+        (["--ray", "bogus"], ["--ray 'bogus'", "expected auto or HOST:PORT"]),
+        (["--ray", "127.0.0.1:1"], ["--ray 127.0.0.1:1", "no Ray cluster answers there"]),
+    ]
 
 
 @pytest.mark.parametrize("extra, words", EVOLVE, ids=[" ".join(a) for a, _ in EVOLVE])
 def test_evolve_refuses_bad_flags(place, capsys, monkeypatch, extra, words):
+    if not (place / "dangling").is_symlink():
+        (place / "dangling").symlink_to("/nonexistent/warpfish")
     before = listing(place)
     rc, out, err = run_cli(["evolve", "seek.toml", "--out", "fresh/run", "--quiet", *extra], place, capsys, monkeypatch)
     assert rc == 2 and out == ""
     assert_one_line(err, *words)
     assert listing(place) == before  # no run directory, no lock, no scene.json
+
+
+EVOLVE_SCENES = [
+    ("mirror_odd.toml", ["[evolution] trials", "3 trials with [light] mirror = true"]),
+    ("backwards.toml", ["[light] distance", "needs low <= high, got [0.7, 0.4]"]),
+    ("at_the_eye.toml", ["[light] distance", "at least 1 mm from the eye"]),
+    ("long_episode.toml", ["[evolution] episode_seconds", "5e+10 control steps", "float32 clock"]),
+    ("numb.toml", ["numb.toml: [brain] amplitude", "no genome could move the fish", "nothing to evolve"]),
+    ("limp.toml", ["limp.toml: [muscles] stiffness", "pull with no force", "nothing to evolve"]),
+    ("held_out.toml", ["needs about", "10,000,000 fish", "fewer [light] held_out"]),
+    ("wide.toml", ["needs about", "the cma_es strategy's state", "[evolution] separable = true"]),
+    ("many_trials.toml", ["40,000,000 fish (population x trials)", "lower [evolution] population"]),
+]
+
+
+@pytest.mark.parametrize("scene, words", EVOLVE_SCENES, ids=[s for s, _ in EVOLVE_SCENES])
+def test_evolve_refuses_a_run_that_cannot_fit_or_can_do_nothing(place, capsys, monkeypatch, scene, words):
+    """Refused before any work and before the run directory is made: sizes by their memory,
+    rules the docs state, a brain or muscles that cannot move the fish."""
+    before = listing(place)
+    rc, out, err = run_cli(["evolve", scene, "--out", "fresh/run", "--quiet"], place, capsys, monkeypatch)
+    assert rc == 2 and out == ""
+    assert_one_line(err, *words)
+    assert listing(place) == before
 
 
 def test_evolve_refuses_a_scene_that_would_make_every_genome_unstable(place, capsys, monkeypatch):
@@ -216,10 +275,37 @@ EXPORT = [
     (["traj.npz", "--usd", "o/x.obj"], ["--usd o/x.obj", ".usdc"]),
     (["nowhere.npz", "--usd", "o/x.usda"], ["nowhere.npz", "not a readable trajectory"]),
     (["a_file", "--usd", "o/x.usda"], ["a_file", "not a readable trajectory"]),
-    (["unfinished", "--usd", "o/x.usda"], ["unfinished", "needs best.npz"]),
+    (["unfinished", "--usd", "o/x.usda"], ["unfinished", "not a warpfish run directory", "no best.npz"]),
     (["run", "--usd", "o/x.usda", "--fish", "0-30"], ["--fish '0-30'", "0..19"]),
     (["run", "--usd", "o/x.usda", "--device", "bogus"], ["--device 'bogus'"]),
+    (["traj.npz", "--usd", "o/x.usda", "--fps", "1e6"], ["--fps 1000000.0", "faster than the 50 frames/s of traj.npz"]),
+    (["run", "--usd", "o/x.usda", "--fps", "1e6"], ["--fps 1000000.0", "faster than the 50 frames/s", "champion"]),
+    (["no_such_run/", "--usd", "o/x.usda"], ["no_such_run", "no such file"]),
 ]
+
+
+MOVIE = [
+    (["no_such_run"], ["no_such_run: no such run directory"]),
+    (["unfinished"], ["unfinished: not a warpfish run directory (no best.npz, no checkpoint.npz)"]),
+    (["seek.toml"], ["seek.toml: is a file, not a run directory"]),
+    (["stopped"], ["stopped: the run has not finished", "holds generation 2 of 2", "--resume"]),
+    (["run", "--fps", "1000"], ["--fps 1000.0", "faster than the 50 frames/s of the champion's replay"]),
+    (["run", "--fps", "0"], ["--fps: must be a finite number > 0"]),
+    (["run", "--out", "run/c.txt"], ["--out run/c.txt", ".gif or .mp4"]),
+]
+
+
+@pytest.mark.parametrize("args, words", MOVIE, ids=[" ".join(a) for a, _ in MOVIE])
+def test_movie_refuses_what_is_no_finished_run(place, capsys, monkeypatch, args, words):
+    if not (place / "stopped").exists():  # a run stopped before its end: a checkpoint, no best.npz
+        (place / "stopped").mkdir()
+        for name in ("checkpoint.npz", "scene.json", "log.csv"):
+            (place / "stopped" / name).write_bytes((place / "run" / name).read_bytes())
+    before = listing(place)
+    rc, out, err = run_cli(["movie", *args], place, capsys, monkeypatch)
+    assert rc == 2 and out == ""
+    assert_one_line(err, *words)
+    assert listing(place) == before
 
 
 @pytest.mark.parametrize("args, words", EXPORT, ids=[" ".join(a) for a, _ in EXPORT])
@@ -257,6 +343,10 @@ def test_analyze_refuses_bad_values(place, capsys, monkeypatch, extra, words):
         ([], ["required: command"]),
         (["swim"], ["invalid choice: 'swim'"]),
         (["analyze", "nowhere.npz"], ["nowhere.npz", "not a readable trajectory"]),
+        # a device (or a pipe) is never read: /dev/zero would be read until memory runs out
+        (["analyze", "/dev/zero"], ["/dev/zero: not a readable trajectory (not a regular file)"]),
+        (["simulate", "/dev/zero", "--out", "o"], ["/dev/zero: not a regular file"]),
+        (["export", "/dev/zero", "--usd", "o/x.usda"], ["/dev/zero: not a readable trajectory"]),
     ],
 )
 def test_other_usage_errors_are_one_line(place, capsys, monkeypatch, args, words):
@@ -491,3 +581,124 @@ def test_the_usd_docs_examples_run_on_what_the_step_before_writes(tmp_path, caps
     assert warpfish.cli.main([*simulate[1:], "--seconds", "0.2"]) == 0
     assert warpfish.cli.main(export[1:]) == 0, capsys.readouterr().err
     assert "4 fish" in capsys.readouterr().out
+
+
+def test_sigterm_to_the_process_group_stops_evolve_like_ctrl_c(tmp_path):
+    """SIGTERM, as a batch scheduler sends it to the whole job (the manager and its worker
+    processes): exit 143, one line naming the checkpoint and the command that resumes it, no
+    lock left, the workers gone with it."""
+    import signal
+
+    from warpfish.checkpoint import load_checkpoint
+
+    (tmp_path / "seek.toml").write_text(seek_text(generations=400, workers=2))
+    cmd = [sys.executable, "-m", "warpfish", "evolve", "seek.toml", "--out", "run", "--quiet", "--seed", "5"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    ckpt = tmp_path / "run" / "checkpoint.npz"
+    wait_for_generation(proc, ckpt, 2)
+    os.killpg(proc.pid, signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    done = load_checkpoint(ckpt)["generation"]
+    line = assert_one_line(err, "warpfish: stopped by SIGTERM;", f"run/checkpoint.npz holds generation {done} of 400")
+    assert line.endswith("warpfish evolve seek.toml --out run --seed 5 --resume --generations 400")
+    assert out == "" and not (tmp_path / "run" / ".warpfish.lock").exists()
+    import time
+
+    deadline = time.time() + 30  # nothing of the job is left running (the workers end with it)
+    while time.time() < deadline:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError("a process of the stopped job is still running")
+
+
+def test_sigterm_in_simulate_writes_nothing_and_leaves_no_directory(tmp_path, capsys, monkeypatch):
+    import signal
+    import time
+
+    sim = importlib.import_module("warpfish.simulate")  # (warpfish.simulate is also the function)
+
+    def terminated(*args, **kw):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(10)  # the handler raises first
+
+    monkeypatch.setattr(sim, "simulate", terminated)
+    rc, out, err = run_cli(["simulate", "fukumoto2009.toml", "--out", "o/deep"], tmp_path, capsys, monkeypatch)
+    assert rc == 143 and out == ""
+    assert_one_line(err, "warpfish: stopped by SIGTERM; nothing was written")
+    assert listing(tmp_path) == []
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # main() gave the default back
+
+
+def test_a_run_whose_genomes_all_tie_says_so(tmp_path, capsys, monkeypatch):
+    """Every genome of a generation scoring the same (the fish does not depend on its genome):
+    one note, once, not a silent 'reached 0 %'."""
+    from warpfish import evolve as evolve_module
+
+    def tied(result, trials, kind="final"):
+        n = len(result.unstable) // trials
+        return np.full(n, 2e-8), np.zeros(n, bool)
+
+    monkeypatch.setattr(evolve_module, "fitness_from", tied)
+    (tmp_path / "seek.toml").write_text(seek_text(generations=3))
+    rc, out, err = run_cli(["evolve", "seek.toml", "--out", "run", "--quiet"], tmp_path, capsys, monkeypatch)
+    assert rc == 0, err
+    assert_one_line(
+        err, "warpfish: note: generation 0: every genome scored the same fitness (2e-08", "nothing to choose"
+    )
+
+
+def test_the_progress_line_says_what_runs_and_times_from_the_work_done(tmp_path, capsys, monkeypatch):
+    """Before generation 0 ends the line says the kernels are loading (compiled on a first run
+    only); the time left leaves out the first generation, which also paid for that."""
+    from warpfish import progress
+
+    assert progress.eta_seconds([], 5) is None
+    assert progress.eta_seconds([4.0], 5) == 20.0
+    assert progress.eta_seconds([30.0, 1.0, 3.0], 10) == 20.0  # generation 0's 30 s left out
+    assert [progress.duration(s) for s in (None, 45, 725, 12000, 5e5)] == ["--", "45s", "12m05s", "3h20m", "5.8d"]
+    monkeypatch.setattr(progress.Ticker, "DELAY", 0.0)
+    monkeypatch.setattr(progress.Ticker, "INTERVAL", 0.01)
+    (tmp_path / "seek.toml").write_text(seek_text())
+    rc, out, err = run_cli(["evolve", "seek.toml", "--out", "run"], tmp_path, capsys, monkeypatch)
+    assert rc == 0, err
+    assert "gen 0/2: loading the kernels (Warp compiles them on the first run only" in err
+    assert "gen 2/2 best" in err and "eta" in err and "choosing the champion" in err
+    assert out.startswith("champion fitness")
+
+
+def test_top_level_help_is_plain_text(capsys):
+    with pytest.raises(SystemExit):
+        warpfish.cli.build_parser().parse_args(["--help"])
+    text = capsys.readouterr().out
+    assert "``" not in text and ":class:" not in text
+    assert '"warpfish: ...", on stderr' in text and "SIGTERM with 143" in text.replace("\n", " ")
+
+
+def test_log_csv_columns_are_documented():
+    from warpfish.evolve import LOG_FIELDS
+
+    row = next(ln for ln in (ROOT / "docs" / "scene.md").read_text().splitlines() if ln.startswith("| `log.csv`"))
+    missing = [name for name in LOG_FIELDS if f"`{name}`" not in row]
+    assert missing == [], missing
+
+
+def test_fitness_png_keeps_its_legend_off_the_curves(tmp_path, monkeypatch):
+    from warpfish import plots
+
+    figures = []
+    monkeypatch.setattr(plots, "_save", lambda fig, path: figures.append(fig))
+    rows = [{"generation": g, "best": 0.9, "median": 0.0, "validation": 0.5, "unstable": 0} for g in range(30)]
+    plots.plot_fitness(rows, tmp_path / "f.png")
+    fig = figures[0]
+    fig.tight_layout()
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    legend = ax.get_legend().get_window_extent()
+    assert legend.y1 <= ax.get_window_extent().y0  # below the axes, where no curve is drawn
+    plots._pyplot().close(fig)

@@ -2,11 +2,13 @@
 
 Every value is checked before the work starts: a flag that sets a scene key (``--amplitude``
 sets ``[drive] amplitude``, ``--population`` ``[evolution] population``, ...) goes through the
-scene's own check, and the output places (``--out``, ``--usd``) are tried for writing. A
-refusal is one line, ``warpfish: ...``, on stderr, naming the flag or the key, with exit
-status 2; a simulation that becomes unstable (non-finite) exits with 1 and writes no result;
-Ctrl-C stops with 130 and one line saying what was saved. ``--debug`` (or ``WARPFISH_DEBUG=1``)
-also prints the traceback, and Warp's own start-up and module-load lines.
+scene's own check, the memory the work needs is estimated (work that cannot fit is refused),
+and the output places (``--out``, ``--usd``) are tried for writing. A refusal is one line,
+``warpfish: ...``, on stderr, naming the flag or the key, with exit status 2; a simulation that
+becomes unstable (non-finite) exits with 1 and writes no result; Ctrl-C stops with 130, SIGTERM
+with 143 and SIGHUP with 129, each with one line saying what was saved (for evolve, the
+checkpoint and the command that resumes it). ``--debug`` (or ``WARPFISH_DEBUG=1``) also prints
+the traceback, and Warp's own start-up and module-load lines.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
+import signal
 import sys
 import traceback
 from pathlib import Path
@@ -27,7 +31,48 @@ USD_SUFFIXES = (".usd", ".usda", ".usdc")
 
 
 class Interrupted(Exception):
-    """Ctrl-C, with a sentence saying what was saved."""
+    """Ctrl-C (or a :class:`Terminated` signal), with a sentence saying what was saved."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (what batch schedulers send) or SIGHUP (the terminal closed), raised in the main
+    thread as Ctrl-C's KeyboardInterrupt is, so that a command stops the way Ctrl-C stops it:
+    its ``finally`` blocks run, what it made is tidied, and one line says what was saved."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+_received: list[int] = []  # the stop signals this process received (main's exit status says the first)
+
+
+def _on_stop_signal(signum, frame) -> None:
+    if _received:  # stopping already: a second signal must not break the tidying up
+        return
+    _received.append(signum)
+    raise Terminated(signum)
+
+
+def _install_signal_handlers() -> dict:
+    """SIGTERM and SIGHUP raise :class:`Terminated` (where they are at their default, not
+    ignored as under nohup); returns the handlers they replaced."""
+    saved = {}
+    for sig in STOP_SIGNALS:
+        try:
+            if signal.getsignal(sig) is signal.SIG_DFL:
+                saved[sig] = signal.signal(sig, _on_stop_signal)
+        except ValueError:  # not the main thread: leave the signals alone
+            pass
+    return saved
+
+
+def plain_text(doc: str) -> str:
+    """A docstring as ``--help`` prints it: reST's ``literal`` and :role:`target` markup
+    dropped (``--amplitude`` -> --amplitude; a literal with a space in quotes)."""
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", doc)
+    return re.sub(r"``([^`]+)``", lambda m: f'"{m[1]}"' if " " in m[1] else m[1], text)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -109,19 +154,29 @@ def _simulate(args: argparse.Namespace) -> int:
     from .kinematics import summarize
     from .outputs import CreatedDirs, check_dir, check_file, remove_stale_temp_files
     from .plots import plot_midline
-    from .progress import SimulationProgress
+    from .progress import SimulationProgress, note
+    from .scene import MAX_POSITION
     from .simulate import Recording, simulate
 
     scene = _drive_scene(args)
     if args.fish < 1:
         raise UsageError(f"--fish {args.fish}: must be >= 1")
     plan = Recording.plan(args.seconds, scene.solver.dt, args.fps, prefix="--")
-    n_plates, n_muscles = 2 * len(scene.body.plate_widths), 2 * len(scene.muscles.pair_plates)
-    plan.check_memory(args.fish, n_plates, n_muscles, prefix="--")
+    far = math.hypot(*scene.fish.position) + (args.fish - 1) * scene.fish.spacing
+    if far > MAX_POSITION:
+        raise UsageError(f"--fish {args.fish}: the last fish would start {far:.3g} m from the origin ([fish] spacing "
+                         f"{scene.fish.spacing:g} m), beyond {MAX_POSITION:g} m, as far as warpfish keeps positions "
+                         f"exact")  # fmt: skip
     device = resolve_device(args.device)
+    n_plates, n_muscles = 2 * len(scene.body.plate_widths), 2 * len(scene.muscles.pair_plates)
+    plan.check_memory(args.fish, n_plates, n_muscles, prefix="--", device=device)
     out = check_dir(args.out, "--out")
     usd = check_file(args.usd, "--usd", USD_SUFFIXES) if args.usd else None
+    still = _still_drive(scene, args)
+    if still:
+        note(f"warpfish: note: {still}")
     written: list[Path] = []
+    progress = None
     try:
         with CreatedDirs() as made:
             for folder in [out] + ([usd.parent] if usd else []):
@@ -129,7 +184,11 @@ def _simulate(args: argparse.Namespace) -> int:
                 remove_stale_temp_files(folder)
             model = build_model(scene, args.fish, device)
             progress = None if args.quiet else SimulationProgress(args.fish)
-            traj = simulate(model, scene, args.seconds, fps=args.fps, progress=progress)
+            try:
+                traj = simulate(model, scene, args.seconds, fps=args.fps, progress=progress)
+            finally:
+                if progress is not None:
+                    progress.close()
             wp.synchronize()
             bad = _unstable_fish(traj)
             if bad is not None:
@@ -153,9 +212,15 @@ def _simulate(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         raise Interrupted(f"wrote {', '.join(map(str, written))}" if written else "nothing was written") from None
     f = 0
+    ratio = summary.amplitude_ratio[f]
+    why = ""  # a ratio of two swings of rounding noise is no measurement: "-", and why
+    if summary.still[f]:
+        why = ": the fish does not beat"
+    elif not math.isfinite(ratio):
+        why = ": the head does not swing"
     print(
-        f"tail/head amplitude ratio {summary.amplitude_ratio[f]:.2f} "
-        f"(tail {summary.tail_amplitude[f] * 1000:.1f} mm, head {summary.head_amplitude[f] * 1000:.1f} mm), "
+        f"tail/head amplitude ratio {f'{ratio:.2f}' if math.isfinite(ratio) else '-'} "
+        f"(tail {summary.tail_amplitude[f] * 1000:.1f} mm, head {summary.head_amplitude[f] * 1000:.1f} mm{why}), "
         f"mean forward speed {summary.speed_bl[f]:.3f} body lengths/s ({summary.speed[f] * 1000:.1f} mm/s), "
         f"constraint error {summary.joint_error.max() * 1000:.4f} mm "
         f"[{args.fish} fish, {args.seconds:g} s, {device}; wrote {out}/trajectory.npz, {out}/midline.png]"
@@ -163,7 +228,32 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _interrupted_evolution(out: Path, scene_arg: str) -> str:
+def _still_drive(scene, args: argparse.Namespace) -> str | None:
+    """Why the drive of ``simulate`` cannot move the fish (None if it can): an amplitude of 0
+    keeps every rest length at its natural length; muscles of stiffness 0 pull with no force."""
+    if scene.drive.amplitude == 0:
+        by = " (--amplitude 0)" if args.amplitude is not None else ""
+        return (f"[drive] amplitude = 0{by}: the muscles keep their natural lengths, so the fish will not swim "
+                f"(a passive run: its figures are those of a still fish)")  # fmt: skip
+    if scene.muscles.stiffness == 0:
+        return (
+            "[muscles] stiffness = 0: the muscles pull with no force, so the drive cannot move the fish "
+            "(a passive run: its figures are those of a still fish)"
+        )
+    return None
+
+
+def _resume_command(args: argparse.Namespace, total: int) -> str:
+    """The command that resumes the run ``args`` started: its scene and --out, the flags that
+    fix what the run is (--population, --seed, --device), and the generations to reach."""
+    given = [k for k in ("population", "seed", "device") if getattr(args, k) is not None]
+    flags = "".join(f" --{k} {getattr(args, k)}" for k in given)
+    return f"warpfish evolve {args.scene} --out {args.out}{flags} --resume --generations {total}"
+
+
+def _saved_evolution(out: Path, args: argparse.Namespace) -> str:
+    """What the run in ``out`` has saved: its checkpoint's generation and the command that
+    resumes it (or that nothing was)."""
     from .checkpoint import CheckpointError, load_checkpoint
 
     ckpt = out / "checkpoint.npz"
@@ -172,13 +262,13 @@ def _interrupted_evolution(out: Path, scene_arg: str) -> str:
     except CheckpointError:
         return "no generation had finished: nothing was saved"
     total = ck["scene"]["evolution"]["generations"]
-    return (f"the checkpoint {ckpt} holds generation {ck['generation']} of {total}; continue with: "
-            f"warpfish evolve {scene_arg} --out {out} --resume --generations {total}")  # fmt: skip
+    resume = _resume_command(args, total)
+    return f"the checkpoint {ckpt} holds generation {ck['generation']} of {total}; continue with: {resume}"
 
 
 def _evolve(args: argparse.Namespace) -> int:
     from .evolve import evolve
-    from .outputs import check_dir, check_file
+    from .outputs import OutputError, check_dir, check_file
     from .scene import load_scene
 
     scene = load_scene(args.scene)
@@ -199,7 +289,11 @@ def _evolve(args: argparse.Namespace) -> int:
             progress=not args.quiet,
         )
     except KeyboardInterrupt:
-        raise Interrupted(_interrupted_evolution(out, args.scene)) from None
+        raise Interrupted(_saved_evolution(out, args)) from None
+    except (OutputError, OSError) as exc:  # a write that failed mid-run: say what the checkpoint still holds
+        if (out / "checkpoint.npz").exists():
+            raise OutputError(f"{_one_line(exc, False)}; {_saved_evolution(out, args)}") from exc
+        raise
     last = res.log[-1] if res.log else {}
     print(
         f"champion fitness {res.best_fitness:.3f} on the validation lights after {len(res.log)} generations "
@@ -218,13 +312,22 @@ def _evolve(args: argparse.Namespace) -> int:
 
 def _export_run(run_dir: Path, usd: Path, device: str, layout: str, fps: float | None, fish: str | None,
                 physics: bool) -> None:  # fmt: skip
-    from .evolve import load_champion, replay_champion
+    from .budget import export_need, replay_need
+    from .evolve import check_run_directory, load_champion, replay_champion
     from .outputs import CreatedDirs, remove_stale_temp_files
     from .selection import parse_fish_selection
     from .usd import export_usd
 
+    check_run_directory(run_dir)
     champion = load_champion(run_dir)
-    sel = parse_fish_selection(fish, champion[0].light.held_out)
+    scene = champion[0]
+    sel = parse_fish_selection(fish, scene.light.held_out)
+    rate = scene.brain.control_rate  # a replay records every control step
+    _check_export_rate(fps, rate, f"the replay of {run_dir}'s champion")
+    steps = int(round(scene.evolution.episode_seconds * rate)) + 1
+    replay_need(scene, 1, f"the champion of {run_dir}", device=device).check()
+    frames = steps if fps is None else int(steps * fps / rate) + 1
+    export_need(frames, len(sel), 2 * len(scene.body.plate_widths), f"{run_dir}'s champion", rate).check()
     with CreatedDirs() as made:
         made.make(usd.parent)
         remove_stale_temp_files(usd.parent)
@@ -234,23 +337,38 @@ def _export_run(run_dir: Path, usd: Path, device: str, layout: str, fps: float |
           f"({info.layout} layout, {info.frames} frames)")  # fmt: skip
 
 
+def _check_export_rate(fps: float | None, rate: float, source: str) -> None:
+    """``--fps`` no faster than the ``rate`` (frames/s) of the frames there are: an export
+    repeats no frame (a faster rate would only multiply the file)."""
+    from .errors import UsageError
+
+    if fps is not None and fps > rate * (1 + 1e-6):
+        raise UsageError(f"--fps {fps!r}: faster than the {rate:g} frames/s of {source}; an export repeats no "
+                         f"frame, so at most {rate:g}")  # fmt: skip
+
+
 def _export(args: argparse.Namespace) -> int:
+    from .budget import export_need
     from .errors import check_positive
     from .outputs import CreatedDirs, check_file, remove_stale_temp_files
     from .selection import parse_fish_selection
-    from .usd import ExportError, export_usd
+    from .usd import ExportError, export_usd, frame_rate
 
     src = Path(args.source)
     usd = check_file(args.usd, "--usd", USD_SUFFIXES)
     fps = None if args.fps is None else check_positive("--fps", args.fps)
     try:
         if src.is_dir():
-            if not (src / "best.npz").exists():
-                raise ExportError(f"{src}: a run directory needs best.npz (the run has not finished)")
             _export_run(src, usd, resolve_device(args.device), args.layout, fps, args.fish, args.physics)
             return 0
         traj = _read_trajectory(src, ExportError)
         sel = parse_fish_selection(args.fish, traj.fish_count)
+        rate = frame_rate(traj.time)
+        if len(traj.time) > 1:
+            _check_export_rate(fps, rate, str(src))
+        span = float(traj.time[-1] - traj.time[0])
+        frames = len(traj.time) if fps is None else int(span * fps) + 1
+        export_need(frames, len(sel), traj.fish.plate_count, str(src), rate).check()
         with CreatedDirs() as made:
             made.make(usd.parent)
             remove_stale_temp_files(usd.parent)
@@ -262,16 +380,27 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _read_trajectory(src: Path, error: type[Exception]):
-    """``Trajectory.load(src)``; a file that is no trajectory, an older one or an unreadable one
-    raises ``error`` (the command's one-line error) naming it."""
+    """``Trajectory.load(src)``; a file that is no trajectory, an older one, an unreadable
+    one, one whose values are no trajectory's (:class:`~warpfish.trajectory.TrajectoryError`)
+    or one too large to read raises ``error`` (the command's one-line error) naming it."""
+    import zipfile
+
+    from .budget import check_npz
     from .trajectory import Trajectory, TrajectoryError
 
+    if not src.exists():
+        raise error(f"{src}: not a readable trajectory (no such file)")
+    if src.is_dir():
+        raise error(f"{src}: is a directory, not a trajectory file")
+    if not src.is_file():  # a device or a pipe: reading it might never end
+        raise error(f"{src}: not a readable trajectory (not a regular file)")
+    check_npz(src, error)
     try:
         return Trajectory.load(src)
     except TrajectoryError as exc:
         raise error(str(exc)) from exc
-    except (OSError, ValueError) as exc:
-        raise error(f"{src}: not a readable trajectory ({exc})") from exc
+    except (OSError, ValueError, TypeError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise error(f"{src}: not a readable trajectory ({type(exc).__name__}: {exc})") from exc
 
 
 def _analyze(args: argparse.Namespace) -> int:
@@ -319,20 +448,24 @@ def _analyze(args: argparse.Namespace) -> int:
 
 
 def _movie(args: argparse.Namespace) -> int:
-    from .checkpoint import CheckpointError
+    from .budget import replay_need
     from .errors import UsageError
-    from .evolve import champion_held_out
+    from .evolve import champion_held_out, check_run_directory, load_champion
     from .movie import write_movie
     from .outputs import check_file
 
-    run = Path(args.run)
-    if not (run / "best.npz").is_file():
-        raise CheckpointError(f"{run}: a run directory needs best.npz (the run has not finished)")
+    run = check_run_directory(args.run)
     if not (math.isfinite(args.fps) and args.fps > 0):
         raise UsageError(f"--fps: must be a finite number > 0, got {args.fps}")
     out = check_file(args.out if args.out else run / "champion.gif", "--out", (".gif", ".mp4"))
     device = resolve_device(args.device)
-    _, held = champion_held_out(run, device)
+    champion = load_champion(run)
+    rate = champion[0].brain.control_rate
+    if args.fps > rate * (1 + 1e-6):
+        raise UsageError(f"--fps {args.fps!r}: faster than the {rate:g} frames/s of the champion's replay (one frame "
+                         f"a control step); a movie repeats no frame, so at most {rate:g}")  # fmt: skip
+    replay_need(champion[0], 1, f"the champion of {run}", device=device).check()
+    _, held = champion_held_out(run, device, champion)
     out = write_movie(held, out, fps=args.fps)
     print(f"wrote {out}: the champion of {run} swimming to {held.lights.shape[0]} held-out lights, "
           f"{int(held.reached[0].sum())} reached")  # fmt: skip
@@ -358,7 +491,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="warpfish", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _Parser(prog="warpfish", description=plain_text(__doc__), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--debug", action="store_true", help="on an error, also print the traceback")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     s = sub.add_parser("simulate", help="the paper's open-loop experiment: drive the muscles, record the swim")
@@ -458,6 +591,16 @@ def _report(message: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status (see the module docstring)."""
+    saved = _install_signal_handlers()
+    _received.clear()
+    try:
+        return _main(argv)
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
+def _main(argv: list[str] | None) -> int:
     from .brain import GenomeError
     from .checkpoint import CheckpointError
     from .errors import UnstableError, UsageError
@@ -466,6 +609,7 @@ def main(argv: list[str] | None = None) -> int:
     from .movie import MovieError
     from .outputs import OutputError
     from .scene import SceneError
+    from .trajectory import TrajectoryError
     from .usd import ExportError
     from .warp_init import init_warp
     from .workers import WorkerError
@@ -478,7 +622,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_ERROR
     debug = debug or getattr(args, "debug", False)
     refusals = (SceneError, CheckpointError, GenomeError, ExportError, AnalysisError, MovieError, WorkerError,
-                UsageError, OutputError, RunLockedError)  # fmt: skip
+                UsageError, OutputError, RunLockedError, TrajectoryError)  # fmt: skip
     try:
         init_warp(quiet=not debug)
         return args.func(args)
@@ -486,6 +630,10 @@ def main(argv: list[str] | None = None) -> int:
         if debug:
             traceback.print_exc()
         said = str(exc) if isinstance(exc, Interrupted) else "nothing was written"
+        if _received:
+            sig = signal.Signals(_received[0])
+            _report(f"stopped by {sig.name}; {said}")
+            return 128 + int(sig)
         _report(f"interrupted; {said}")
         return EXIT_INTERRUPTED
     except Exception as exc:  # noqa: BLE001 -- every failure becomes one line (the traceback with --debug)

@@ -101,7 +101,7 @@ def plot_fitness(rows: list[dict], path: str | Path, kind: str = "final") -> Non
     ``kind`` the scene's ``[evolution] fitness``."""
     plt = _pyplot()
     g = [r["generation"] for r in rows]
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = plt.subplots(figsize=(7, 4.8))
     labels = {
         "best": "best (this generation's lights)",
         "median": "median (this generation's lights)",
@@ -112,7 +112,8 @@ def plot_fitness(rows: list[dict], path: str | Path, kind: str = "final") -> Non
     ax.set_xlabel("generation")
     ax.set_ylabel(FITNESS_LABELS[kind])
     ax.grid(alpha=0.3)
-    ax.legend()
+    # below the axes, where no curve can be: inside them it covered the late generations' data
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2, fontsize=8, frameon=False)
     unstable = sum(int(r["unstable"]) for r in rows)
     ax.set_title(f"{len(rows)} generations; {unstable} unstable genome evaluations")
     _save(fig, path)
