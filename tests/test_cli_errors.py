@@ -667,7 +667,7 @@ def test_the_progress_line_says_what_runs_and_times_from_the_work_done(tmp_path,
     (tmp_path / "seek.toml").write_text(seek_text())
     rc, out, err = run_cli(["evolve", "seek.toml", "--out", "run"], tmp_path, capsys, monkeypatch)
     assert rc == 0, err
-    assert "gen 0/2: loading the kernels (Warp compiles them on the first run only" in err
+    assert "gen 0/2: loading the kernels (compiled on the first run only, up to a minute): " in err
     assert "gen 2/2 best" in err and "eta" in err and "choosing the champion" in err
     assert out.startswith("champion fitness")
 

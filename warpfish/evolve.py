@@ -149,6 +149,8 @@ class EvolutionProgress:
                     f"mean {row['mean']:+.3f} unstable {row['unstable']} {row['fish_steps_per_s']:,.0f} fish-steps/s "
                     f"eta {progress_line.duration(eta)}")  # fmt: skip
         self.label = ""
+        if gen >= self.total:  # the last: nothing more to tick for (the workers closing are quick)
+            self.ticker.stop()
         if self.enabled:
             progress_line.show(self.bar + " ")
 
@@ -449,10 +451,7 @@ def evolve(
         run.write_log(state.rows)
         if not finish:
             return EvolutionResult(state.strategy.best_genome, state.strategy.best_fitness, state.rows, None, out)
-        label = (
-            f"choosing the champion on the validation lights and replaying it to the {scene.light.held_out} "
-            f"held-out lights, for best.npz, fitness.png, champion.png" + (", champion.gif" if movie else "")
-        )
+        label = f"choosing the champion, replaying it to the {scene.light.held_out} held-out lights, drawing:"
         with progress_line.Ticker(lambda: label, enabled=progress):
             champion, fitness, success, follow = finish_run(scene, state, run, config, device, movie)
         progress_line.end_line()
@@ -501,16 +500,14 @@ def run_generations(scene: Scene, state: RunState, run: RunDirectory, device: st
     if strategy.generation >= total:
         return
     with EvolutionProgress(total, progress) as line:
-        starting = f"starting {n_workers} workers; " if n_workers and n_workers > 1 else ""
-        done = strategy.generation
-        filled = int(24 * done / total)
-        line.bar = f"[{'#' * filled}{'.' * (24 - filled)}] gen {done}/{total}:"
-        line.running(f"{starting}{progress_line.COMPILING}; then generation {done + 1}")
+        starting = f"starting {n_workers} workers, " if n_workers and n_workers > 1 else ""
+        line.bar = f"gen {strategy.generation}/{total}:"
+        line.running(f"{starting}{progress_line.COMPILING}:")
         validator = Validator(scene, 1, device)
         with GenerationEvaluator(scene, P, K, device, n_workers, ray=ray) as gen_eval:
             while strategy.generation < total:
                 if line.walls:
-                    line.running(f"| generation {strategy.generation + 1}")
+                    line.running(f"| gen {strategy.generation + 1}:")
                 row = _generation(scene, state, gen_eval, validator, run.out)
                 run.write_log(state.rows)
                 run.write_checkpoint(state, scene)

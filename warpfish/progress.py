@@ -16,7 +16,7 @@ __all__ = ["SimulationProgress", "Ticker", "end_line", "eta_seconds", "note", "s
 _open = False
 _lock = threading.RLock()
 
-COMPILING = "loading the kernels (Warp compiles them on the first run only, up to a minute)"
+COMPILING = "loading the kernels (compiled on the first run only, up to a minute)"
 """What the line says while nothing has run yet: the first launch of each kernel loads it,
 compiling it if the kernel cache does not hold it."""
 
