@@ -73,6 +73,7 @@ def place(tmp_path_factory):
     }
     for name, text in hostile.items():
         (d / name).write_text(text)
+    (d / "gone.toml").symlink_to("/nonexistent/scene.toml")  # not the installed scene of a name: refused
     scene = warpfish.load_scene("fukumoto2009.toml")
     traj = warpfish.simulate(warpfish.build_model(scene, 5, "cpu"), scene, 0.3, fps=50.0)
     traj.save(d / "traj.npz")
@@ -162,6 +163,7 @@ SCENES = [
     ("nine.toml", ["[body] plate_widths", "9 plates per side", "at most 8"]),
     ("far.toml", ["far.toml: [fish] position", "1e+12 m from the origin", "beyond 1e+07 m"]),
     ("dense.toml", ["dense.toml: [body] plate_density", "1e+308 is beyond float32's range"]),
+    ("gone.toml", ["gone.toml: a symlink to /nonexistent/scene.toml, which does not exist"]),
     ("missing.toml", ["missing.toml", "no such scene file"]),
     (".", ["is a directory, not a scene file"]),
 ]

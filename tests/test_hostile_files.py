@@ -55,7 +55,8 @@ CRAFTED = [
      ["fish 1 is non-finite from frame 10 (t = 0.2 s)", "became unstable"]),
     ("zero_quaternion", {"plate_quat": lambda a: _set(a, (5, 0, 2), 0.0)},
      ["plate_quat: frame 5, fish 0, plate 2", "not a unit quaternion"]),
-    ("zero_body_length", {"fish__body_length": np.float64(0.0)}, ["body_length", "> 0"]),
+    ("zero_body_length", {"fish__body_length": np.float64(0.0)}, ["body length is 0.0 m", "no figures in body"]),
+    ("negative_body_length", {"fish__body_length": np.float64(-0.3)}, ["body_length: must be a finite length >= 0"]),
     ("negative_mass", {"fish__plate_mass": lambda a: _set(a, 3, -0.03)}, ["plate_mass", "> 0", "-0.03 at [3]"]),
     ("reversed_time", {"time": lambda a: a[::-1].copy()}, ["time: must increase", "frame 1 is at 0.58 s"]),
     ("nan_time", {"time": lambda a: _set(a, 4, np.nan)}, ["time: frame 4 is nan"]),
@@ -76,7 +77,7 @@ def test_analyze_and_export_refuse_a_crafted_trajectory(good, tmp_path, capsys, 
     rc, out, err = run_cli(["analyze", bad.name, "--out", "kin"], tmp_path, capsys, monkeypatch)
     assert rc == 2 and out == ""
     assert_one_line(err, f"{bad.name}: ", *words)
-    if name != "nan_frame":  # USD export draws an unstable fish as hidden from its first bad frame
+    if name not in ("nan_frame", "zero_body_length"):  # export draws an unstable fish hidden, needs no body length
         rc, out, err = run_cli(["export", bad.name, "--usd", "u/x.usda"], tmp_path, capsys, monkeypatch)
         assert rc == 2 and out == ""
         assert_one_line(err, f"{bad.name}: ", *words)

@@ -56,9 +56,12 @@ def test_bad_sources_are_refused(stage_path, tmp_path, capsys):
     (tmp_path / "junk.usda").write_text("not usd at all\n")
     _refused(capsys, [str(tmp_path / "junk.usda"), *out], "not a readable USD stage")
     (tmp_path / "run").mkdir()
-    _refused(capsys, [str(tmp_path / "run"), *out], "needs best.npz")
+    _refused(capsys, [str(tmp_path / "run"), *out], "not a warpfish run directory (no best.npz")
     _refused(capsys, [str(stage_path), "--out", str(tmp_path / "f.gif")], "must end in .png")
     _refused(capsys, [str(stage_path), "--out", str(tmp_path / "nowhere" / "f.png")], "cannot write into")
+    _refused(
+        capsys, [str(stage_path), *out, "--size", "100000x100000"], "render buffers, is 2,560.0 GB: a smaller --size"
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["junk.usda", "run", "traj.npz"]
 
 

@@ -23,7 +23,8 @@ second half, ``(t[-1] - t[0]) / 2``); arrays [fish], SI units:
   peak-to-peak lateral excursion, along ``lateral``, of the tail tip and of the nose (midline
   nodes) about the swimming line: the tail-beat amplitude as biologists measure it, about the
   path of progression (Bainbridge 1958), so that the Strouhal number compares with theirs;
-  ``amplitude_ratio`` = tail / head;
+  ``amplitude_ratio`` = tail / head (NaN where the head swings by less than ``STILL``: a fish
+  that does not beat has no ratio, only rounding noise over rounding noise);
 - ``frequency`` (Hz): tail-beat frequency, from the upward zero crossings of the tail tip's
   lateral excursion (0 with fewer than two);
 - ``strouhal`` = f A / |U| (A the peak-to-peak tail amplitude; Triantafyllou et al. 1991;
@@ -36,6 +37,10 @@ second half, ``(t[-1] - t[0]) / 2``); arrays [fish], SI units:
 - ``cost_of_transport`` (J / (kg m)) = muscle work / (body mass x |U| x the window's duration);
 - ``joint_error`` (m): the largest joint separation over every recorded frame (not the window;
   the substeps between frames are not looked at).
+
+A trajectory with a non-finite pose (a fish that became unstable) or without a body length
+(plates without a fish's outline) is refused (:class:`AnalysisError`): no figure is computed
+from it.
 
 Everything comes from the trajectory file itself (poses and the fish's description): no model
 is built and Warp is not imported.
@@ -188,6 +193,11 @@ def analyze(traj: Trajectory, window: float | None = None) -> SwimKinematics:
     t = traj.time
     if len(t) < 3:
         raise AnalysisError("a trajectory needs at least 3 frames to analyze")
+    if not traj.body_length > 0:
+        raise AnalysisError(
+            f"the fish's body length is {traj.body_length!r} m: a trajectory of plates without a fish's outline "
+            f"has no figures in body lengths"
+        )
     bad = traj.first_nonfinite()
     if bad is not None:
         fish, frame = bad
@@ -209,7 +219,7 @@ def analyze(traj: Trajectory, window: float | None = None) -> SwimKinematics:
     amp = y_tail.max(axis=0) - y_tail.min(axis=0)
     freq = np.array([_frequency(t[sel], y_tail[:, i]) for i in range(traj.fish_count)])
     speed = np.einsum("nc,nc->n", vel, head)
-    bl = traj.body_length if traj.body_length > 0 else 1.0
+    bl = traj.body_length
     err = joint_errors(traj.fish, traj.plate_pos, traj.plate_quat)
     with np.errstate(divide="ignore", invalid="ignore"):
         strouhal = np.where(np.abs(speed) > 1e-9, freq * amp / np.abs(speed), np.inf)

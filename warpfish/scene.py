@@ -25,6 +25,7 @@ import copy
 import dataclasses
 import json
 import math
+import os
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field, make_dataclass
@@ -914,6 +915,8 @@ def load_scene(path: str | Path) -> Scene:
     """Read and validate a scene TOML file (or the ``scene.json`` a run directory keeps). Bare
     names (``fukumoto2009.toml``) are also looked up among the scenes installed with the package."""
     p = Path(path)
+    if p.is_symlink() and not p.exists():  # not "not on disk": a link that leads nowhere
+        raise SceneError(f"{path}: a symlink to {os.readlink(p)}, which does not exist (or loops)")
     if not p.exists():
         packaged = resources.files("warpfish.scenes").joinpath(p.name)
         if packaged.is_file():

@@ -161,10 +161,13 @@ class FishDescription:
 
     def _check_values(self) -> None:
         """The physical values a measurement divides by or sums over: every float finite;
-        masses, sizes, natural lengths and the body length > 0; moments, added masses,
-        stiffnesses and dampings >= 0 (``ValueError`` naming the field and the first entry)."""
-        if not (np.isfinite(self.body_length) and self.body_length > 0):
-            raise ValueError(f"body_length: must be a finite length > 0 (m), got {self.body_length!r}")
+        masses, sizes and natural lengths > 0; the body length, moments, added masses,
+        stiffnesses and dampings >= 0 (``ValueError`` naming the field and the first entry). A
+        body length of 0 is a model of plates without a fish's outline (a bare
+        :class:`~warpfish.builder.ModelBuilder`): it has no figures in body lengths, and
+        :func:`warpfish.kinematics.analyze` refuses it."""
+        if not (np.isfinite(self.body_length) and self.body_length >= 0):
+            raise ValueError(f"body_length: must be a finite length >= 0 (m), got {self.body_length!r}")
         positive = ("plate_mass", "plate_size", "muscle_natural_length")
         nonneg = ("plate_added_mass", "plate_added_inertia", "joint_stiffness", "joint_damping", "muscle_stiffness",
                   "muscle_damping")  # fmt: skip
