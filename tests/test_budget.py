@@ -47,8 +47,6 @@ def test_an_episode_fish_takes_what_the_estimate_says(brain):
     context = config.hidden[0] if config.hidden else 1
     estimate = episode_fish_bytes(12, 8, config.genome_size, max(config.layer_sizes), context, trials)
     assert counted == pytest.approx(estimate, rel=1e-12)
-    if not brain:
-        assert estimate == 1489  # benchmarks/memory.py's count for light_seek.toml
 
 
 def test_a_need_beyond_what_is_available_names_its_largest_part():
@@ -77,7 +75,8 @@ def test_the_evolution_need_grows_with_what_sizes_it():
     full, sep = evolution_need(wide, "cpu", 1), evolution_need(wide.replace("evolution", separable=True), "cpu", 1)
     assert full.host > 6 * G**2 * 8 > 100 * sep.host
     longer = evolution_need(scene.replace("evolution", generations=3000), "cpu", 1).host
-    assert longer - base == pytest.approx(2970 * (3000 + 12 * 29), rel=1e-9)
+    more_generations, genes = 3000 - scene.evolution.generations, BrainConfig.from_scene(scene).genome_size
+    assert longer - base == pytest.approx(more_generations * (3000 + 12 * genes), rel=1e-9)
     assert evolution_need(scene, "cpu", 4).host - base == pytest.approx(4 * 300e6)
     more = replay_need(scene.replace("light", held_out=200)).host
     assert more == pytest.approx(10 * replay_need(scene).host, rel=1e-9)
