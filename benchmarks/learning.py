@@ -204,11 +204,17 @@ def main() -> None:
     p.add_argument("--curve-every", type=int, default=3, help="held-out success of every N-th generation's best")
     p.add_argument("--figure", default=None, help="write the learning curves here (PNG)")
     p.add_argument("--fresh", action="store_true", help="run every seed again, even if its run is there")
-    p.add_argument("--replot", metavar="JSON", help="only draw --figure from an earlier run's learning.json")
+    p.add_argument(
+        "--replot",
+        metavar="JSON",
+        nargs="+",
+        help="only draw --figure from earlier runs' learning.json (several: their scenes one below the other)",
+    )
     args = p.parse_args()
     if args.replot:
-        data = json.loads(Path(args.replot).read_text())
-        figure(data["scenes"], Path(args.figure), data["date"].split(", ", 1)[1])
+        parts = [json.loads(Path(f).read_text()) for f in args.replot]
+        scenes = {name: res for data in parts for name, res in data["scenes"].items()}
+        figure(scenes, Path(args.figure), parts[0]["date"].split(", ", 1)[1])
         print(f"wrote {args.figure}")
         return
     init_warp()
