@@ -57,6 +57,18 @@ PAPER_WIDTHS = [0.060, 0.090, 0.050, 0.030, 0.020, 0.050]
         ({"evolution": {"episode_seconds": 3.0e5}}, True, "", ""),
         ({"evolution": {"episode_seconds": 0.001}}, False, "[evolution] episode_seconds", "one control period"),
         ({"solver": {"dt": 1e-20}}, False, "[solver] dt", "substeps per control period"),
+        # a turning light's arcs last a control period at least; the eye's inputs are named, once each
+        ({"light": {"speed": 0.08, "turn_rate": 0.5, "turn_interval": 0.02}}, True, "", ""),
+        (
+            {"light": {"speed": 0.08, "turn_rate": 0.5, "turn_interval": 1e-6}},
+            False,
+            "[light] turn_interval",
+            "shorter than one control period",
+        ),  # fmt: skip
+        ({"sensor": {"inputs": ["left", "nose"]}}, False, "[sensor] inputs", "each must be one of"),
+        ({"sensor": {"inputs": ["left", "left"]}}, False, "[sensor] inputs", "lists an entry twice"),
+        ({"sensor": {"inputs": []}}, False, "[sensor] inputs", "needs at least one entry"),
+        ({"brain": {"modulation": True, "clock": False}}, False, "[brain] modulation", "needs clock = true"),
         # genes drawn beyond float32 weights (CMA-ES asserts on means beyond 1e32)
         ({"evolution": {"init_scale": 3e38}}, False, "[evolution] init_scale", "at most 1e+30"),
         ({"evolution": {"sigma": 1e31}}, False, "[evolution] sigma", "at most 1e+30"),

@@ -858,6 +858,7 @@ def _cross_checks(scene: Scene) -> None:
     _rate_checks(scene)
     _placement_checks(scene)
     _trial_checks(scene)
+    _light_path_checks(scene)
 
 
 def _body_mass_checks(scene: Scene) -> None:
@@ -899,6 +900,19 @@ def _trial_checks(scene: Scene) -> None:
                 f"{trials} trials with [light] mirror = true leave one light without its mirror image; "
                 f"use an even number of trials (or one), or set [light] mirror = false",
             )
+
+
+def _light_path_checks(scene: Scene) -> None:
+    """A turning light's arcs last at least one control period (the brain sees the light once a
+    period; shorter arcs would only multiply the path's storage, one arc per interval a fish)."""
+    L = scene.light
+    period = 1.0 / scene.brain.control_rate
+    if L.speed > 0 and L.turn_rate > 0 and L.turn_interval < period:
+        raise scene.error(
+            "light",
+            "turn_interval",
+            f"{L.turn_interval:g} s is shorter than one control period (1 / [brain] control_rate = {period:g} s)",
+        )
 
 
 def _rate_checks(scene: Scene) -> None:
