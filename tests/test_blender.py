@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import seek_file, shipped_evolution
 from pxr import Usd, UsdGeom, UsdShade
 
 import warpfish
@@ -211,13 +212,7 @@ def test_render_of_a_run_directory_exports_its_champion_first(bpy, tmp_path, cap
 
     from warpfish.evolve import evolve
 
-    text = (warpfish.scene.resources.files("warpfish.scenes") / "light_seek.toml").read_text()
-    text = re.sub(r"population = \d+", "population = 4", text)
-    text = re.sub(r"generations = \d+", "generations = 1", text)
-    text = re.sub(r"trials = \d+", "trials = 1", text)
-    text = re.sub(r"episode_seconds = [0-9.]+", "episode_seconds = 0.4", text)
-    text = re.sub(r"workers = \d+", "workers = 1", text)
-    (tmp_path / "seek.toml").write_text(text)
+    seek_file(tmp_path, shipped_evolution(), population=4, generations=1, trials=1, episode_seconds=0.4, workers=1)
     evolve(warpfish.load_scene(tmp_path / "seek.toml"), tmp_path / "run", progress=False)
     out = tmp_path / "champion.png"
     args = ["render", str(tmp_path / "run"), "--out", str(out), "--size", "320x180", "--samples", "4"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import seek
 
 import warpfish
 from warpfish.brain import Brain, GenomeError, numpy_forward
@@ -11,21 +12,13 @@ from warpfish.fish import fish_builder
 from warpfish.lights import eye_at_rest
 from warpfish.simulate import OpenLoopRun
 
-
-@pytest.fixture
-def seek(make_scene):
-    def make(**tables):
-        """light_seek.toml with a hidden layer, hinge proprioception and the eye's four angle
-        inputs, no modulation (every input and layer kind of the kernel in use; the shipped
-        scene has none of them), then ``tables``."""
-        merged = warpfish.load_scene("light_seek.toml").to_dict()
-        merged["brain"].update(hidden=[12], proprioception="hinges", modulation=False)
-        merged["sensor"].update(inputs=["intensity", "bearing", "elevation", "distance"])
-        for t, v in tables.items():
-            merged.setdefault(t, {}).update(v)
-        return warpfish.scene_from_dict(merged, "<test>")
-
-    return make
+ANGLE_NETWORK = {
+    "brain": {"hidden": [12], "proprioception": "hinges", "modulation": False},
+    "sensor": {"inputs": ["intensity", "bearing", "elevation", "distance"]},
+}
+"""light_seek.toml's network with a hidden layer, hinge proprioception and the eye's four angle
+inputs, no modulation: every input and layer kind of the kernel in use (the shipped scene has
+none of them)."""
 
 
 def _placed(scene, device, yaws):
@@ -41,8 +34,8 @@ def _placed(scene, device, yaws):
     return model, eye, heading
 
 
-def test_photosensor_reads_analytic_distance_bearing_elevation(device, seek):
-    scene = seek(sensor={"noise": 0.0, "falloff": 0.5, "field_of_view": 2.0})
+def test_photosensor_reads_analytic_distance_bearing_elevation(device):
+    scene = seek(ANGLE_NETWORK, sensor={"noise": 0.0, "falloff": 0.5, "field_of_view": 2.0})
     yaws = np.array([0.0, 0.7, -2.0, 3.0])
     model, eye, heading = _placed(scene, device, yaws)
     left = np.stack([-heading[:, 1], heading[:, 0], np.zeros(len(yaws))], axis=1)
@@ -67,12 +60,12 @@ def test_photosensor_reads_analytic_distance_bearing_elevation(device, seek):
     np.testing.assert_allclose(x[:, 4:14], 0.0, atol=1e-5)  # straight body: hinge angles 0
 
 
-def test_photosensor_gives_the_light_direction_as_a_unit_vector(device, seek):
+def test_photosensor_gives_the_light_direction_as_a_unit_vector(device):
     """``[sensor] inputs`` in any order: the unit vector of the light in the head frame
     (forward, left, up: continuous through the bearing's jump behind the fish), the distance
     and the bearing, each as the analytic value; outside the field of view all 0."""
     inputs = ["left", "forward", "distance", "up", "bearing"]
-    scene = seek(sensor={"noise": 0.0, "field_of_view": 6.25, "inputs": inputs})
+    scene = seek(ANGLE_NETWORK, sensor={"noise": 0.0, "field_of_view": 6.25, "inputs": inputs})
     yaws = np.array([0.0, 0.7, -2.0, 3.0, 1.0])
     model, eye, heading = _placed(scene, device, yaws)
     left = np.stack([-heading[:, 1], heading[:, 0], np.zeros(len(yaws))], axis=1)
@@ -110,9 +103,9 @@ def _random_genomes(config, n, seed=0):
         ({"hidden": [5], "proprioception": "hinges", "modulation": True}, ["left", "intensity"]),
     ],
 )
-def test_kernel_network_matches_numpy(device, seek, brain_table, inputs):
+def test_kernel_network_matches_numpy(device, brain_table, inputs):
     sensor = {"noise": 0.0} if inputs is None else {"noise": 0.0, "inputs": inputs}
-    scene = seek(brain=brain_table, sensor=sensor)
+    scene = seek(ANGLE_NETWORK, brain=brain_table, sensor=sensor)
     n = 5
     model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), n, device)
     run = OpenLoopRun(model, scene, waveform="sine", frequency=2.0, phase_lag=0.8, amplitude=0.2)
@@ -144,8 +137,8 @@ def test_kernel_network_matches_numpy(device, seek, brain_table, inputs):
             np.testing.assert_allclose(rest[f], L0 * (1 + cfg.amplitude * sign * u[pair]), rtol=1e-5, atol=1e-7)
 
 
-def test_sensor_noise_is_seeded(seek):
-    scene = seek(sensor={"noise": 0.1})
+def test_sensor_noise_is_seeded():
+    scene = seek(ANGLE_NETWORK, sensor={"noise": 0.1})
     model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), 3, "cpu")
     brain = Brain(scene.brain, scene.sensor, model, 1)
     eye, _ = eye_at_rest(scene)
@@ -159,8 +152,8 @@ def test_sensor_noise_is_seeded(seek):
     assert np.abs(reads[0][0] - reads[0][2]).max() > 1e-3  # another seed, other noise
 
 
-def test_bad_genomes_are_refused(seek):
-    scene = seek()
+def test_bad_genomes_are_refused():
+    scene = seek(ANGLE_NETWORK)
     model = warpfish.build_model(scene, 2, "cpu")
     brain = Brain(scene.brain, scene.sensor, model, 1)
     G = brain.config.genome_size

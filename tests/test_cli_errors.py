@@ -9,38 +9,19 @@ import math
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import warp as wp
-from helpers import wait_for_generation
+from helpers import CLI_RUN, ENV, ROOT, assert_one_line, listing, run_cli, seek_text, wait_for_generation
 
 import warpfish
 import warpfish.cli
 from warpfish.evolve import evolve
-from warpfish.scene import resources
-
-ROOT = Path(__file__).resolve().parents[1]
-ENV = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
-ENV.pop("WARPFISH_DEBUG", None)
-TINY = {"population": 4, "generations": 2, "trials": 2, "episode_seconds": 0.2, "workers": 1}
-
-
-def seek_text(**evolution) -> str:
-    """light_seek.toml with a small [evolution] table."""
-    text = Path(resources.files("warpfish.scenes").joinpath("light_seek.toml")).read_text()
-    head, _, tail = text.partition("[evolution]")
-    body = "\n".join(f"{k} = {v!r}" for k, v in {**TINY, **evolution}.items())
-    return f"{head}[evolution]\n{body}\n\n{tail[tail.index('[fish]') :]}"
 
 
 def paper_text() -> str:
     return warpfish.scene.default_scene_path().read_text()
-
-
-def listing(folder: Path) -> list[str]:
-    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
 
 
 @pytest.fixture(scope="module")
@@ -48,28 +29,28 @@ def place(tmp_path_factory):
     """A folder with the inputs the bad commands need: scenes, a 5-fish trajectory, a finished
     tiny run, a plain file where a directory would be expected."""
     d = tmp_path_factory.mktemp("inputs")
-    (d / "seek.toml").write_text(seek_text())
+    (d / "seek.toml").write_text(seek_text(CLI_RUN))
     paper = paper_text()
     (d / "dt.toml").write_text(paper.replace("dt = 0.0005", "dt = 0.1"))
-    (d / "seek_dt.toml").write_text(seek_text().replace("dt = 0.001", "dt = 0.1"))
+    (d / "seek_dt.toml").write_text(seek_text(CLI_RUN).replace("dt = 0.001", "dt = 0.1"))
     (d / "stiff.toml").write_text(paper.replace("stiffness = 100.0", "stiffness = 1e12"))
     (d / "passes.toml").write_text(paper.replace("iterations = 1", "iterations = 1000000000"))
     nine = "plate_widths = [0.060, 0.090, 0.050, 0.030, 0.020, 0.020, 0.020, 0.020, 0.050]"
     (d / "nine.toml").write_text(paper.replace("plate_widths = [0.060, 0.090, 0.050, 0.030, 0.020, 0.050]", nine))
     (d / "a_file").write_text("not a directory")
-    seek = seek_text()
+    seek = seek_text(CLI_RUN)
     hostile = {  # scenes refused before the work (more in tests/test_scene_limits.py)
         "far.toml": paper.replace("position = [0.0, 0.0, -1.0]", "position = [1e12, 0.0, -1.0]"),
         "dense.toml": paper.replace("plate_density = 1000.0", "plate_density = 1e308"),
-        "mirror_odd.toml": seek_text(trials=3),
+        "mirror_odd.toml": seek_text(CLI_RUN, trials=3),
         "backwards.toml": seek.replace("distance = [0.4, 0.7]", "distance = [0.7, 0.4]"),
         "at_the_eye.toml": seek.replace("distance = [0.4, 0.7]", "distance = [1e-9, 1e-9]"),
-        "long_episode.toml": seek_text(episode_seconds=1e9),
+        "long_episode.toml": seek_text(CLI_RUN, episode_seconds=1e9),
         "numb.toml": seek.replace("amplitude = 0.2", "amplitude = 0.0"),
         "limp.toml": seek.replace("stiffness = 100.0", "stiffness = 0.0"),
         "held_out.toml": seek.replace("held_out = 20", "held_out = 10000000"),
-        "wide.toml": seek_text(strategy="cma_es").replace("hidden = []", "hidden = [100000]"),
-        "many_trials.toml": seek_text(trials=10_000_000),
+        "wide.toml": seek_text(CLI_RUN, strategy="cma_es").replace("hidden = []", "hidden = [100000]"),
+        "many_trials.toml": seek_text(CLI_RUN, trials=10_000_000),
     }
     for name, text in hostile.items():
         (d / name).write_text(text)
@@ -80,23 +61,6 @@ def place(tmp_path_factory):
     evolve(warpfish.load_scene(d / "seek.toml"), d / "run", progress=False)
     (d / "unfinished").mkdir()
     return d
-
-
-def run_cli(args: list[str], cwd: Path, capsys, monkeypatch) -> tuple[int, str, str]:
-    monkeypatch.chdir(cwd)
-    rc = warpfish.cli.main(args)
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def assert_one_line(err: str, *words: str) -> str:
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("warpfish: "), err
-    assert "Traceback" not in err
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
 
 
 def _can_write(folder: str) -> bool:
@@ -378,7 +342,7 @@ def test_a_run_whose_every_genome_is_unstable_fails_loudly(place, tmp_path, caps
         return np.full(n, -np.inf), np.ones(n, bool)
 
     monkeypatch.setattr(evolve_module, "fitness_from", all_unstable)
-    (tmp_path / "seek.toml").write_text(seek_text())
+    (tmp_path / "seek.toml").write_text(seek_text(CLI_RUN))
     rc, out, err = run_cli(["evolve", "seek.toml", "--out", "runs/bad", "--quiet"], tmp_path, capsys, monkeypatch)
     assert rc == 1 and out == ""
     assert_one_line(err, "warpfish: unstable:", "every genome of generation 0", "no champion written")
@@ -423,7 +387,7 @@ def test_ctrl_c_stops_evolve_with_the_checkpoint_saved_and_resumable(tmp_path):
 
     from warpfish.checkpoint import load_checkpoint
 
-    (tmp_path / "seek.toml").write_text(seek_text(generations=400))
+    (tmp_path / "seek.toml").write_text(seek_text(CLI_RUN, generations=400))
     cmd = [sys.executable, "-m", "warpfish", "evolve", "seek.toml", "--out", "run", "--quiet"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ckpt = tmp_path / "run" / "checkpoint.npz"
@@ -445,7 +409,7 @@ def test_resume_with_another_scene_is_refused(place, tmp_path, capsys, monkeypat
     import shutil
 
     shutil.copytree(place / "run", tmp_path / "run")
-    (tmp_path / "other.toml").write_text(seek_text().replace("noise = 0.02", "noise = 0.05"))
+    (tmp_path / "other.toml").write_text(seek_text(CLI_RUN).replace("noise = 0.02", "noise = 0.05"))
     before = {p: p.read_bytes() for p in (tmp_path / "run").iterdir()}
     rc, _, err = run_cli(["evolve", "other.toml", "--out", "run", "--resume", "--quiet"], tmp_path, capsys, monkeypatch)
     assert rc == 2
@@ -470,7 +434,7 @@ def test_cli_workers_zero_means_what_the_scene_key_means(place, tmp_path, capsys
         return real(scene, population, trials, device, 1, ray)
 
     monkeypatch.setattr(evolve_module, "GenerationEvaluator", recording)
-    (tmp_path / "seek.toml").write_text(seek_text(generations=1, workers=0))
+    (tmp_path / "seek.toml").write_text(seek_text(CLI_RUN, generations=1, workers=0))
     cores = max(1, os.cpu_count() or 1)
     for i, extra in enumerate([[], ["--workers", "0"], ["--workers", "3"]]):
         args = ["evolve", "seek.toml", "--out", f"r{i}", "--quiet", *extra]
@@ -593,7 +557,7 @@ def test_sigterm_to_the_process_group_stops_evolve_like_ctrl_c(tmp_path):
 
     from warpfish.checkpoint import load_checkpoint
 
-    (tmp_path / "seek.toml").write_text(seek_text(generations=400, workers=2))
+    (tmp_path / "seek.toml").write_text(seek_text(CLI_RUN, generations=400, workers=2))
     cmd = [sys.executable, "-m", "warpfish", "evolve", "seek.toml", "--out", "run", "--quiet", "--seed", "5"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)  # fmt: skip
@@ -647,7 +611,7 @@ def test_a_run_whose_genomes_all_tie_says_so(tmp_path, capsys, monkeypatch):
         return np.full(n, 2e-8), np.zeros(n, bool)
 
     monkeypatch.setattr(evolve_module, "fitness_from", tied)
-    (tmp_path / "seek.toml").write_text(seek_text(generations=3))
+    (tmp_path / "seek.toml").write_text(seek_text(CLI_RUN, generations=3))
     rc, out, err = run_cli(["evolve", "seek.toml", "--out", "run", "--quiet"], tmp_path, capsys, monkeypatch)
     assert rc == 0, err
     assert_one_line(
@@ -666,7 +630,7 @@ def test_the_progress_line_says_what_runs_and_times_from_the_work_done(tmp_path,
     assert [progress.duration(s) for s in (None, 45, 725, 12000, 5e5)] == ["--", "45s", "12m05s", "3h20m", "5.8d"]
     monkeypatch.setattr(progress.Ticker, "DELAY", 0.0)
     monkeypatch.setattr(progress.Ticker, "INTERVAL", 0.01)
-    (tmp_path / "seek.toml").write_text(seek_text())
+    (tmp_path / "seek.toml").write_text(seek_text(CLI_RUN))
     rc, out, err = run_cli(["evolve", "seek.toml", "--out", "run"], tmp_path, capsys, monkeypatch)
     assert rc == 0, err
     assert "gen 0/2: loading the kernels (compiled on the first run only, up to a minute): " in err

@@ -7,11 +7,10 @@ import shutil
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import wait_for_generation
+from helpers import RESUMABLE_RUN, seek_file, wait_for_generation
 
 import warpfish
 from warpfish.checkpoint import CheckpointError, load_checkpoint, load_genome
@@ -20,19 +19,6 @@ from warpfish.evolve import evolve, select_champion
 from warpfish.lights import trial_lights
 from warpfish.strategies import from_section
 from warpfish.workers import GenerationEvaluator
-
-TINY = {"population": 8, "generations": 6, "trials": 1, "episode_seconds": 0.6, "workers": 1}
-
-
-def seek_scene(tmp_path: Path, **evolution) -> Path:
-    """light_seek.toml with a small [evolution] table, written to a file."""
-    text = Path(warpfish.scene.resources.files("warpfish.scenes").joinpath("light_seek.toml")).read_text()
-    head, _, tail = text.partition("[evolution]")
-    body = "\n".join(f"{k} = {v!r}".replace("'", '"') for k, v in evolution.items())
-    rest = tail[tail.index("[fish]") :]
-    path = tmp_path / "seek.toml"
-    path.write_text(f"{head}[evolution]\n{body}\n\n{rest}")
-    return path
 
 
 def test_evolution_beats_random_search_of_the_same_budget(tmp_path):
@@ -44,7 +30,7 @@ def test_evolution_beats_random_search_of_the_same_budget(tmp_path):
     lights by a margin, and its validation curve must rise (measured 2026-12-15: 0.552 against
     0.126, validation 0.124 -> 0.547). The body is made cheaper for this test (dt 2 ms)."""
     P, G, K = 32, 20, 4
-    path = seek_scene(tmp_path, population=P, generations=G, trials=K, episode_seconds=5.0, workers=2, seed=1,
+    path = seek_file(tmp_path, population=P, generations=G, trials=K, episode_seconds=5.0, workers=2, seed=1,
                       strategy="cma_es", sigma=1.0, init_scale=0.0)  # fmt: skip
     path.write_text(path.read_text().replace("dt = 0.001", "dt = 0.002"))
     scene = warpfish.load_scene(path)
@@ -68,7 +54,7 @@ def _run_cli(args, cwd, **kw):
 
 
 def test_killed_run_resumes_to_the_same_final_genome(tmp_path):
-    path = seek_scene(tmp_path, seed=3, **TINY)
+    path = seek_file(tmp_path, RESUMABLE_RUN, seed=3)
     reference = evolve(warpfish.load_scene(path), tmp_path / "ref", progress=False)
 
     out = tmp_path / "killed"
@@ -79,7 +65,7 @@ def test_killed_run_resumes_to_the_same_final_genome(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done = load_checkpoint(ckpt)["generation"]
-    assert 2 <= done < TINY["generations"]
+    assert 2 <= done < RESUMABLE_RUN["generations"]
     # resume with two workers: a different split of the population must not change anything
     resumed = _run_cli(["evolve", str(path), "--out", str(out), "--resume", "--workers", "2", "--quiet"], tmp_path)
     assert resumed.wait(timeout=300) == 0
@@ -87,14 +73,14 @@ def test_killed_run_resumes_to_the_same_final_genome(tmp_path):
     np.testing.assert_array_equal(best["genome"], reference.best_genome)
     assert best["fitness"] == reference.best_fitness
     rows = (out / "log.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + TINY["generations"]
+    assert len(rows) == 1 + RESUMABLE_RUN["generations"]
     for name in ("fitness.png", "champion.png", "scene.json"):
         assert (out / name).stat().st_size > 0
 
 
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "field"])
 def test_corrupt_checkpoint_is_refused_and_kept(tmp_path, damage):
-    path = seek_scene(tmp_path, **{**TINY, "generations": 2})
+    path = seek_file(tmp_path, RESUMABLE_RUN, generations=2)
     scene = warpfish.load_scene(path)
     out = tmp_path / "run"
     evolve(scene, out, progress=False, finish=False)
@@ -117,7 +103,7 @@ def test_corrupt_checkpoint_is_refused_and_kept(tmp_path, damage):
 
 
 def test_resume_refuses_to_change_the_population(tmp_path):
-    path = seek_scene(tmp_path, **{**TINY, "generations": 1})
+    path = seek_file(tmp_path, RESUMABLE_RUN, generations=1)
     scene = warpfish.load_scene(path)
     evolve(scene, tmp_path / "run", progress=False, finish=False)
     with pytest.raises(CheckpointError, match="population 8"):
@@ -125,7 +111,7 @@ def test_resume_refuses_to_change_the_population(tmp_path):
 
 
 def test_new_run_refuses_to_overwrite_a_checkpoint(tmp_path):
-    path = seek_scene(tmp_path, **{**TINY, "generations": 1})
+    path = seek_file(tmp_path, RESUMABLE_RUN, generations=1)
     scene = warpfish.load_scene(path)
     evolve(scene, tmp_path / "run", progress=False, finish=False)
     before = (tmp_path / "run" / "checkpoint.npz").read_bytes()
@@ -136,7 +122,7 @@ def test_new_run_refuses_to_overwrite_a_checkpoint(tmp_path):
 
 
 def test_unstable_fish_gets_the_worst_fitness_and_harms_no_other(tmp_path):
-    path = seek_scene(tmp_path, **TINY)
+    path = seek_file(tmp_path, RESUMABLE_RUN)
     scene = warpfish.load_scene(path)
     P = 4
     ev = Evaluator(scene, P, 1, "cpu")
@@ -161,7 +147,7 @@ def test_unstable_fish_gets_the_worst_fitness_and_harms_no_other(tmp_path):
 def test_episodes_are_deterministic_and_batch_independent(device, tmp_path):
     """The same genomes give the same episode twice (graph replay on CUDA), and genome k of a
     batch swims as it does alone with the same light and noise seed."""
-    path = seek_scene(tmp_path, **TINY)
+    path = seek_file(tmp_path, RESUMABLE_RUN)
     scene = warpfish.load_scene(path)
     P, K = 4, 2
     ev = Evaluator(scene, P, K, device)

@@ -10,7 +10,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from test_cli_errors import assert_one_line, listing, run_cli
+from helpers import CLI_RUN, assert_one_line, listing, run_cli, seek_text
 
 import warpfish
 from warpfish.kinematics import AnalysisError, analyze
@@ -160,11 +160,9 @@ def test_a_damaged_genome_file_is_refused_in_one_line(place, tmp_path, capsys, m
 
 @pytest.fixture(scope="module")
 def place(tmp_path_factory):
-    from test_cli_errors import seek_text
-
     from warpfish.evolve import evolve
 
     d = tmp_path_factory.mktemp("runs")
-    (d / "seek.toml").write_text(seek_text())
+    (d / "seek.toml").write_text(seek_text(CLI_RUN))
     evolve(warpfish.load_scene(d / "seek.toml"), d / "run", progress=False, movie=False)
     return d

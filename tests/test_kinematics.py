@@ -5,34 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import BL, synthetic
 
 import warpfish
 from warpfish.cli import main
 from warpfish.kinematics import AnalysisError, analyze
-from warpfish.trajectory import FishDescription, Trajectory
-
-BL = 0.3  # body length (m)
-SEGMENTS = np.array([0.06, 0.09, 0.05, 0.03, 0.02, 0.05]) / 0.3 * BL
-
-
-def synthetic(f: float, a_tail: float, U: float, seconds: float = 4.0, fps: float = 200.0) -> Trajectory:
-    """A zero-width swimmer: its midline y(s, t) = a_tail (s/L)^2 sin(2 pi f t - 2 pi s / L)
-    (s from the nose), the body advancing at U along +x; each side's plate i is the chord
-    from midline node i to node i+1."""
-    t = np.arange(int(seconds * fps) + 1) / fps
-    s = np.concatenate([[0.0], np.cumsum(SEGMENTS)])
-    x = U * t[:, None] - s[None, :]
-    y = a_tail * (s / BL) ** 2 * np.sin(2 * np.pi * f * t[:, None] - 2 * np.pi * s[None, :] / BL)
-    nodes = np.stack([x, y, np.zeros_like(x)], axis=-1)  # [T, 7, 3]
-    centre = 0.5 * (nodes[:, :-1] + nodes[:, 1:])
-    d = nodes[:, 1:] - nodes[:, :-1]  # plate x axis: front (nose side) to rear
-    yaw = np.arctan2(d[..., 1], d[..., 0])
-    quat = np.stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], axis=-1)
-    pos = np.concatenate([centre, centre], axis=1)[:, None]  # L1..L6 then R1..R6, one fish
-    quat = np.concatenate([quat, quat], axis=1)[:, None]
-    size = np.stack([np.tile(SEGMENTS, 2), np.full(12, 0.005), np.full(12, 0.1)], axis=1)
-    names = [f"L{i + 1}" for i in range(6)] + [f"R{i + 1}" for i in range(6)]
-    return Trajectory(t, pos, quat, FishDescription.free_plates(names, size, BL), 1.0 / fps)
 
 
 @pytest.mark.parametrize("f, a_tail, U", [(2.5, 0.03, 0.12), (4.0, 0.02, 0.3), (1.5, 0.025, -0.05)])

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import seek
 
-import warpfish
 from warpfish.baselines import Gait, controller_scene, gait_genome
 from warpfish.brain import BrainConfig, numpy_forward
 from warpfish.checkpoint import load_checkpoint
@@ -16,13 +16,6 @@ from warpfish.heldout import evaluate_held_out
 from warpfish.movie import MovieError, write_movie
 
 REACTIVE = Gait(frequency=3.9, phase_lag=0.5, gain=4.0, steer=3.0)  # tune_reactive's choice on light_seek.toml
-
-
-def seek(**tables) -> warpfish.Scene:
-    scene = warpfish.load_scene("light_seek.toml")
-    for table, values in tables.items():
-        scene = scene.replace(table, **values)
-    return scene
 
 
 def test_fitness_kinds_use_their_distance():

@@ -6,17 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import seek
 
-import warpfish
 from warpfish.evaluate import Evaluator
 from warpfish.lights import eye_at_rest, held_out_lights, light_paths, trial_lights, validation_lights
-
-
-def seek(**tables) -> warpfish.Scene:
-    scene = warpfish.load_scene("light_seek.toml")
-    for table, values in tables.items():
-        scene = scene.replace(table, **values)
-    return scene
 
 
 def test_a_moving_light_crosses_the_line_of_sight_away_from_the_heading():

@@ -10,8 +10,7 @@ import subprocess
 import sys
 
 import pytest
-from helpers import wait_for_generation
-from test_cli_errors import ENV, assert_one_line, seek_text
+from helpers import CLI_RUN, ENV, assert_one_line, seek_text, wait_for_generation
 
 import warpfish.cli
 from warpfish.checkpoint import load_checkpoint
@@ -52,8 +51,8 @@ def test_a_killed_holders_lock_blocks_nothing(tmp_path):
 def test_two_evolutions_into_one_directory(tmp_path, capsys, monkeypatch):
     """The second `evolve` into a running run's --out is refused (exit 2, naming the first's
     process), leaving the first's files alone; after the first is SIGKILLed, --resume runs."""
-    (tmp_path / "seek.toml").write_text(seek_text(generations=400, seed=3))
-    (tmp_path / "other.toml").write_text(seek_text(generations=400, seed=4))
+    (tmp_path / "seek.toml").write_text(seek_text(CLI_RUN, generations=400, seed=3))
+    (tmp_path / "other.toml").write_text(seek_text(CLI_RUN, generations=400, seed=4))
     cmd = [sys.executable, "-m", "warpfish", "evolve", "seek.toml", "--out", "run", "--quiet"]
     first = subprocess.Popen(cmd, cwd=tmp_path, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     ckpt = tmp_path / "run" / "checkpoint.npz"
@@ -114,7 +113,7 @@ def runs(tmp_path_factory):
     from warpfish.evolve import evolve
 
     d = tmp_path_factory.mktemp("runs")
-    (d / "seek.toml").write_text(seek_text())
+    (d / "seek.toml").write_text(seek_text(CLI_RUN))
     for name, seed in (("a", 0), ("b", 1)):
         evolve(warpfish.load_scene(d / "seek.toml"), d / name, seed=seed, progress=False, movie=False)
     return d
@@ -204,7 +203,7 @@ def test_a_write_that_fails_mid_run_names_the_file_and_what_is_saved(tmp_path, c
 
     monkeypatch.setattr(outputs.os, "replace", replace)
     monkeypatch.setattr(Path, "unlink", unlink)
-    (tmp_path / "seek.toml").write_text(seek_text())
+    (tmp_path / "seek.toml").write_text(seek_text(CLI_RUN))
     monkeypatch.chdir(tmp_path)
     rc = warpfish.cli.main(["evolve", "seek.toml", "--out", "run", "--quiet"])
     assert rc == 2

@@ -8,11 +8,10 @@ import re
 import subprocess
 import sys
 from dataclasses import fields
-from pathlib import Path
 
 import numpy as np
 import pytest
-from test_kinematics import BL, synthetic
+from helpers import BL, ROOT, synthetic
 
 import warpfish
 import warpfish.cli
@@ -20,8 +19,6 @@ from warpfish.analysis import joint_errors, mechanical_energy, muscle_lengths
 from warpfish.geometry import quat_mul, quat_rotate
 from warpfish.kinematics import analyze, summarize
 from warpfish.trajectory import FORMAT, FishDescription, Trajectory, TrajectoryError
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")

@@ -10,14 +10,14 @@ import sys
 
 import numpy as np
 import pytest
-from test_evolve import TINY, seek_scene
+from helpers import RESUMABLE_RUN, seek_file
 
 import warpfish
 from warpfish.evolve import evolve
 from warpfish.workers import KILL_ENV
 
 DETERMINISTIC = ("generation", "best", "mean", "median", "unstable", "validation", "best_ever")
-SMALL = {**TINY, "population": 12, "generations": 4, "workers": 0}  # 0: Ray counts its CPUs
+SMALL = {**RESUMABLE_RUN, "population": 12, "generations": 4, "workers": 0}  # 0: Ray counts its CPUs
 
 
 def _log(out) -> list[dict]:
@@ -36,7 +36,7 @@ def _same_run(a, b) -> None:
 def reference(tmp_path_factory):
     """One undisturbed single-worker run every other run must reproduce."""
     tmp = tmp_path_factory.mktemp("ref")
-    scene = warpfish.load_scene(seek_scene(tmp, **SMALL))
+    scene = warpfish.load_scene(seek_file(tmp, **SMALL))
     return scene, evolve(scene, tmp / "run", workers=1, progress=False)
 
 
@@ -83,7 +83,7 @@ def test_ray_cluster_of_two_cpu_workers_gives_the_same_run(reference, tmp_path, 
 
 def test_island_model_runs_and_resumes_to_the_same_champion(tmp_path):
     islands = {**SMALL, "population": 12, "generations": 4, "islands": 3, "migration_interval": 2, "migrants": 1}
-    scene = warpfish.load_scene(seek_scene(tmp_path, **islands))
+    scene = warpfish.load_scene(seek_file(tmp_path, **islands))
     one = evolve(scene, tmp_path / "one", workers=1, progress=False)
     # one worker per island, and a resume half way
     evolve(scene, tmp_path / "three", workers=3, generations=2, progress=False, finish=False)
@@ -94,10 +94,10 @@ def test_island_model_runs_and_resumes_to_the_same_champion(tmp_path):
 def test_bad_island_settings_name_the_field(tmp_path):
     from warpfish.scene import SceneError
 
-    path = seek_scene(tmp_path, **{**SMALL, "islands": 5})
+    path = seek_file(tmp_path, **{**SMALL, "islands": 5})
     with pytest.raises(SceneError, match=r"seek.toml: \[evolution\] islands: 5 islands must divide"):
         warpfish.load_scene(path)  # refused as the scene is read, before any run
-    scene = warpfish.load_scene(seek_scene(tmp_path, **SMALL))
+    scene = warpfish.load_scene(seek_file(tmp_path, **SMALL))
     with pytest.raises(SceneError, match=r"--population 10: \[evolution\] islands"):
         evolve(scene.replace("evolution", islands=4), tmp_path / "run", population=10, progress=False)
     assert not (tmp_path / "run").exists()
