@@ -69,6 +69,24 @@ def set_velocity(state, v=None, w=None) -> None:
         state.plate_w.assign(np.asarray(w, dtype=np.float32).reshape(state.plate_w.shape + (3,)))
 
 
+def ring_down(times: np.ndarray, signal: np.ndarray) -> tuple[float, float, int]:
+    """A damped oscillation's decay rate (1/s) and angular frequency (rad/s) from its samples
+    ``signal`` [T] at ``times`` [T] (s): the local maxima, each refined by the parabola through
+    it and its neighbours, give the frequency (mean interval between them) and the rate (the
+    slope of the logarithm of their heights, least squares; 0 for a signal whose peaks do not
+    fall). Also the number of peaks found (NaNs with fewer than three)."""
+    t, y = np.asarray(times, dtype=np.float64), np.asarray(signal, dtype=np.float64)
+    i = np.where((y[1:-1] > y[:-2]) & (y[1:-1] >= y[2:]))[0] + 1
+    if len(i) < 3:
+        return float("nan"), float("nan"), len(i)
+    y0, y1, y2 = y[i - 1], y[i], y[i + 1]
+    shift = 0.5 * (y0 - y2) / (y0 - 2.0 * y1 + y2)  # in samples, from the sampled maximum
+    height = y1 - 0.25 * (y0 - y2) * shift
+    at = t[i] + shift * np.diff(t).mean()
+    rate = -np.polyfit(at, np.log(height), 1)[0] if np.all(height > 0) else float("nan")
+    return float(rate), float(2.0 * np.pi / np.diff(at).mean()), len(i)
+
+
 # -- the light-seeking test scene ----------------------------------------------------------------
 
 CLI_RUN = {"population": 4, "generations": 2, "trials": 2, "episode_seconds": 0.2, "workers": 1}

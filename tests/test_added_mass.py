@@ -13,7 +13,8 @@ from warpfish.simulate import OpenLoopRun
 SIZE = (0.06, 0.005, 0.1)  # length, thickness, height (m)
 RHO = 1000.0
 FLAT = (np.sin(np.pi / 4), 0.0, 0.0, np.cos(np.pi / 4))  # plate normal (plate y) onto world z
-ADDED = {"density": RHO, "added_mass": True, "added_mass_coefficient": 1.0}
+CA = 0.5  # the scenes' added-mass coefficient (fukumoto2009.toml: each of a section's two walls carries half)
+ADDED = {"density": RHO, "added_mass": True, "added_mass_coefficient": CA}
 
 
 def _early_acceleration(device, quat, water, density=1500.0, g=9.81, dt=5e-4, steps=4) -> tuple[float, float, float]:
@@ -29,9 +30,9 @@ def _early_acceleration(device, quat, water, density=1500.0, g=9.81, dt=5e-4, st
 def test_model_carries_the_strip_theory_added_mass(device):
     model = plate_model(device, SIZE, water=ADDED)
     a, L = 0.5 * SIZE[2], SIZE[0]
-    m_a = RHO * np.pi * a**2 * L
+    m_a = CA * RHO * np.pi * a**2 * L
     np.testing.assert_allclose(model.plate_added_mass, [m_a], rtol=1e-12)
-    np.testing.assert_allclose(model.plate_added_inertia[0], [RHO * np.pi * a**4 * L / 8, 0.0, m_a * L**2 / 12])
+    np.testing.assert_allclose(model.plate_added_inertia[0], [CA * RHO * np.pi * a**4 * L / 8, 0.0, m_a * L**2 / 12])
     m = float(model.plate_mass.numpy()[0])
     np.testing.assert_allclose(model.plate_body_inv_mass.numpy()[0], [1 / m, 1 / (m + m_a), 1 / m], rtol=1e-6)
     off = plate_model(device, SIZE, water={"added_mass": False})
@@ -42,10 +43,10 @@ def test_model_carries_the_strip_theory_added_mass(device):
 def test_pushed_along_its_normal_a_plate_accelerates_as_m_plus_added_mass(device):
     """(m + m_a) a = F at first (drag ~ v^2 is still negligible after 2 ms)."""
     a, F, m = _early_acceleration(device, FLAT, ADDED)
-    m_a = RHO * np.pi * (0.5 * SIZE[2]) ** 2 * SIZE[0]
-    assert m_a > 10 * m
+    m_a = CA * RHO * np.pi * (0.5 * SIZE[2]) ** 2 * SIZE[0]
+    assert m_a > 5 * m
     np.testing.assert_allclose(a, F / (m + m_a), rtol=0.01)
-    # without added mass the same plate accelerates ~16x faster
+    # without added mass the same plate accelerates ~6x faster
     a_off, _, _ = _early_acceleration(device, FLAT, {"density": RHO, "added_mass": False})
     np.testing.assert_allclose(a_off, F / m, rtol=0.01)
 
@@ -58,7 +59,7 @@ def test_pushed_along_its_height_a_plate_accelerates_as_its_own_mass(device):
 
 def test_added_mass_slows_the_decay_of_normal_motion(device):
     """Drag on a plate moving normal to itself: v(t) = v0 / (1 + k v0 t) with k = rho C_D S /
-    (2 (m + m_a)): the carried water makes the plate coast ~16x longer."""
+    (2 (m + m_a)): the carried water makes the plate coast ~9x longer."""
     water = dict(ADDED, drag_coefficient=1.98, friction_coefficient=0.0)
     model = plate_model(device, SIZE, water=water)
     m = float(model.plate_mass.numpy()[0]) + float(model.plate_added_mass[0])

@@ -14,6 +14,7 @@ from warpfish.drive import OpenLoopDrive
 from warpfish.geometry import quat_conj, quat_mul, quat_rotate
 from warpfish.kernels.hinges import hinge_angle, hinge_angle_rows
 from warpfish.kernels.joints import sym_inverse
+from warpfish.kernels.muscles import muscle_force
 from warpfish.kernels.rigid import TURN_RENORMALISE, rotation_matrix, turn_by_impulse
 from warpfish.kinematics import summarize
 from warpfish.scene import WaterSection
@@ -105,6 +106,43 @@ def test_joints_stay_closed_at_full_drive(device, make_scene):
     # control: the drive bent the hinges a lot
     s = summarize(traj)
     assert s.tail_amplitude[0] > 0.03
+
+
+@wp.kernel
+def _muscle_force(
+    pa: wp.array(dtype=wp.vec3),
+    va: wp.array(dtype=wp.vec3),
+    pb: wp.array(dtype=wp.vec3),
+    vb: wp.array(dtype=wp.vec3),
+    rest: wp.array(dtype=float),
+    out: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    out[i] = muscle_force(pa[i], va[i], pb[i], vb[i], rest[i], 100.0, 0.1)
+
+
+def test_muscle_force_is_the_damped_spring_along_the_muscle(device):
+    """``muscle_force`` (the force on anchor a) is n (k (L - L0) + c dL/dt), n the unit vector
+    from a to b, dL/dt = (v_b - v_a) . n: pulling a towards b when stretched or lengthening,
+    pushing it away when compressed or shortening (float64 reference, random anchors and
+    velocities, the paper's k = 100 N/m and c = 0.1 N s/m); and zero, not NaN, for anchors that
+    coincide (a muscle of no length has no direction)."""
+    rng = np.random.default_rng(9)
+    n = 1000
+    pa, pb = rng.normal(0, 0.05, (n, 3)), rng.normal(0, 0.05, (n, 3))
+    va, vb = rng.normal(0, 0.5, (n, 3)), rng.normal(0, 0.5, (n, 3))
+    rest = rng.uniform(0.01, 0.1, n)
+    pb[0] = pa[0]  # coincident anchors
+    args = [wp.array(a, dtype=wp.vec3, device=device) for a in (pa, va, pb, vb)]
+    out = wp.zeros(n, dtype=wp.vec3, device=device)
+    wp.launch(_muscle_force, n, [*args[:2], *args[2:], wp.array(rest, dtype=float, device=device), out], device=device)
+    got = out.numpy().astype(np.float64)
+    d = pb[1:] - pa[1:]
+    length = np.linalg.norm(d, axis=1)
+    unit = d / length[:, None]
+    tension = 100.0 * (length - rest[1:]) + 0.1 * np.sum((vb[1:] - va[1:]) * unit, axis=1)
+    assert np.all(got[0] == 0.0)
+    np.testing.assert_allclose(got[1:], unit * tension[:, None], rtol=0, atol=1e-5)  # N: measured 3.3e-6 (float32)
 
 
 @wp.kernel
@@ -406,10 +444,24 @@ def test_solver_refuses_a_launch_shape_that_is_not_one(device, make_scene):
 
 
 def test_solver_refuses_a_fish_larger_than_its_local_arrays(device):
-    b = ModelBuilder()
+    """The kernel's local arrays hold 16 plates and 16 muscles: a fish of 17 plates, or of 17
+    muscles, is refused; one of 16 muscles is taken."""
     ident = np.array([0.0, 0.0, 0.0, 1.0])
-    for i in range(17):
-        b.add_plate(f"P{i}", (0.01, 0.001, 0.01), 1000.0, np.array([0.02 * i, 0.0, 0.0]), ident)
-    model = b.finalize(device, 1)
-    with pytest.raises(ValueError, match="at most 16 plates"):
-        XPBDSolver(model)
+
+    def plates(n: int) -> ModelBuilder:
+        b = ModelBuilder()
+        for i in range(n):
+            b.add_plate(f"P{i}", (0.01, 0.001, 0.01), 1000.0, np.array([0.02 * i, 0.0, 0.0]), ident)
+        return b
+
+    with pytest.raises(ValueError, match="at most 16 plates and 16 muscles"):
+        XPBDSolver(plates(17).finalize(device, 1))
+    for muscles in (16, 17):
+        b = plates(2)
+        for _ in range(muscles):
+            b.add_muscle(0, np.zeros(3), 1, np.array([0.02, 0.0, 0.0]), 100.0, 0.1)
+        if muscles == 16:
+            XPBDSolver(b.finalize(device, 1))
+        else:
+            with pytest.raises(ValueError, match="at most 16 plates and 16 muscles"):
+                XPBDSolver(b.finalize(device, 1))

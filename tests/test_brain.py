@@ -35,7 +35,7 @@ def _placed(scene, device, yaws):
 
 
 def test_photosensor_reads_analytic_distance_bearing_elevation(device):
-    scene = seek(ANGLE_NETWORK, sensor={"noise": 0.0, "falloff": 0.5, "field_of_view": 2.0})
+    scene = seek(ANGLE_NETWORK, sensor={"noise": 0.0, "falloff": 0.5, "field_of_view": 2.0, "distance_scale": 2.0})
     yaws = np.array([0.0, 0.7, -2.0, 3.0])
     model, eye, heading = _placed(scene, device, yaws)
     left = np.stack([-heading[:, 1], heading[:, 0], np.zeros(len(yaws))], axis=1)
@@ -164,3 +164,51 @@ def test_bad_genomes_are_refused():
     bad[1, 7] = np.nan
     with pytest.raises(GenomeError, match="genome 1 contains NaN"):
         brain.set_genomes(bad)
+
+
+def test_sensor_noise_has_the_scene_s_standard_deviation():
+    """light_seek.toml's eye (noise 0.02 on each of its 3 inputs), 2,000 fish with their own
+    seeds: the noisy inputs less the noiseless ones have mean 0 and standard deviation 0.02
+    (measured 0.0198 over the 6,000 draws, whose standard error is 0.9 %), uncorrelated between
+    the inputs (|r| <= 0.015 measured)."""
+    scene = seek()
+    assert scene.sensor.noise == 0.02 and len(scene.sensor.inputs) == 3
+    n = 2000
+    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), n, "cpu")
+    eye, _ = eye_at_rest(scene)
+    reads = []
+    for noise in (scene.sensor.noise, 0.0):
+        sensor = scene.replace("sensor", noise=noise).sensor
+        brain = Brain(scene.brain, sensor, model, 1)
+        brain.reset(np.tile(eye + [0.5, 0.1, 0.0], (n, 1)), np.arange(n))
+        brain.apply(model.state(), model.control())
+        reads.append(brain.inputs()[:, :3].astype(np.float64))
+    draws = reads[0] - reads[1]
+    np.testing.assert_allclose(draws.std(), scene.sensor.noise, rtol=0.04)  # measured -1.0 %
+    assert abs(draws.mean()) < 2e-3 * 3  # 3 standard errors of the mean (measured 1.1e-4)
+    np.testing.assert_allclose(draws.std(axis=0), scene.sensor.noise, rtol=0.06)  # measured -3.3 .. +0.5 %
+    assert np.abs(np.corrcoef(draws.T)[np.triu_indices(3, 1)]).max() < 0.05  # measured 0.015
+
+
+def test_saturated_outputs_move_the_rest_lengths_by_the_amplitude():
+    """light_seek.toml's network (no hidden layer: the output layer's biases follow its
+    weights) with every weight 0 and the output biases +-20 (tanh = +-1): each muscle's rest
+    length is L0 (1 + alpha sign u) with the scene's alpha = 0.2, the a-b spring of a pair at
+    u = +1 at 1.2 L0 and its c-d at 0.8 L0."""
+    scene = seek()
+    assert scene.brain.amplitude == 0.2 and scene.brain.hidden == ()
+    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), 1, "cpu")
+    brain = Brain(scene.brain, scene.sensor, model, 1)
+    cfg = brain.config
+    genome = np.zeros(cfg.genome_size, np.float32)
+    u = np.array([1.0, -1.0, 1.0, -1.0])
+    (offset,) = [at for name, _, at in cfg.layout() if name == "b0"]  # the output layer's biases
+    genome[offset : offset + cfg.pairs] = 20.0 * u
+    brain.set_genomes(genome[None])
+    eye, _ = eye_at_rest(scene)
+    brain.reset(eye[None] + [0.5, 0.0, 0.0], np.zeros(1))
+    control = model.control()
+    brain.apply(model.state(), control)
+    pair, sign = model.muscle_pair.numpy(), model.muscle_sign.numpy()
+    expected = model.muscle_natural_length.numpy() * (1.0 + 0.2 * sign * u[pair])
+    np.testing.assert_allclose(control.muscle_rest_length.numpy()[0], expected, rtol=1e-6)
