@@ -102,10 +102,10 @@ def test_joints_stay_closed_at_full_drive(device, make_scene):
     scene = make_scene(drive={"amplitude": 0.25, "phase_lag": 0.8})
     model, traj = _swim(scene, device, 3.0, fps=1000.0)
     err = joint_errors(model, traj.plate_pos, traj.plate_quat)
-    assert err.max() < 1e-4
+    assert err.max() < 3e-6  # m: measured 1.36e-6 at the 3,000 frames
     # control: the drive bent the hinges a lot
     s = summarize(traj)
-    assert s.tail_amplitude[0] > 0.03
+    assert s.tail_amplitude[0] > 0.07  # m: measured 0.0755
 
 
 @wp.kernel
@@ -299,25 +299,26 @@ def test_joints_pulled_far_apart_close_again(device, make_scene):
     solver.simulate(state, out, model.control(), scene.solver.dt, 20)
     Y = out.plate_q.numpy().astype(np.float64)
     after = joint_errors(model, Y[None, 0, :, :3], Y[None, 0, :, 3:]).max()
-    assert before > 5e-3
-    assert after < 1e-4
-    np.testing.assert_allclose(np.linalg.norm(Y[0, :, 3:], axis=-1), 1.0, atol=1e-6)
+    assert before > 5e-3  # m: measured 18 mm
+    assert after < 2e-5  # m: measured 6.8e-6 (3.5 mm after 1 substep, 0.54 mm after 5, 5.6 um after 10)
+    np.testing.assert_allclose(np.linalg.norm(Y[0, :, 3:], axis=-1), 1.0, atol=3e-7)  # measured 1.1e-7
 
 
 def test_paper_drive_swings_the_tail_more_than_the_head(device, make_scene):
-    """The paper's synchronous square drive bends the body; the tail tip swings more (Fig. 4)."""
+    """The paper's synchronous square drive bends the body; the tail tip swings more (Fig. 4):
+    measured 38.5 mm peak to peak at the tail, 25.0 mm at the nose, a ratio of 1.54."""
     scene = make_scene()
     model, traj = _swim(scene, device, 3.0)
     s = summarize(traj)
-    assert s.tail_amplitude[0] > 0.02  # the body bends: 2 cm peak-to-peak at least
-    assert s.tail_amplitude[0] > 1.2 * s.head_amplitude[0]
+    assert 0.035 < s.tail_amplitude[0] < 0.042  # m: measured 0.0385
+    assert 1.45 < s.amplitude_ratio[0] < 1.65  # measured 1.54
     # control: without drive nothing moves
     still = summarize(_swim(scene, device, 1.0, amplitude=0.0)[1])
-    assert still.tail_amplitude[0] < 1e-5
+    assert still.tail_amplitude[0] < 3e-7  # m: measured 1.0e-7 (rounding)
 
 
-def test_halving_dt_changes_distance_by_under_two_percent(device, make_scene):
-    """Travelling-wave drive, 5 s: distance swum at dt and dt/2 agree to 2 %."""
+def test_halving_dt_changes_distance_by_under_half_a_percent(device, make_scene):
+    """Travelling-wave drive, 5 s: distance swum at dt and dt/2 agree to 0.5 % (measured 0.22 %)."""
     dists = []
     for dt in (5e-4, 2.5e-4):
         solver = {"dt": dt}
@@ -326,8 +327,8 @@ def test_halving_dt_changes_distance_by_under_two_percent(device, make_scene):
         mass = model.plate_mass.numpy()
         com = np.einsum("fp,p->f", traj.plate_pos[:, 0, :, 0], mass) / mass.sum()
         dists.append(com[-1] - com[0])
-    assert dists[0] > 0.1  # it swims forward, > 10 cm
-    assert abs(dists[0] - dists[1]) < 0.02 * abs(dists[1])
+    assert dists[0] > 0.3  # it swims forward: measured 0.329 m
+    assert abs(dists[0] - dists[1]) < 0.005 * abs(dists[1])  # measured 0.22 %
 
 
 def test_fish_in_a_batch_moves_as_when_alone(device, make_scene):

@@ -35,12 +35,17 @@ def test_a_glide_has_no_tail_beat_and_no_stride():
 
 
 def test_driven_fish_does_muscle_work_and_a_resting_one_none(make_scene, tmp_path):
+    """A 3 Hz sine drive at alpha 0.1, the last second of 2 s at 200 frames/s: the muscles' positive
+    work is measured 0.0520 J (its negative part alone, max(0, T dL) summed, is 41x smaller; the
+    figure falls with finer frames, 0.064 J at 100 frames/s and 0.046 J at 400, as the midpoint
+    tension's error does); an undriven fish's springs do none."""
     scene = make_scene(drive={"waveform": "sine", "frequency": 3.0, "phase_lag": 0.8, "amplitude": 0.1})
     model = warpfish.build_model(scene, 2, "cpu")
     traj = warpfish.simulate(model, scene, 2.0, amplitude=np.array([0.1, 0.0]), fps=200.0)
     k = analyze(traj)
-    assert k.muscle_work[0] > 1e-4 and k.cost_of_transport[0] > 0
-    assert k.muscle_work[1] < 1e-3 * k.muscle_work[0]  # alpha 0: the springs stay at rest
+    np.testing.assert_allclose(k.muscle_work[0], 0.0520, rtol=0.03)  # J: measured 0.05199
+    np.testing.assert_allclose(k.cost_of_transport[0], 2.317, rtol=0.03)  # J/(kg m): measured 2.317
+    assert k.muscle_work[1] < 1e-9 * k.muscle_work[0]  # alpha 0: the springs stay at rest (measured 1.1e-11 J)
     assert np.isfinite(k.frequency[0]) and abs(k.frequency[0] - 3.0) < 0.1
 
 

@@ -72,12 +72,16 @@ def test_inside_the_dt_bound_the_fish_is_stable_and_at_twice_it_blows_up(make_sc
     scene = make_scene(**AIR)
     limit = spring_system(warpfish.fish_builder(scene)).max_dt()
     speed, err = _kicked(make_scene(**AIR, solver={"dt": 0.98 * limit}), 0.98 * limit)
-    assert speed < 0.5 and err < 5e-3  # the kick dies away, the loop stays closed
-    # driven, the square wave's jumps at every half beat: still finite and closed
+    # the kick's vibrations die away (what is left is the rigid motion it gave: 0.067 m/s at the
+    # fastest plate after the first substep, 0.039 m/s measured after 1 s, 0.052 m/s with every
+    # damping off), and the loop stays closed (measured 2.2e-8 m; 2.1e-6 m undamped)
+    assert speed < 0.05 and err < 1e-7
+    # driven, the square wave's jumps at every half beat at 8 times the scene's substep: still
+    # finite, the joints open by 2.25 mm at most (measured) where they hold 1 um at 0.5 ms
     inside = make_scene(**AIR, solver={"dt": 0.98 * limit})
     traj = warpfish.simulate(warpfish.build_model(inside, 1, "cpu"), inside, 1.0, fps=50.0)
     model = warpfish.build_model(inside, 1, "cpu")
-    assert np.isfinite(traj.plate_pos).all() and joint_errors(model, traj.plate_pos, traj.plate_quat).max() < 5e-3
+    assert np.isfinite(traj.plate_pos).all() and joint_errors(model, traj.plate_pos, traj.plate_quat).max() < 3e-3
     speed, _ = _kicked(scene, 2.0 * limit)  # the scene's own dt for the model; the step forced to 2x
     assert not np.isfinite(speed) or speed > 1e3
 
@@ -87,7 +91,7 @@ def test_inside_the_stiffness_bound_the_fish_is_stable_and_at_five_times_it_blow
     k_limit = spring_system(warpfish.fish_builder(scene)).max_scale(5e-4, "muscles", 0) * 100.0
     inside = make_scene(**AIR, muscles={"stiffness": 0.98 * k_limit})
     speed, err = _kicked(inside, 5e-4)
-    assert speed < 0.5 and err < 5e-3
+    assert speed < 0.05 and err < 1e-7  # measured 0.038 m/s and 2.4e-8 m (the dt bound's test above)
     builder = warpfish.fish_builder(scene)  # beyond the scene check: the builder's springs set directly
     for mu in builder.muscles:
         mu["stiffness"] = 5.0 * k_limit
