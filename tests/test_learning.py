@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 from helpers import seek
 
-from warpfish.baselines import Gait, controller_scene, gait_genome
+from warpfish.baselines import Gait, best_straight_gait, controller_scene, gait_genome
 from warpfish.brain import BrainConfig, numpy_forward
 from warpfish.checkpoint import load_checkpoint
-from warpfish.evaluate import EpisodeResult, fitness_from
+from warpfish.evaluate import EpisodeResult, Evaluator, fitness_from
 from warpfish.evolve import evolve, scene_for_device
 from warpfish.heldout import evaluate_held_out
+from warpfish.lights import eye_at_rest, trial_lights
 from warpfish.movie import MovieError, write_movie
 
 REACTIVE = Gait(frequency=3.9, phase_lag=0.5, gain=4.0, steer=3.0)  # tune_reactive's choice on light_seek.toml
@@ -111,3 +112,64 @@ def test_movie_shows_every_light_and_marks_the_reached_ones(tmp_path):
     with pytest.raises(MovieError, match="gif or .mp4"):
         write_movie(held, tmp_path / "m.txt")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.gif"]
+
+
+def test_mirrored_training_lights_defeat_a_one_way_turner():
+    """A turner that bends one way whatever it sees (the straight gait of the reactive
+    controller with every output's bias at +1, or at -1: it turns left, or right) against the
+    training lights of one generation (8 lights, 3 s episodes). Mirrored in pairs, as the scene
+    draws them, the two turners score the same (the body is symmetric: measured within 0.003 over
+    three generations' lights and biases of 1 and 2), so turning one way cannot be selected over
+    turning the other, and both stay far below the controller that steers by the bearing
+    (measured 0.175 below it on generation 0's lights). The same generation drawn without
+    mirroring puts 6 of the 8 lights on one side, and the turner to that side outscores its
+    mirror image by 0.158 (measured): what a lopsided draw would select."""
+    scene = controller_scene(seek(evolution={"episode_seconds": 3.0}))
+    config = BrainConfig.from_scene(scene)
+    straight = gait_genome(config, Gait(REACTIVE.frequency, REACTIVE.phase_lag, REACTIVE.gain, 0.0))
+    (bias,) = [at for name, _, at in config.layout() if name == "b0"]
+    left, right = straight.copy(), straight.copy()
+    left[bias : bias + config.pairs], right[bias : bias + config.pairs] = 1.0, -1.0
+    genomes = np.stack([gait_genome(config, REACTIVE), left, right])
+    K = 8
+    scores = {}
+    for mirror in (True, False):
+        drawn = scene.replace("light", mirror=mirror)
+        lights = trial_lights(drawn, 0, 0, K)
+        r = Evaluator(drawn, len(genomes), K, "cpu").run(genomes, lights.tile(len(genomes)), np.arange(3 * K))
+        scores[mirror] = fitness_from(r, K, drawn.evolution.fitness)[0]
+        sides = np.sign((lights.start - eye_at_rest(drawn)[0])[:, 1])
+        assert (sides.sum() == 0) if mirror else (abs(sides.sum()) == 4)  # 4 + 4, or 6 on one side and 2
+    reactive, to_left, to_right = scores[True]
+    assert abs(to_left - to_right) < 0.01  # measured 0.002
+    assert reactive > max(to_left, to_right) + 0.1  # measured 0.175
+    assert abs(scores[False][1] - scores[False][2]) > 0.1  # measured 0.158
+
+
+SMALL_EVOLUTION = {"episode_seconds": 5.0, "population": 24, "generations": 12, "trials": 2, "workers": 1}
+"""light_seek.toml's CMA-ES and network (49 genes) at CI size: 24 genomes x one mirrored pair of
+lights for 12 generations of 5 s episodes, the body at dt 2 ms (cheaper, as in test_evolve.py):
+~15 s a run on one core."""
+
+
+@pytest.fixture(scope="module")
+def straight_swimmer() -> float:
+    """Held-out success of the straight swimmer (the gait of :data:`~warpfish.baselines.STRAIGHT_GRID`
+    that swims farthest straight ahead, no steering) in the scene of :data:`SMALL_EVOLUTION`:
+    measured 0.35 (7 of the 20 lights, those nearly ahead)."""
+    scene = seek(evolution=SMALL_EVOLUTION, solver={"dt": 0.002})
+    gait, _ = best_straight_gait(scene)
+    ctrl = controller_scene(scene)
+    return float(evaluate_held_out(ctrl, gait_genome(BrainConfig.from_scene(ctrl), gait)).success[0])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_small_evolution_beats_the_straight_swimmer_on_held_out_lights(tmp_path, straight_swimmer, seed):
+    """The champion of :data:`SMALL_EVOLUTION` on light_seek.toml's 20 held-out lights (never
+    trained on), against the straight swimmer's 7: measured 14 (seed 0) and 12 (seed 1) of 20
+    on 2026-12-22 (13 and 15 on seeds 2 and 3); a margin of 3 lights at least. (16 genomes for 10
+    generations gave 10, 15, 9 of 20: too little to tell.)"""
+    scene = seek(evolution={**SMALL_EVOLUTION, "seed": seed}, solver={"dt": 0.002})
+    res = evolve(scene, tmp_path / "run", progress=False, movie=False)
+    assert straight_swimmer <= 0.4  # measured 0.35
+    assert res.success_rate >= straight_swimmer + 0.15, (res.success_rate, straight_swimmer)

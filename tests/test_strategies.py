@@ -60,9 +60,30 @@ def test_solves_the_sphere(name):
     np.testing.assert_allclose(s.best_genome, 0.7, atol=0.15)
 
 
-def test_improves_on_rastrigin(name):
-    s, first = optimise(name, rastrigin, dim=5, generations=200, population=64)
-    assert s.best_fitness > first + 15.0 and s.best_fitness > -8.0
+def random_search(name: str, fn, dim: int, generations: int, population: int, seed: int) -> float:
+    """The best of ``fn`` over ``generations`` batches of ``population`` genomes, each batch the
+    generation 0 of a fresh strategy ``name`` (its own seed): the strategy's budget and starting
+    distribution (initial mean and spread), without its learning."""
+    return max(float(fn(build(name, dim, population, 1000 * seed + 1 + g).ask()).max()) for g in range(generations))
+
+
+MARGIN = 10.0
+"""How much better than random search every strategy must end on the 10-D Rastrigin function
+(above; maximum 0; random search's best -32 to -46). Measured (2026-12-22, seeds 0 and 1):
+GA 22.3 and 18.3, islands 33.6 and 26.0, OpenAI-ES 33.3 and 34.5, CMA-ES 35.5 and 23.9, sep-CMA-ES
+37.5 and 28.9; on seeds 2 and 3 OpenAI-ES's was 35.4 and 4.2 (stuck at -35.7 on seed 3), the others 16-40."""
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_beats_random_search_of_the_same_budget_on_rastrigin(name, seed):
+    """3,200 evaluations (32 x 100) of the 10-D Rastrigin function, a lattice of local maxima one
+    unit apart: the strategy's best against random search's (:func:`random_search`) by
+    :data:`MARGIN`. A strategy that stops learning -- a GA whose ask() draws from its initial
+    distribution again, a CMA-ES told nothing -- is random search, and fails."""
+    s, first = optimise(name, rastrigin, dim=10, generations=100, population=32, seed=seed)
+    baseline = random_search(name, rastrigin, dim=10, generations=100, population=32, seed=seed)
+    assert s.best_fitness > baseline + MARGIN, (s.best_fitness, baseline)
+    assert baseline > first  # the budget helps random search too: the bar moved with it
 
 
 def test_state_round_trip_continues_exactly(name, tmp_path):
@@ -151,3 +172,38 @@ def test_parameter_defaults_are_the_schema_s_and_a_scene_sets_them():
     assert ga.params.elite == 64 and ga.params.tournament == scene.evolution.tournament
     isl = from_section(scene.replace("evolution", strategy="ga", islands=4, migrants=1).evolution, 29)
     assert isl.name == "islands" and len(isl.islands) == 4 and isl.migrants == 1
+
+
+def test_the_ga_s_operators_follow_their_definitions():
+    """The GA's generation step against its parameters' definitions, on populations large
+    enough to measure them. Tournaments of 5 (no crossover, no mutation, no elite): each child is
+    a copy of the best of 5 parents drawn with replacement, whose rank (0 worst .. P-1 best) has
+    the closed-form mean (P-1) - sum_r ((r+1)/P)^5 = 0.8335 (P-1) (measured 0.8315 over 2,000
+    children; a tournament blind to fitness gives 0.5). Mutation (tournaments of 1, rate 0.2,
+    scale 0.1): 20 % of the genes change (measured 19.8 % of 25,000), by N(0, 0.1^2) (measured
+    standard deviation 0.1004). Elitism: the 2 best parents open the next generation unchanged."""
+    P = 2000
+    ga = make_strategy("ga", 4, P, 0, elite=0, tournament=5, crossover_rate=0.0, mutation_rate=0.0, init_scale=1.0)
+    parents = ga.ask().copy()
+    ga.tell(np.arange(P, dtype=np.float64))  # parent i has rank i
+    children = ga.ask()
+    rank = np.array([np.flatnonzero((parents == c).all(axis=1))[0] for c in children])
+    expected = (P - 1) - sum(((r + 1) / P) ** 5 for r in range(P - 1))
+    assert abs(rank.mean() - expected) < 0.01 * (P - 1)  # measured 0.0020 (P - 1) off
+
+    P, G = 500, 50
+    ga = make_strategy("ga", G, P, 0, elite=0, tournament=1, crossover_rate=0.0, mutation_rate=0.2,
+                       mutation_scale=0.1, init_scale=1.0)  # fmt: skip
+    parents = ga.ask().copy()
+    ga.tell(np.zeros(P))
+    children = ga.ask()
+    parent = (children[:, None, :] == parents[None, :, :]).sum(axis=2).argmax(axis=1)  # shares >= 32 of 50 genes
+    change = children.astype(np.float64) - parents[parent]
+    assert abs((change != 0).mean() - 0.2) < 0.01  # measured 0.198
+    np.testing.assert_allclose(change[change != 0].std(), 0.1, rtol=0.03)  # measured 0.1004
+
+    ga = make_strategy("ga", G, 32, 0, elite=2, init_scale=1.0)
+    parents = ga.ask().copy()
+    fitness = np.random.default_rng(1).normal(size=32)
+    ga.tell(fitness)
+    np.testing.assert_array_equal(ga.ask()[:2], parents[np.argsort(-fitness)[:2]])
