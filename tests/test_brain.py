@@ -62,9 +62,10 @@ def test_photosensor_reads_analytic_distance_bearing_elevation(device):
 
 def test_photosensor_gives_the_light_direction_as_a_unit_vector(device):
     """``[sensor] inputs`` in any order: the unit vector of the light in the head frame
-    (forward, left, up: continuous through the bearing's jump behind the fish), the distance
-    and the bearing, each as the analytic value; outside the field of view all 0."""
-    inputs = ["left", "forward", "distance", "up", "bearing"]
+    (forward, left, up: continuous through the bearing's jump behind the fish), the distance,
+    the bearing and the intensity (1 for a seen light without falloff, the scenes' setting),
+    each as the analytic value; outside the field of view all 0."""
+    inputs = ["left", "forward", "distance", "up", "bearing", "intensity"]
     scene = seek(ANGLE_NETWORK, sensor={"noise": 0.0, "field_of_view": 6.25, "inputs": inputs})
     yaws = np.array([0.0, 0.7, -2.0, 3.0, 1.0])
     model, eye, heading = _placed(scene, device, yaws)
@@ -76,13 +77,13 @@ def test_photosensor_gives_the_light_direction_as_a_unit_vector(device):
     unit = np.cos(elev)[:, None] * (np.cos(bearing)[:, None] * heading + np.sin(bearing)[:, None] * left)
     unit += np.sin(elev)[:, None] * np.array([0.0, 0.0, 1.0])
     brain = Brain(scene.brain, scene.sensor, model, 1)
-    assert brain.config.input_names()[:5] == inputs
+    assert brain.config.input_names()[:6] == inputs and scene.sensor.falloff == 0.0
     brain.reset(eye + dist[:, None] * unit, np.zeros(len(yaws)))
     brain.apply(model.state(), model.control())
     x = brain.inputs()
     seen = np.array([1, 1, 1, 1, 0])
     expect = {"forward": np.cos(elev) * np.cos(bearing), "left": np.cos(elev) * np.sin(bearing), "up": np.sin(elev),
-              "distance": dist, "bearing": bearing / np.pi}  # fmt: skip
+              "distance": dist, "bearing": bearing / np.pi, "intensity": np.ones(len(yaws))}  # fmt: skip
     for i, name in enumerate(inputs):
         np.testing.assert_allclose(x[:, i], seen * expect[name], atol=1e-5, err_msg=name)
     assert abs(x[0, 4] - x[1, 4]) > 1.9 and abs(x[0, 0] - x[1, 0]) < 0.1  # the bearing jumps, the vector does not
