@@ -14,6 +14,7 @@ from warpfish.drive import OpenLoopDrive
 from warpfish.geometry import quat_conj, quat_mul, quat_rotate
 from warpfish.kernels.hinges import hinge_angle, hinge_angle_rows
 from warpfish.kernels.joints import sym_inverse
+from warpfish.kernels.muscles import muscle_force
 from warpfish.kernels.rigid import TURN_RENORMALISE, rotation_matrix, turn_by_impulse
 from warpfish.kinematics import summarize
 from warpfish.scene import WaterSection
@@ -101,10 +102,47 @@ def test_joints_stay_closed_at_full_drive(device, make_scene):
     scene = make_scene(drive={"amplitude": 0.25, "phase_lag": 0.8})
     model, traj = _swim(scene, device, 3.0, fps=1000.0)
     err = joint_errors(model, traj.plate_pos, traj.plate_quat)
-    assert err.max() < 1e-4
+    assert err.max() < 3e-6  # m: measured 1.36e-6 at the 3,000 frames
     # control: the drive bent the hinges a lot
     s = summarize(traj)
-    assert s.tail_amplitude[0] > 0.03
+    assert s.tail_amplitude[0] > 0.07  # m: measured 0.0755
+
+
+@wp.kernel
+def _muscle_force(
+    pa: wp.array(dtype=wp.vec3),
+    va: wp.array(dtype=wp.vec3),
+    pb: wp.array(dtype=wp.vec3),
+    vb: wp.array(dtype=wp.vec3),
+    rest: wp.array(dtype=float),
+    out: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    out[i] = muscle_force(pa[i], va[i], pb[i], vb[i], rest[i], 100.0, 0.1)
+
+
+def test_muscle_force_is_the_damped_spring_along_the_muscle(device):
+    """``muscle_force`` (the force on anchor a) is n (k (L - L0) + c dL/dt), n the unit vector
+    from a to b, dL/dt = (v_b - v_a) . n: pulling a towards b when stretched or lengthening,
+    pushing it away when compressed or shortening (float64 reference, random anchors and
+    velocities, the paper's k = 100 N/m and c = 0.1 N s/m); and zero, not NaN, for anchors that
+    coincide (a muscle of no length has no direction)."""
+    rng = np.random.default_rng(9)
+    n = 1000
+    pa, pb = rng.normal(0, 0.05, (n, 3)), rng.normal(0, 0.05, (n, 3))
+    va, vb = rng.normal(0, 0.5, (n, 3)), rng.normal(0, 0.5, (n, 3))
+    rest = rng.uniform(0.01, 0.1, n)
+    pb[0] = pa[0]  # coincident anchors
+    args = [wp.array(a, dtype=wp.vec3, device=device) for a in (pa, va, pb, vb)]
+    out = wp.zeros(n, dtype=wp.vec3, device=device)
+    wp.launch(_muscle_force, n, [*args[:2], *args[2:], wp.array(rest, dtype=float, device=device), out], device=device)
+    got = out.numpy().astype(np.float64)
+    d = pb[1:] - pa[1:]
+    length = np.linalg.norm(d, axis=1)
+    unit = d / length[:, None]
+    tension = 100.0 * (length - rest[1:]) + 0.1 * np.sum((vb[1:] - va[1:]) * unit, axis=1)
+    assert np.all(got[0] == 0.0)
+    np.testing.assert_allclose(got[1:], unit * tension[:, None], rtol=0, atol=1e-5)  # N: measured 3.3e-6 (float32)
 
 
 @wp.kernel
@@ -261,25 +299,26 @@ def test_joints_pulled_far_apart_close_again(device, make_scene):
     solver.simulate(state, out, model.control(), scene.solver.dt, 20)
     Y = out.plate_q.numpy().astype(np.float64)
     after = joint_errors(model, Y[None, 0, :, :3], Y[None, 0, :, 3:]).max()
-    assert before > 5e-3
-    assert after < 1e-4
-    np.testing.assert_allclose(np.linalg.norm(Y[0, :, 3:], axis=-1), 1.0, atol=1e-6)
+    assert before > 5e-3  # m: measured 18 mm
+    assert after < 2e-5  # m: measured 6.8e-6 (3.5 mm after 1 substep, 0.54 mm after 5, 5.6 um after 10)
+    np.testing.assert_allclose(np.linalg.norm(Y[0, :, 3:], axis=-1), 1.0, atol=3e-7)  # measured 1.1e-7
 
 
 def test_paper_drive_swings_the_tail_more_than_the_head(device, make_scene):
-    """The paper's synchronous square drive bends the body; the tail tip swings more (Fig. 4)."""
+    """The paper's synchronous square drive bends the body; the tail tip swings more (Fig. 4):
+    measured 38.5 mm peak to peak at the tail, 25.0 mm at the nose, a ratio of 1.54."""
     scene = make_scene()
     model, traj = _swim(scene, device, 3.0)
     s = summarize(traj)
-    assert s.tail_amplitude[0] > 0.02  # the body bends: 2 cm peak-to-peak at least
-    assert s.tail_amplitude[0] > 1.2 * s.head_amplitude[0]
+    assert 0.035 < s.tail_amplitude[0] < 0.042  # m: measured 0.0385
+    assert 1.45 < s.amplitude_ratio[0] < 1.65  # measured 1.54
     # control: without drive nothing moves
     still = summarize(_swim(scene, device, 1.0, amplitude=0.0)[1])
-    assert still.tail_amplitude[0] < 1e-5
+    assert still.tail_amplitude[0] < 3e-7  # m: measured 1.0e-7 (rounding)
 
 
-def test_halving_dt_changes_distance_by_under_two_percent(device, make_scene):
-    """Travelling-wave drive, 5 s: distance swum at dt and dt/2 agree to 2 %."""
+def test_halving_dt_changes_distance_by_under_half_a_percent(device, make_scene):
+    """Travelling-wave drive, 5 s: distance swum at dt and dt/2 agree to 0.5 % (measured 0.22 %)."""
     dists = []
     for dt in (5e-4, 2.5e-4):
         solver = {"dt": dt}
@@ -288,8 +327,8 @@ def test_halving_dt_changes_distance_by_under_two_percent(device, make_scene):
         mass = model.plate_mass.numpy()
         com = np.einsum("fp,p->f", traj.plate_pos[:, 0, :, 0], mass) / mass.sum()
         dists.append(com[-1] - com[0])
-    assert dists[0] > 0.1  # it swims forward, > 10 cm
-    assert abs(dists[0] - dists[1]) < 0.02 * abs(dists[1])
+    assert dists[0] > 0.3  # it swims forward: measured 0.329 m
+    assert abs(dists[0] - dists[1]) < 0.005 * abs(dists[1])  # measured 0.22 %
 
 
 def test_fish_in_a_batch_moves_as_when_alone(device, make_scene):
@@ -406,10 +445,24 @@ def test_solver_refuses_a_launch_shape_that_is_not_one(device, make_scene):
 
 
 def test_solver_refuses_a_fish_larger_than_its_local_arrays(device):
-    b = ModelBuilder()
+    """The kernel's local arrays hold 16 plates and 16 muscles: a fish of 17 plates, or of 17
+    muscles, is refused; one of 16 muscles is taken."""
     ident = np.array([0.0, 0.0, 0.0, 1.0])
-    for i in range(17):
-        b.add_plate(f"P{i}", (0.01, 0.001, 0.01), 1000.0, np.array([0.02 * i, 0.0, 0.0]), ident)
-    model = b.finalize(device, 1)
-    with pytest.raises(ValueError, match="at most 16 plates"):
-        XPBDSolver(model)
+
+    def plates(n: int) -> ModelBuilder:
+        b = ModelBuilder()
+        for i in range(n):
+            b.add_plate(f"P{i}", (0.01, 0.001, 0.01), 1000.0, np.array([0.02 * i, 0.0, 0.0]), ident)
+        return b
+
+    with pytest.raises(ValueError, match="at most 16 plates and 16 muscles"):
+        XPBDSolver(plates(17).finalize(device, 1))
+    for muscles in (16, 17):
+        b = plates(2)
+        for _ in range(muscles):
+            b.add_muscle(0, np.zeros(3), 1, np.array([0.02, 0.0, 0.0]), 100.0, 0.1)
+        if muscles == 16:
+            XPBDSolver(b.finalize(device, 1))
+        else:
+            with pytest.raises(ValueError, match="at most 16 plates and 16 muscles"):
+                XPBDSolver(b.finalize(device, 1))

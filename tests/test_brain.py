@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import seek
 
 import warpfish
 from warpfish.brain import Brain, GenomeError, numpy_forward
@@ -11,21 +12,13 @@ from warpfish.fish import fish_builder
 from warpfish.lights import eye_at_rest
 from warpfish.simulate import OpenLoopRun
 
-
-@pytest.fixture
-def seek(make_scene):
-    def make(**tables):
-        """light_seek.toml with a hidden layer, hinge proprioception and the eye's four angle
-        inputs, no modulation (every input and layer kind of the kernel in use; the shipped
-        scene has none of them), then ``tables``."""
-        merged = warpfish.load_scene("light_seek.toml").to_dict()
-        merged["brain"].update(hidden=[12], proprioception="hinges", modulation=False)
-        merged["sensor"].update(inputs=["intensity", "bearing", "elevation", "distance"])
-        for t, v in tables.items():
-            merged.setdefault(t, {}).update(v)
-        return warpfish.scene_from_dict(merged, "<test>")
-
-    return make
+ANGLE_NETWORK = {
+    "brain": {"hidden": [12], "proprioception": "hinges", "modulation": False},
+    "sensor": {"inputs": ["intensity", "bearing", "elevation", "distance"]},
+}
+"""light_seek.toml's network with a hidden layer, hinge proprioception and the eye's four angle
+inputs, no modulation: every input and layer kind of the kernel in use (the shipped scene has
+none of them)."""
 
 
 def _placed(scene, device, yaws):
@@ -41,8 +34,8 @@ def _placed(scene, device, yaws):
     return model, eye, heading
 
 
-def test_photosensor_reads_analytic_distance_bearing_elevation(device, seek):
-    scene = seek(sensor={"noise": 0.0, "falloff": 0.5, "field_of_view": 2.0})
+def test_photosensor_reads_analytic_distance_bearing_elevation(device):
+    scene = seek(ANGLE_NETWORK, sensor={"noise": 0.0, "falloff": 0.5, "field_of_view": 2.0, "distance_scale": 2.0})
     yaws = np.array([0.0, 0.7, -2.0, 3.0])
     model, eye, heading = _placed(scene, device, yaws)
     left = np.stack([-heading[:, 1], heading[:, 0], np.zeros(len(yaws))], axis=1)
@@ -67,12 +60,13 @@ def test_photosensor_reads_analytic_distance_bearing_elevation(device, seek):
     np.testing.assert_allclose(x[:, 4:14], 0.0, atol=1e-5)  # straight body: hinge angles 0
 
 
-def test_photosensor_gives_the_light_direction_as_a_unit_vector(device, seek):
+def test_photosensor_gives_the_light_direction_as_a_unit_vector(device):
     """``[sensor] inputs`` in any order: the unit vector of the light in the head frame
-    (forward, left, up: continuous through the bearing's jump behind the fish), the distance
-    and the bearing, each as the analytic value; outside the field of view all 0."""
-    inputs = ["left", "forward", "distance", "up", "bearing"]
-    scene = seek(sensor={"noise": 0.0, "field_of_view": 6.25, "inputs": inputs})
+    (forward, left, up: continuous through the bearing's jump behind the fish), the distance,
+    the bearing and the intensity (1 for a seen light without falloff, the scenes' setting),
+    each as the analytic value; outside the field of view all 0."""
+    inputs = ["left", "forward", "distance", "up", "bearing", "intensity"]
+    scene = seek(ANGLE_NETWORK, sensor={"noise": 0.0, "field_of_view": 6.25, "inputs": inputs})
     yaws = np.array([0.0, 0.7, -2.0, 3.0, 1.0])
     model, eye, heading = _placed(scene, device, yaws)
     left = np.stack([-heading[:, 1], heading[:, 0], np.zeros(len(yaws))], axis=1)
@@ -83,13 +77,13 @@ def test_photosensor_gives_the_light_direction_as_a_unit_vector(device, seek):
     unit = np.cos(elev)[:, None] * (np.cos(bearing)[:, None] * heading + np.sin(bearing)[:, None] * left)
     unit += np.sin(elev)[:, None] * np.array([0.0, 0.0, 1.0])
     brain = Brain(scene.brain, scene.sensor, model, 1)
-    assert brain.config.input_names()[:5] == inputs
+    assert brain.config.input_names()[:6] == inputs and scene.sensor.falloff == 0.0
     brain.reset(eye + dist[:, None] * unit, np.zeros(len(yaws)))
     brain.apply(model.state(), model.control())
     x = brain.inputs()
     seen = np.array([1, 1, 1, 1, 0])
     expect = {"forward": np.cos(elev) * np.cos(bearing), "left": np.cos(elev) * np.sin(bearing), "up": np.sin(elev),
-              "distance": dist, "bearing": bearing / np.pi}  # fmt: skip
+              "distance": dist, "bearing": bearing / np.pi, "intensity": np.ones(len(yaws))}  # fmt: skip
     for i, name in enumerate(inputs):
         np.testing.assert_allclose(x[:, i], seen * expect[name], atol=1e-5, err_msg=name)
     assert abs(x[0, 4] - x[1, 4]) > 1.9 and abs(x[0, 0] - x[1, 0]) < 0.1  # the bearing jumps, the vector does not
@@ -110,9 +104,9 @@ def _random_genomes(config, n, seed=0):
         ({"hidden": [5], "proprioception": "hinges", "modulation": True}, ["left", "intensity"]),
     ],
 )
-def test_kernel_network_matches_numpy(device, seek, brain_table, inputs):
+def test_kernel_network_matches_numpy(device, brain_table, inputs):
     sensor = {"noise": 0.0} if inputs is None else {"noise": 0.0, "inputs": inputs}
-    scene = seek(brain=brain_table, sensor=sensor)
+    scene = seek(ANGLE_NETWORK, brain=brain_table, sensor=sensor)
     n = 5
     model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), n, device)
     run = OpenLoopRun(model, scene, waveform="sine", frequency=2.0, phase_lag=0.8, amplitude=0.2)
@@ -144,8 +138,8 @@ def test_kernel_network_matches_numpy(device, seek, brain_table, inputs):
             np.testing.assert_allclose(rest[f], L0 * (1 + cfg.amplitude * sign * u[pair]), rtol=1e-5, atol=1e-7)
 
 
-def test_sensor_noise_is_seeded(seek):
-    scene = seek(sensor={"noise": 0.1})
+def test_sensor_noise_is_seeded():
+    scene = seek(ANGLE_NETWORK, sensor={"noise": 0.1})
     model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), 3, "cpu")
     brain = Brain(scene.brain, scene.sensor, model, 1)
     eye, _ = eye_at_rest(scene)
@@ -159,8 +153,8 @@ def test_sensor_noise_is_seeded(seek):
     assert np.abs(reads[0][0] - reads[0][2]).max() > 1e-3  # another seed, other noise
 
 
-def test_bad_genomes_are_refused(seek):
-    scene = seek()
+def test_bad_genomes_are_refused():
+    scene = seek(ANGLE_NETWORK)
     model = warpfish.build_model(scene, 2, "cpu")
     brain = Brain(scene.brain, scene.sensor, model, 1)
     G = brain.config.genome_size
@@ -171,3 +165,51 @@ def test_bad_genomes_are_refused(seek):
     bad[1, 7] = np.nan
     with pytest.raises(GenomeError, match="genome 1 contains NaN"):
         brain.set_genomes(bad)
+
+
+def test_sensor_noise_has_the_scene_s_standard_deviation():
+    """light_seek.toml's eye (noise 0.02 on each of its 3 inputs), 2,000 fish with their own
+    seeds: the noisy inputs less the noiseless ones have mean 0 and standard deviation 0.02
+    (measured 0.0198 over the 6,000 draws, whose standard error is 0.9 %), uncorrelated between
+    the inputs (|r| <= 0.015 measured)."""
+    scene = seek()
+    assert scene.sensor.noise == 0.02 and len(scene.sensor.inputs) == 3
+    n = 2000
+    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), n, "cpu")
+    eye, _ = eye_at_rest(scene)
+    reads = []
+    for noise in (scene.sensor.noise, 0.0):
+        sensor = scene.replace("sensor", noise=noise).sensor
+        brain = Brain(scene.brain, sensor, model, 1)
+        brain.reset(np.tile(eye + [0.5, 0.1, 0.0], (n, 1)), np.arange(n))
+        brain.apply(model.state(), model.control())
+        reads.append(brain.inputs()[:, :3].astype(np.float64))
+    draws = reads[0] - reads[1]
+    np.testing.assert_allclose(draws.std(), scene.sensor.noise, rtol=0.04)  # measured -1.0 %
+    assert abs(draws.mean()) < 2e-3 * 3  # 3 standard errors of the mean (measured 1.1e-4)
+    np.testing.assert_allclose(draws.std(axis=0), scene.sensor.noise, rtol=0.06)  # measured -3.3 .. +0.5 %
+    assert np.abs(np.corrcoef(draws.T)[np.triu_indices(3, 1)]).max() < 0.05  # measured 0.015
+
+
+def test_saturated_outputs_move_the_rest_lengths_by_the_amplitude():
+    """light_seek.toml's network (no hidden layer: the output layer's biases follow its
+    weights) with every weight 0 and the output biases +-20 (tanh = +-1): each muscle's rest
+    length is L0 (1 + alpha sign u) with the scene's alpha = 0.2, the a-b spring of a pair at
+    u = +1 at 1.2 L0 and its c-d at 0.8 L0."""
+    scene = seek()
+    assert scene.brain.amplitude == 0.2 and scene.brain.hidden == ()
+    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), 1, "cpu")
+    brain = Brain(scene.brain, scene.sensor, model, 1)
+    cfg = brain.config
+    genome = np.zeros(cfg.genome_size, np.float32)
+    u = np.array([1.0, -1.0, 1.0, -1.0])
+    (offset,) = [at for name, _, at in cfg.layout() if name == "b0"]  # the output layer's biases
+    genome[offset : offset + cfg.pairs] = 20.0 * u
+    brain.set_genomes(genome[None])
+    eye, _ = eye_at_rest(scene)
+    brain.reset(eye[None] + [0.5, 0.0, 0.0], np.zeros(1))
+    control = model.control()
+    brain.apply(model.state(), control)
+    pair, sign = model.muscle_pair.numpy(), model.muscle_sign.numpy()
+    expected = model.muscle_natural_length.numpy() * (1.0 + 0.2 * sign * u[pair])
+    np.testing.assert_allclose(control.muscle_rest_length.numpy()[0], expected, rtol=1e-6)
