@@ -7,6 +7,7 @@ Per-element physics lives in ``wp.func``s, grouped by concern:
 - :mod:`.muscles`: damped spring muscles;
 - :mod:`.hinges`: hinge angle, elastic and damping torques;
 - :mod:`.hydrodynamics`: buoyancy and implicit pressure drag / skin friction;
+- :mod:`.capacity`: the most plates and muscles per fish (the kernel's local arrays; no Warp);
 - :mod:`.enums`: the enumerations shared with the host (joint type, drive waveform,
   activation, proprioception), ``IntEnum``s that kernels spell by member name;
 - :mod:`.fish_model`: ``FishModel``, the struct of model arrays every kernel reads;

@@ -1,6 +1,7 @@
 """Forces on the plates of one fish and their predicted poses (the XPBD predict step).
 
-``wp.func``s over one fish's plates, held in fixed-size local arrays (``PLATE_CAPACITY``):
+``wp.func``s over one fish's plates, held in fixed-size local arrays (``PLATE_CAPACITY``,
+:mod:`.capacity`):
 
 - :func:`accumulate_loads` gathers the explicit forces and torques of a substep from the
   poses and velocities at its start: gravity at the centre of mass, buoyancy at the centre of
@@ -23,10 +24,6 @@ from .rigid import inertia_mul, integrate_rotation, world_inv_mass_mul
 
 wp.set_module_options({"enable_backward": False})
 
-PLATE_CAPACITY = 16
-"""Most plates per fish the fused kernel holds in local arrays (the paper's fish has 12)."""
-MUSCLE_CAPACITY = 16
-"""Most muscles per fish (the paper's fish has 8)."""
 
 # Parameter types of the ``wp.func``s that take one fish's local arrays. The kernel allocates
 # them as fixed-size local arrays (``wp.zeros(shape=PLATE_CAPACITY, ...)``); a function taking

@@ -23,10 +23,11 @@ A substep of length ``dt``:
 
 import warp as wp
 
+from .capacity import MUSCLE_CAPACITY, PLATE_CAPACITY
 from .drive import Drive, drive_rest_length
 from .enums import Waveform
 from .fish_model import FishModel
-from .integrate import MUSCLE_CAPACITY, PLATE_CAPACITY, accumulate_loads, predict_plate
+from .integrate import accumulate_loads, predict_plate
 from .joints import SymMat, solve_joints
 from .rigid import rotation_matrix
 

@@ -18,6 +18,7 @@ import warp as wp
 
 from .geometry import quat_conj, quat_mul, quat_rotate
 from .kernels.enums import JointType
+from .mass import water_added_mass
 from .model import JOINT_FIXED, JOINT_HINGE, Model
 from .scene import WaterSection, WorldSection
 from .trajectory import FishDescription, PlateMesh, halves
@@ -156,34 +157,6 @@ class ModelBuilder:
         )
         return len(self.muscles) - 1
 
-    # -- water ---------------------------------------------------------------------------
-    def _added_mass(self, size: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """Added mass [P] (kg) for motion along the plate normal (y) and added moments of
-        inertia [P, 3] (kg m^2, plate frame: about x, y, z) of every plate, by strip theory.
-
-        A flat plate of height ``h`` (half-height ``a``) moving normal to itself carries the
-        fluid of a cylinder of radius ``a`` per unit length, ``rho pi a^2`` (Lamb, Sec. 71;
-        Lighthill's elongated-body theory uses the same section value); over the plate's length
-        ``L`` and times the scene's coefficient ``C_a``:
-
-            m_a = C_a rho pi a^2 L,     I_a,z = m_a L^2 / 12 (yaw: the normal velocity varies
-            along the length),          I_a,x = C_a rho pi a^4 L / 8 (roll about the length
-            axis: a plate rotating about its centre line, Lamb).
-
-        Tangential motion (x, z) and rotation about the normal (y) carry none (thin plate).
-        Zero when the water or ``added_mass`` is off.
-        """
-        P = len(size)
-        w = self.water
-        if not (w.enabled and w.added_mass):
-            return np.zeros(P), np.zeros((P, 3))
-        c = w.added_mass_coefficient * w.density * np.pi
-        length = np.array([s[0] for s in size], dtype=np.float64)
-        a = 0.5 * np.array([s[2] for s in size], dtype=np.float64)
-        m_a = c * a**2 * length
-        added_inertia = np.stack([c * a**4 * length / 8.0, np.zeros(P), m_a * length**2 / 12.0], axis=1)
-        return m_a, added_inertia
-
     # -- description ---------------------------------------------------------------------
     def describe(self, props: list[tuple[float, np.ndarray, float]] | None = None) -> FishDescription:
         """The fish as the file of a trajectory stores it (:class:`~warpfish.trajectory.FishDescription`,
@@ -196,7 +169,7 @@ class ModelBuilder:
         left, right = halves(P) if self.sides is None else self.sides
         if props is None:
             props = [pl.mass_properties() for pl in self.plates]
-        added_mass, added_inertia = self._added_mass([pl.size for pl in self.plates])
+        added_mass, added_inertia = water_added_mass([pl.size for pl in self.plates], self.water)
         jt, mu = self.joints, self.muscles
 
         def col(items, key, width=None):
@@ -279,7 +252,7 @@ class ModelBuilder:
             drag_area[i] = 0.25 * np.outer(wl, wh) * length * height
         friction_area = np.array([2.0 * s[0] * s[2] for s in size])
 
-        added_mass, added_inertia = self._added_mass(size)
+        added_mass, added_inertia = water_added_mass(size, self.water)
         m32 = np.asarray(mass, dtype=np.float32)  # 1 / m in float32, as the kernels would divide
         body_inv_mass = np.float32(1.0) / np.stack([m32, (m32 + added_mass).astype(np.float32), m32], axis=1)
         body_inertia = inertia + np.stack([np.diag(a) for a in added_inertia])

@@ -22,6 +22,8 @@ import sys
 import traceback
 from pathlib import Path
 
+from .warp_init import DEVICE_HELP, default_device
+
 __all__ = ["EXIT_ERROR", "EXIT_INTERRUPTED", "EXIT_UNSTABLE", "build_parser", "main", "resolve_device"]
 
 EXIT_UNSTABLE = 1
@@ -83,20 +85,6 @@ class _Parser(argparse.ArgumentParser):
 
         command = self.prog.removeprefix("warpfish").strip()
         raise UsageError(f"{command + ': ' if command else ''}{message} (see {self.prog} --help)")
-
-
-def default_device() -> str:
-    """``cuda`` where Warp sees a GPU, else ``cpu``. (From 2026-12-15 to 12-21 it was ``cpu``
-    everywhere: the direct joint solve had diverged on the one H100 it had run on; at the
-    current kernel CUDA agrees with the CPU to rounding, ``benchmarks/device_agreement.py``,
-    2026-12-21.)"""
-    import warp as wp
-
-    return "cuda" if wp.get_cuda_device_count() > 0 else "cpu"
-
-
-DEVICE_HELP = "Warp device (cpu, cuda, cuda:0); default: cuda where Warp sees a GPU, else cpu"
-"""The ``--device`` help of every command, which says :func:`default_device`."""
 
 
 def resolve_device(name: str | None) -> str:

@@ -1,6 +1,7 @@
 """Errors that the command line reports as one ``warpfish: ...`` line (see :mod:`warpfish.cli`).
 
-The modules' own errors (``SceneError``, ``CheckpointError``, ``GenomeError``, ``ExportError``,
+The modules' own errors (:class:`SceneError`, defined here because the scene layer and the
+fish layout below it both raise it, ``CheckpointError``, ``GenomeError``, ``ExportError``,
 ``AnalysisError``, ``MovieError``, ``WorkerError``, ``OutputError``, ``RunLockedError``) are
 refusals of what was asked, exit status 2, as is :class:`UsageError`, a bad command-line
 value; :class:`UnstableError`, a simulation that went non-finite, exits with 1.
@@ -10,7 +11,12 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["UnstableError", "UsageError", "check_positive"]
+__all__ = ["SceneError", "UnstableError", "UsageError", "check_positive"]
+
+
+class SceneError(ValueError):
+    """A scene file is malformed; the message names the file and the field. (Here, below every
+    module that checks a scene, :mod:`warpfish.scene` included, which exports it.)"""
 
 
 class UsageError(ValueError):

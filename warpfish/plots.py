@@ -132,7 +132,7 @@ def plot_champion(
     time 0), seen from above; reached lights are filled, circles of one body length around
     each; moving lights' paths [T, H, 3] (``light_paths``) drawn dashed to where they end."""
     plt = _pyplot()
-    from .fish import scene_outline
+    from .layout import scene_outline
 
     bl = scene_outline(scene).body_length
     fig, ax = plt.subplots(figsize=(7, 7))

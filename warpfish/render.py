@@ -303,7 +303,7 @@ def _export_run(run_dir: Path, usd: Path, device: str | None) -> None:
     from .usd import export_usd
 
     if device is None:
-        from .cli import default_device
+        from .warp_init import default_device
 
         device = default_device()
     traj, lights = replay_champion(run_dir, device)
@@ -435,7 +435,7 @@ def render(
 
 def add_arguments(p) -> None:
     """The ``warpfish render`` options on the argparse parser ``p``."""
-    from .cli import DEVICE_HELP
+    from .warp_init import DEVICE_HELP
 
     p.add_argument("source", help="a run directory (its champion is exported first) or a .usd/.usda/.usdc/.usdz file")
     p.add_argument("--out", required=True, help="the image to write (.png or .jpg), with --movie too")

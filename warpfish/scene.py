@@ -33,6 +33,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, ClassVar
 
+from .errors import SceneError
+from .kernels.capacity import PLATE_CAPACITY
+from .stability import check_springs
+
 __all__ = [
     "SCHEMA",
     "SECTIONS",
@@ -57,10 +61,6 @@ __all__ = [
     "load_scene",
     "scene_from_dict",
 ]
-
-
-class SceneError(ValueError):
-    """A scene file is malformed; the message names the file and the field."""
 
 
 class _Required:
@@ -845,16 +845,12 @@ def _cross_checks(scene: Scene) -> None:
             raise scene.error("muscles", "pair_plates", f"plate index {p} out of range (0..{n - 1})")
         if i and p <= pairs[i - 1]:
             raise scene.error("muscles", "pair_plates", "must be strictly increasing (head to tail)")
-    from warpfish.kernels.integrate import PLATE_CAPACITY
-
     if 2 * n > PLATE_CAPACITY:
         raise scene.error(
             "body", "plate_widths", f"{n} plates per side; the solver holds at most {PLATE_CAPACITY // 2} per side"
         )
     _body_mass_checks(scene)
-    from .stability import check_springs
-
-    check_springs(scene)
+    check_springs(scene, default_dt=SCHEMA["solver"]["dt"].default)
     _rate_checks(scene)
     _placement_checks(scene)
     _trial_checks(scene)

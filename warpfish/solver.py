@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from warpfish.kernels.integrate import MUSCLE_CAPACITY, PLATE_CAPACITY
+from warpfish.kernels.capacity import MUSCLE_CAPACITY, PLATE_CAPACITY
 from warpfish.kernels.substep import simulate_fish_kernel
 
 from .drive import OpenLoopDrive

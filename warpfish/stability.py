@@ -21,7 +21,10 @@ joints make it more stable than the free plates: the bound is sufficient, not ti
 0.5 ms the bound on the muscle stiffness is 25,900 N/m, three times that still runs, five
 times blows up.
 
-``check_springs(scene)`` runs in the scene check (when a :class:`warpfish.scene.Scene` is made) and
+``check_springs(scene, default_dt)`` runs in the scene check (when a :class:`warpfish.scene.Scene`
+is made), on the springs of the scene's layout (:func:`scene_spring_system`, from
+:mod:`warpfish.layout`: no fish is built, so the check needs neither Warp nor the builder;
+:func:`spring_system` gives the same for a :class:`~warpfish.builder.ModelBuilder`), and
 names the key to change: ``[solver] dt`` when the springs would be stable at the default
 substep (0.5 ms), else the muscles' or hinges' stiffness or damping that needs the smallest
 change to make the step stable (of those that can alone), else ``[solver] dt``.
@@ -30,17 +33,14 @@ change to make the step stable (of those that can alone), else ``[solver] dt``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .geometry import quat_rotate
+from .layout import fish_joints, fish_muscles, fish_plates, plate_mesh
+from .mass import box_mass_properties, water_added_mass
 
-if TYPE_CHECKING:
-    from .builder import ModelBuilder
-    from .scene import Scene
-
-__all__ = ["SpringSystem", "check_springs", "spring_system"]
+__all__ = ["SpringSystem", "check_springs", "scene_spring_system", "spring_system"]
 
 TOLERANCE = 1e-9
 """Spectral radius above 1 + this counts as growth (undamped modes sit on |z| = 1 to ~1e-15)."""
@@ -118,40 +118,79 @@ def _rotation(q: np.ndarray) -> np.ndarray:
     return np.stack([quat_rotate(q, e) for e in np.eye(3)], axis=1)
 
 
-def spring_system(builder: ModelBuilder) -> SpringSystem:
-    """The linearised springs of the fish in ``builder`` (its rest pose)."""
-    P = len(builder.plates)
-    added_mass, added_inertia = builder._added_mass([pl.size for pl in builder.plates])
+def spring_system(builder) -> SpringSystem:
+    """The linearised springs of the fish in ``builder`` (a :class:`~warpfish.builder.ModelBuilder`,
+    its rest pose)."""
+    props = [pl.mass_properties() for pl in builder.plates]
+    rot = [_rotation(pl.quat) for pl in builder.plates]
+    muscles = [(mu["plate_a"], mu["plate_b"], rot[mu["plate_a"]] @ mu["anchor_a"], rot[mu["plate_b"]] @ mu["anchor_b"],
+                mu["stiffness"], mu["damping"]) for mu in builder.muscles]  # fmt: skip
+    hinges = [(jt["parent"], jt["child"], rot[jt["child"]] @ jt["axis_child"], jt["stiffness"], jt["damping"])
+              for jt in builder.joints]  # fmt: skip
+    return _spring_system(
+        [pl.pos for pl in builder.plates], rot, [p[0] for p in props], [p[1] for p in props],
+        water_added_mass([pl.size for pl in builder.plates], builder.water), muscles, hinges,
+    )  # fmt: skip
+
+
+def scene_spring_system(scene) -> SpringSystem:
+    """The linearised springs of the scene's fish (its rest pose), from its layout
+    (:mod:`warpfish.layout`) without building it: the plates' mass properties as the builder
+    gives them (a box's in closed form, a mesh file's from trimesh)."""
+    b = scene.body
+    outline, plates = fish_plates(scene)
+    pos, rot, masses, inertias = [], [], [], []
+    for k, pl in enumerate(plates):
+        quat = np.asarray(pl["quat"], float) / np.linalg.norm(pl["quat"])
+        centre = np.asarray(pl["pos"], float)
+        mesh = plate_mesh(scene, k)
+        if mesh is None:
+            mass, inertia = box_mass_properties(pl["size"], b.plate_density)
+        else:  # as ModelBuilder.add_plate: the plate frame sits at the mesh's centre of mass
+            mesh = mesh.copy()
+            mesh.density = b.plate_density
+            centre = centre + quat_rotate(quat, np.asarray(mesh.center_mass, float))
+            mass, inertia = float(mesh.mass), np.asarray(mesh.moment_inertia, dtype=np.float64)
+        pos.append(centre), rot.append(_rotation(quat)), masses.append(mass), inertias.append(inertia)
+    muscles = [(m["plate_a"], m["plate_b"], np.asarray(m["point_a"], float) - pos[m["plate_a"]],
+                np.asarray(m["point_b"], float) - pos[m["plate_b"]], m["stiffness"], m["damping"])
+               for m in fish_muscles(scene, outline)]  # fmt: skip
+    hinges = [(j["parent"], j["child"], np.asarray(j["axis"], float) / np.linalg.norm(j["axis"]), j["stiffness"],
+               j["damping"]) for j in fish_joints(scene, outline)]  # fmt: skip
+    return _spring_system(pos, rot, masses, inertias, water_added_mass([pl["size"] for pl in plates], scene.water),
+                          muscles, hinges)  # fmt: skip
+
+
+def _spring_system(pos, rot, masses, inertias, added, muscles, hinges) -> SpringSystem:
+    """The springs of plates at ``pos`` [P] (m), turned by ``rot`` [P] (plate -> fish frame),
+    of ``masses`` [P] (kg) and ``inertias`` [P] ([3, 3], plate frame) with the water's
+    ``added`` (mass [P], inertia [P, 3]); ``muscles`` ``(plate_a, plate_b, lever_a, lever_b,
+    stiffness, damping)`` (levers from the plates' centres, fish frame), ``hinges`` ``(parent,
+    child, axis, stiffness, damping)`` (axis in the fish frame)."""
+    P = len(pos)
+    added_mass, added_inertia = added
     w_half = np.zeros((6 * P, 6 * P))  # M^-1/2, world frame, [translation, rotation] per plate
-    masses = []
-    for i, pl in enumerate(builder.plates):
-        mesh = pl.mesh.copy()
-        mesh.density = pl.density
-        R = _rotation(pl.quat)
-        masses.append(mesh.mass)
-        inv_m = 1.0 / np.array([mesh.mass, mesh.mass + added_mass[i], mesh.mass])
+    for i in range(P):
+        R = rot[i]
+        inv_m = 1.0 / np.array([masses[i], masses[i] + added_mass[i], masses[i]])
         w_half[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] = R @ np.diag(np.sqrt(inv_m)) @ R.T
-        ev, V = np.linalg.eigh(np.asarray(mesh.moment_inertia) + np.diag(added_inertia[i]))
+        ev, V = np.linalg.eigh(np.asarray(inertias[i]) + np.diag(added_inertia[i]))
         w_half[6 * i + 3 : 6 * i + 6, 6 * i + 3 : 6 * i + 6] = R @ V @ np.diag(ev**-0.5) @ V.T @ R.T
     rows, k, c, muscle = [], [], [], []
-    for mu in builder.muscles:
-        a, b = mu["plate_a"], mu["plate_b"]
-        ra = _rotation(builder.plates[a].quat) @ mu["anchor_a"]
-        rb = _rotation(builder.plates[b].quat) @ mu["anchor_b"]
-        d = builder.plates[b].pos + rb - builder.plates[a].pos - ra
+    for a, b, ra, rb, stiffness, damping in muscles:
+        d = pos[b] + rb - pos[a] - ra
         n = d / max(float(np.linalg.norm(d)), 1e-12)
         J = np.zeros(6 * P)  # d(length) / d(displacement, rotation) of both plates
         J[6 * a : 6 * a + 3], J[6 * a + 3 : 6 * a + 6] = -n, -np.cross(ra, n)
         J[6 * b : 6 * b + 3], J[6 * b + 3 : 6 * b + 6] = n, np.cross(rb, n)
-        rows.append(J), k.append(mu["stiffness"]), c.append(mu["damping"]), muscle.append(True)
-    for jt in builder.joints:
-        if not (jt["stiffness"] or jt["damping"]):
+        rows.append(J), k.append(stiffness), c.append(damping), muscle.append(True)
+    for parent, child, axis, stiffness, damping in hinges:
+        if not (stiffness or damping):
             continue
-        axis = _rotation(builder.plates[jt["child"]].quat) @ jt["axis_child"]
         J = np.zeros(6 * P)  # d(hinge angle) / d(rotation of child and parent)
-        J[6 * jt["child"] + 3 : 6 * jt["child"] + 6] += axis
-        J[6 * jt["parent"] + 3 : 6 * jt["parent"] + 6] -= axis
-        rows.append(J), k.append(jt["stiffness"]), c.append(jt["damping"]), muscle.append(False)
+        J[6 * child + 3 : 6 * child + 6] += axis
+        J[6 * parent + 3 : 6 * parent + 6] -= axis
+        rows.append(J), k.append(stiffness), c.append(damping), muscle.append(False)
     if not rows:
         B = np.zeros((0, 0))
     else:
@@ -171,23 +210,21 @@ KNOBS = (
 """(part, table, key, unit, 0 stiffness / 1 damping) of each spring parameter a refusal may name."""
 
 
-def check_springs(scene: Scene) -> None:
+def check_springs(scene, default_dt: float) -> None:
     """Refuse a scene whose springs the substep cannot integrate (see the module docstring):
-    a :class:`~warpfish.scene.SceneError` naming the key to change, with the limit."""
-    key = (scene.body, scene.joints, scene.muscles, scene.water, scene.solver.dt)  # frozen sections: hashable
+    a :class:`~warpfish.scene.SceneError` naming the key to change, with the limit.
+    ``default_dt`` (s): the scene's default ``[solver] dt``."""
+    key = (scene.body, scene.joints, scene.muscles, scene.water, scene.solver.dt, default_dt)  # hashable
     if key not in _VERDICTS:
-        _VERDICTS[key] = _verdict(scene)
+        _VERDICTS[key] = _verdict(scene, default_dt)
     verdict = _VERDICTS[key]
     if verdict is not None:
         raise scene.error(*verdict)
 
 
-def _verdict(scene: Scene) -> tuple[str, str, str] | None:
-    from .fish import fish_builder
-    from .scene import SCHEMA
-
+def _verdict(scene, default_dt: float) -> tuple[str, str, str] | None:
     dt = scene.solver.dt
-    system = spring_system(fish_builder(scene))
+    system = scene_spring_system(scene)
     if system.stable(dt):
         return None
     mu, jt = scene.muscles, scene.joints
@@ -195,7 +232,6 @@ def _verdict(scene: Scene) -> tuple[str, str, str] | None:
         f"muscles {mu.stiffness:g} N/m and {mu.damping:g} N s/m, hinges {jt.hinge_stiffness:g} N m/rad and "
         f"{jt.hinge_damping:g} N m s/rad, lightest plate {system.lightest_plate * 1000:.3g} g"
     )
-    default_dt = SCHEMA["solver"]["dt"].default
     if dt > default_dt and system.stable(default_dt):
         limit = system.max_dt()
         return ("solver", "dt", f"{dt:g} s is too long for the explicit spring step of this body ({springs}): "

@@ -8,6 +8,10 @@ appears. One line comes from Warp's native library instead, written straight to 
 stderr when the runtime starts on a machine without a GPU (``Warp CUDA warning: Could not find
 or load the NVIDIA CUDA driver...``); a quiet start drops that line, and only that line, of what
 the native start-up writes there.
+
+The device a command runs on when ``--device`` is not given (:func:`default_device`, and the
+help that says so, :data:`DEVICE_HELP`) is chosen here too, below the command line
+(:mod:`warpfish.cli`) and the renderer (:mod:`warpfish.render`) that both offer it.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import os
 import sys
 import tempfile
 
-__all__ = ["init_warp"]
+__all__ = ["DEVICE_HELP", "default_device", "init_warp"]
 
 NO_DRIVER_NOTICE = "Could not find or load the NVIDIA CUDA driver"
 """The native start-up's notice on a machine without a GPU (``warp/native/cuda_util.cpp``)."""
@@ -53,3 +57,17 @@ def _init_dropping_notice(wp) -> None:
     if kept:
         sys.stderr.write(kept)
         sys.stderr.flush()
+
+
+def default_device() -> str:
+    """``cuda`` where Warp sees a GPU, else ``cpu``. (From 2026-12-15 to 12-21 it was ``cpu``
+    everywhere: the direct joint solve had diverged on the one H100 it had run on; at the
+    current kernel CUDA agrees with the CPU to rounding, ``benchmarks/device_agreement.py``,
+    2026-12-21.)"""
+    import warp as wp
+
+    return "cuda" if wp.get_cuda_device_count() > 0 else "cpu"
+
+
+DEVICE_HELP = "Warp device (cpu, cuda, cuda:0); default: cuda where Warp sees a GPU, else cpu"
+"""The ``--device`` help of every command, which says :func:`default_device`."""
