@@ -5,19 +5,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warpfish.strategies import STRATEGIES, make_strategy
+from warpfish.scene import EvolutionSection
+from warpfish.strategies import GAParams, GeneticAlgorithm, from_section
 
-PARAMS = {
-    "ga": {"mutation_scale": 0.1, "mutation_rate": 0.2, "init_scale": 1.0},
-    "openai_es": {"sigma": 0.1, "learning_rate": 0.05, "weight_decay": 0.0, "init_scale": 1.0},
-    "cma_es": {"sigma": 0.5, "init_scale": 1.0},
-    "sep_cma_es": {"sigma": 0.5, "init_scale": 1.0, "separable": True},
+PARAMS = {  # the [evolution] keys of each strategy under test (the others: the schema's defaults)
+    "ga": {"strategy": "ga", "mutation_scale": 0.1, "mutation_rate": 0.2, "init_scale": 1.0},
+    "openai_es": {"strategy": "openai_es", "sigma": 0.1, "learning_rate": 0.05, "weight_decay": 0.0, "init_scale": 1.0},
+    "cma_es": {"strategy": "cma_es", "sigma": 0.5, "init_scale": 1.0},
+    "sep_cma_es": {"strategy": "cma_es", "sigma": 0.5, "init_scale": 1.0, "separable": True},
     "islands": {
+        "strategy": "ga",
         "mutation_scale": 0.1,
         "mutation_rate": 0.2,
         "init_scale": 1.0,
         "islands": 2,
-        "interval": 3,
+        "migration_interval": 3,
         "migrants": 1,
     },
 }
@@ -32,9 +34,11 @@ def rastrigin(x: np.ndarray) -> np.ndarray:
     return -(10 * z.shape[-1] + np.sum(z * z - 10 * np.cos(2 * np.pi * z), axis=-1))
 
 
-def build(name: str, dim: int, population: int, seed: int):
-    """``name`` is a strategy of STRATEGIES, or "sep_cma_es" (cma_es with ``separable``)."""
-    return make_strategy("cma_es" if name == "sep_cma_es" else name, dim, population, seed, **PARAMS[name])
+def build(name: str, dim: int, population: int, seed: int, **keys):
+    """The strategy ``name`` of :data:`PARAMS` as a scene's ``[evolution]`` section makes it
+    (:func:`~warpfish.strategies.from_section`, what an evolution runs), ``keys`` set too."""
+    section = EvolutionSection(**{**PARAMS[name], "population": population, "seed": seed, **keys})
+    return from_section(section, dim)
 
 
 def optimise(name: str, fn, dim: int, generations: int, population: int = 32, seed: int = 0):
@@ -48,7 +52,7 @@ def optimise(name: str, fn, dim: int, generations: int, population: int = 32, se
     return s, first
 
 
-@pytest.fixture(params=sorted([*STRATEGIES, "sep_cma_es"]))
+@pytest.fixture(params=sorted(PARAMS))
 def name(request) -> str:
     return request.param
 
@@ -136,14 +140,14 @@ def test_bad_fitness_shape_is_refused(name):
 def test_islands_evolve_apart_until_migrants_arrive():
     """Without migration the islands never share a genome; with it, island i+1 holds copies
     of island i's best after the first migration."""
-    x = make_strategy("islands", 5, 32, 0, **{**PARAMS["islands"], "islands": 4, "migrants": 0})
+    x = build("islands", 5, 32, 0, islands=4, migrants=0)
     for _ in range(6):
         x.tell(sphere(x.ask()))
     pops = [isl.parents for isl in x.islands]
     for i in range(4):
         for j in range(i + 1, 4):
             assert not (pops[i][:, None, :] == pops[j][None, :, :]).all(-1).any()
-    m = make_strategy("islands", 5, 32, 0, **{**PARAMS["islands"], "islands": 4})
+    m = build("islands", 5, 32, 0, islands=4)
     for _ in range(2):
         m.tell(sphere(m.ask()))
     m.tell(sphere(m.ask()))  # generation 3: migration (interval 3) after the islands' own step
@@ -183,7 +187,9 @@ def test_the_ga_s_operators_follow_their_definitions():
     scale 0.1): 20 % of the genes change (measured 19.8 % of 25,000), by N(0, 0.1^2) (measured
     standard deviation 0.1004). Elitism: the 2 best parents open the next generation unchanged."""
     P = 2000
-    ga = make_strategy("ga", 4, P, 0, elite=0, tournament=5, crossover_rate=0.0, mutation_rate=0.0, init_scale=1.0)
+    ga = GeneticAlgorithm(
+        4, P, 0, GAParams(elite=0, tournament=5, crossover_rate=0.0, mutation_rate=0.0, init_scale=1.0)
+    )
     parents = ga.ask().copy()
     ga.tell(np.arange(P, dtype=np.float64))  # parent i has rank i
     children = ga.ask()
@@ -192,8 +198,8 @@ def test_the_ga_s_operators_follow_their_definitions():
     assert abs(rank.mean() - expected) < 0.01 * (P - 1)  # measured 0.0020 (P - 1) off
 
     P, G = 500, 50
-    ga = make_strategy("ga", G, P, 0, elite=0, tournament=1, crossover_rate=0.0, mutation_rate=0.2,
-                       mutation_scale=0.1, init_scale=1.0)  # fmt: skip
+    ga = GeneticAlgorithm(G, P, 0, GAParams(elite=0, tournament=1, crossover_rate=0.0, mutation_rate=0.2,
+                                            mutation_scale=0.1, init_scale=1.0))  # fmt: skip
     parents = ga.ask().copy()
     ga.tell(np.zeros(P))
     children = ga.ask()
@@ -202,7 +208,7 @@ def test_the_ga_s_operators_follow_their_definitions():
     assert abs((change != 0).mean() - 0.2) < 0.01  # measured 0.198
     np.testing.assert_allclose(change[change != 0].std(), 0.1, rtol=0.03)  # measured 0.1004
 
-    ga = make_strategy("ga", G, 32, 0, elite=2, init_scale=1.0)
+    ga = GeneticAlgorithm(G, 32, 0, GAParams(elite=2, init_scale=1.0))
     parents = ga.ask().copy()
     fitness = np.random.default_rng(1).normal(size=32)
     ga.tell(fitness)

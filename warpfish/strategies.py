@@ -40,8 +40,6 @@ __all__ = [
     "CMAES",
     "CMAParams",
     "from_section",
-    "make_strategy",
-    "STRATEGIES",
 ]
 
 _EVOLUTION = SCHEMA["evolution"]
@@ -454,9 +452,6 @@ class IslandModel(Strategy):
             isl.load_state_dict(sub)
 
 
-STRATEGIES = {"ga": GeneticAlgorithm, "openai_es": OpenAIES, "cma_es": CMAES, "islands": IslandModel}
-
-
 def from_section(evolution: EvolutionSection, genome_size: int) -> Strategy:
     """The strategy of a scene's ``[evolution]`` section (its combinations -- an even
     population for openai_es, islands of GAs that divide the population -- were checked when
@@ -474,18 +469,3 @@ def from_section(evolution: EvolutionSection, genome_size: int) -> Strategy:
     return {"ga": GeneticAlgorithm, "openai_es": OpenAIES, "cma_es": CMAES}[e.strategy](
         genome_size, e.population, e.seed, params
     )
-
-
-def make_strategy(name: str, genome_size: int, population: int, seed: int, **params: Any) -> Strategy:
-    """Strategy ``name`` ("ga", "openai_es", "cma_es" or "islands") with its parameters
-    (``GAParams``, ``ESParams``, ``CMAParams``; islands: ``islands``, ``interval``, ``migrants``)."""
-    if name == "ga":
-        return GeneticAlgorithm(genome_size, population, seed, GAParams(**params))
-    if name == "openai_es":
-        return OpenAIES(genome_size, population, seed, ESParams(**params))
-    if name == "cma_es":
-        return CMAES(genome_size, population, seed, CMAParams(**params))
-    if name == "islands":
-        isl = {k: params.pop(k) for k in ("islands", "interval", "migrants")}
-        return IslandModel(genome_size, population, seed, params=GAParams(**params), **isl)
-    raise ValueError(f"unknown strategy {name!r} (known: {', '.join(STRATEGIES)})")

@@ -55,7 +55,6 @@ __all__ = [
     "export_usd",
     "fish_colours",
     "frame_rate",
-    "parse_fish_selection",
 ]
 
 LAYOUTS = ("auto", "prims", "instancer")
@@ -76,27 +75,6 @@ class ExportInfo:
     frames: int
     fish: int
     physics_path: Path | None = None
-
-
-def parse_fish_selection(text: str | None, fish_count: int) -> np.ndarray:
-    """``"0,2,5-9"`` -> fish indices; None or "all" -> every fish."""
-    if text is None or text == "all":
-        return np.arange(fish_count)
-    out: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        try:
-            if "-" in part:
-                a, b = (int(x) for x in part.split("-", 1))
-                out.extend(range(a, b + 1))
-            else:
-                out.append(int(part))
-        except ValueError as exc:
-            raise ExportError(f"--fish {text!r}: expected indices like 0,2,5-9") from exc
-    sel = np.asarray(sorted(set(out)), dtype=np.int64)
-    if sel.size == 0 or sel.min() < 0 or sel.max() >= fish_count:
-        raise ExportError(f"--fish {text!r}: indices must be in 0..{fish_count - 1}")
-    return sel
 
 
 def fish_colours(n_fish: int, n_plates: int, left: np.ndarray | None = None) -> np.ndarray:
