@@ -18,7 +18,7 @@ import warp as wp
 
 from .geometry import quat_conj, quat_mul, quat_rotate
 from .kernels.enums import JointType
-from .mass import water_added_mass
+from .mass import body_inertia, body_mass, water_added_mass
 from .model import JOINT_FIXED, JOINT_HINGE, Model
 from .scene import WaterSection, WorldSection
 from .trajectory import FishDescription, PlateMesh, halves
@@ -254,8 +254,8 @@ class ModelBuilder:
 
         added_mass, added_inertia = water_added_mass(size, self.water)
         m32 = np.asarray(mass, dtype=np.float32)  # 1 / m in float32, as the kernels would divide
-        body_inv_mass = np.float32(1.0) / np.stack([m32, (m32 + added_mass).astype(np.float32), m32], axis=1)
-        body_inertia = inertia + np.stack([np.diag(a) for a in added_inertia])
+        body_inv_mass = np.float32(1.0) / body_mass(m32, added_mass).astype(np.float32)
+        plate_body_inertia = body_inertia(inertia, added_inertia)
 
         def arr(values, dtype, shape=None):
             a = np.asarray(values, dtype=np.float32 if dtype is not int else np.int32)
@@ -285,8 +285,8 @@ class ModelBuilder:
             plate_added_mass=added_mass,
             plate_added_inertia=added_inertia,
             plate_body_inv_mass=arr(body_inv_mass, wp.vec3),
-            plate_body_inertia=arr(body_inertia, wp.mat33),
-            plate_body_inv_inertia=arr(np.linalg.inv(body_inertia), wp.mat33),
+            plate_body_inertia=arr(plate_body_inertia, wp.mat33),
+            plate_body_inv_inertia=arr(np.linalg.inv(plate_body_inertia), wp.mat33),
             plate_size=np.asarray(size),
             plate_rest=np.asarray(rest),
             drag_length=arr(drag_length, float),

@@ -1,9 +1,11 @@
 """The plates' mass properties, numpy only: a box plate's mass and inertia, and the water's
 added mass by strip theory.
 
-Used by the builder (the model the kernels integrate) and by the scene's spring check
-(:mod:`warpfish.stability`), which must not build a fish: both take the added mass from
-:func:`water_added_mass`.
+Used by the builder (the model the kernels integrate), by the scene's spring check
+(:mod:`warpfish.stability`, which must not build a fish) and by the fish a trajectory file
+describes (:class:`warpfish.trajectory.FishDescription`): all three take the added mass from
+:func:`water_added_mass` (the description stores it) and the mass plus added mass from
+:func:`body_mass` and :func:`body_inertia`.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["box_mass_properties", "water_added_mass"]
+__all__ = ["body_inertia", "body_mass", "box_mass_properties", "water_added_mass"]
 
 
 def box_mass_properties(size: Sequence[float], density: float) -> tuple[float, np.ndarray]:
@@ -50,3 +52,17 @@ def water_added_mass(size: Sequence[Sequence[float]], water) -> tuple[np.ndarray
     m_a = c * a**2 * length
     added_inertia = np.stack([c * a**4 * length / 8.0, np.zeros(P), m_a * length**2 / 12.0], axis=1)
     return m_a, added_inertia
+
+
+def body_mass(mass: np.ndarray, added_mass: np.ndarray) -> np.ndarray:
+    """[P, 3] (kg) each plate's ``mass`` [P] plus the water's ``added_mass`` [P] along the plate
+    axes x, y (normal), z: what the kernels divide the forces by. In the dtype numpy gives the
+    sum (the builder passes its float32 masses, as the kernels hold them)."""
+    m = np.asarray(mass)
+    return np.stack([m, m + np.asarray(added_mass), m], axis=1)
+
+
+def body_inertia(inertia: np.ndarray, added_inertia: np.ndarray) -> np.ndarray:
+    """[P, 3, 3] (kg m^2, plate frame) each plate's ``inertia`` [P, 3, 3] plus the water's
+    ``added_inertia`` [P, 3] (about the plate axes)."""
+    return np.asarray(inertia) + np.asarray(added_inertia)[:, :, None] * np.eye(3)

@@ -38,7 +38,7 @@ import numpy as np
 
 from .geometry import quat_rotate
 from .layout import fish_joints, fish_muscles, fish_plates, plate_mesh
-from .mass import box_mass_properties, water_added_mass
+from .mass import body_inertia, body_mass, box_mass_properties, water_added_mass
 
 __all__ = ["SpringSystem", "check_springs", "scene_spring_system", "spring_system"]
 
@@ -168,13 +168,14 @@ def _spring_system(pos, rot, masses, inertias, added, muscles, hinges) -> Spring
     stiffness, damping)`` (levers from the plates' centres, fish frame), ``hinges`` ``(parent,
     child, axis, stiffness, damping)`` (axis in the fish frame)."""
     P = len(pos)
-    added_mass, added_inertia = added
+    mass = body_mass(np.asarray(masses, dtype=np.float64), added[0])  # as the kernel divides by them
+    inertia = body_inertia(np.asarray(inertias, dtype=np.float64).reshape(P, 3, 3), added[1])
     w_half = np.zeros((6 * P, 6 * P))  # M^-1/2, world frame, [translation, rotation] per plate
     for i in range(P):
         R = rot[i]
-        inv_m = 1.0 / np.array([masses[i], masses[i] + added_mass[i], masses[i]])
+        inv_m = 1.0 / mass[i]
         w_half[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] = R @ np.diag(np.sqrt(inv_m)) @ R.T
-        ev, V = np.linalg.eigh(np.asarray(inertias[i]) + np.diag(added_inertia[i]))
+        ev, V = np.linalg.eigh(inertia[i])
         w_half[6 * i + 3 : 6 * i + 6, 6 * i + 3 : 6 * i + 6] = R @ V @ np.diag(ev**-0.5) @ V.T @ R.T
     rows, k, c, muscle = [], [], [], []
     for a, b, ra, rb, stiffness, damping in muscles:

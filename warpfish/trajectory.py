@@ -34,6 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .kernels.enums import JointType
+from .mass import body_inertia, body_mass
 from .outputs import atomic_write
 
 __all__ = ["FORMAT", "FishDescription", "PlateMesh", "Trajectory", "TrajectoryError", "halves"]
@@ -277,13 +278,12 @@ class FishDescription:
     @property
     def plate_body_mass(self) -> np.ndarray:
         """[P, 3] (kg) the plate's mass plus the water's along the plate axes x, y (normal), z."""
-        m = self.plate_mass[:, None]
-        return np.concatenate([m, m + self.plate_added_mass[:, None], m], axis=1)
+        return body_mass(self.plate_mass, self.plate_added_mass)
 
     @property
     def plate_body_inertia(self) -> np.ndarray:
         """[P, 3, 3] (kg m^2, plate frame) the plate's inertia plus the water's."""
-        return self.plate_inertia + self.plate_added_inertia[:, :, None] * np.eye(3)
+        return body_inertia(self.plate_inertia, self.plate_added_inertia)
 
     # -- file ----------------------------------------------------------------------------
     def arrays(self, prefix: str = "fish/") -> dict[str, np.ndarray]:
