@@ -7,8 +7,10 @@
 The same fish and gait in both (the paper's scene with a travelling-wave drive: sine,
 phase lag 1 rad, alpha 0.15, 2 Hz: it swims ~0.25 body lengths/s; the paper's synchronous
 square drive barely moves, so its speed has no relative error to speak of). For each dt in
-``--dts`` the mean forward speed of the centre of mass over the last ``--window`` s of
-``--seconds``; the limit is the first-order Richardson extrapolation from the two finest dts
+``--dts`` the mean forward speed over the last ``--window`` s of ``--seconds``, by the one
+definition of :mod:`warpfish.kinematics` for both simulators (the slope of the line fitted to
+the centre of mass at 50 frames/s, along the fish's heading; MuJoCo's plate poses go into a
+trajectory of the same fish for it); the limit is the first-order Richardson extrapolation from the two finest dts
 (warpfish converges at first order, ``tests/test_accuracy.py``; the script prints the observed
 ratios of successive differences so that the order can be checked for MuJoCo too). The
 largest dt within 1 % of the limit is the one each needs.
@@ -36,20 +38,26 @@ from warpfish.analysis import joint_errors, mechanical_energy
 from warpfish.kinematics import summarize
 from warpfish.simulate import OpenLoopRun
 from warpfish.solver import XPBDSolver
+from warpfish.trajectory import Trajectory
 from warpfish.warp_init import init_warp
 
 GAIT = {"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15}
 DTS = [2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5]
+FPS = 50.0
+"""Frames per second recorded for the speed, in both simulators."""
 
 
 def warpfish_speed(dt: float, seconds: float, window: float) -> float:
     scene = warpfish.load_scene("fukumoto2009.toml").replace("solver", dt=dt).replace("drive", **GAIT)
     model = warpfish.build_model(scene, 1, "cpu")
-    traj = warpfish.simulate(model, scene, seconds=seconds, fps=50.0)
+    traj = warpfish.simulate(model, scene, seconds=seconds, fps=FPS)
     return float(summarize(traj, window=window).speed[0])
 
 
 def mujoco_speed(dt: float, seconds: float, window: float, integrator: str) -> float:
+    """MuJoCo's speed by warpfish's definition: its plates' poses recorded at warpfish's 50
+    frames/s into a :class:`~warpfish.trajectory.Trajectory` of the same fish, then
+    :func:`~warpfish.kinematics.summarize` over the same window (NaN if MuJoCo went non-finite)."""
     import mujoco
     import mujoco_fish  # benchmarks/mujoco_fish.py
 
@@ -58,21 +66,23 @@ def mujoco_speed(dt: float, seconds: float, window: float, integrator: str) -> f
     d = mujoco.MjData(m)
     drv = mujoco_fish.Drive.from_scene(scene)
     model = warpfish.build_model(scene, 1, "cpu")
-    mass = model.plate_mass.numpy().astype(np.float64)
     ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in model.plate_names]
-    heading = np.array([np.cos(scene.fish.heading), np.sin(scene.fish.heading), 0.0])
-    n = round(seconds / dt)
-    start = round((seconds - window) / dt)
-    x0 = None
-    for k in range(n):
-        if k == start:
-            x0 = (mass[:, None] * d.xipos[ids]).sum(0) / mass.sum()
+    every = max(1, round(1.0 / (FPS * dt)))  # substeps per frame
+    time, pos, quat = [], [], []
+    for k in range(round(seconds / dt) + 1):
+        if k % every == 0:  # a MuJoCo body's frame is its plate's (mujoco_fish.mjcf_from_scene)
+            mujoco.mj_kinematics(m, d)  # the poses of the current qpos (mj_step leaves those before it)
+            time.append(d.time)
+            pos.append(d.xpos[ids].copy())
+            quat.append(d.xquat[ids][:, [1, 2, 3, 0]])  # wxyz -> xyzw
+        if k * dt >= seconds - 1e-12:
+            break
         drv.write(m.tendon_lengthspring, d.time)
         mujoco.mj_step(m, d)
-    if not np.all(np.isfinite(d.qpos)):
+    if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(pos))):
         return float("nan")
-    x1 = (mass[:, None] * d.xipos[ids]).sum(0) / mass.sum()
-    return float((x1 - x0) @ heading / window)
+    traj = Trajectory(np.asarray(time), np.asarray(pos)[:, None], np.asarray(quat)[:, None], model.description, dt)
+    return float(summarize(traj, window=window).speed[0])
 
 
 def report(name: str, speeds: dict[float, float]) -> None:
