@@ -558,7 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(r)
     r.set_defaults(func=render_command)
 
-    c = sub.add_parser("schema", help="print every scene key, its unit and default (the README's table)")
+    c = sub.add_parser("schema", help="print every scene key, its unit and default (the table of docs/scene.md)")
     _common(c)
     c.set_defaults(func=_schema)
     return p

@@ -1004,7 +1004,7 @@ def default_scene_path() -> Path:
 
 
 def schema_markdown() -> str:
-    """The README's scene-format table, generated from :data:`SCHEMA`."""
+    """The scene-format table of docs/scene.md, generated from :data:`SCHEMA`."""
     lines = ["| table | key | unit | default | meaning |", "| --- | --- | --- | --- | --- |"]
     for section, fields in SCHEMA.items():
         for key, f in fields.items():
