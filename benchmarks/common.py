@@ -3,8 +3,7 @@ folder is on ``sys.path`` and they import it as ``from common import ...``.
 
 - :func:`timed`: steps per second of a callable that advances a fixed number of steps;
 - :func:`batch_scene`: the paper's open-loop scene with every fish at one start (a large
-  batch), set up for one solver kernel;
-- :func:`add_kernel_argument`: the ``--kernel`` flag;
+  batch);
 - :func:`version_line`: warpfish and Warp versions, the date and the device, for a header;
 - :func:`finite_state`: whether a run's plates are still finite (a rate of a state that is not
   is a rate of garbage: the tables mark it);
@@ -14,7 +13,6 @@ folder is on ``sys.path`` and they import it as ``from common import ...``.
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import time
 
@@ -22,13 +20,11 @@ import numpy as np
 import warp as wp
 
 import warpfish
-from warpfish.scene import SOLVER_KERNELS, Scene
-from warpfish.solver import scene_for_kernel
+from warpfish.scene import Scene
 
 __all__ = [
     "EQUAL_ACCURACY_DT",
     "NON_FINITE",
-    "add_kernel_argument",
     "batch_scene",
     "finite_state",
     "timed",
@@ -57,21 +53,9 @@ def timed(run_block, steps_per_block: int, min_seconds: float, device) -> float:
             return steps / (time.perf_counter() - t0)
 
 
-def batch_scene(kernel: str = "fish", path: str = "fukumoto2009.toml") -> Scene:
-    """The scene ``path`` with ``[fish] spacing = 0`` (a large batch at one start) and the
-    solver ``kernel`` (:func:`warpfish.solver.scene_for_kernel`)."""
-    return scene_for_kernel(warpfish.load_scene(path).replace("fish", spacing=0.0), kernel)
-
-
-def add_kernel_argument(p: argparse.ArgumentParser, note: str = "") -> None:
-    """The ``--kernel`` flag (one of :data:`warpfish.scene.SOLVER_KERNELS`, default fish);
-    ``note`` is added to its help."""
-    p.add_argument(
-        "--kernel",
-        default="fish",
-        choices=SOLVER_KERNELS,
-        help="the solver kernel ([solver] kernel)" + note,
-    )
+def batch_scene(path: str = "fukumoto2009.toml") -> Scene:
+    """The scene ``path`` with ``[fish] spacing = 0`` (a large batch at one start)."""
+    return warpfish.load_scene(path).replace("fish", spacing=0.0)
 
 
 def finite_state(state) -> bool:

@@ -37,7 +37,7 @@ import warpfish
 from warpfish.analysis import joint_errors, mechanical_energy
 from warpfish.kinematics import summarize
 from warpfish.simulate import OpenLoopRun
-from warpfish.solver import XPBDSolver
+from warpfish.solver import JointLoopSolver
 from warpfish.trajectory import Trajectory
 from warpfish.warp_init import init_warp
 
@@ -111,7 +111,7 @@ def energy_kept(dt: float, seconds: float = 1.0) -> tuple[float, float, float]:
     rest[0, 0] *= 0.85
     rest[0, 2] *= 0.9
     control.muscle_rest_length.assign(rest)
-    solver = XPBDSolver.from_section(model, scene.solver)
+    solver = JointLoopSolver.from_section(model, scene.solver)
 
     def energy() -> float:
         p = state.world_poses()

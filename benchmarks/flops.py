@@ -152,22 +152,20 @@ def ptx_report(max_registers: list[int], arch: int = 90) -> None:
         print(f"{label}, SASS static instructions: {sum(mix.values()):,} in all; {cells}")
 
 
-def run_kernel(
-    fish: int, substeps: int, block_dim: int | None = None, max_blocks: int = 0, kernel: str = "fish"
-) -> None:
+def run_kernel(fish: int, substeps: int, block_dim: int | None = None, max_blocks: int = 0) -> None:
     import warp as wp
     from common import batch_scene  # benchmarks/common.py
 
     import warpfish
     from warpfish.simulate import OpenLoopRun
-    from warpfish.solver import XPBDSolver
+    from warpfish.solver import JointLoopSolver
     from warpfish.warp_init import init_warp
 
     init_warp()
-    scene = batch_scene(kernel)
+    scene = batch_scene()
     model = warpfish.build_model(scene, fish, "cuda:0")
     run = OpenLoopRun(model, scene, use_graph=False)
-    run.solver = XPBDSolver.from_section(model, scene.solver, block_dim=block_dim, max_blocks=max_blocks)
+    run.solver = JointLoopSolver.from_section(model, scene.solver, block_dim=block_dim, max_blocks=max_blocks)
     run.advance(substeps)  # compile + warm
     wp.synchronize()
     run.advance(substeps)  # the profiled launch (ncu --launch-skip 1)
@@ -185,7 +183,6 @@ def main() -> None:
     p.add_argument("--block-dim", type=int, default=None, help="CUDA threads per block (default: Warp's)")
     p.add_argument("--max-blocks", type=int, default=0, help="CUDA blocks (default 0: one thread per fish)")
     p.add_argument("--ptx", action="store_true", help="print the kernels' local-memory use from their PTX (no GPU)")
-    p.add_argument("--kernel", default="fish", choices=("fish",), help="the solver kernel to profile")
     p.add_argument(
         "--max-registers", type=int, nargs="+", default=[0], help="with --ptx: register bounds (0: ptxas's choice)"
     )
@@ -194,7 +191,7 @@ def main() -> None:
         ptx_report(args.max_registers)
         return
     if not args.ncu:
-        run_kernel(args.fish, args.substeps, args.block_dim, args.max_blocks, args.kernel)
+        run_kernel(args.fish, args.substeps, args.block_dim, args.max_blocks)
         return
     found = sorted(glob.glob("/opt/nvidia/nsight-compute/*/ncu") + glob.glob("/usr/local/cuda*/bin/ncu"))
     ncu = shutil.which("ncu") or (found[-1] if found else "ncu")
@@ -203,7 +200,6 @@ def main() -> None:
         target += ["--block-dim", str(args.block_dim)]
     if args.max_blocks:
         target += ["--max-blocks", str(args.max_blocks)]
-    target += ["--kernel", args.kernel]
     select = ["--clock-control", "none", "--kernel-name", "regex:simulate_fish", "--launch-skip", "1",
               "--launch-count", "1"]  # fmt: skip
     cmd = [ncu, *select, "--metrics", ",".join(METRICS.values()), "--csv", "--page", "raw", *target]
@@ -219,7 +215,7 @@ def main() -> None:
     counts = {k: float(str(row.get(m, "nan")).replace(",", "")) for k, m in METRICS.items()}
     n = args.fish * args.substeps
     flops = (counts["fadd"] + counts["fmul"] + 2 * counts["ffma"]) / n
-    print(f"kernel {args.kernel}, {args.fish} fish x {args.substeps} substeps (paper scene, one Newton step):")
+    print(f"{args.fish} fish x {args.substeps} substeps (paper scene, one Newton step):")
     print("| per fish-substep | fadd | fmul | ffma | FLOPs (fadd + fmul + 2 ffma) | XU instructions (warp) |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     print(f"| count | {counts['fadd'] / n:,.0f} | {counts['fmul'] / n:,.0f} | {counts['ffma'] / n:,.0f} | "

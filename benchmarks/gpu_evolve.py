@@ -16,11 +16,9 @@ import time
 
 import numpy as np
 import warp as wp
-from common import add_kernel_argument  # benchmarks/common.py
 
 import warpfish
 from warpfish.evolve import evolve, scene_for_device
-from warpfish.solver import scene_for_kernel
 from warpfish.warp_init import init_warp
 
 
@@ -34,10 +32,9 @@ def main() -> None:
     p.add_argument("--out", default="runs/gpu")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override an [evolution] key, e.g. --set strategy=openai_es --set elite=64")  # fmt: skip
-    add_kernel_argument(p)
     args = p.parse_args()
     init_warp()
-    scene = scene_for_kernel(warpfish.load_scene(args.scene), args.kernel)
+    scene = warpfish.load_scene(args.scene)
     if args.set:
         import json
 

@@ -32,7 +32,6 @@ import warp as wp
 from common import (  # benchmarks/common.py
     EQUAL_ACCURACY_DT,
     NON_FINITE,
-    add_kernel_argument,
     batch_scene,
     finite_state,
     timed,
@@ -43,7 +42,6 @@ import warpfish
 from warpfish.evaluate import Evaluator
 from warpfish.lights import trial_lights
 from warpfish.simulate import OpenLoopRun
-from warpfish.solver import scene_for_kernel
 from warpfish.warp_init import init_warp
 
 
@@ -105,15 +103,14 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=2.0)
     p.add_argument("--no-mujoco-warp", action="store_true")
     p.add_argument("--million", action="store_true", help="also run 2^20 fish and report bytes per fish")
-    add_kernel_argument(p)
     args = p.parse_args()
     init_warp()
     device = wp.get_device(args.device)
-    body = batch_scene(args.kernel)
-    evo = scene_for_kernel(warpfish.load_scene("light_seek.toml"), args.kernel)
+    body = batch_scene()
+    evo = warpfish.load_scene("light_seek.toml")
     print(version_line(device))
     print(
-        f"kernel {args.kernel}; open-loop: {body.path}, dt {body.solver.dt * 1e3:g} ms, "
+        f"open-loop: {body.path}, dt {body.solver.dt * 1e3:g} ms, "
         f"{body.solver.iterations} Newton step(s); "
         f"brain: {evo.path}, dt {evo.solver.dt * 1e3:g} ms, {evo.solver.iterations} Newton step(s)"
     )

@@ -21,7 +21,6 @@ import numpy as np
 import warp as wp
 from common import (
     NON_FINITE,
-    add_kernel_argument,
     batch_scene,
     finite_state,
     timed,
@@ -30,7 +29,7 @@ from common import (
 
 import warpfish
 from warpfish.simulate import OpenLoopRun
-from warpfish.solver import XPBDSolver
+from warpfish.solver import JointLoopSolver
 from warpfish.warp_init import init_warp
 
 
@@ -43,13 +42,11 @@ def main() -> None:
     p.add_argument("--max-registers", type=int, nargs="+", default=[0], help="0: ptxas's choice")
     p.add_argument("--block", type=int, default=100, help="substeps per launch")
     p.add_argument("--seconds", type=float, default=1.0)
-    add_kernel_argument(p, " (max_blocks: fish only)")
     args = p.parse_args()
     init_warp()
     device = wp.get_device(args.device)
-    scene = batch_scene(args.kernel)
+    scene = batch_scene()
     print(version_line(device))
-    print(f"kernel {args.kernel}")
     print("| fish | block_dim | max_blocks | max_registers | fish-substeps/s | same final state as the first |")
     print("| ---: | ---: | ---: | ---: | ---: | --- |")
     for n in args.fish:
@@ -59,7 +56,7 @@ def main() -> None:
                 for mr in args.max_registers:
                     run = OpenLoopRun(warpfish.build_model(scene, n, device), scene)
                     launch = {"block_dim": bd, "max_blocks": mb, "max_registers": mr or None}
-                    run.solver = XPBDSolver.from_scene(run.model, scene, **launch)
+                    run.solver = JointLoopSolver.from_scene(run.model, scene, **launch)
                     run.advance(args.block)
                     final = run.state.plate_q.numpy().copy()
                     same = "-" if reference is None else str(bool(np.array_equal(final, reference)))

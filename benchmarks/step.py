@@ -35,11 +35,10 @@ import sys
 import time
 
 import warp as wp
-from common import EQUAL_ACCURACY_DT, NON_FINITE, add_kernel_argument, finite_state  # benchmarks/common.py
+from common import EQUAL_ACCURACY_DT, NON_FINITE, finite_state  # benchmarks/common.py
 
 import warpfish
 from warpfish.simulate import OpenLoopRun
-from warpfish.solver import scene_for_kernel
 from warpfish.warp_init import init_warp
 
 
@@ -77,29 +76,27 @@ def warpfish_rate(scene, fish: int, device: str, min_seconds: float, block: int 
 
 
 def _worker(args) -> float:
-    scene_path, iterations, kernel, fish, device, seconds, barrier = args
+    scene_path, iterations, fish, device, seconds, barrier = args
     init_warp()
-    scene = _scene(scene_path, iterations, kernel)
+    scene = _scene(scene_path, iterations)
     barrier.wait()
     return warpfish_rate(scene, fish, device, seconds)[0]
 
 
-def _scene(path: str, iterations: int | None, kernel: str = "fish"):
+def _scene(path: str, iterations: int | None):
     scene = warpfish.load_scene(path).replace("fish", spacing=0.0)  # a large batch at one start
     if iterations is not None:
         scene = scene.replace("solver", iterations=iterations)
-    return scene_for_kernel(scene, kernel)
+    return scene
 
 
-def parallel_rate(
-    scene_path: str, iterations, kernel: str, fish: int, device: str, seconds: float, processes: int
-) -> float:
+def parallel_rate(scene_path: str, iterations, fish: int, device: str, seconds: float, processes: int) -> float:
     """Summed fish-substeps/s of ``processes`` processes, each with ``fish // processes`` fish."""
     ctx = mp.get_context("spawn")
     with ctx.Manager() as manager:
         barrier = manager.Barrier(processes)
         with ctx.Pool(processes) as pool:
-            job = (scene_path, iterations, kernel, fish // processes, device, seconds, barrier)
+            job = (scene_path, iterations, fish // processes, device, seconds, barrier)
             return float(sum(pool.map(_worker, [job] * processes)))
 
 
@@ -115,11 +112,10 @@ def main() -> None:
     )
     p.add_argument("--processes", type=int, default=1, help="split the fish over N processes (CPU cores)")
     p.add_argument("--rounds", type=int, default=3, help="alternate the measurements R times; report the best")
-    add_kernel_argument(p)
     args = p.parse_args()
 
     init_warp()
-    scene = _scene(args.scene, args.iterations, args.kernel)
+    scene = _scene(args.scene, args.iterations)
     dt = scene.solver.dt
     mj_dt = 0.001
     mj_rate = None
@@ -140,7 +136,7 @@ def main() -> None:
             mj_rounds.append(mj_rate())
         for n in args.fish:
             if cores > 1:
-                rate = parallel_rate(args.scene, args.iterations, args.kernel, n, args.device, args.seconds, cores)
+                rate = parallel_rate(args.scene, args.iterations, n, args.device, args.seconds, cores)
                 rounds[n].append((rate, "-", True))  # the CPU's workers (the CPU passes every accuracy test)
             else:
                 rounds[n].append(warpfish_rate(scene, n, args.device, args.seconds))
@@ -151,8 +147,8 @@ def main() -> None:
     )
     print(
         f"device: {args.device} = {device_name(args.device)}; scene {scene.path}, dt {dt * 1e3:g} ms, "
-        f"{scene.solver.iterations} Newton step(s) of the direct joint solve, "
-        f"kernel {scene.solver.kernel}; best of {max(args.rounds, 1)} alternating rounds"
+        f"{scene.solver.iterations} Newton step(s) of the direct joint solve; "
+        f"best of {max(args.rounds, 1)} alternating rounds"
     )
     mj = max(mj_rounds) if mj_rounds else None
     if mj is not None:

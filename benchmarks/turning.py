@@ -32,7 +32,7 @@ import warpfish
 from warpfish.evaluate import evolution_scene
 from warpfish.fish import build_model
 from warpfish.geometry import quat_rotate
-from warpfish.solver import XPBDSolver
+from warpfish.solver import JointLoopSolver
 from warpfish.warp_init import init_warp
 
 SECONDS = 4.0
@@ -47,7 +47,7 @@ class Gaits:
         self.scene = evolution_scene(scene)
         self.harmonics = harmonics
         self.model = build_model(self.scene, POPULATION, "cpu")
-        self.solver = XPBDSolver.from_section(self.model, self.scene.solver)
+        self.solver = JointLoopSolver.from_section(self.model, self.scene.solver)
         d = self.model.description
         self.head = list(d.head)
         self.L0 = np.asarray(d.muscle_natural_length)

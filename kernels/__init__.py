@@ -11,7 +11,7 @@ Per-element physics lives in ``wp.func``s, grouped by concern:
 - :mod:`.enums`: the enumerations shared with the host (joint type, drive waveform,
   activation, proprioception), ``IntEnum``s that kernels spell by member name;
 - :mod:`.fish_model`: ``FishModel``, the struct of model arrays every kernel reads;
-- :mod:`.integrate`: loads on the plates of one fish and the XPBD predict step;
+- :mod:`.integrate`: loads on the plates of one fish and the predict step;
 - :mod:`.joints`: the direct joint solve (Newton steps of the whole joint loop of one fish,
   block tridiagonal in-plane and out-of-plane systems).
 

@@ -1,4 +1,4 @@
-"""Forces on the plates of one fish and their predicted poses (the XPBD predict step).
+"""Forces on the plates of one fish and their predicted poses (the substep's predict step, before the joint solve).
 
 ``wp.func``s over one fish's plates, held in fixed-size local arrays (``PLATE_CAPACITY``,
 :mod:`.capacity`):

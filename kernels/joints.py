@@ -7,7 +7,7 @@ plates' poses are brought back onto the joints by Newton steps on the constraint
 ``(J W J^T) lam = -C`` and every plate moves by ``W J^T lam``, the mass-weighted smallest
 correction that closes the linearised joints (as XPBD's projection, Mueller et al. 2020, but
 of all joints at once instead of one after another). The velocities are corrected by the
-same displacement / dt (the XPBD velocity update).
+same displacement / dt (as XPBD updates its velocities).
 
 Why direct: Gauss-Seidel passes over the loop converge slowly (each joint's correction is
 undone in part by its neighbours'; eight passes at dt 0.5 ms left the joints 10-20 um open).

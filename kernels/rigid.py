@@ -34,7 +34,7 @@ TURN_RENORMALISE = wp.constant(1.0e-6)
 
 @wp.func
 def turn_by_impulse(q: wp.quat, dphi: wp.vec3) -> wp.quat:
-    """Apply a small world-frame rotation vector dphi (rad) to q (an XPBD correction):
+    """Apply a small world-frame rotation vector dphi (rad) to q (a joint correction):
     ``q + 1/2 [dphi, 0] q``, renormalised only when ``|dphi|^2 > TURN_RENORMALISE``.
 
     The joint loop's corrections are far below a degree, so the quaternion drifts off unit

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from warpfish import Model, ModelBuilder, XPBDSolver
+from warpfish import JointLoopSolver, Model, ModelBuilder
 from warpfish.scene import Scene, WaterSection, load_scene, resources, scene_from_dict
 from warpfish.trajectory import FishDescription, Trajectory
 
@@ -47,7 +47,7 @@ def plate_model(
 def run(model: Model, state, seconds: float, dt: float, control=None, record=None, iterations: int = 1):
     """Step ``seconds`` (s) in substeps ``dt`` (s); ``record(state, t)`` is called after every
     substep (t in s). Returns the state."""
-    solver = XPBDSolver(model, iterations)
+    solver = JointLoopSolver(model, iterations)
     control = model.control() if control is None else control
     other = model.state()
     steps = int(round(seconds / dt))

@@ -9,7 +9,7 @@ import pytest
 import warpfish
 from warpfish.analysis import joint_errors, mechanical_energy
 from warpfish.kinematics import summarize
-from warpfish.solver import XPBDSolver
+from warpfish.solver import JointLoopSolver
 
 
 def _undamped(make_scene):
@@ -36,7 +36,7 @@ def test_undamped_free_fish_keeps_its_energy(device, make_scene, dt):
     rest[0, 0] *= 0.85
     rest[0, 2] *= 0.9
     control.muscle_rest_length.assign(rest)
-    solver = XPBDSolver.from_scene(model, scene)
+    solver = JointLoopSolver.from_scene(model, scene)
 
     def energy() -> float:
         p = state.world_poses()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import warpfish
-from warpfish import ModelBuilder, XPBDSolver
+from warpfish import JointLoopSolver, ModelBuilder
 from warpfish.analysis import joint_errors
 from warpfish.geometry import quat_conj, quat_mul, quat_rotate
 from warpfish.kernels.enums import JointType
@@ -57,7 +57,7 @@ def test_a_hinged_chain_stays_closed_and_keeps_its_energy_and_momentum(device):
     w = np.zeros((1, 3, 3))
     w[0, 0, 2], w[0, 2, 2] = 3.0, -1.0
     state.plate_w.assign(w.astype(np.float32))
-    solver = XPBDSolver(model, 1)
+    solver = JointLoopSolver(model, 1)
     dt = 5e-4
     solver.simulate(state, state, model.control(), dt, 1)  # the first substep projects onto the joints
 
@@ -101,21 +101,21 @@ def test_joint_graphs_the_direct_solve_cannot_take_are_refused(device):
     for i in (1, 2, 3):
         b.add_joint("hinge", 0, i, np.array([0.0, 0.0, 0.0]))
     with pytest.raises(ValueError, match="one loop or one chain"):
-        XPBDSolver(b.finalize(device, 1))
+        JointLoopSolver(b.finalize(device, 1))
     b = ModelBuilder(gravity=(0.0, 0.0, 0.0), water=WaterSection(enabled=False))  # a chain and a loop apart
     for i in range(5):
         b.add_plate(f"P{i}", (0.06, 0.005, 0.1), 1000.0, np.array([i * 0.06, 0.0, 0.0]), IDENT)
     for a, c in ((0, 1), (1, 2), (3, 4), (3, 4)):
         b.add_joint("hinge", a, c, np.array([(a + 0.5) * 0.06, 0.0, 0.0]))
     with pytest.raises(ValueError, match="one loop or chain"):
-        XPBDSolver(b.finalize(device, 1))
+        JointLoopSolver(b.finalize(device, 1))
     b = ModelBuilder(gravity=(0.0, 0.0, 0.0), water=WaterSection(enabled=False))
     for i in range(3):
         b.add_plate(f"P{i}", (0.06, 0.005, 0.1), 1000.0, np.array([i * 0.06, 0.0, 0.0]), IDENT)
     b.add_joint("hinge", 0, 1, np.array([0.03, 0.0, 0.0]), (0.0, 0.0, 1.0))
     b.add_joint("hinge", 1, 2, np.array([0.09, 0.0, 0.0]), (0.0, 1.0, 1.0))
     with pytest.raises(ValueError, match="parallel hinge axes; joint 1's axis is 45 degrees off joint 0's"):
-        XPBDSolver(b.finalize(device, 1))
+        JointLoopSolver(b.finalize(device, 1))
 
 
 def _closed_after_kick(model, kick_plate: int, seconds: float = 0.1) -> float:
@@ -125,7 +125,7 @@ def _closed_after_kick(model, kick_plate: int, seconds: float = 0.1) -> float:
     v = np.zeros((1, model.plate_count, 3), np.float32)
     v[0, kick_plate, 1] = 0.2
     state.plate_v.assign(v)
-    solver = XPBDSolver(model, 1)
+    solver = JointLoopSolver(model, 1)
     worst = 0.0
     for _ in range(10):
         solver.simulate(state, state, model.control(), 5e-4, int(round(seconds / 5e-4)) // 10)
@@ -271,7 +271,7 @@ def _newton_step_against_the_dense_reference(model, rng) -> tuple[float, float]:
     largest joint separation (m) before and after."""
     state, rel = _displaced(model, rng)
     before = joint_errors(model, rel[:, :3], rel[:, 3:]).max()
-    XPBDSolver(model, 1).simulate(state, state, model.control(), 1e-9, 1)
+    JointLoopSolver(model, 1).simulate(state, state, model.control(), 1e-9, 1)
     got = state.plate_q.numpy()[0].astype(np.float64)
     x_ref, q_ref = _dense_newton_step(model, rel[:, :3], rel[:, 3:])
     np.testing.assert_allclose(got[:, :3], x_ref, rtol=0, atol=1e-7)  # m

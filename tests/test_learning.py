@@ -77,7 +77,7 @@ def test_scene_for_device_uses_the_gpu_table_only_on_cuda():
     assert gpu.evolution.trials == scene.gpu.trials == 16
     assert gpu.evolution.generations == scene.gpu.generations == 25
     assert scene_for_device(seek(gpu={"generations": 0}), "cuda").evolution.generations == 50  # 0: unchanged
-    assert gpu.solver.kernel == scene.gpu.kernel == "fish"
+    assert gpu.solver == scene.solver  # a GPU changes the batch, never the physics
     same = scene_for_device(seek(gpu={"population": 0, "trials": 0, "generations": 0}), "cuda")
     assert same.evolution == scene.evolution and same.solver == scene.solver
 

@@ -115,6 +115,36 @@ def test_cli_reports_bad_scene_without_traceback(tmp_path, capsys):
     assert "plate_density" in err and str(path) in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("table", ["solver", "gpu"])
+def test_removed_kernel_key_is_refused_in_one_line(tmp_path, capsys, table):
+    """A scene of an earlier version that still gives ``[solver] kernel`` or ``[gpu] kernel``
+    (the choice of solver kernel, now one kernel): one line on stderr naming the file, the
+    table and the key and saying to delete it, exit status 2, no traceback; from Python a
+    ``SceneError`` with the same words. An unknown key that never existed keeps the message
+    that lists the known keys."""
+    text = (PAPER.parent / "light_seek.toml").read_text()
+    assert "kernel" not in text  # the shipped scenes have no such line
+    path = _write(tmp_path, text.replace(f"[{table}]\n", f'[{table}]\nkernel = "fish"\n', 1))
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    assert (
+        str(info.value)
+        == f"{path}: [{table}] kernel was removed: {warpfish.scene.REMOVED_KEYS[table, 'kernel']}; delete the line"
+    )
+    for command in (
+        ["simulate", str(path), "--out", str(tmp_path / "o")],
+        ["evolve", str(path), "--out", str(tmp_path / "e")],
+    ):
+        assert warpfish.cli.main(command) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"[{table}] kernel was removed" in err and "delete the line" in err, err
+        assert str(path) in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists() and not (tmp_path / "e").exists()
+    typo = _write(tmp_path, text.replace(f"[{table}]\n", f"[{table}]\nkernels = 1\n", 1))
+    with pytest.raises(SceneError, match=rf"\[{table}\] kernels: unknown key \(known: "):
+        load_scene(typo)
+
+
 def test_schema_documents_every_key():
     for fields in SCHEMA.values():
         for key, field in fields.items():

@@ -25,6 +25,7 @@ if not (_Path(__file__).parent / "kernels").is_dir() and (_root / "kernels" / "_
 _EXPORTS = {
     "Control": "model",
     "FishDescription": "trajectory",
+    "JointLoopSolver": "solver",
     "Model": "model",
     "ModelBuilder": "builder",
     "OpenLoopDrive": "drive",
@@ -34,7 +35,6 @@ _EXPORTS = {
     "SwimKinematics": "kinematics",
     "SwimSummary": "kinematics",
     "Trajectory": "trajectory",
-    "XPBDSolver": "solver",
     "analyze": "kinematics",
     "build_model": "fish",
     "fish_builder": "fish",

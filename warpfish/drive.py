@@ -17,7 +17,7 @@ __all__ = ["OpenLoopDrive"]
 
 
 class OpenLoopDrive:
-    """The drive's parameters and clock; ``XPBDSolver.simulate(..., drive=...)`` evaluates it
+    """The drive's parameters and clock; ``JointLoopSolver.simulate(..., drive=...)`` evaluates it
     inside the substep kernel at every substep's time and leaves the last rest lengths in the
     control.
 

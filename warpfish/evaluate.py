@@ -32,7 +32,7 @@ from .graphs import GraphCache
 from .lights import LightPaths, arc_count, eye_at_rest
 from .scene import FITNESS_KINDS, Scene
 from .seeding import seed_sequence_words
-from .solver import XPBDSolver
+from .solver import JointLoopSolver
 
 __all__ = [
     "FITNESS_KINDS",
@@ -104,7 +104,7 @@ class Evaluator:
                            arc_count(self.scene))  # fmt: skip
         self.config = self.brain.config
         self.dt = self.scene.solver.dt
-        self.solver = XPBDSolver.from_section(self.model, self.scene.solver)
+        self.solver = JointLoopSolver.from_section(self.model, self.scene.solver)
         self.substeps = max(1, int(round(self.brain.control_dt / self.dt)))
         self.control_steps = int(round(self.scene.evolution.episode_seconds * self.config.control_rate))
         self.initial = self.model.state()

@@ -99,17 +99,14 @@ class EvolutionResult:
 
 def scene_for_device(scene: Scene, device: str) -> Scene:
     """The scene an evolution on ``device`` runs: on a GPU the ``[gpu]`` table's population,
-    trials, generations (where not 0) and solver kernel replace the scene's; on the CPU the
+    trials and generations (where not 0) replace the scene's; on the CPU the
     scene itself. A GPU evaluates thousands of fish in the time a CPU core takes for a few
     dozen, so a GPU run spends that width on more genomes and more lights per genome."""
     if not device.startswith("cuda"):
         return scene
-    from .solver import scene_for_kernel
-
     gpu = scene.gpu
     changes = {k: getattr(gpu, k) for k in ("population", "trials", "generations") if getattr(gpu, k)}
-    out = scene.replace("evolution", **changes) if changes else scene
-    return scene_for_kernel(out, gpu.kernel)
+    return scene.replace("evolution", **changes) if changes else scene
 
 
 def _default_workers(device: str) -> int:

@@ -45,6 +45,7 @@ __all__ = [
     "DriveSection",
     "EvolutionSection",
     "Field",
+    "REMOVED_KEYS",
     "FishSection",
     "GpuSection",
     "JointsSection",
@@ -83,8 +84,6 @@ FITNESS_KINDS = ("final", "closest", "mean")
 """``[evolution] fitness``: the distance a trial is scored by (see :mod:`warpfish.evaluate`)."""
 SENSOR_INPUTS = ("intensity", "bearing", "elevation", "distance", "forward", "left", "up")
 """``[sensor] inputs``: the names of :class:`warpfish.kernels.enums.SensorInput`."""
-SOLVER_KERNELS = ("fish",)
-"""``[solver] kernel``: ``fish``, one thread per fish (see :mod:`warpfish.solver`)."""
 FLOAT32_MAX = 3.4028234663852886e38
 FLOAT32_TINY = 1.1754943508222875e-38
 """The range of float32, in which the kernels compute: every float key is refused outside
@@ -275,13 +274,6 @@ SCHEMA: dict[str, dict[str, Field]] = {
             f"Newton steps of the direct joint solve per substep (1..{MAX_ITERATIONS}); one closes the joints "
             "to ~1 um at the default dt",
             _iterations,
-        ),
-        "kernel": Field(
-            "str",
-            "fish",
-            "-",
-            "the solver kernel: fish (one thread per fish, its plates in registers / local memory)",
-            choices=SOLVER_KERNELS,
         ),
     },
     "drive": {
@@ -485,13 +477,6 @@ SCHEMA: dict[str, dict[str, Field]] = {
         ),
         "trials": Field("int", 16, "-", "episodes per genome on a GPU (0 = as [evolution])", _nonneg),
         "generations": Field("int", 0, "-", "generations on a GPU (0 = as [evolution])", _nonneg),
-        "kernel": Field(
-            "str",
-            "fish",
-            "-",
-            "[solver] kernel on a GPU",
-            choices=SOLVER_KERNELS,
-        ),
     },
     "fish": {
         "position": Field(
@@ -662,9 +647,22 @@ FishSection = SECTIONS["fish"]
 assert all(globals()[cls.__name__] is cls for cls in SECTIONS.values()), "every table needs its module-level name"
 
 
+REMOVED_KEYS: dict[tuple[str, str], str] = {
+    ("solver", "kernel"): "the solver has one kernel",
+    ("gpu", "kernel"): "the solver has one kernel, on a GPU as on the CPU",
+}
+"""Keys that scenes of earlier versions had, ``(table, key)`` -> why they went: a scene that
+still gives one is refused with a line that names it and says to delete it (an unknown key
+that never existed gets the list of known keys instead)."""
+
+
 def _check_keys(table: str, given: dict[str, Any], where: str) -> None:
+    """Refuse a key of ``given`` that ``[table]`` does not have (``SceneError`` naming ``where``
+    and the key; for a key of :data:`REMOVED_KEYS`, why it went and that the line goes)."""
     fields = SCHEMA[table]
     for key in given:
+        if (table, key) in REMOVED_KEYS:
+            raise SceneError(f"{where}: [{table}] {key} was removed: {REMOVED_KEYS[table, key]}; delete the line")
         if key not in fields:
             raise SceneError(f"{where}: [{table}] {key}: unknown key (known: {', '.join(fields)})")
 

@@ -15,7 +15,7 @@ from .errors import UsageError, check_positive
 from .graphs import GraphCache
 from .model import Model
 from .scene import Scene
-from .solver import XPBDSolver
+from .solver import JointLoopSolver
 from .trajectory import Trajectory
 
 __all__ = ["RECORDING_PEAK", "OpenLoopRun", "Recording", "Trajectory", "available_memory", "simulate"]
@@ -56,7 +56,7 @@ class OpenLoopRun:
             d.phase_lag if phase_lag is None else phase_lag,
             self.dt,
         )
-        self.solver = XPBDSolver.from_section(model, scene.solver)
+        self.solver = JointLoopSolver.from_section(model, scene.solver)
         self.state = model.state() if state is None else state
         self.control = model.control()
         self.graphs = GraphCache(model.device, use_graph)

@@ -1,5 +1,5 @@
-"""``XPBDSolver``: substepped position-based dynamics for all fish, one kernel launch per
-block of substeps.
+"""``JointLoopSolver``: each substep, the loads and a predict step, then a direct Newton solve
+of the fish's whole joint loop; all fish in one kernel launch per block of substeps.
 
 ``step(state_in, state_out, control, dt)`` is one substep; ``simulate(..., substeps)`` runs
 ``substeps`` of them in one launch, with the muscle rest lengths either held from ``control``
@@ -19,21 +19,14 @@ from warpfish.kernels.substep import simulate_fish_kernel
 
 from .drive import OpenLoopDrive
 from .model import Control, Model, State
-from .scene import SOLVER_KERNELS, Scene, SolverSection
+from .scene import Scene, SolverSection
 
-__all__ = ["XPBDSolver", "scene_for_kernel"]
-
-
-def scene_for_kernel(scene: Scene, kernel: str) -> Scene:
-    """``scene`` with ``[solver] kernel = kernel``; ``scene`` itself if nothing changes."""
-    if kernel == scene.solver.kernel:
-        return scene
-    return scene.replace("solver", kernel=kernel)
+__all__ = ["JointLoopSolver"]
 
 
-class XPBDSolver:
-    """Substepped XPBD with a direct joint solve: ``iterations`` Newton steps of the fish's
-    whole joint loop per substep, computed by ``kernel`` (:data:`warpfish.scene.SOLVER_KERNELS`).
+class JointLoopSolver:
+    """The fish's substeps with a direct joint solve: ``iterations`` Newton steps of the
+    fish's whole joint loop per substep, one thread per fish.
 
     The kernel holds at most ``PLATE_CAPACITY`` (16) plates and ``MUSCLE_CAPACITY`` (16)
     muscles per fish, and needs the joints to form one loop with parallel hinge axes
@@ -45,7 +38,6 @@ class XPBDSolver:
         model: Model,
         iterations: int = 1,
         *,
-        kernel: str = "fish",
         block_dim: int | None = None,
         max_blocks: int = 0,
         max_registers: int | None = None,
@@ -56,8 +48,6 @@ class XPBDSolver:
             raise ValueError(f"block_dim must be >= 1 and max_blocks >= 0, got {block_dim} and {max_blocks}")
         if max_registers is not None and not 16 <= max_registers <= 255:
             raise ValueError(f"max_registers must be in 16..255, got {max_registers}")
-        if kernel not in SOLVER_KERNELS:
-            raise ValueError(f"kernel must be one of {SOLVER_KERNELS}, got {kernel!r}")
         if model.plate_count > PLATE_CAPACITY or model.muscle_count > MUSCLE_CAPACITY:
             raise ValueError(
                 f"the solver holds at most {PLATE_CAPACITY} plates and {MUSCLE_CAPACITY} muscles per fish; "
@@ -67,7 +57,6 @@ class XPBDSolver:
         model.kernel_model  # noqa: B018 (built here: its host copies would break a CUDA graph capture of the first step)
         self.model = model
         self.iterations = int(iterations)
-        self.kernel = kernel
         # The CUDA launch shape (benchmarks/launch_config.py), ignored on the CPU; it never
         # changes the result. block_dim: threads per block (None: Warp's default, 256; each
         # value compiles its own module variant). max_blocks: blocks in the grid (0: one
@@ -79,14 +68,14 @@ class XPBDSolver:
         self.max_registers = max_registers
 
     @classmethod
-    def from_section(cls, model: Model, solver: SolverSection, **launch: int | None) -> XPBDSolver:
-        """The solver of a scene's ``[solver]`` section (``iterations``, ``kernel``; its ``dt``
+    def from_section(cls, model: Model, solver: SolverSection, **launch: int | None) -> JointLoopSolver:
+        """The solver of a scene's ``[solver]`` section (``iterations``; its ``dt``
         is the caller's, handed to :meth:`step` / :meth:`simulate`); ``launch``: ``block_dim``
         / ``max_blocks`` / ``max_registers``."""
-        return cls(model, solver.iterations, kernel=solver.kernel, **launch)
+        return cls(model, solver.iterations, **launch)
 
     @classmethod
-    def from_scene(cls, model: Model, scene: Scene, **launch: int | None) -> XPBDSolver:
+    def from_scene(cls, model: Model, scene: Scene, **launch: int | None) -> JointLoopSolver:
         """:meth:`from_section` of ``scene.solver``."""
         return cls.from_section(model, scene.solver, **launch)
 

@@ -2,7 +2,8 @@
 
 A substep (:mod:`warpfish.kernels.substep`) integrates the muscle and hinge forces explicitly
 (symplectic Euler: ``v' = v + dt M^-1 F(x, v)``, ``x' = x + dt v'``), the water's drag
-implicitly and the joints by XPBD projection. The explicit part is stable only while ``dt`` is
+implicitly and the joints by a direct Newton solve of the whole joint loop
+(:mod:`warpfish.kernels.joints`). The explicit part is stable only while ``dt`` is
 short against the fastest spring mode. Linearised at the rest pose, with ``S = M^-1/2 K M^-1/2``
 and ``D = M^-1/2 C M^-1/2`` (``K``, ``C`` the stiffness and damping of every muscle and hinge,
 ``M`` every plate's mass and inertia, added mass included, as the kernel divides by them), one
