@@ -90,7 +90,8 @@ def test_the_graph_is_read():
     graph = import_graph()
     assert "warpfish.scene" in graph["warpfish.cli"]  # a function-level import
     assert "warpfish.builder" in graph["warpfish.fish"]  # a module-level relative import
-    assert "warpfish.kernels.enums" in graph["warpfish.builder"]
+    assert "warpfish.kernels.enums" in graph["warpfish.model"]
+    assert "warpfish.fish_fields" in graph["warpfish.kernels.fish_model"]  # kernels -> warpfish, absolute
     assert "warpfish.kernels.fish_model" in graph["warpfish.kernels.integrate"]
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
 

@@ -94,6 +94,6 @@ def test_inside_the_stiffness_bound_the_fish_is_stable_and_at_five_times_it_blow
     assert speed < 0.05 and err < 1e-7  # measured 0.038 m/s and 2.4e-8 m (the dt bound's test above)
     builder = warpfish.fish_builder(scene)  # beyond the scene check: the builder's springs set directly
     for mu in builder.muscles:
-        mu["stiffness"] = 5.0 * k_limit
+        mu["muscle_stiffness"] = 5.0 * k_limit
     speed, _ = _kicked(scene, 5e-4, builder=builder)
     assert not np.isfinite(speed) or speed > 1e3

@@ -16,9 +16,9 @@ import numpy as np
 import trimesh
 import warp as wp
 
+from .fish_fields import fields_of
 from .geometry import quat_conj, quat_mul, quat_rotate
-from .kernels.enums import JointType
-from .mass import body_inertia, body_mass, water_added_mass
+from .mass import water_added_mass
 from .model import JOINT_FIXED, JOINT_HINGE, Model
 from .scene import WaterSection, WorldSection
 from .trajectory import FishDescription, PlateMesh, halves
@@ -111,16 +111,16 @@ class ModelBuilder:
         axis = np.asarray(axis, float) / np.linalg.norm(axis)
         self.joints.append(
             {
-                "type": JOINT_HINGE if kind == "hinge" else JOINT_FIXED,
-                "parent": parent,
-                "child": child,
-                "anchor_parent": self._to_plate(parent, anchor),
-                "anchor_child": self._to_plate(child, anchor),
-                "rel_rest": quat_mul(quat_conj(qp), qc),
-                "axis_parent": quat_rotate(quat_conj(qp), axis),
-                "axis_child": quat_rotate(quat_conj(qc), axis),
-                "stiffness": float(stiffness),
-                "damping": float(damping),
+                "joint_type": (JOINT_HINGE if kind == "hinge" else JOINT_FIXED).label,
+                "joint_parent": parent,
+                "joint_child": child,
+                "joint_anchor_parent": self._to_plate(parent, anchor),
+                "joint_anchor_child": self._to_plate(child, anchor),
+                "joint_rel_rest": quat_mul(quat_conj(qp), qc),
+                "joint_axis_parent": quat_rotate(quat_conj(qp), axis),
+                "joint_axis_child": quat_rotate(quat_conj(qc), axis),
+                "joint_stiffness": float(stiffness),
+                "joint_damping": float(damping),
             }
         )
         return len(self.joints) - 1
@@ -144,15 +144,15 @@ class ModelBuilder:
         length = float(np.linalg.norm(np.asarray(point_b, float) - np.asarray(point_a, float)))
         self.muscles.append(
             {
-                "plate_a": plate_a,
-                "plate_b": plate_b,
-                "anchor_a": self._to_plate(plate_a, point_a),
-                "anchor_b": self._to_plate(plate_b, point_b),
-                "natural_length": length if natural_length is None else float(natural_length),
-                "stiffness": float(stiffness),
-                "damping": float(damping),
-                "pair": int(pair),
-                "sign": float(sign),
+                "muscle_plate_a": plate_a,
+                "muscle_plate_b": plate_b,
+                "muscle_anchor_a": self._to_plate(plate_a, point_a),
+                "muscle_anchor_b": self._to_plate(plate_b, point_b),
+                "muscle_natural_length": length if natural_length is None else float(natural_length),
+                "muscle_stiffness": float(stiffness),
+                "muscle_damping": float(damping),
+                "muscle_pair": int(pair),
+                "muscle_sign": float(sign),
             }
         )
         return len(self.muscles) - 1
@@ -170,12 +170,8 @@ class ModelBuilder:
         if props is None:
             props = [pl.mass_properties() for pl in self.plates]
         added_mass, added_inertia = water_added_mass([pl.size for pl in self.plates], self.water)
-        jt, mu = self.joints, self.muscles
-
-        def col(items, key, width=None):
-            shape = (len(items), width) if width else (len(items),)
-            return np.array([it[key] for it in items], dtype=np.float64).reshape(shape)
-
+        columns = {f.name: [it[f.name] for it in items] for element, items in (("joint", self.joints),
+                   ("muscle", self.muscles)) for f in fields_of(stored=True, element=element)}  # fmt: skip
         return FishDescription(
             plate_names=[pl.name for pl in self.plates],
             plate_mass=[p[0] for p in props],
@@ -187,26 +183,8 @@ class ModelBuilder:
             plate_mesh=[None if pl.box else PlateMesh(pl.mesh.vertices, pl.mesh.faces) for pl in self.plates],
             left=list(left),
             right=list(right),
-            joint_type=[JointType(j["type"]).label for j in jt],
-            joint_parent=col(jt, "parent"),
-            joint_child=col(jt, "child"),
-            joint_anchor_parent=col(jt, "anchor_parent", 3),
-            joint_anchor_child=col(jt, "anchor_child", 3),
-            joint_axis_parent=col(jt, "axis_parent", 3),
-            joint_axis_child=col(jt, "axis_child", 3),
-            joint_rel_rest=col(jt, "rel_rest", 4),
-            joint_stiffness=col(jt, "stiffness"),
-            joint_damping=col(jt, "damping"),
-            muscle_plate_a=col(mu, "plate_a"),
-            muscle_plate_b=col(mu, "plate_b"),
-            muscle_anchor_a=col(mu, "anchor_a", 3),
-            muscle_anchor_b=col(mu, "anchor_b", 3),
-            muscle_natural_length=col(mu, "natural_length"),
-            muscle_stiffness=col(mu, "stiffness"),
-            muscle_damping=col(mu, "damping"),
-            muscle_pair=col(mu, "pair"),
-            muscle_sign=col(mu, "sign"),
             body_length=self.body_length,
+            **columns,
         )
 
     # -- finalize ------------------------------------------------------------------------
@@ -218,106 +196,15 @@ class ModelBuilder:
     ) -> Model:
         """Upload ``fish_count`` copies of the fish. ``fish_origin`` [fish_count, 7] places
         each fish frame in the world (position m, quaternion xyzw); default: all at the origin."""
-        device = wp.get_device(device)
-        P, J, M = len(self.plates), len(self.joints), len(self.muscles)
-        if P == 0:
+        if not self.plates:
             raise ValueError("a fish needs at least one plate")
-        if fish_origin is None:
-            fish_origin = np.tile([0, 0, 0, 0, 0, 0, 1.0], (fish_count, 1))
-        fish_origin = np.asarray(fish_origin, dtype=np.float64).reshape(fish_count, 7)
-
         props = [pl.mass_properties() for pl in self.plates]  # once: the description takes them too
-        mass, inertia, volume, cob, rest, size = [], [], [], [], [], []
-        for pl, (m_i, inertia_i, volume_i) in zip(self.plates, props, strict=True):
-            mass.append(m_i)
-            inertia.append(inertia_i)  # about the centre of mass
-            volume.append(volume_i)
-            # centre of buoyancy = centroid of the displaced volume, which for a uniform plate is
-            # its centre of mass, the plate frame's origin (the kernel takes any offset)
-            cob.append(np.zeros(3))
-            rest.append(np.concatenate([pl.pos, pl.quat]))
-            size.append(pl.size)
-        inertia = np.asarray(inertia)
-
-        nl, nh = self.water.quadrature
-        gl, wl = np.polynomial.legendre.leggauss(nl)
-        gh, wh = np.polynomial.legendre.leggauss(nh)
-        drag_length = np.zeros((P, nl))
-        drag_height = np.zeros((P, nh))
-        drag_area = np.zeros((P, nl, nh))
-        for i, s in enumerate(size):
-            length, _, height = s
-            drag_length[i] = 0.5 * length * gl
-            drag_height[i] = 0.5 * height * gh
-            drag_area[i] = 0.25 * np.outer(wl, wh) * length * height
-        friction_area = np.array([2.0 * s[0] * s[2] for s in size])
-
-        added_mass, added_inertia = water_added_mass(size, self.water)
-        m32 = np.asarray(mass, dtype=np.float32)  # 1 / m in float32, as the kernels would divide
-        body_inv_mass = np.float32(1.0) / body_mass(m32, added_mass).astype(np.float32)
-        plate_body_inertia = body_inertia(inertia, added_inertia)
-
-        def arr(values, dtype, shape=None):
-            a = np.asarray(values, dtype=np.float32 if dtype is not int else np.int32)
-            if shape is not None:
-                a = a.reshape(shape)
-            return wp.array(a, dtype=dtype, device=device)
-
-        def col(items, key, dtype, width=None):
-            shape = (len(items),) if width is None else (len(items), width)
-            if not items:
-                return wp.zeros(len(items), dtype=dtype, device=device)
-            return arr([it[key] for it in items], dtype, shape)
-
-        w = self.water
-        return Model(
-            device=device,
+        return Model.from_description(
+            self.describe(props),
+            device,
+            self.water,
+            self.gravity,
+            plate_volume=[p[2] for p in props],
             fish_count=fish_count,
-            plate_count=P,
-            joint_count=J,
-            muscle_count=M,
-            plate_names=[pl.name for pl in self.plates],
-            plate_mass=arr(mass, float),
-            plate_inertia=arr(inertia, wp.mat33),
-            plate_volume=arr(volume, float),
-            plate_cob=arr(cob, wp.vec3),
-            plate_friction_area=arr(friction_area, float),
-            plate_added_mass=added_mass,
-            plate_added_inertia=added_inertia,
-            plate_body_inv_mass=arr(body_inv_mass, wp.vec3),
-            plate_body_inertia=arr(plate_body_inertia, wp.mat33),
-            plate_body_inv_inertia=arr(np.linalg.inv(plate_body_inertia), wp.mat33),
-            plate_size=np.asarray(size),
-            plate_rest=np.asarray(rest),
-            drag_length=arr(drag_length, float),
-            drag_height=arr(drag_height, float),
-            drag_area=arr(drag_area, float),
-            joint_type=col(self.joints, "type", int),
-            joint_parent=col(self.joints, "parent", int),
-            joint_child=col(self.joints, "child", int),
-            joint_anchor_parent=col(self.joints, "anchor_parent", wp.vec3, 3),
-            joint_anchor_child=col(self.joints, "anchor_child", wp.vec3, 3),
-            joint_rel_rest=col(self.joints, "rel_rest", wp.quat, 4),
-            joint_axis_parent=col(self.joints, "axis_parent", wp.vec3, 3),
-            joint_axis_child=col(self.joints, "axis_child", wp.vec3, 3),
-            joint_stiffness=col(self.joints, "stiffness", float),
-            joint_damping=col(self.joints, "damping", float),
-            muscle_plate_a=col(self.muscles, "plate_a", int),
-            muscle_plate_b=col(self.muscles, "plate_b", int),
-            muscle_anchor_a=col(self.muscles, "anchor_a", wp.vec3, 3),
-            muscle_anchor_b=col(self.muscles, "anchor_b", wp.vec3, 3),
-            muscle_natural_length=col(self.muscles, "natural_length", float),
-            muscle_stiffness=col(self.muscles, "stiffness", float),
-            muscle_damping=col(self.muscles, "damping", float),
-            muscle_pair=col(self.muscles, "pair", int),
-            muscle_sign=col(self.muscles, "sign", float),
             fish_origin=fish_origin,
-            gravity=tuple(float(g) for g in self.gravity),
-            water_enabled=w.enabled,
-            water_density=w.density,
-            water_drag_coefficient=w.drag_coefficient,
-            water_friction_coefficient=w.friction_coefficient,
-            water_current=w.current,
-            body_length=float(self.body_length),
-            description=self.describe(props),
         )

@@ -9,13 +9,15 @@ normal and z along its height (the hinge axis). Quaternions are (x, y, z, w).
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import warp as wp
 
 from warpfish.kernels.enums import JointType
+
+from .fish_fields import fields_of, plate_arrays
 
 if TYPE_CHECKING:
     from .trajectory import FishDescription
@@ -80,95 +82,97 @@ class Control:
     muscle_rest_length: wp.array
 
 
-@dataclass
+@dataclass(eq=False)
 class Model:
-    """Static description of ``fish_count`` identical fish (device arrays, SI units).
+    """Static description of ``fish_count`` identical fish (device arrays, SI units), made by
+    :meth:`from_description` (``ModelBuilder.finalize``).
 
-    Plates [plate_count]: ``plate_mass`` (kg), ``plate_inertia`` (``wp.mat33``, kg m^2,
-    about the centre of mass, plate frame),
-    ``plate_volume`` (m^3), ``plate_cob`` (``vec3``, m: centre of buoyancy, plate frame),
-    ``plate_size`` (host ``[P, 3]``: length, thickness, height, m), ``plate_friction_area``
-    (m^2, wetted area of both faces), ``plate_rest`` (host ``[P, 7]``: pose in the fish frame).
-    Added mass (``[water] added_mass``, zero when off): ``plate_added_mass`` (host [P], kg,
-    motion along the plate normal) and ``plate_added_inertia`` (host [P, 3], kg m^2, about the
-    plate axes); the dynamics use the plate's mass plus the water's:
-    ``plate_body_inv_mass`` (``vec3``, 1/kg: inverse translational mass along the plate axes
-    x, y (normal), z), ``plate_body_inertia`` / ``plate_body_inv_inertia`` (``mat33``: inertia
-    plus added inertia, plate frame). Gravity and buoyancy act on ``plate_mass`` alone.
+    Its arrays are the rows of :data:`warpfish.fish_fields.FISH_FIELDS` that the model holds,
+    each an attribute of the row's name (``model.plate_mass``, ``model.joint_parent``,
+    ``model.drag_area``, ...): a Warp array on ``device`` (float32 or int32, ``[count, *dims]``
+    of the row's element, its dtype the row's) for a ``"device"`` row, the host value for a
+    ``"host"`` row (``plate_size`` [P, 3], ``plate_rest`` [P, 7], ``plate_added_mass`` [P],
+    ``plate_added_inertia`` [P, 3], float64; ``plate_names``, ``body_length`` (m), ``gravity``
+    (m/s^2), ``water_enabled``, ``water_density``, ``water_current``). The table gives each
+    one's unit and the function that derives it.
 
-    Drag quadrature, a tensor Gauss-Legendre rule over each plate's mid-plane (``[water]
-    quadrature`` = L, H points): ``drag_length`` [plate_count, L] (m, the points' plate-frame
-    x), ``drag_height`` [plate_count, H] (m, their z), ``drag_area`` [plate_count, L, H] (m^2:
-    plate area times the product of the normalised Gauss weights).
-
-    Joints [joint_count]: ``joint_type`` (:data:`JOINT_FIXED`, :data:`JOINT_HINGE`), ``joint_parent``,
-    ``joint_child``, ``joint_anchor_parent`` / ``joint_anchor_child`` (m, plate frames),
-    ``joint_rel_rest`` (quat: q_parent^-1 q_child at rest), ``joint_axis_parent`` /
-    ``joint_axis_child`` (hinge axis, plate frames), ``joint_stiffness`` (N m/rad),
-    ``joint_damping`` (N m s/rad).
-
-    Muscles [muscle_count]: ``muscle_plate_a`` / ``muscle_plate_b``, ``muscle_anchor_a`` /
-    ``muscle_anchor_b`` (m, plate frames), ``muscle_natural_length`` (m),
-    ``muscle_stiffness`` (N/m), ``muscle_damping`` (N s/m), ``muscle_pair`` (pair index,
-    head to tail), ``muscle_sign`` (+1 a-b, -1 c-d).
-
-    Fish [fish_count]: ``fish_origin`` (host ``[N, 7]``: pose of each fish frame in the world).
-    World: ``gravity`` (m/s^2), ``water_*`` (from the builder's ``[water]`` section; no
-    defaults here: :class:`~warpfish.builder.ModelBuilder` takes the scene's).
-
-    ``description``: one fish on the host, float64, as a trajectory file stores it
-    (:class:`~warpfish.trajectory.FishDescription`, made by ``ModelBuilder.describe``).
+    The fish: ``description``, one fish on the host, float64, as a trajectory file stores it
+    (:class:`~warpfish.trajectory.FishDescription`); ``water`` the scene's ``[water]``
+    (:class:`~warpfish.scene.WaterSection`) it swims in. The batch: ``fish_count`` and
+    ``fish_origin`` (host ``[N, 7]``: pose of each fish frame in the world).
     """
 
     device: wp.context.Device
     fish_count: int
-    plate_count: int
-    joint_count: int
-    muscle_count: int
-    plate_names: list[str]
-    plate_mass: wp.array
-    plate_inertia: wp.array
-    plate_volume: wp.array
-    plate_cob: wp.array
-    plate_friction_area: wp.array
-    plate_added_mass: np.ndarray
-    plate_added_inertia: np.ndarray
-    plate_body_inv_mass: wp.array
-    plate_body_inertia: wp.array
-    plate_body_inv_inertia: wp.array
-    plate_size: np.ndarray
-    plate_rest: np.ndarray
-    drag_length: wp.array
-    drag_height: wp.array
-    drag_area: wp.array
-    joint_type: wp.array
-    joint_parent: wp.array
-    joint_child: wp.array
-    joint_anchor_parent: wp.array
-    joint_anchor_child: wp.array
-    joint_rel_rest: wp.array
-    joint_axis_parent: wp.array
-    joint_axis_child: wp.array
-    joint_stiffness: wp.array
-    joint_damping: wp.array
-    muscle_plate_a: wp.array
-    muscle_plate_b: wp.array
-    muscle_anchor_a: wp.array
-    muscle_anchor_b: wp.array
-    muscle_natural_length: wp.array
-    muscle_stiffness: wp.array
-    muscle_damping: wp.array
-    muscle_pair: wp.array
-    muscle_sign: wp.array
+    description: FishDescription
+    water: Any
     fish_origin: np.ndarray
-    gravity: tuple[float, float, float]
-    water_enabled: bool
-    water_density: float
-    water_drag_coefficient: float
-    water_friction_coefficient: float
-    water_current: tuple[float, float, float]
-    body_length: float = 0.0
-    description: FishDescription | None = None
+    arrays: dict[str, Any] = field(repr=False)
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached where normal lookup fails: the table's arrays by name
+        arrays = self.__dict__.get("arrays")
+        if arrays is not None and name in arrays:
+            return arrays[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    @classmethod
+    def from_description(
+        cls,
+        description: FishDescription,
+        device: wp.context.Device | str | None,
+        water: Any,
+        gravity: tuple[float, float, float],
+        plate_volume: np.ndarray,
+        fish_count: int = 1,
+        fish_origin: np.ndarray | None = None,
+    ) -> Model:
+        """The model of ``fish_count`` copies of the fish ``description`` in ``water`` (a
+        scene's ``[water]``) under ``gravity`` (m/s^2), its plates of ``plate_volume`` [P]
+        (m^3, from their meshes): the description's fields and the derived ones of
+        :func:`warpfish.fish_fields.plate_arrays` uploaded to ``device`` as the table says.
+        ``fish_origin`` [fish_count, 7] places each fish frame in the world (position m,
+        quaternion xyzw); default: all at the origin."""
+        from warpfish.kernels.fish_model import WARP_DTYPES
+
+        device = wp.get_device(device)
+        if fish_origin is None:
+            fish_origin = np.tile([0, 0, 0, 0, 0, 0, 1.0], (fish_count, 1))
+        fish_origin = np.asarray(fish_origin, dtype=np.float64).reshape(fish_count, 7)
+        d = description
+        values = plate_arrays(d, water.quadrature, plate_volume)
+        world = {"gravity": tuple(float(g) for g in gravity), "water_enabled": water.enabled,
+                 "water_density": water.density, "water_current": water.current}  # fmt: skip
+        arrays: dict[str, Any] = {}
+        for f in fields_of(model=True):
+            if f.element == "world":
+                arrays[f.name] = world[f.name]
+                continue
+            value = getattr(d, f.name) if f.stored else values[f.name]
+            if f.model == "host":
+                arrays[f.name] = list(value) if f.dtype == "str" else value
+                continue
+            if f.dtype == "label":
+                value = [JointType.parse(v) for v in value]
+            a = np.asarray(value, dtype=np.int32 if f.dtype in ("int", "label") else np.float32)
+            if a.size == 0:
+                arrays[f.name] = wp.zeros(0, dtype=WARP_DTYPES[f.dtype], device=device)
+                continue
+            arrays[f.name] = wp.array(a, dtype=WARP_DTYPES[f.dtype], device=device)
+        return cls(device=device, fish_count=fish_count, description=d, water=water, fish_origin=fish_origin,
+                   arrays=arrays)  # fmt: skip
+
+    @property
+    def plate_count(self) -> int:
+        return self.description.plate_count
+
+    @property
+    def joint_count(self) -> int:
+        return self.description.joint_count
+
+    @property
+    def muscle_count(self) -> int:
+        return self.description.muscle_count
 
     @functools.cached_property
     def joint_loop(self):
@@ -191,82 +195,37 @@ class Model:
     @functools.cached_property
     def kernel_model(self):
         """The :class:`warpfish.kernels.fish_model.FishModel` struct the kernels read (built on
-        first use; the body's mass and inertia, added mass included, as ``plate_inv_mass``,
-        ``plate_inertia`` and ``plate_inv_inertia``)."""
-        from warpfish.kernels.fish_model import FishModel
+        first use): each of its fields is the table row that names it, the model's own device
+        array where the model holds the row, else the joint loop's or
+        :func:`kernel_constants`' values uploaded, or a ``world`` / ``fish`` value."""
+        from warpfish.kernels.fish_model import WARP_DTYPES, FishModel
 
         k = FishModel()
         loop = self.joint_loop
-        loop_arrays = {
-            "loop_plate": (loop.plate, int),
-            "loop_joint_type": (loop.joint_type, int),
-            "loop_anchor_a": (loop.anchor_a, wp.vec3),
-            "loop_anchor_b": (loop.anchor_b, wp.vec3),
-            "loop_rel_rest": (loop.rel_rest, wp.quat),
-            "plate_axis": (loop.plate_axis, wp.vec3),
+        computed = {
+            "loop_plate": loop.plate,
+            "loop_joint_type": loop.joint_type,
+            "loop_anchor_a": loop.anchor_a,
+            "loop_anchor_b": loop.anchor_b,
+            "loop_rel_rest": loop.rel_rest,
+            "plate_axis": loop.plate_axis,
         }
-        derived = self._kernel_derived()
-        for name in FishModel.vars:
-            if name in derived:
-                data, dtype = derived[name]
-                np_dtype = np.int32 if dtype is int else np.float32
-                setattr(k, name, wp.array(data.astype(np_dtype), dtype=dtype, device=self.device))
-            elif name in loop_arrays:
-                data, dtype = loop_arrays[name]
-                np_dtype = np.int32 if dtype is int else np.float32
-                setattr(k, name, wp.array(data.astype(np_dtype), dtype=dtype, device=self.device))
-            elif name in ("plate_inv_mass", "plate_inertia", "plate_inv_inertia"):
-                setattr(k, name, getattr(self, name.replace("plate_", "plate_body_")))
-            elif name == "loop_reference":
-                k.loop_reference = wp.vec3(*loop.reference)
-            elif name in ("gravity", "water_current"):
-                setattr(k, name, wp.vec3(*getattr(self, name)))
-            elif name == "water_enabled":
-                k.water_enabled = int(self.water_enabled)
+        held = {f.name: self.arrays[f.name].numpy() for f in fields_of(model="device")}
+        computed.update(kernel_constants(held, self.water, loop.plate_axis))
+        for f in fields_of(kernel=True):
+            if f.model == "device":
+                value = self.arrays[f.name]
+            elif f.element == "world":
+                value = self.arrays[f.name]
+                value = wp.vec3(*value) if f.dtype == "vec3" else int(value) if f.dtype == "int" else value
+            elif f.name == "loop_reference":
+                value = wp.vec3(*loop.reference)
             else:
-                setattr(k, name, getattr(self, name))
+                data = np.asarray(computed[f.name])
+                value = wp.array(data.astype(np.int32 if f.dtype == "int" else np.float32), dtype=WARP_DTYPES[f.dtype],
+                                 device=self.device)  # fmt: skip
+            setattr(k, f.kernel, value)
         return k
-
-    def _kernel_derived(self) -> dict[str, tuple[np.ndarray, Any]]:
-        """The kernel model's derived fields (:mod:`warpfish.kernels.fish_model`), computed in
-        float64 from this model's arrays: name -> (values, Warp dtype)."""
-        from warpfish.kernels.hinges import hinge_angle_rows
-
-        half_rho = 0.5 * float(self.water_density)
-        area = self.drag_area.numpy().astype(np.float64)
-        drag_coefficient = half_rho * float(self.water_drag_coefficient) * area
-        wetted = self.plate_friction_area.numpy().astype(np.float64)
-        friction = half_rho * float(self.water_friction_coefficient) * wetted
-        inv_m = self.plate_body_inv_mass.numpy().astype(np.float64)  # [P, 3]
-        inv_I = self.plate_body_inv_inertia.numpy().astype(np.float64)  # [P, 3, 3]
-        # the inverse inertia's block about the length (x) and height (z) axes, inverted
-        block = inv_I[:, [0, 2]][:, :, [0, 2]]
-        m_block = np.linalg.inv(block)
-        drag_mass = np.stack([1.0 / inv_m[:, 1], m_block[:, 0, 0], m_block[:, 0, 1], m_block[:, 1, 1]], axis=1)
-        drag_spin = np.einsum("pi,pij->pj", inv_I[:, 1, [0, 2]], m_block)
-        off_diagonal = ~np.eye(3, dtype=bool)
-        body_inertia = self.plate_body_inertia.numpy()
-        principal = np.all(body_inertia[:, off_diagonal] == 0.0, axis=1) & np.all(inv_I[:, off_diagonal] == 0.0, axis=1)
-
-        def axis_column(axes: np.ndarray) -> np.ndarray:
-            """The unit vector of the plate frame each axis is (0, 1, 2), else -1."""
-            axes = np.asarray(axes).reshape(-1, 3)
-            unit = np.eye(3, dtype=axes.dtype)
-            hit = np.all(axes[:, None, :] == unit[None, :, :], axis=2)  # [n, 3]
-            return np.where(hit.any(axis=1), hit.argmax(axis=1), -1).astype(np.int32)
-
-        angle_sin, angle_cos = hinge_angle_rows(self.joint_rel_rest.numpy(), self.joint_axis_child.numpy())
-        return {
-            "plate_principal": (principal.astype(np.int32), int),
-            "joint_axis_column": (axis_column(self.joint_axis_child.numpy()), int),
-            "plate_axis_column": (axis_column(self.joint_loop.plate_axis.astype(np.float32)), int),
-            "drag_coefficient": (drag_coefficient, float),
-            "friction_coefficient": (friction, float),
-            "drag_mass": (drag_mass, wp.vec4),
-            "drag_spin": (drag_spin, wp.vec2),
-            "joint_angle_sin": (angle_sin, wp.vec4),
-            "joint_angle_cos": (angle_cos, wp.vec4),
-        }
 
     def rest_poses(self) -> np.ndarray:
         """Plate poses [fish, plate, 7] (world) of every fish in its rest pose."""
@@ -312,3 +271,53 @@ class Model:
         """A new ``Control`` with every muscle at its natural length."""
         rest = np.tile(self.muscle_natural_length.numpy(), (self.fish_count, 1))
         return Control(muscle_rest_length=wp.array(rest.astype(np.float32), dtype=float, device=self.device))
+
+
+def _axis_column(axes: np.ndarray) -> np.ndarray:
+    """The unit vector of the plate frame each axis [n, 3] is (0, 1, 2), else -1."""
+    axes = np.asarray(axes).reshape(-1, 3)
+    unit = np.eye(3, dtype=axes.dtype)
+    hit = np.all(axes[:, None, :] == unit[None, :, :], axis=2)  # [n, 3]
+    return np.where(hit.any(axis=1), hit.argmax(axis=1), -1).astype(np.int32)
+
+
+def kernel_constants(held: dict[str, np.ndarray], water: Any, plate_axis: np.ndarray) -> dict[str, np.ndarray]:
+    """The kernel struct's derived rows of :data:`warpfish.fish_fields.FISH_FIELDS`, computed
+    once in float64 from the float32 values the kernels hold: ``held`` the model's device
+    arrays as host copies, by row name; ``water`` a scene's ``[water]``; ``plate_axis`` [P, 3]
+    the joint loop's hinge axis per plate. Returns name -> values: ``plate_principal`` [P]
+    (:func:`warpfish.kernels.rigid.inertia_mul`), ``drag_coefficient`` [P, L, H] (kg/m),
+    ``drag_mass`` [P, 4] (kg; kg m^2), ``drag_spin`` [P, 2]
+    (:func:`warpfish.kernels.hydrodynamics.implicit_plate_drag`), ``friction_coefficient`` [P]
+    (kg/m), ``joint_angle_sin`` / ``joint_angle_cos`` [J, 4]
+    (:func:`warpfish.kernels.hinges.hinge_angle`), ``joint_axis_column`` [J] and
+    ``plate_axis_column`` [P] (:func:`warpfish.kernels.rigid.rotate_axis`)."""
+    from warpfish.kernels.hinges import hinge_angle_rows
+
+    half_rho = 0.5 * float(water.density)
+    area = held["drag_area"].astype(np.float64)
+    drag_coefficient = half_rho * float(water.drag_coefficient) * area
+    wetted = held["plate_friction_area"].astype(np.float64)
+    friction = half_rho * float(water.friction_coefficient) * wetted
+    inv_m = held["plate_body_inv_mass"].astype(np.float64)  # [P, 3]
+    inv_I = held["plate_body_inv_inertia"].astype(np.float64)  # [P, 3, 3]
+    # the inverse inertia's block about the length (x) and height (z) axes, inverted
+    block = inv_I[:, [0, 2]][:, :, [0, 2]]
+    m_block = np.linalg.inv(block)
+    drag_mass = np.stack([1.0 / inv_m[:, 1], m_block[:, 0, 0], m_block[:, 0, 1], m_block[:, 1, 1]], axis=1)
+    drag_spin = np.einsum("pi,pij->pj", inv_I[:, 1, [0, 2]], m_block)
+    off_diagonal = ~np.eye(3, dtype=bool)
+    body_inertia = held["plate_body_inertia"]
+    principal = np.all(body_inertia[:, off_diagonal] == 0.0, axis=1) & np.all(inv_I[:, off_diagonal] == 0.0, axis=1)
+    angle_sin, angle_cos = hinge_angle_rows(held["joint_rel_rest"], held["joint_axis_child"])
+    return {
+        "plate_principal": principal.astype(np.int32),
+        "joint_axis_column": _axis_column(held["joint_axis_child"]),
+        "plate_axis_column": _axis_column(np.asarray(plate_axis).astype(np.float32)),
+        "drag_coefficient": drag_coefficient,
+        "friction_coefficient": friction,
+        "drag_mass": drag_mass,
+        "drag_spin": drag_spin,
+        "joint_angle_sin": angle_sin,
+        "joint_angle_cos": angle_cos,
+    }

@@ -124,10 +124,11 @@ def spring_system(builder) -> SpringSystem:
     its rest pose)."""
     props = [pl.mass_properties() for pl in builder.plates]
     rot = [_rotation(pl.quat) for pl in builder.plates]
-    muscles = [(mu["plate_a"], mu["plate_b"], rot[mu["plate_a"]] @ mu["anchor_a"], rot[mu["plate_b"]] @ mu["anchor_b"],
-                mu["stiffness"], mu["damping"]) for mu in builder.muscles]  # fmt: skip
-    hinges = [(jt["parent"], jt["child"], rot[jt["child"]] @ jt["axis_child"], jt["stiffness"], jt["damping"])
-              for jt in builder.joints]  # fmt: skip
+    muscles = [(mu["muscle_plate_a"], mu["muscle_plate_b"], rot[mu["muscle_plate_a"]] @ mu["muscle_anchor_a"],
+                rot[mu["muscle_plate_b"]] @ mu["muscle_anchor_b"], mu["muscle_stiffness"], mu["muscle_damping"])
+               for mu in builder.muscles]  # fmt: skip
+    hinges = [(jt["joint_parent"], jt["joint_child"], rot[jt["joint_child"]] @ jt["joint_axis_child"],
+               jt["joint_stiffness"], jt["joint_damping"]) for jt in builder.joints]  # fmt: skip
     return _spring_system(
         [pl.pos for pl in builder.plates], rot, [p[0] for p in props], [p[1] for p in props],
         water_added_mass([pl.size for pl in builder.plates], builder.water), muscles, hinges,

@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .fish_fields import fields_of
 from .kernels.enums import JointType
 from .mass import body_inertia, body_mass
 from .outputs import atomic_write
@@ -62,77 +63,33 @@ class PlateMesh(NamedTuple):
     faces: np.ndarray
 
 
-_PLATE = ("plate_mass", "plate_inertia", "plate_added_mass", "plate_added_inertia", "plate_size", "plate_rest")
-_JOINT = ("joint_parent", "joint_child", "joint_anchor_parent", "joint_anchor_child", "joint_axis_parent",
-          "joint_axis_child", "joint_rel_rest", "joint_stiffness", "joint_damping")  # fmt: skip
-_MUSCLE = ("muscle_plate_a", "muscle_plate_b", "muscle_anchor_a", "muscle_anchor_b", "muscle_natural_length",
-           "muscle_stiffness", "muscle_damping", "muscle_pair", "muscle_sign")  # fmt: skip
-_INT = {"left", "right", "joint_parent", "joint_child", "muscle_plate_a", "muscle_plate_b", "muscle_pair"}
-_TRAILING = {"plate_inertia": (3, 3), "plate_added_inertia": (3,), "plate_size": (3,), "plate_rest": (7,),
-             "joint_anchor_parent": (3,), "joint_anchor_child": (3,), "joint_axis_parent": (3,),
-             "joint_axis_child": (3,), "joint_rel_rest": (4,), "muscle_anchor_a": (3,),
-             "muscle_anchor_b": (3,)}  # fmt: skip
+_COUNTED = tuple(
+    f
+    for element in ("side", "plate", "joint", "muscle")
+    for f in fields_of(stored=True, element=element)
+    if f.dtype not in ("str", "label", "mesh")
+)
+"""The description's numeric arrays of one entry per side plate, plate, joint or muscle (the
+table's stored rows), in the order they are normalised and checked."""
+_HOST_TYPES = {"str": tuple[str, ...], "label": tuple[str, ...], "mesh": tuple[PlateMesh | None, ...]}
+"""The description's type of a stored row by dtype (every other one: ``np.ndarray``; the
+``fish`` rows: ``float``)."""
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, kw_only=True)
 class FishDescription:
-    """One fish as the simulator built it (every fish of a model is a copy), float64, SI units.
-
-    Plates [P]: ``plate_names``; ``plate_mass`` (kg, the plate's own: the water it carries is
-    ``plate_added_mass``, kg along the plate normal, and ``plate_added_inertia`` [P, 3], kg m^2
-    about the plate axes, zero when ``[water] added_mass`` is off); ``plate_inertia`` [P, 3, 3]
-    (kg m^2, own, about the centre of mass, plate frame); ``plate_size`` [P, 3] (m: length,
-    thickness, height along the plate frame's x, y, z); ``plate_rest`` [P, 7] (the rest pose in
-    the fish frame: position m, quaternion xyzw); ``plate_mesh`` [P] (:class:`PlateMesh`, or
-    None for the box of ``plate_size``).
+    """One fish as the simulator built it (every fish of a model is a copy), float64, SI units:
+    the stored rows of :data:`warpfish.fish_fields.FISH_FIELDS`, one field each, in the table's
+    order (each row's element, unit and meaning are the table's).
 
     Sides: ``left`` / ``right`` [n] plate indices of each side, nose to tail; the head (nose
-    pair) is ``(left[0], right[0])``, the tail ``(left[-1], right[-1])``.
-
-    Joints [J]: ``joint_type`` ("fixed" or "hinge"), ``joint_parent`` / ``joint_child``
-    (plate indices), ``joint_anchor_parent`` / ``joint_anchor_child`` [J, 3] (m, plate frames),
-    ``joint_axis_parent`` / ``joint_axis_child`` [J, 3] (hinge axis, unit, plate frames),
-    ``joint_rel_rest`` [J, 4] (q_parent^-1 q_child at rest), ``joint_stiffness`` (N m/rad),
-    ``joint_damping`` (N m s/rad).
-
-    Muscles [M]: ``muscle_plate_a`` / ``muscle_plate_b``, ``muscle_anchor_a`` /
-    ``muscle_anchor_b`` [M, 3] (m, plate frames), ``muscle_natural_length`` (m),
-    ``muscle_stiffness`` (N/m), ``muscle_damping`` (N s/m), ``muscle_pair`` (pair index, head to
-    tail), ``muscle_sign`` (+1 a-b, -1 c-d).
-
-    ``body_length`` (m): nose to tail tip in the rest pose.
+    pair) is ``(left[0], right[0])``, the tail ``(left[-1], right[-1])``. ``joint_type`` holds
+    labels ("fixed", "hinge"), ``plate_mesh`` a :class:`PlateMesh` or None a plate.
     """
 
-    plate_names: tuple[str, ...]
-    plate_mass: np.ndarray
-    plate_inertia: np.ndarray
-    plate_added_mass: np.ndarray
-    plate_added_inertia: np.ndarray
-    plate_size: np.ndarray
-    plate_rest: np.ndarray
-    plate_mesh: tuple[PlateMesh | None, ...]
-    left: np.ndarray
-    right: np.ndarray
-    joint_type: tuple[str, ...]
-    joint_parent: np.ndarray
-    joint_child: np.ndarray
-    joint_anchor_parent: np.ndarray
-    joint_anchor_child: np.ndarray
-    joint_axis_parent: np.ndarray
-    joint_axis_child: np.ndarray
-    joint_rel_rest: np.ndarray
-    joint_stiffness: np.ndarray
-    joint_damping: np.ndarray
-    muscle_plate_a: np.ndarray
-    muscle_plate_b: np.ndarray
-    muscle_anchor_a: np.ndarray
-    muscle_anchor_b: np.ndarray
-    muscle_natural_length: np.ndarray
-    muscle_stiffness: np.ndarray
-    muscle_damping: np.ndarray
-    muscle_pair: np.ndarray
-    muscle_sign: np.ndarray
-    body_length: float
+    __annotations__ = {
+        f.name: _HOST_TYPES.get(f.dtype, float if f.element == "fish" else np.ndarray) for f in fields_of(stored=True)
+    }
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: normalise the arrays once, here
@@ -140,12 +97,12 @@ class FishDescription:
         set_(self, "joint_type", tuple(str(s) for s in self.joint_type))
         set_(self, "body_length", float(self.body_length))
         P, J, M = len(self.plate_names), len(self.joint_type), len(self.muscle_plate_a)
-        for name in ("left", "right", *_PLATE, *_JOINT, *_MUSCLE):
-            a = np.array(getattr(self, name), dtype=np.int64 if name in _INT else np.float64)
-            count = P if name in _PLATE else J if name in _JOINT else M if name in _MUSCLE else len(self.left)
-            a = a.reshape((count, *_TRAILING.get(name, ())))
+        counts = {"plate": P, "joint": J, "muscle": M, "side": len(self.left)}
+        for f in _COUNTED:
+            a = np.array(getattr(self, f.name), dtype=np.int64 if f.dtype == "int" else np.float64)
+            a = a.reshape(f.host_shape(counts[f.element]))
             a.setflags(write=False)
-            set_(self, name, a)
+            set_(self, f.name, a)
         set_(self, "plate_mesh", tuple(None if m is None else _plate_mesh(*m) for m in self.plate_mesh))
         if len(self.plate_mesh) != P:
             raise ValueError(f"plate_mesh: {len(self.plate_mesh)} entries for {P} plates")
@@ -172,9 +129,9 @@ class FishDescription:
         positive = ("plate_mass", "plate_size", "muscle_natural_length")
         nonneg = ("plate_added_mass", "plate_added_inertia", "joint_stiffness", "joint_damping", "muscle_stiffness",
                   "muscle_damping")  # fmt: skip
-        for name in (*_PLATE, *_JOINT, *_MUSCLE):
-            a = getattr(self, name)
-            if name in _INT or a.size == 0:
+        for f in _COUNTED:
+            name, a = f.name, getattr(self, f.name)
+            if f.element == "side" or f.dtype == "int" or a.size == 0:
                 continue
             bad = ~np.isfinite(a)
             rule = "finite"
