@@ -49,7 +49,7 @@ FPS = 50.0
 
 def warpfish_speed(dt: float, seconds: float, window: float) -> float:
     scene = warpfish.load_scene("fukumoto2009.toml").replace("solver", dt=dt).replace("drive", **GAIT)
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     traj = warpfish.simulate(model, scene, seconds=seconds, fps=FPS)
     return float(summarize(traj, window=window).speed[0])
 
@@ -65,7 +65,7 @@ def mujoco_speed(dt: float, seconds: float, window: float, integrator: str) -> f
     m = mujoco.MjModel.from_xml_string(mujoco_fish.mjcf_from_scene(scene, integrator, dt, True))
     d = mujoco.MjData(m)
     drv = mujoco_fish.Drive.from_scene(scene)
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in model.plate_names]
     every = max(1, round(1.0 / (FPS * dt)))  # substeps per frame
     time, pos, quat = [], [], []
@@ -105,7 +105,7 @@ def energy_kept(dt: float, seconds: float = 1.0) -> tuple[float, float, float]:
     scene = warpfish.load_scene("fukumoto2009.toml").replace("water", enabled=False)
     scene = scene.replace("world", gravity=[0.0, 0.0, 0.0]).replace("joints", hinge_damping=0.0)
     scene = scene.replace("muscles", damping=0.0).replace("solver", dt=dt)
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     state, control = model.state(), model.control()
     rest = control.muscle_rest_length.numpy()
     rest[0, 0] *= 0.85
@@ -130,7 +130,7 @@ def worst_joint_gap(drive: dict, seconds: float = 2.0) -> float:
     scene = warpfish.load_scene("fukumoto2009.toml")
     if drive:
         scene = scene.replace("drive", **drive)
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     run = OpenLoopRun(model, scene, use_graph=False)
     worst = 0.0
     for _ in range(round(seconds / run.dt)):

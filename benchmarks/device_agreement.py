@@ -54,9 +54,9 @@ def case_run(case: str, device: str) -> OpenLoopRun:
     scene = warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0)
     if case == "driven_dry":
         scene = scene.replace("water", enabled=False)
-    model = warpfish.build_model(scene, FISH, device)
+    model = warpfish.build_model(scene, device)
     amplitude = 0.0 if case == "rest" else None
-    return OpenLoopRun(model, scene, amplitude=amplitude, use_graph=False)
+    return OpenLoopRun(model, scene, fish_count=FISH, amplitude=amplitude, use_graph=False)
 
 
 def snapshot(run: OpenLoopRun) -> np.ndarray:

@@ -163,8 +163,8 @@ def run_kernel(fish: int, substeps: int, block_dim: int | None = None, max_block
 
     init_warp()
     scene = batch_scene()
-    model = warpfish.build_model(scene, fish, "cuda:0")
-    run = OpenLoopRun(model, scene, use_graph=False)
+    model = warpfish.build_model(scene, "cuda:0")
+    run = OpenLoopRun(model, scene, fish_count=fish, use_graph=False)
     run.solver = JointLoopSolver.from_section(model, scene.solver, block_dim=block_dim, max_blocks=max_blocks)
     run.advance(substeps)  # compile + warm
     wp.synchronize()

@@ -92,12 +92,12 @@ def child(args: argparse.Namespace) -> None:
     if args.iterations != scene.solver.iterations:
         scene = scene.replace("solver", iterations=args.iterations)
     if args.body == "fish":
-        model = warpfish.build_model(scene, args.fish, "cpu")
+        model = warpfish.build_model(scene, "cpu")
     else:
         from rigid_pairs import body_model  # benchmarks/rigid_pairs.py
 
-        model = body_model(args.body, scene, args.fish, "cpu")
-    run = OpenLoopRun(model, scene)
+        model = body_model(args.body, scene, "cpu")
+    run = OpenLoopRun(model, scene, fish_count=args.fish)
     run.advance(args.substeps)  # the counted launch(es): S substeps, or S and S again
     if args.twice:
         run.advance(args.substeps)

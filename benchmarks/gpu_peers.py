@@ -47,8 +47,8 @@ from warpfish.warp_init import init_warp
 
 def warpfish_open_loop(scene, fish: int, device, block: int, seconds: float) -> tuple[float, bool]:
     """(fish-substeps/s, whether the state stayed finite)."""
-    model = warpfish.build_model(scene, fish, device)
-    run = OpenLoopRun(model, scene)
+    model = warpfish.build_model(scene, device)
+    run = OpenLoopRun(model, scene, fish_count=fish)
     return fish * timed(lambda: run.advance(block), block, seconds, device), finite_state(run.state)
 
 
@@ -86,8 +86,8 @@ def million(scene, device, block: int) -> tuple[int, float]:
     wp.synchronize_device(device)
     free0 = wp.get_device(device).free_memory
     n = 1 << 20
-    model = warpfish.build_model(scene, n, device)
-    run = OpenLoopRun(model, scene)
+    model = warpfish.build_model(scene, device)
+    run = OpenLoopRun(model, scene, fish_count=n)
     rate = n * timed(lambda: run.advance(block), block, 1.0, device)
     used = free0 - wp.get_device(device).free_memory
     if not np.isfinite(run.state.plate_q.numpy()).all():

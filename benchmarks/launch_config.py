@@ -54,7 +54,7 @@ def main() -> None:
         for bd in args.block_dim:
             for mb in args.max_blocks:
                 for mr in args.max_registers:
-                    run = OpenLoopRun(warpfish.build_model(scene, n, device), scene)
+                    run = OpenLoopRun(warpfish.build_model(scene, device), scene, fish_count=n)
                     launch = {"block_dim": bd, "max_blocks": mb, "max_registers": mr or None}
                     run.solver = JointLoopSolver.from_scene(run.model, scene, **launch)
                     run.advance(args.block)

@@ -48,7 +48,7 @@ def main() -> None:
     init_warp()
     n = args.fish
     body = warpfish.load_scene("fukumoto2009.toml").replace("fish", spacing=0.0)
-    run = OpenLoopRun(warpfish.build_model(body, n, args.device), body)
+    run = OpenLoopRun(warpfish.build_model(body, args.device), body, fish_count=n)
     ol, ol_shared = per_fish({"model": run.model, "state": run.state, "control": run.control, "drive": run.drive}, n)
     seek = warpfish.load_scene("light_seek.toml")
     trials = seek.evolution.trials

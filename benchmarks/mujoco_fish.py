@@ -99,7 +99,7 @@ def mjcf_from_scene(scene: Scene, integrator: str = "implicitfast", dt: float = 
     ``integrator`` is MuJoCo's ("Euler", "implicitfast", "implicit", "RK4"); ``dt`` (s) the
     timestep; ``fluid`` turns water (density, viscosity, ellipsoid fluid forces, buoyancy) on.
     """
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     fluid = fluid and model.water_enabled
     P = model.plate_count
     names = model.plate_names
@@ -243,7 +243,7 @@ class Drive:
 
     @classmethod
     def from_scene(cls, scene: Scene) -> Drive:
-        model = warpfish.build_model(scene, 1, "cpu")
+        model = warpfish.build_model(scene, "cpu")
         d = scene.drive
         return cls(
             natural_length=model.muscle_natural_length.numpy().astype(np.float64),
@@ -282,7 +282,7 @@ class LoopProbe:
 
     @classmethod
     def create(cls, m: mujoco.MjModel, scene: Scene) -> LoopProbe:
-        model = warpfish.build_model(scene, 1, "cpu")
+        model = warpfish.build_model(scene, "cpu")
         j = _tail_joint(model)
         i1, i2 = int(model.joint_parent.numpy()[j]), int(model.joint_child.numpy()[j])
         rest = model.rest_poses()[0]
@@ -372,7 +372,7 @@ def driven_loop_error(scene: Scene, integrator: str = "implicitfast", dt: float 
 
 def _main() -> None:
     scene = warpfish.load_scene("fukumoto2009.toml")
-    wf = warpfish.build_model(scene, 1, "cpu")
+    wf = warpfish.build_model(scene, "cpu")
     m = mujoco.MjModel.from_xml_string(mjcf_from_scene(scene))
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)

@@ -28,7 +28,7 @@ from common import batch_scene, timed, version_line  # benchmarks/common.py
 
 import warpfish
 from warpfish.builder import ModelBuilder
-from warpfish.fish import fish_origins, fish_plates
+from warpfish.fish import fish_plates
 from warpfish.scene import Scene
 from warpfish.simulate import OpenLoopRun
 from warpfish.warp_init import init_warp
@@ -64,11 +64,12 @@ def rigid_pair_proxy(scene: Scene) -> ModelBuilder:
     return builder
 
 
-def body_model(body: str, scene: Scene, fish: int, device: str) -> warpfish.Model:
-    """``fish`` copies of the paper's fish (``body`` "fish") or of the proxy ("rigid-pairs-proxy")."""
+def body_model(body: str, scene: Scene, device: str) -> warpfish.Model:
+    """The model of the paper's fish (``body`` "fish") or of the proxy ("rigid-pairs-proxy"),
+    placed by the scene's ``[fish]``."""
     if body == "fish":
-        return warpfish.build_model(scene, fish, device)
-    return rigid_pair_proxy(scene).finalize(device, fish, fish_origins(scene, fish))
+        return warpfish.build_model(scene, device)
+    return rigid_pair_proxy(scene).finalize(device, scene.fish)
 
 
 def main() -> None:
@@ -84,8 +85,8 @@ def main() -> None:
     scene = batch_scene()
     runs = {}
     for body in ("fish", "rigid-pairs-proxy"):
-        model = body_model(body, scene, args.fish, args.device)
-        runs[body] = (model, OpenLoopRun(model, scene))
+        model = body_model(body, scene, args.device)
+        runs[body] = (model, OpenLoopRun(model, scene, fish_count=args.fish))
     rates: dict[str, list[float]] = {body: [] for body in runs}
     for _ in range(args.rounds):
         for body, (_, run) in runs.items():

@@ -57,8 +57,8 @@ def device_name(device: str) -> str:
 
 def warpfish_rate(scene, fish: int, device: str, min_seconds: float, block: int = 100) -> tuple[float, int, bool]:
     """(fish-substeps per second, substeps timed, whether the state stayed finite) for ``fish`` fish."""
-    model = warpfish.build_model(scene, fish, device)
-    run = OpenLoopRun(model, scene)
+    model = warpfish.build_model(scene, device)
+    run = OpenLoopRun(model, scene, fish_count=fish)
     run.advance(block)  # compile, load, capture
     wp.synchronize_device(device)
     steps = 0

@@ -31,9 +31,9 @@ def main() -> None:
     init_warp()
     scene = warpfish.load_scene(args.scene)
     f, lag = np.meshgrid(args.frequencies, args.lags, indexing="ij")
-    model = warpfish.build_model(scene, f.size, args.device)
+    model = warpfish.build_model(scene, args.device)
     traj = warpfish.simulate(
-        model, scene, args.seconds, waveform=args.drive, frequency=f.ravel(), phase_lag=lag.ravel(),
+        model, scene, args.seconds, fish_count=f.size, waveform=args.drive, frequency=f.ravel(), phase_lag=lag.ravel(),
         amplitude=args.amplitude, fps=50.0,
     )  # fmt: skip
     s = warpfish.summarize(traj)

@@ -46,14 +46,14 @@ class Gaits:
     def __init__(self, scene, harmonics: int):
         self.scene = evolution_scene(scene)
         self.harmonics = harmonics
-        self.model = build_model(self.scene, POPULATION, "cpu")
+        self.model = build_model(self.scene, "cpu")
         self.solver = JointLoopSolver.from_section(self.model, self.scene.solver)
         d = self.model.description
         self.head = list(d.head)
         self.L0 = np.asarray(d.muscle_natural_length)
         self.pair, self.sign = np.asarray(d.muscle_pair), np.asarray(d.muscle_sign)
         self.pairs = int(self.pair.max()) + 1
-        self.initial = self.model.state()
+        self.initial = self.model.state(POPULATION)
 
     @property
     def genes(self) -> int:
@@ -62,7 +62,7 @@ class Gaits:
     def run(self, genes: np.ndarray) -> dict[str, np.ndarray]:
         """Yaw rate (rad/s, + left), speed (m/s) and speed along the heading (m/s) of each fish."""
         P, H = POPULATION, self.harmonics
-        state, control = self.model.state(), self.model.control()
+        state, control = self.model.state(POPULATION), self.model.control(POPULATION)
         state.assign(self.initial)
         f = 0.5 + 3.5 / (1.0 + np.exp(-genes[:, -1]))
         A = genes[:, :-1].reshape(P, self.pairs, 1 + 2 * H)

@@ -73,9 +73,16 @@ def main() -> None:
     undefined = False
     for added in (False, True):
         scene = regime(base, added)
-        model = warpfish.build_model(scene, f.size, args.device)
+        model = warpfish.build_model(scene, args.device)
         traj = warpfish.simulate(
-            model, scene, args.seconds, waveform="sine", frequency=f.ravel(), phase_lag=lag.ravel(), fps=100.0
+            model,
+            scene,
+            args.seconds,
+            fish_count=f.size,
+            waveform="sine",
+            frequency=f.ravel(),
+            phase_lag=lag.ravel(),
+            fps=100.0,
         )
         k = analyze(traj)
         name = "reactive (added mass)" if added else "resistive (paper)"

@@ -48,8 +48,8 @@ def traj():
     scene = load_scene("fukumoto2009.toml")
     from warpfish import build_model, simulate
 
-    model = build_model(scene, 3, "cpu")
-    t = simulate(model, scene, 0.6, waveform="sine", phase_lag=[0.0, 0.6, 1.2], fps=50.0)
+    model = build_model(scene, "cpu")
+    t = simulate(model, scene, 0.6, fish_count=3, waveform="sine", phase_lag=[0.0, 0.6, 1.2], fps=50.0)
     t.plate_pos = t.plate_pos.copy()
     t.plate_pos[20:, 1, 4] = np.nan
     return t

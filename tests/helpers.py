@@ -41,15 +41,15 @@ def plate_model(
     differ from the defaults."""
     b = ModelBuilder(gravity=gravity, water=WaterSection(**(water or {})))
     b.add_plate("P", size, density, np.zeros(3), np.asarray(quat, float))
-    return b.finalize(device, 1)
+    return b.finalize(device)
 
 
 def run(model: Model, state, seconds: float, dt: float, control=None, record=None, iterations: int = 1):
     """Step ``seconds`` (s) in substeps ``dt`` (s); ``record(state, t)`` is called after every
     substep (t in s). Returns the state."""
     solver = JointLoopSolver(model, iterations)
-    control = model.control() if control is None else control
-    other = model.state()
+    control = model.control(state.fish_count) if control is None else control
+    other = model.state(state.fish_count)
     steps = int(round(seconds / dt))
     for i in range(steps):
         solver.step(state, other, control, dt)

@@ -30,7 +30,7 @@ def test_undamped_free_fish_keeps_its_energy(device, make_scene, dt):
     throughout. The projection along the end-of-step gradients that the solver used before lost
     37 % in that second at 0.5 ms (benchmarks/NOTES.md), so this fails for a dissipative scheme."""
     scene = _undamped(make_scene).replace("solver", dt=dt)
-    model = warpfish.build_model(scene, 1, device)
+    model = warpfish.build_model(scene, device)
     state, control = model.state(), model.control()
     rest = control.muscle_rest_length.numpy()
     rest[0, 0] *= 0.85
@@ -66,7 +66,7 @@ def test_joints_stay_closed_at_every_substep(device, make_scene, drive):
     predict step's drift)."""
     drives = {"square": {}, "sine": {"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15}}
     scene = make_scene(drive=drives[drive])
-    model = warpfish.build_model(scene, 1, device)
+    model = warpfish.build_model(scene, device)
     from warpfish.simulate import OpenLoopRun
 
     run = OpenLoopRun(model, scene, use_graph=False)
@@ -87,7 +87,7 @@ def test_swimming_speed_is_within_one_percent_of_its_converged_value(device, mak
     speeds = {}
     for dt in (1e-3, 5e-4, 2.5e-4, 1.25e-4):
         scene = make_scene(solver={"dt": dt}, drive={"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15})
-        model = warpfish.build_model(scene, 1, device)
+        model = warpfish.build_model(scene, device)
         traj = warpfish.simulate(model, scene, seconds=4.0, fps=50.0)
         speeds[dt] = float(summarize(traj, window=2.0).speed[0])
     d = np.diff([speeds[k] for k in sorted(speeds, reverse=True)])  # 1 -> 0.5, 0.5 -> 0.25, ...

@@ -80,7 +80,7 @@ def test_fish_100x_lighter_than_its_added_mass_loses_energy_steadily(device, mak
         world={"gravity": [0.0, 0.0, 0.0]},
         drive={"waveform": "sine", "frequency": 3.0, "phase_lag": 0.8},
     )
-    model = warpfish.build_model(scene, 1, device)
+    model = warpfish.build_model(scene, device)
     ratio = model.plate_added_mass / model.plate_mass.numpy()
     np.testing.assert_allclose(ratio, 100.0, rtol=1e-3)
     run_ = OpenLoopRun(model, scene)

@@ -31,7 +31,7 @@ def test_two_plates_on_a_spring_oscillate_at_the_analytic_frequency(device):
     c = b.add_plate("B", (0.09, 0.005, 0.1), 1000.0, np.array([0.0, 0.1, 0.0]), ident)
     k = 100.0
     b.add_muscle(a, [0.0, 0.0, 0.0], c, [0.0, 0.1, 0.0], k, 0.0, natural_length=0.09)
-    model = b.finalize(device, 1)
+    model = b.finalize(device)
     m1, m2 = model.plate_mass.numpy()
     omega = np.sqrt(k * (m1 + m2) / (m1 * m2))
     gaps, times = [], []
@@ -70,7 +70,7 @@ def _momenta(model, state):
 def test_free_fish_conserves_momentum(device, make_scene):
     """No water, no gravity, no muscles: a moving, spinning fish keeps P and L."""
     scene = make_scene(water=NO_WATER, world=NO_GRAVITY, muscles={"stiffness": 0.0, "damping": 0.0})
-    model = warpfish.build_model(scene, 1, device)
+    model = warpfish.build_model(scene, device)
     state = model.state()
     x = state.positions()[0].astype(np.float64)
     mass = model.plate_mass.numpy()
@@ -92,7 +92,7 @@ def test_free_fish_conserves_momentum(device, make_scene):
 
 
 def _swim(scene, device, seconds, **drive):
-    model = warpfish.build_model(scene, 1, device)
+    model = warpfish.build_model(scene, device)
     traj = warpfish.simulate(model, scene, seconds, **drive)
     return model, traj
 
@@ -286,7 +286,7 @@ def test_joints_pulled_far_apart_close_again(device, make_scene):
     quaternions."""
     scene = make_scene(water={"enabled": False}, drive={"amplitude": 0.0})
     angle = 1.0  # rad
-    model = warpfish.build_model(scene, 1, device)
+    model = warpfish.build_model(scene, device)
     state = model.state()
     X = state.plate_q.numpy().copy()  # [1, P, 7]: position, quaternion (x, y, z, w)
     turn = np.array([0.0, 0.0, np.sin(angle / 2), np.cos(angle / 2)])  # about the world z axis
@@ -332,17 +332,19 @@ def test_halving_dt_changes_distance_by_under_half_a_percent(device, make_scene)
 
 
 def test_fish_in_a_batch_moves_as_when_alone(device, make_scene):
-    """Fish k of a batch of 4 (each with its own drive) equals the same fish simulated alone."""
+    """Fish k of a batch of 4 (each with its own drive) equals the same fish simulated alone,
+    by the same model (a model serves a batch of any size)."""
     scene = make_scene(drive={"waveform": "sine"})
     n = 4
     lags = np.array([0.0, 0.5, 1.0, -0.7])
     freqs = np.array([1.5, 2.0, 2.5, 3.0])
-    batch = warpfish.build_model(scene, n, device)
-    tb = warpfish.simulate(batch, scene, 1.0, phase_lag=lags, frequency=freqs, fps=50.0)
+    model = warpfish.build_model(scene, device)
+    tb = warpfish.simulate(model, scene, 1.0, fish_count=n, phase_lag=lags, frequency=freqs, fps=50.0)
     origins = warpfish.fish.fish_origins(scene, n)
+    np.testing.assert_array_equal(origins, model.origins(n))
     for k in (0, 2, 3):
-        alone = warpfish.fish_builder(scene).finalize(device, 1, origins[k : k + 1])
-        ta = warpfish.simulate(alone, scene, 1.0, phase_lag=lags[k], frequency=freqs[k], fps=50.0)
+        alone = model.state(1, origins[k : k + 1])
+        ta = warpfish.simulate(model, scene, 1.0, state=alone, phase_lag=lags[k], frequency=freqs[k], fps=50.0)
         np.testing.assert_array_equal(ta.plate_pos[:, 0], tb.plate_pos[:, k])
         np.testing.assert_array_equal(ta.plate_quat[:, 0], tb.plate_quat[:, k])
     # and the fish really differ from each other
@@ -361,17 +363,17 @@ def test_one_launch_of_n_substeps_equals_n_single_substeps(device, make_scene):
     of one substep give, and leaves in the control the rest lengths of the last substep, as
     the drive's formula (a numpy reference) gives them."""
     scene = make_scene(drive={"waveform": "sine", "phase_lag": 0.8, "frequency": 3.0})
-    model = warpfish.build_model(scene, 3, device)
+    model = warpfish.build_model(scene, device)
     d = scene.drive
     dt, n = scene.solver.dt, 40
     solver = JointLoopSolver(model, scene.solver.iterations)
 
     def drive():
-        return OpenLoopDrive(model, "sine", d.frequency, d.amplitude, 0.8, dt)
+        return OpenLoopDrive(model, "sine", d.frequency, d.amplitude, 0.8, dt, fish_count=3)
 
-    fused, fused_drive, fused_control = model.state(), drive(), model.control()
+    fused, fused_drive, fused_control = model.state(3), drive(), model.control(3)
     solver.simulate(fused, fused, fused_control, dt, n, fused_drive)
-    single, other, control, single_drive = model.state(), model.state(), model.control(), drive()
+    single, other, control, single_drive = model.state(3), model.state(3), model.control(3), drive()
     for _ in range(n):
         solver.simulate(single, other, control, dt, 1, single_drive)
         single, other = other, single
@@ -379,7 +381,7 @@ def test_one_launch_of_n_substeps_equals_n_single_substeps(device, make_scene):
     np.testing.assert_array_equal(fused.plate_q.numpy(), single.plate_q.numpy())
     np.testing.assert_array_equal(fused.plate_v.numpy(), single.plate_v.numpy())
     np.testing.assert_array_equal(fused.plate_w.numpy(), single.plate_w.numpy())
-    assert np.abs(fused.plate_q.numpy() - model.state().plate_q.numpy()).max() > 1e-4  # it moved
+    assert np.abs(fused.plate_q.numpy() - model.state(3).plate_q.numpy()).max() > 1e-4  # it moved
     # L0 (1 + alpha sign sin(2 pi f t - lag k)) at the last substep, t = (n - 1) dt
     t = (n - 1) * dt
     u = np.sin(2 * np.pi * d.frequency * t - 0.8 * model.muscle_pair.numpy())
@@ -396,17 +398,18 @@ def test_launch_shape_leaves_the_state_unchanged(make_scene):
     with the same arithmetic. (On the CPU these settings are ignored, so there is nothing to
     test there.)"""
     scene = make_scene(drive={"waveform": "sine", "frequency": 3.0}, fish={"spacing": 0.2})  # 300 fish over 60 m
-    model = warpfish.build_model(scene, 300, "cuda:0")
+    model = warpfish.build_model(scene, "cuda:0")
     d, dt = scene.drive, scene.solver.dt
     finals = []
     for block_dim, max_blocks, max_registers in ((None, 0, None), (64, 2, None), (None, 0, 128)):
         solver = JointLoopSolver(
             model, scene.solver.iterations, block_dim=block_dim, max_blocks=max_blocks, max_registers=max_registers
         )
-        state, drive = model.state(), OpenLoopDrive(model, "sine", d.frequency, d.amplitude, d.phase_lag, dt)
-        solver.simulate(state, state, model.control(), dt, 20, drive)
+        state = model.state(300)
+        drive = OpenLoopDrive(model, "sine", d.frequency, d.amplitude, d.phase_lag, dt, fish_count=300)
+        solver.simulate(state, state, model.control(300), dt, 20, drive)
         finals.append(state.plate_q.numpy())
-    assert np.abs(finals[0] - model.state().plate_q.numpy()).max() > 1e-6  # it moved
+    assert np.abs(finals[0] - model.state(300).plate_q.numpy()).max() > 1e-6  # it moved
     np.testing.assert_array_equal(finals[0], finals[1])
     np.testing.assert_array_equal(finals[0], finals[2])
 
@@ -435,7 +438,7 @@ def test_register_bound_reaches_the_code_a_gpu_runs(monkeypatch):
 
 
 def test_solver_refuses_a_launch_shape_that_is_not_one(device, make_scene):
-    model = warpfish.build_model(make_scene(), 1, device)
+    model = warpfish.build_model(make_scene(), device)
     for bad in ({"block_dim": 0}, {"max_blocks": -1}):
         with pytest.raises(ValueError, match="block_dim must be >= 1 and max_blocks >= 0"):
             JointLoopSolver(model, **bad)
@@ -456,13 +459,13 @@ def test_solver_refuses_a_fish_larger_than_its_local_arrays(device):
         return b
 
     with pytest.raises(ValueError, match="at most 16 plates and 16 muscles"):
-        JointLoopSolver(plates(17).finalize(device, 1))
+        JointLoopSolver(plates(17).finalize(device))
     for muscles in (16, 17):
         b = plates(2)
         for _ in range(muscles):
             b.add_muscle(0, np.zeros(3), 1, np.array([0.02, 0.0, 0.0]), 100.0, 0.1)
         if muscles == 16:
-            JointLoopSolver(b.finalize(device, 1))
+            JointLoopSolver(b.finalize(device))
         else:
             with pytest.raises(ValueError, match="at most 16 plates and 16 muscles"):
-                JointLoopSolver(b.finalize(device, 1))
+                JointLoopSolver(b.finalize(device))

@@ -22,22 +22,23 @@ none of them)."""
 
 
 def _placed(scene, device, yaws):
-    """Fish at the origin's depth with the given headings (rad); returns model, eyes [F, 3], headings."""
+    """Fish at the origin's depth with the given headings (rad); returns the model, the fish
+    frames' origins [F, 7], the eyes [F, 3] and the headings."""
     n = len(yaws)
     origins = np.zeros((n, 7))
     origins[:, :3] = scene.fish.position
     origins[:, 5] = np.sin(np.asarray(yaws) / 2)
     origins[:, 6] = np.cos(np.asarray(yaws) / 2)
-    model = fish_builder(scene).finalize(device, n, origins)
+    model = fish_builder(scene).finalize(device)
     heading = np.stack([np.cos(yaws), np.sin(yaws), np.zeros(n)], axis=1)
     eye = np.asarray(scene.fish.position) - heading * scene.sensor.eye_offset
-    return model, eye, heading
+    return model, origins, eye, heading
 
 
 def test_photosensor_reads_analytic_distance_bearing_elevation(device):
     scene = seek(ANGLE_NETWORK, sensor={"noise": 0.0, "falloff": 0.5, "field_of_view": 2.0, "distance_scale": 2.0})
     yaws = np.array([0.0, 0.7, -2.0, 3.0])
-    model, eye, heading = _placed(scene, device, yaws)
+    model, origins, eye, heading = _placed(scene, device, yaws)
     left = np.stack([-heading[:, 1], heading[:, 0], np.zeros(len(yaws))], axis=1)
     dist = np.array([0.5, 1.2, 0.3, 0.8])
     bearing = np.array([0.3, -0.8, 0.9, 1.3])  # the last is outside the 2 rad field of view (cone half-angle 1)
@@ -46,9 +47,9 @@ def test_photosensor_reads_analytic_distance_bearing_elevation(device):
         np.cos(elev)[:, None] * (np.cos(bearing)[:, None] * heading + np.sin(bearing)[:, None] * left)
         + np.sin(elev)[:, None] * np.array([0.0, 0.0, 1.0])
     )
-    brain = Brain(scene.brain, scene.sensor, model, 1)
+    brain = Brain(scene.brain, scene.sensor, model, 1, fish_count=len(yaws))
     brain.reset(eye + d, np.zeros(len(yaws)))
-    brain.apply(model.state(), model.control())
+    brain.apply(model.state(len(yaws), origins), model.control(len(yaws)))
     x = brain.inputs()
     seen = np.array([1, 1, 1, 0])
     intensity = seen / (1 + (dist / 0.5) ** 2)
@@ -68,7 +69,7 @@ def test_photosensor_gives_the_light_direction_as_a_unit_vector(device):
     inputs = ["left", "forward", "distance", "up", "bearing", "intensity"]
     scene = seek(ANGLE_NETWORK, sensor={"noise": 0.0, "field_of_view": 6.25, "inputs": inputs})
     yaws = np.array([0.0, 0.7, -2.0, 3.0, 1.0])
-    model, eye, heading = _placed(scene, device, yaws)
+    model, origins, eye, heading = _placed(scene, device, yaws)
     left = np.stack([-heading[:, 1], heading[:, 0], np.zeros(len(yaws))], axis=1)
     dist = np.array([0.5, 1.2, 0.3, 0.8, 0.6])
     bearing = np.array([3.1, -3.1, 0.9, -1.3, 0.0])  # the last is behind...
@@ -76,10 +77,10 @@ def test_photosensor_gives_the_light_direction_as_a_unit_vector(device):
     elev = np.array([0.0, 0.2, -0.4, 0.6, 0.0])
     unit = np.cos(elev)[:, None] * (np.cos(bearing)[:, None] * heading + np.sin(bearing)[:, None] * left)
     unit += np.sin(elev)[:, None] * np.array([0.0, 0.0, 1.0])
-    brain = Brain(scene.brain, scene.sensor, model, 1)
+    brain = Brain(scene.brain, scene.sensor, model, 1, fish_count=len(yaws))
     assert brain.config.input_names()[:6] == inputs and scene.sensor.falloff == 0.0
     brain.reset(eye + dist[:, None] * unit, np.zeros(len(yaws)))
-    brain.apply(model.state(), model.control())
+    brain.apply(model.state(len(yaws), origins), model.control(len(yaws)))
     x = brain.inputs()
     seen = np.array([1, 1, 1, 1, 0])
     expect = {"forward": np.cos(elev) * np.cos(bearing), "left": np.cos(elev) * np.sin(bearing), "up": np.sin(elev),
@@ -108,17 +109,17 @@ def test_kernel_network_matches_numpy(device, brain_table, inputs):
     sensor = {"noise": 0.0} if inputs is None else {"noise": 0.0, "inputs": inputs}
     scene = seek(ANGLE_NETWORK, brain=brain_table, sensor=sensor)
     n = 5
-    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), n, device)
-    run = OpenLoopRun(model, scene, waveform="sine", frequency=2.0, phase_lag=0.8, amplitude=0.2)
+    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), device)
+    run = OpenLoopRun(model, scene, fish_count=n, waveform="sine", frequency=2.0, phase_lag=0.8, amplitude=0.2)
     run.advance(150)  # a bent body: the hinge and muscle inputs are not zero
-    brain = Brain(scene.brain, scene.sensor, model, 1)
+    brain = Brain(scene.brain, scene.sensor, model, 1, fish_count=n)
     cfg = brain.config
     genomes = _random_genomes(cfg, n)
     brain.set_genomes(genomes)
     eye, heading = eye_at_rest(scene)
     lights = eye + np.random.default_rng(1).normal(0, 0.5, (n, 3))
     brain.reset(lights, np.arange(n))
-    control = model.control()
+    control = model.control(n)
     contexts = [None] * n
     L0 = model.muscle_natural_length.numpy()
     pair, sign = model.muscle_pair.numpy(), model.muscle_sign.numpy()
@@ -140,13 +141,13 @@ def test_kernel_network_matches_numpy(device, brain_table, inputs):
 
 def test_sensor_noise_is_seeded():
     scene = seek(ANGLE_NETWORK, sensor={"noise": 0.1})
-    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), 3, "cpu")
-    brain = Brain(scene.brain, scene.sensor, model, 1)
+    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), "cpu")
+    brain = Brain(scene.brain, scene.sensor, model, 1, fish_count=3)
     eye, _ = eye_at_rest(scene)
     reads = []
     for seeds in ([5, 5, 6], [5, 5, 6]):
         brain.reset(np.tile(eye + [0.5, 0.1, 0.0], (3, 1)), np.array(seeds))
-        brain.apply(model.state(), model.control())
+        brain.apply(model.state(3), model.control(3))
         reads.append(brain.inputs()[:, :4])
     np.testing.assert_array_equal(reads[0], reads[1])  # same seeds, same noise
     np.testing.assert_array_equal(reads[0][0], reads[0][1])
@@ -155,8 +156,8 @@ def test_sensor_noise_is_seeded():
 
 def test_bad_genomes_are_refused():
     scene = seek(ANGLE_NETWORK)
-    model = warpfish.build_model(scene, 2, "cpu")
-    brain = Brain(scene.brain, scene.sensor, model, 1)
+    model = warpfish.build_model(scene, "cpu")
+    brain = Brain(scene.brain, scene.sensor, model, 1, fish_count=2)
     G = brain.config.genome_size
     assert G == 16 * 12 + 12 + 12 * 4 + 4 + 1  # documented layout: W0, b0, W1, b1, clock gene
     with pytest.raises(GenomeError, match=f"length {G - 1} does not match"):
@@ -175,14 +176,14 @@ def test_sensor_noise_has_the_scene_s_standard_deviation():
     scene = seek()
     assert scene.sensor.noise == 0.02 and len(scene.sensor.inputs) == 3
     n = 2000
-    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), n, "cpu")
+    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), "cpu")
     eye, _ = eye_at_rest(scene)
     reads = []
     for noise in (scene.sensor.noise, 0.0):
         sensor = scene.replace("sensor", noise=noise).sensor
-        brain = Brain(scene.brain, sensor, model, 1)
+        brain = Brain(scene.brain, sensor, model, 1, fish_count=n)
         brain.reset(np.tile(eye + [0.5, 0.1, 0.0], (n, 1)), np.arange(n))
-        brain.apply(model.state(), model.control())
+        brain.apply(model.state(n), model.control(n))
         reads.append(brain.inputs()[:, :3].astype(np.float64))
     draws = reads[0] - reads[1]
     np.testing.assert_allclose(draws.std(), scene.sensor.noise, rtol=0.04)  # measured -1.0 %
@@ -198,8 +199,8 @@ def test_saturated_outputs_move_the_rest_lengths_by_the_amplitude():
     u = +1 at 1.2 L0 and its c-d at 0.8 L0."""
     scene = seek()
     assert scene.brain.amplitude == 0.2 and scene.brain.hidden == ()
-    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), 1, "cpu")
-    brain = Brain(scene.brain, scene.sensor, model, 1)
+    model = warpfish.build_model(warpfish.evaluate.evolution_scene(scene), "cpu")
+    brain = Brain(scene.brain, scene.sensor, model, 1, fish_count=1)
     cfg = brain.config
     genome = np.zeros(cfg.genome_size, np.float32)
     u = np.array([1.0, -1.0, 1.0, -1.0])

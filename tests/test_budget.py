@@ -30,7 +30,7 @@ def _per_fish(objs, n: int, genomes: int) -> float:
 def test_a_simulated_fish_takes_what_the_estimate_says():
     scene = warpfish.load_scene("fukumoto2009.toml")
     n = 16
-    run = OpenLoopRun(warpfish.build_model(scene, n, "cpu"), scene)
+    run = OpenLoopRun(warpfish.build_model(scene, "cpu"), scene, fish_count=n)
     counted = _per_fish([run.state, run.control, run.drive], n, -1)
     assert counted == simulate_fish_bytes(12, 8) == 692
 

@@ -113,8 +113,8 @@ def test_an_evaluator_episode_is_device_work_only(strict_capture):
 def test_an_open_loop_block_is_device_work_only(strict_capture):
     """`warpfish simulate`'s blocks of substeps with the drive inside the kernel."""
     scene = warpfish.load_scene("fukumoto2009.toml")
-    model = fish_builder(scene).finalize("cpu", 2)
-    run = OpenLoopRun(model, scene)
+    model = fish_builder(scene).finalize("cpu")
+    run = OpenLoopRun(model, scene, fish_count=2)
     start = run.state.world_poses().copy()
     run.advance(40)
     run.advance(40)

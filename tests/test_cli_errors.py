@@ -56,7 +56,7 @@ def place(tmp_path_factory):
         (d / name).write_text(text)
     (d / "gone.toml").symlink_to("/nonexistent/scene.toml")  # not the installed scene of a name: refused
     scene = warpfish.load_scene("fukumoto2009.toml")
-    traj = warpfish.simulate(warpfish.build_model(scene, 5, "cpu"), scene, 0.3, fps=50.0)
+    traj = warpfish.simulate(warpfish.build_model(scene, "cpu"), scene, 0.3, fish_count=5, fps=50.0)
     traj.save(d / "traj.npz")
     evolve(warpfish.load_scene(d / "seek.toml"), d / "run", progress=False)
     (d / "unfinished").mkdir()
@@ -482,7 +482,9 @@ def test_a_failed_atomic_write_keeps_the_old_file_and_no_temporary_one(tmp_path)
 def test_kinematics_json_is_strict_json(place, tmp_path, capsys, monkeypatch):
     """A fish that does not beat has no stride and an undefined Strouhal number: null, not NaN."""
     scene = warpfish.load_scene("fukumoto2009.toml")
-    traj = warpfish.simulate(warpfish.build_model(scene, 2, "cpu"), scene, 0.3, amplitude=np.array([0.0, 0.1]))
+    traj = warpfish.simulate(
+        warpfish.build_model(scene, "cpu"), scene, 0.3, fish_count=2, amplitude=np.array([0.0, 0.1])
+    )
     traj.save(tmp_path / "t.npz")
     rc, _, err = run_cli(["analyze", "t.npz", "--out", "k"], tmp_path, capsys, monkeypatch)
     assert rc == 0, err
@@ -501,7 +503,7 @@ def test_usd_time_codes_are_the_frame_rate_exactly(place, tmp_path, capsys, monk
     from pxr import Usd
 
     scene = warpfish.load_scene("fukumoto2009.toml")
-    traj = warpfish.simulate(warpfish.build_model(scene, 1, "cpu"), scene, 0.5, fps=100.0)
+    traj = warpfish.simulate(warpfish.build_model(scene, "cpu"), scene, 0.5, fps=100.0)
     assert 1.0 / np.median(np.diff(traj.time)) == 99.99999999999991  # the float noise this is about
     traj.save(tmp_path / "t.npz")
     rc, _, err = run_cli(["export", "t.npz", "--usd", "t.usda"], tmp_path, capsys, monkeypatch)

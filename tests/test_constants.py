@@ -28,7 +28,7 @@ def test_the_scene_s_constants_reach_the_model(make_scene):
     current = [0.03, -0.02, 0.01]
     scene = make_scene(water={"added_mass": True, "current": current})
     b, jt, mu, w = scene.body, scene.joints, scene.muscles, scene.water
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     length = np.concatenate([b.plate_widths, b.plate_widths])  # left side, then the right
     h, t = b.plate_height, b.plate_thickness
     np.testing.assert_allclose(model.plate_mass.numpy(), b.plate_density * length * t * h, rtol=1e-6)
@@ -64,7 +64,7 @@ def _spring_pair(device: str, stiffness: float, damping: float):
     c = b.add_plate("B", (0.09, 0.005, 0.1), 1000.0, np.array([0.0, 0.1, 0.0]), IDENT)
     b.add_muscle(a, np.zeros(3), c, np.array([0.0, 0.1, 0.0]), stiffness, damping, natural_length=0.09)
     m1, m2 = 1000.0 * 0.06 * 0.005 * 0.1, 1000.0 * 0.09 * 0.005 * 0.1
-    return b.finalize(device, 1), m1 * m2 / (m1 + m2)
+    return b.finalize(device), m1 * m2 / (m1 + m2)
 
 
 def test_a_damped_muscle_spring_rings_down_at_the_closed_form_rate(device, paper_raw):
@@ -101,7 +101,7 @@ def _hinge_pair(device: str, stiffness: float, damping: float, opening: float = 
     b.add_plate("A", (length, 0.005, 0.1), 1000.0, np.array([-length / 2, 0.0, 0.0]), IDENT)
     b.add_plate("B", (length, 0.005, 0.1), 1000.0, np.array([length / 2, 0.0, 0.0]), IDENT)
     b.add_joint("hinge", 0, 1, np.zeros(3), (0.0, 0.0, 1.0), stiffness, damping)
-    model = b.finalize(device, 1)
+    model = b.finalize(device)
     state = model.state()
     w = np.array([[0.0, 0.0, -opening / 2], [0.0, 0.0, opening / 2]])
     r = np.array([[-length / 2, 0.0, 0.0], [length / 2, 0.0, 0.0]])
@@ -144,7 +144,7 @@ def test_a_fish_denser_or_lighter_than_water_starts_to_sink_or_rise_as_the_close
     gravity (the scene's), the plates' density and the water's through the buoyancy. Measured
     within 1.7e-4 of it (skin friction's share at 9 mm/s)."""
     scene = make_scene(body={"plate_density": density})
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     seconds = 0.01
     state = run(model, model.state(), seconds, scene.solver.dt, iterations=scene.solver.iterations)
     mass = model.plate_mass.numpy().astype(np.float64)
@@ -165,7 +165,7 @@ def test_muscle_damping_dissipates_c_times_the_squared_rate_of_stretch(make_scen
     from warpfish.analysis import mechanical_energy, muscle_lengths
 
     scene = make_scene(water={"enabled": False}, world={"gravity": [0.0, 0.0, 0.0]}, joints={"hinge_damping": 0.0})
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     state, control = model.state(), model.control()
     rest = control.muscle_rest_length.numpy()
     rest[0, 0] *= 0.85

@@ -102,6 +102,39 @@ def test_corrupt_checkpoint_is_refused_and_kept(tmp_path, damage):
     assert ckpt.read_bytes() == before  # never overwritten
 
 
+def test_an_evolve_run_builds_one_model_per_device(tmp_path, monkeypatch):
+    """A whole run on one device (training, validation, champion selection, held-out lights and
+    the baselines of the finish) builds one model and one fish builder: the model serves every
+    batch; the brain's shape comes from the scene's layout, without a builder."""
+    from warpfish.fish import model_for
+    from warpfish.model import Model
+
+    built, builders = [], []
+    original, original_builder = Model.from_description.__func__, warpfish.fish.fish_builder
+
+    def counting(cls, *args, **kwargs):
+        built.append(kwargs.get("placement"))
+        return original(cls, *args, **kwargs)
+
+    def counting_builder(scene):
+        builders.append(scene.path)
+        return original_builder(scene)
+
+    monkeypatch.setattr(Model, "from_description", classmethod(counting))
+    monkeypatch.setattr(warpfish.fish, "fish_builder", counting_builder)
+    monkeypatch.setattr(warpfish.fish, "_MODELS", {})  # none built yet in this process
+    path = seek_file(tmp_path, RESUMABLE_RUN, generations=2)
+    scene = warpfish.load_scene(path)
+    res = evolve(scene, tmp_path / "run", device="cpu", progress=False, movie=False)
+    assert len(res.log) == 2 and np.isfinite(res.best_fitness)
+    assert len(built) == 1 and len(builders) == 1, (built, builders)
+    assert built[0].spacing == 0.0  # the evolution's placement: every fish at one start
+    model = model_for(warpfish.evaluate.evolution_scene(scene), "cpu")
+    assert len(built) == 1 and model.description.plate_count == 12  # the same model, not built again
+    other = scene.replace("muscles", stiffness=2.0 * scene.muscles.stiffness)  # another fish: another model
+    assert model_for(other, "cpu") is not model and len(built) == 2
+
+
 def test_resume_refuses_to_change_the_population(tmp_path):
     path = seek_file(tmp_path, RESUMABLE_RUN, generations=1)
     scene = warpfish.load_scene(path)

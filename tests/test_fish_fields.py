@@ -77,7 +77,7 @@ def test_the_description_is_the_tables_stored_rows_and_the_file_holds_them(tmp_p
 
 def test_the_model_holds_the_tables_model_rows_with_their_shapes_and_dtypes():
     scene = warpfish.load_scene("fukumoto2009.toml")
-    model = warpfish.build_model(scene, 3, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     L, H = scene.water.quadrature
     counts = {"plate": model.plate_count, "joint": model.joint_count, "muscle": model.muscle_count}
     assert set(model.arrays) == {f.name for f in fields_of(model=True)}
@@ -98,7 +98,7 @@ def test_the_model_holds_the_tables_model_rows_with_their_shapes_and_dtypes():
 
 
 def test_the_kernel_struct_shares_the_models_arrays_and_derives_the_rest():
-    model = warpfish.build_model(warpfish.load_scene("fukumoto2009.toml"), 1, "cpu")
+    model = warpfish.build_model(warpfish.load_scene("fukumoto2009.toml"), "cpu")
     k = model.kernel_model
     for f in fields_of(kernel=True, model="device"):
         assert getattr(k, f.kernel) is model.arrays[f.name], f.name  # one copy on the device

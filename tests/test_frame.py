@@ -30,7 +30,7 @@ def test_a_fish_1000_km_out_swims_as_at_the_origin(device, make_scene):
     runs = []
     for x0 in (0.0, FAR):
         scene = make_scene(drive=SWIM, fish={"position": [x0, -x0, -1.0]})
-        model = warpfish.build_model(scene, 1, device)
+        model = warpfish.build_model(scene, device)
         runs.append((model, warpfish.simulate(model, scene, seconds=2.0, fps=50.0)))
     (m0, t0), (m1, t1) = runs
     assert t1.plate_pos[0, 0, 0, 0] > 0.99 * FAR  # really out there
@@ -49,8 +49,8 @@ def test_the_last_fish_of_a_spread_batch_swims_as_the_first(device, make_scene):
     from warpfish.simulate import OpenLoopRun
 
     scene = make_scene(drive=SWIM, fish={"spacing": 0.5})
-    model = warpfish.build_model(scene, 129, device)
-    run = OpenLoopRun(model, scene)
+    model = warpfish.build_model(scene, device)
+    run = OpenLoopRun(model, scene, fish_count=129)
     start = run.state.world_poses()
     assert start[-1, 0, 1] - start[0, 0, 1] == 64.0
     run.advance(1000)
@@ -91,7 +91,7 @@ def test_the_origin_follows_a_fish_that_swims_away_from_it(device, make_scene):
     from warpfish.simulate import OpenLoopRun
 
     scene = make_scene(drive=SWIM)
-    model = warpfish.build_model(scene, 1, device)
+    model = warpfish.build_model(scene, device)
     near = OpenLoopRun(model, scene)
     away = OpenLoopRun(model, scene)
     shift = np.array([0.9, -0.72, 0.0])  # |shift| = 1.15 m

@@ -22,7 +22,7 @@ def good(tmp_path_factory):
     """A 2-fish, 0.6 s trajectory of the paper's scene (31 frames at 50 frames/s)."""
     d = tmp_path_factory.mktemp("traj")
     scene = warpfish.load_scene("fukumoto2009.toml")
-    traj = warpfish.simulate(warpfish.build_model(scene, 2, "cpu"), scene, 0.6, fps=50.0)
+    traj = warpfish.simulate(warpfish.build_model(scene, "cpu"), scene, 0.6, fish_count=2, fps=50.0)
     traj.save(d / "good.npz")
     return d / "good.npz"
 
@@ -118,12 +118,14 @@ def test_a_still_fish_has_no_amplitude_ratio(make_scene):
     """A fish whose drive has amplitude 0 (or whose muscles have no stiffness) does not beat:
     its tail/head ratio is undefined (NaN), not a ratio of float32 rounding noise."""
     scene = make_scene()
-    traj = warpfish.simulate(warpfish.build_model(scene, 2, "cpu"), scene, 0.3, amplitude=np.array([0.0, 0.1]))
+    traj = warpfish.simulate(
+        warpfish.build_model(scene, "cpu"), scene, 0.3, fish_count=2, amplitude=np.array([0.0, 0.1])
+    )
     kin = analyze(traj)
     assert kin.still.tolist() == [True, False]
     assert np.isnan(kin.amplitude_ratio[0]) and np.isfinite(kin.amplitude_ratio[1]) and kin.amplitude_ratio[1] > 0
     limp = make_scene(muscles={"stiffness": 0.0})
-    assert analyze(warpfish.simulate(warpfish.build_model(limp, 1, "cpu"), limp, 0.3)).still.all()
+    assert analyze(warpfish.simulate(warpfish.build_model(limp, "cpu"), limp, 0.3)).still.all()
 
 
 def test_simulate_says_when_the_fish_cannot_move(tmp_path, capsys, monkeypatch):

@@ -22,7 +22,7 @@ IDENT = np.array([0.0, 0.0, 0.0, 1.0])
 def test_the_paper_fish_is_walked_once_round_its_loop(make_scene):
     """Every plate once, every joint once; consecutive loop joints share their plate, and each
     loop joint's two anchors, taken to the fish frame from their own plates, meet at rest."""
-    model = warpfish.build_model(make_scene(), 1, "cpu")
+    model = warpfish.build_model(make_scene(), "cpu")
     loop = model.joint_loop
     assert sorted(loop.plate) == list(range(12)) and sorted(loop.joint) == list(range(12))
     rest = model.plate_rest
@@ -44,7 +44,7 @@ def _chain(device, n: int = 3, stiffness: float = 0.005, axis=(0.0, 0.0, 1.0)):
         b.add_plate(f"P{i}", (length, 0.005, 0.1), 1000.0, np.array([i * length, 0.0, 0.0]), IDENT)
     for i in range(n - 1):
         b.add_joint("hinge", i, i + 1, np.array([(i + 0.5) * length, 0.0, 0.0]), axis, stiffness, 0.0)
-    return b.finalize(device, 1)
+    return b.finalize(device)
 
 
 def test_a_hinged_chain_stays_closed_and_keeps_its_energy_and_momentum(device):
@@ -101,21 +101,21 @@ def test_joint_graphs_the_direct_solve_cannot_take_are_refused(device):
     for i in (1, 2, 3):
         b.add_joint("hinge", 0, i, np.array([0.0, 0.0, 0.0]))
     with pytest.raises(ValueError, match="one loop or one chain"):
-        JointLoopSolver(b.finalize(device, 1))
+        JointLoopSolver(b.finalize(device))
     b = ModelBuilder(gravity=(0.0, 0.0, 0.0), water=WaterSection(enabled=False))  # a chain and a loop apart
     for i in range(5):
         b.add_plate(f"P{i}", (0.06, 0.005, 0.1), 1000.0, np.array([i * 0.06, 0.0, 0.0]), IDENT)
     for a, c in ((0, 1), (1, 2), (3, 4), (3, 4)):
         b.add_joint("hinge", a, c, np.array([(a + 0.5) * 0.06, 0.0, 0.0]))
     with pytest.raises(ValueError, match="one loop or chain"):
-        JointLoopSolver(b.finalize(device, 1))
+        JointLoopSolver(b.finalize(device))
     b = ModelBuilder(gravity=(0.0, 0.0, 0.0), water=WaterSection(enabled=False))
     for i in range(3):
         b.add_plate(f"P{i}", (0.06, 0.005, 0.1), 1000.0, np.array([i * 0.06, 0.0, 0.0]), IDENT)
     b.add_joint("hinge", 0, 1, np.array([0.03, 0.0, 0.0]), (0.0, 0.0, 1.0))
     b.add_joint("hinge", 1, 2, np.array([0.09, 0.0, 0.0]), (0.0, 1.0, 1.0))
     with pytest.raises(ValueError, match="parallel hinge axes; joint 1's axis is 45 degrees off joint 0's"):
-        JointLoopSolver(b.finalize(device, 1))
+        JointLoopSolver(b.finalize(device))
 
 
 def _closed_after_kick(model, kick_plate: int, seconds: float = 0.1) -> float:
@@ -148,7 +148,7 @@ def test_hinges_along_the_plates_and_a_fixed_joint_beside_a_hinge_stay_closed(de
         b.add_plate(f"P{i}", (0.06, 0.005, 0.1), 1000.0, np.array([i * 0.06, 0.0, 0.0]), IDENT)
     b.add_joint("fixed", 0, 1, np.array([0.03, 0.0, 0.0]))
     b.add_joint("hinge", 1, 2, np.array([0.09, 0.0, 0.0]), (0.0, 1.0, 0.0), 0.005, 0.0)
-    assert _closed_after_kick(b.finalize(device, 1), 2) < 2e-6
+    assert _closed_after_kick(b.finalize(device), 2) < 2e-6
 
 
 def _rot(q: np.ndarray) -> np.ndarray:
@@ -260,7 +260,7 @@ def _displaced(model, rng) -> tuple[object, np.ndarray]:
         turn = rng.normal(0.0, 1e-3, 3)
         qn = poses[i, 3:] + 0.5 * quat_mul(np.array([*turn, 0.0]), poses[i, 3:])
         poses[i, 3:] = qn / np.linalg.norm(qn)
-    state = model.state(poses[None].astype(np.float32))
+    state = model.state(plate_q=poses[None].astype(np.float32))
     return state, state.plate_q.numpy()[0].astype(np.float64)
 
 
@@ -291,7 +291,7 @@ def test_one_newton_step_matches_a_dense_reference(device, make_scene):
     2.9e-7), and the step closes the joints from 0.54 mm to 0.26 um, what a Newton step leaves
     (second order in the offsets)."""
     scene = make_scene(water={"enabled": False}, world={"gravity": [0.0, 0.0, 0.0]})
-    model = warpfish.build_model(scene, 1, device)
+    model = warpfish.build_model(scene, device)
     before, after = _newton_step_against_the_dense_reference(model, np.random.default_rng(3))
     assert before > 1e-4  # m: the joints start open by 0.1 mm or more (0.54 mm)
     assert after < before * 0.01 and after < 2e-6  # m: closed by one Newton step (0.26 um left)
@@ -314,7 +314,7 @@ def test_a_loop_closed_by_a_fixed_joint_matches_the_dense_reference(device):
     b.add_joint("hinge", 1, 2, np.array([side, side, 0.0]), (0.0, 0.0, 1.0), 0.005, 0.0)
     b.add_joint("hinge", 2, 3, np.array([0.0, side, 0.0]), (0.0, 0.0, 1.0), 0.005, 0.0)
     b.add_joint("fixed", 3, 0, np.array([0.0, 0.0, 0.0]))
-    model = b.finalize(device, 1)
+    model = b.finalize(device)
     assert list(model.joint_loop.joint_type) == [int(JointType.HINGE)] * 3 + [int(JointType.FIXED)]
     before, after = _newton_step_against_the_dense_reference(model, np.random.default_rng(5))
     assert before > 1e-4  # m

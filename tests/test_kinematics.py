@@ -40,8 +40,8 @@ def test_driven_fish_does_muscle_work_and_a_resting_one_none(make_scene, tmp_pat
     figure falls with finer frames, 0.064 J at 100 frames/s and 0.046 J at 400, as the midpoint
     tension's error does); an undriven fish's springs do none."""
     scene = make_scene(drive={"waveform": "sine", "frequency": 3.0, "phase_lag": 0.8, "amplitude": 0.1})
-    model = warpfish.build_model(scene, 2, "cpu")
-    traj = warpfish.simulate(model, scene, 2.0, amplitude=np.array([0.1, 0.0]), fps=200.0)
+    model = warpfish.build_model(scene, "cpu")
+    traj = warpfish.simulate(model, scene, 2.0, fish_count=2, amplitude=np.array([0.1, 0.0]), fps=200.0)
     k = analyze(traj)
     np.testing.assert_allclose(k.muscle_work[0], 0.0520, rtol=0.03)  # J: measured 0.05199
     np.testing.assert_allclose(k.cost_of_transport[0], 2.317, rtol=0.03)  # J/(kg m): measured 2.317

@@ -16,7 +16,7 @@ from warpfish.usd import export_usd
 def stage_path(tmp_path_factory):
     """A 1-fish export of 0.2 s at 50 fps: time codes 0..10."""
     scene = warpfish.load_scene("fukumoto2009.toml")
-    traj = warpfish.simulate(warpfish.build_model(scene, 1, "cpu"), scene, 0.2, fps=50.0)
+    traj = warpfish.simulate(warpfish.build_model(scene, "cpu"), scene, 0.2, fps=50.0)
     path = tmp_path_factory.mktemp("render") / "fish.usda"
     export_usd(traj, path)
     return path

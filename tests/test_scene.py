@@ -18,7 +18,7 @@ PAPER = Path(warpfish.scene.default_scene_path())
 
 def test_every_muscle_is_at_natural_length_in_the_straight_pose():
     scene = load_scene(PAPER)
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     rest = model.rest_poses()[0]
     pos, quat = rest[:, :3], rest[:, 3:]
     a, b = model.muscle_plate_a.numpy(), model.muscle_plate_b.numpy()
@@ -35,7 +35,7 @@ def test_every_muscle_is_at_natural_length_in_the_straight_pose():
 
 def test_paper_plates():
     scene = load_scene(PAPER)
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     widths = np.array([60, 90, 50, 30, 20, 50]) * 1e-3
     np.testing.assert_allclose(model.plate_mass.numpy(), np.tile(widths * 0.1 * 0.005 * 1000.0, 2), rtol=1e-6)
     # full inertia tensor of a 60 x 5 x 100 mm box about its centre, plate frame
@@ -96,7 +96,7 @@ def _tuples(v):
 def test_bad_scene_names_file_and_field(tmp_path, edit, field, words):
     path = _write(tmp_path, BASE.replace(*edit))
     with pytest.raises(SceneError) as info:
-        warpfish.build_model(load_scene(path), 1, "cpu")
+        warpfish.build_model(load_scene(path), "cpu")
     msg = str(info.value)
     assert str(path) in msg and field in msg and words in msg, msg
 

@@ -99,11 +99,11 @@ def test_a_flag_is_checked_as_its_key_and_named(make_scene):
 
 def test_the_api_drive_arrays_follow_the_same_rules(make_scene):
     scene = make_scene()
-    model = warpfish.build_model(scene, 2, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     with pytest.raises(ValueError, match=r"amplitude must be in \[0, 1\)"):
-        warpfish.simulate(model, scene, 0.01, amplitude=np.array([0.1, 1.5]))
+        warpfish.simulate(model, scene, 0.01, fish_count=2, amplitude=np.array([0.1, 1.5]))
     with pytest.raises(ValueError, match="Nyquist"):
-        warpfish.simulate(model, scene, 0.01, frequency=np.array([2.0, 1000.0]))
+        warpfish.simulate(model, scene, 0.01, fish_count=2, frequency=np.array([2.0, 1000.0]))
 
 
 def test_a_runs_scene_json_loads_as_its_scene(tmp_path):

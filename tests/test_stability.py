@@ -52,13 +52,13 @@ def test_the_paper_fish_bound_and_its_refusals(make_scene):
     with pytest.raises(SceneError, match=r"\[joints\] hinge_stiffness: 10 N m/rad cannot be integrated"):
         make_scene(joints={"hinge_stiffness": 10.0})
     with pytest.raises(SceneError, match=r"\[solver\] dt"):  # simulate(dt=...) goes through the same check
-        warpfish.simulate(warpfish.build_model(scene, 1, "cpu"), scene, 0.1, dt=1.02 * limit)
+        warpfish.simulate(warpfish.build_model(scene, "cpu"), scene, 0.1, dt=1.02 * limit)
 
 
 def _kicked(scene, dt: float, seconds: float = 1.0, builder=None) -> tuple[float, float]:
     """(largest plate speed at the end, largest joint separation) after ``seconds`` of substeps
     ``dt`` from the rest pose with every plate kicked (0.1 m/s, 1 rad/s at most)."""
-    model = (builder or warpfish.fish_builder(scene)).finalize("cpu", 1)
+    model = (builder or warpfish.fish_builder(scene)).finalize("cpu")
     state = model.state()
     rng = np.random.default_rng(0)
     set_velocity(state, v=rng.uniform(-0.1, 0.1, (1, 12, 3)), w=rng.uniform(-1.0, 1.0, (1, 12, 3)))
@@ -79,8 +79,8 @@ def test_inside_the_dt_bound_the_fish_is_stable_and_at_twice_it_blows_up(make_sc
     # driven, the square wave's jumps at every half beat at 8 times the scene's substep: still
     # finite, the joints open by 2.25 mm at most (measured) where they hold 1 um at 0.5 ms
     inside = make_scene(**AIR, solver={"dt": 0.98 * limit})
-    traj = warpfish.simulate(warpfish.build_model(inside, 1, "cpu"), inside, 1.0, fps=50.0)
-    model = warpfish.build_model(inside, 1, "cpu")
+    traj = warpfish.simulate(warpfish.build_model(inside, "cpu"), inside, 1.0, fps=50.0)
+    model = warpfish.build_model(inside, "cpu")
     assert np.isfinite(traj.plate_pos).all() and joint_errors(model, traj.plate_pos, traj.plate_quat).max() < 3e-3
     speed, _ = _kicked(scene, 2.0 * limit)  # the scene's own dt for the model; the step forced to 2x
     assert not np.isfinite(speed) or speed > 1e3

@@ -25,8 +25,8 @@ from warpfish.trajectory import FORMAT, FishDescription, Trajectory, TrajectoryE
 def swim():
     """2 fish of the paper's scene, sine drive with phase lags 0 and 1 rad, 1.5 s at 100 fps."""
     scene = warpfish.load_scene("fukumoto2009.toml")
-    model = warpfish.build_model(scene, 2, "cpu")
-    return model, warpfish.simulate(model, scene, 1.5, waveform="sine", phase_lag=np.array([0.0, 1.0]))
+    model = warpfish.build_model(scene, "cpu")
+    return model, warpfish.simulate(model, scene, 1.5, fish_count=2, waveform="sine", phase_lag=np.array([0.0, 1.0]))
 
 
 def _same(a: FishDescription, b: FishDescription) -> None:
@@ -138,7 +138,7 @@ def test_simulate_and_analyze_print_the_same_figures(tmp_path, capsys):
     assert f"{k.speed[0] * 1000:.1f}" == speed_mm and f"{k.speed_bl[0]:.3f}" == speed_bl
     assert k.speed_bl[0] > 0.05  # the travelling wave swims forward: the figures are not all zero
     scene = warpfish.load_scene("fukumoto2009.toml").replace("drive", waveform="sine", phase_lag=1.0)
-    again = summarize(warpfish.simulate(warpfish.build_model(scene, 1, "cpu"), scene, 2.0))
+    again = summarize(warpfish.simulate(warpfish.build_model(scene, "cpu"), scene, 2.0))
     np.testing.assert_equal(again.rows(), k.rows())
 
 

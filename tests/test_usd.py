@@ -125,11 +125,11 @@ def test_plate_given_as_a_mesh_file_is_simulated_and_exported_as_that_mesh(tmp_p
     scene_path = tmp_path / "finned.toml"
     scene_path.write_text(text)
     scene = warpfish.load_scene(scene_path)
-    model = warpfish.build_model(scene, 2, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     mass = model.plate_mass.numpy()
     assert mass[5] == pytest.approx(fin.volume * 1000.0, rel=1e-5) and mass[11] == mass[5]
     assert mass[5] != pytest.approx(0.050 * 0.1 * 0.005 * 1000.0, rel=0.01)  # not the box
-    traj = warpfish.simulate(model, scene, 0.2, fps=50.0)
+    traj = warpfish.simulate(model, scene, 0.2, fish_count=2, fps=50.0)
     for layout in ("prims", "instancer"):
         path = tmp_path / f"fin_{layout}.usda"
         export_usd(traj, path, layout=layout)

@@ -114,7 +114,7 @@ def test_dense_plate_sinks_at_terminal_velocity(device):
 def test_neutral_fish_keeps_its_depth(device, make_scene):
     """The paper's fish (density = water) at rest keeps its depth to < 1 mm over 10 s."""
     scene = make_scene()
-    model = warpfish.build_model(scene, 1, device)
+    model = warpfish.build_model(scene, device)
     state = run(model, model.state(), 10.0, scene.solver.dt, iterations=scene.solver.iterations)
     z0 = model.rest_poses()[0, :, 2]
     z = state.positions()[0, :, 2]
@@ -125,7 +125,7 @@ def test_neutral_fish_keeps_its_depth(device, make_scene):
 def test_fish_of_other_density_leaves_its_depth(make_scene, density):
     """Control for the test above: a fish lighter or heavier than water does move (by > 1 cm)."""
     scene = make_scene(body={"plate_density": density})
-    model = warpfish.build_model(scene, 1, "cpu")
+    model = warpfish.build_model(scene, "cpu")
     state = run(model, model.state(), 2.0, scene.solver.dt, iterations=scene.solver.iterations)
     dz = state.positions()[0, :, 2].mean() - model.rest_poses()[0, :, 2].mean()
     assert abs(dz) > 0.01 and np.sign(dz) == (1 if density < 1000 else -1)
@@ -150,7 +150,7 @@ def test_a_plate_whose_axes_are_not_principal_takes_the_implicit_drag_step(devic
     water = WaterSection(added_mass=added_mass)
     b = warpfish.ModelBuilder(gravity=(0.0, 0.0, 0.0), water=water)
     b.add_plate("P", tuple(size), 1000.0, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), mesh=mesh)
-    model = b.finalize(device, 1)
+    model = b.finalize(device)
     assert model.kernel_model.plate_principal.numpy()[0] == 0
     inertia = model.plate_body_inertia.numpy()[0].astype(np.float64)
     assert np.abs(inertia[0, 1]) > 1e-3 * inertia[0, 0] and np.abs(inertia[1, 2]) > 1e-3 * inertia[0, 0]
@@ -227,7 +227,7 @@ def test_a_swimmer_in_a_current_is_the_still_water_swimmer_carried_along(make_sc
     for current in (np.zeros(3), U):
         scene = make_scene(water={"current": current.tolist()},
                            drive={"waveform": "sine", "phase_lag": 1.0, "amplitude": 0.15})  # fmt: skip
-        model = warpfish.build_model(scene, 1, "cpu")
+        model = warpfish.build_model(scene, "cpu")
         swim = OpenLoopRun(model, scene, use_graph=False)
         set_velocity(swim.state, v=np.tile(current, (1, 12, 1)))
         swim.advance(int(round(seconds / swim.dt)))
@@ -300,7 +300,7 @@ def test_buoyancy_off_the_centre_of_mass_turns_a_plate(device):
     on_side = np.array([np.sin(np.pi / 4), 0.0, 0.0, np.cos(np.pi / 4)])  # +90 deg about x
     for i, q in enumerate((IDENT, IDENT, on_side)):
         b.add_plate(f"P{i}", (0.06, 0.005, 0.1), 1000.0, np.array([0.2 * i, 0.0, 0.0]), q)
-    model = b.finalize(device, 1)
+    model = b.finalize(device)
     cob = 0.01 * np.eye(3)
     model.plate_cob.assign(cob.astype(np.float32))
     quat = model.state().plate_q.numpy()[0, :, 3:].astype(np.float64)

@@ -4,8 +4,8 @@ Quick start::
 
     import warpfish
     scene = warpfish.load_scene("fukumoto2009.toml")
-    model = warpfish.build_model(scene, fish_count=4, device="cpu")
-    result = warpfish.simulate(model, scene, seconds=1.0)
+    model = warpfish.build_model(scene, device="cpu")  # one model for any number of fish
+    result = warpfish.simulate(model, scene, seconds=1.0, fish_count=4)
 """
 
 import sys as _sys

@@ -63,9 +63,14 @@ class BrainConfig:
         """The network of a scene's ``[brain]`` section (checked when the section was made)
         for the body ``fish`` describes (its hinges, muscles and muscle pairs) and the eye of
         its ``[sensor]`` section (which inputs it gives)."""
-        hinges = int(fish.hinge.sum())
-        proprio = {"hinges": hinges, "muscles": fish.muscle_count, "none": 0}[brain.proprioception]
         pairs = int(np.max(fish.muscle_pair)) + 1 if fish.muscle_count else 0
+        return cls._of(brain, sensor, int(fish.hinge.sum()), fish.muscle_count, pairs)
+
+    @classmethod
+    def _of(cls, brain: BrainSection, sensor: SensorSection, hinges: int, muscles: int, pairs: int) -> BrainConfig:
+        """The network of ``[brain]`` and ``[sensor]`` for a body of ``hinges`` hinges,
+        ``muscles`` muscles and ``pairs`` muscle pairs."""
+        proprio = {"hinges": hinges, "muscles": muscles, "none": 0}[brain.proprioception]
         return cls(
             hidden=brain.hidden,
             activation=brain.activation,
@@ -83,11 +88,16 @@ class BrainConfig:
 
     @classmethod
     def from_scene(cls, scene: Scene) -> BrainConfig:
-        """The network of ``scene``'s ``[brain]`` for its fish, from the fish's description
-        alone (:meth:`warpfish.ModelBuilder.describe`: no Warp model is built)."""
-        from .fish import fish_builder
+        """The network of ``scene``'s ``[brain]`` for its fish, from the fish's layout alone
+        (:mod:`warpfish.layout`, the joints and muscles the builder would add: no fish and no
+        model is built)."""
+        from .layout import fish_joints, fish_muscles, fish_plates
 
-        return cls.from_section(scene.brain, fish_builder(scene).describe(), scene.sensor)
+        outline, _ = fish_plates(scene)
+        joints, muscles = fish_joints(scene, outline), fish_muscles(scene, outline)
+        hinges = sum(j["kind"] == "hinge" for j in joints)
+        pairs = max(int(m["pair"]) for m in muscles) + 1 if muscles else 0
+        return cls._of(scene.brain, scene.sensor, hinges, len(muscles), pairs)
 
     def input_names(self) -> list[str]:
         """The name of every network input, in order: the photosensor's (``bearing``), the
@@ -179,7 +189,7 @@ def numpy_forward(config: BrainConfig, genome: np.ndarray, inputs: np.ndarray, c
 
 
 class Brain:
-    """Device arrays and the launch of ``brain_control`` for every fish of ``model``.
+    """Device arrays and the launch of ``brain_control`` for ``fish_count`` fish of ``model``.
 
     ``brain`` and ``sensor``: the scene's ``[brain]`` (the network) and ``[sensor]`` (the
     photosensor) sections. ``genomes`` [P, G] are shared by ``trials`` consecutive fish each
@@ -203,15 +213,18 @@ class Brain:
         trials: int = 1,
         light: LightSection | None = None,
         arcs: int = 1,
+        *,
+        fish_count: int,
     ):
-        if model.fish_count % trials:
-            raise ValueError(f"fish_count {model.fish_count} is not a multiple of trials {trials}")
+        if fish_count < 1 or fish_count % trials:
+            raise ValueError(f"fish_count {fish_count} is not a positive multiple of trials {trials}")
+        self.fish_count = int(fish_count)
         self.model = model
         model.kernel_model  # noqa: B018 (built here: its host copies would break a CUDA graph capture of apply())
         self.sensor = sensor
         self.config = BrainConfig.from_section(brain, model.description, sensor)
         self.trials = int(trials)
-        c, dev, F = self.config, model.device, model.fish_count
+        c, dev, F = self.config, model.device, self.fish_count
         self.control_dt = 1.0 / c.control_rate
         self.layer_sizes = wp.array(np.asarray(c.layer_sizes, np.int32), dtype=int, device=dev)
         offsets = [off for name, _, off in c.layout() if name.startswith("W")]
@@ -306,7 +319,7 @@ class Brain:
         m = self.model
         wp.launch(
             brain_control,
-            dim=m.fish_count,
+            dim=self.fish_count,
             inputs=[
                 m.kernel_model,
                 self.kernel_network,

@@ -1,5 +1,5 @@
-"""``ModelBuilder``: collect plates, joints and muscles of one fish, then ``finalize()`` the
-model of ``fish_count`` copies into device arrays. The world it swims in: ``gravity`` (m/s^2)
+"""``ModelBuilder``: collect plates, joints and muscles of one fish, then ``finalize()`` its
+model into device arrays (one model serves any number of copies of the fish). The world it swims in: ``gravity`` (m/s^2)
 and ``water``, a scene's ``[water]`` section (:class:`~warpfish.scene.WaterSection`; the
 defaults are the scene's, e.g. ``ModelBuilder(water=WaterSection(enabled=False))``).
 
@@ -20,7 +20,7 @@ from .fish_fields import fields_of
 from .geometry import quat_conj, quat_mul, quat_rotate
 from .mass import water_added_mass
 from .model import JOINT_FIXED, JOINT_HINGE, Model
-from .scene import WaterSection, WorldSection
+from .scene import FishSection, WaterSection, WorldSection
 from .trajectory import FishDescription, PlateMesh, halves
 
 __all__ = ["ModelBuilder"]
@@ -45,7 +45,7 @@ class _Plate:
 
 @dataclass
 class ModelBuilder:
-    """Accumulates one fish; ``finalize`` replicates it ``fish_count`` times."""
+    """Accumulates one fish; ``finalize`` uploads it."""
 
     plates: list[_Plate] = field(default_factory=list)
     joints: list[dict] = field(default_factory=list)
@@ -191,11 +191,12 @@ class ModelBuilder:
     def finalize(
         self,
         device: wp.context.Device | str | None = None,
-        fish_count: int = 1,
-        fish_origin: np.ndarray | None = None,
+        placement: FishSection | None = None,
     ) -> Model:
-        """Upload ``fish_count`` copies of the fish. ``fish_origin`` [fish_count, 7] places
-        each fish frame in the world (position m, quaternion xyzw); default: all at the origin."""
+        """Upload the fish to ``device``: a model that serves any number of copies of it (the
+        batch is the state's, :meth:`warpfish.Model.state`). ``placement`` (a scene's
+        ``[fish]``) says where fish ``k`` of a batch starts by default; None: every fish at the
+        world origin."""
         if not self.plates:
             raise ValueError("a fish needs at least one plate")
         props = [pl.mass_properties() for pl in self.plates]  # once: the description takes them too
@@ -205,6 +206,5 @@ class ModelBuilder:
             self.water,
             self.gravity,
             plate_volume=[p[2] for p in props],
-            fish_count=fish_count,
-            fish_origin=fish_origin,
+            placement=placement,
         )

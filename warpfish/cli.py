@@ -170,10 +170,10 @@ def _simulate(args: argparse.Namespace) -> int:
             for folder in [out] + ([usd.parent] if usd else []):
                 made.make(folder)
                 remove_stale_temp_files(folder)
-            model = build_model(scene, args.fish, device)
+            model = build_model(scene, device)
             progress = None if args.quiet else SimulationProgress(args.fish)
             try:
-                traj = simulate(model, scene, args.seconds, fps=args.fps, progress=progress)
+                traj = simulate(model, scene, args.seconds, fish_count=args.fish, fps=args.fps, progress=progress)
             finally:
                 if progress is not None:
                     progress.close()

@@ -24,8 +24,8 @@ class OpenLoopDrive:
     ``waveform`` "square" (the paper's: lengthen a-b and shorten c-d, then the reverse) or
     "sine"; ``frequency`` (Hz), ``amplitude`` (alpha, fraction of the natural length) and
     ``phase_lag`` (rad between successive pairs; > 0 travels head to tail) are scalars or
-    arrays [fish_count] (one value per fish). ``dt`` (s) is the substep: the clock counts
-    substeps on the device.
+    arrays [fish_count] (one value per fish, ``fish_count`` the batch the drive drives). ``dt``
+    (s) is the substep: the clock counts substeps on the device.
 
     ``kernel_drive`` is the :class:`~warpfish.kernels.drive.Drive` struct of these arrays (built
     once; :meth:`disabled` is the struct of no drive).
@@ -34,12 +34,12 @@ class OpenLoopDrive:
     WAVEFORMS = (Waveform.SQUARE.label, Waveform.SINE.label)
     """The waveforms a drive may have, by scene name."""
 
-    def __init__(self, model: Model, waveform: str, frequency, amplitude, phase_lag, dt: float):
+    def __init__(self, model: Model, waveform: str, frequency, amplitude, phase_lag, dt: float, *, fish_count: int = 1):
         if waveform not in self.WAVEFORMS:
             raise ValueError(f"waveform must be 'square' or 'sine', got {waveform!r}")
         self.model = model
         self.waveform = Waveform.parse(waveform)
-        n = model.fish_count
+        n = int(fish_count)
 
         def per_fish(x, name):
             a = np.broadcast_to(np.asarray(x, dtype=np.float32), (n,)).copy()
@@ -72,6 +72,11 @@ class OpenLoopDrive:
         d = Drive()
         d.waveform = int(Waveform.NONE)
         return d
+
+    @property
+    def fish_count(self) -> int:
+        """The fish the drive drives (its per-fish arrays' length)."""
+        return self.frequency.shape[0]
 
     @property
     def time(self) -> float:

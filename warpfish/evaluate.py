@@ -26,7 +26,7 @@ import numpy as np
 import warp as wp
 
 from .brain import Brain
-from .fish import build_model
+from .fish import model_for
 from .geometry import quat_rotate
 from .graphs import GraphCache
 from .lights import LightPaths, arc_count, eye_at_rest
@@ -94,28 +94,33 @@ def fish_seeds(seed: int, generation: int, genome_index: np.ndarray, trials: int
 
 class Evaluator:
     """Runs episodes of ``genomes x trials`` fish on ``device``; keeps the compiled simulator
-    (and on CUDA the captured control-period graph) between generations."""
+    (and on CUDA the captured control-period graph) between generations. The model is the
+    scene's one model on the device (:func:`warpfish.fish.model_for`), whatever the batch, so
+    the evaluators of one evolution (training, validation, champion selection, held-out lights)
+    share it."""
 
     def __init__(self, scene: Scene, genomes: int, trials: int, device: str | None = None):
         self.scene = evolution_scene(scene)
         self.trials = int(trials)
-        self.model = build_model(self.scene, genomes * trials, device)
+        self.model = model_for(self.scene, device)
+        self._fish_count = F = int(genomes) * self.trials
         self.brain = Brain(self.scene.brain, self.scene.sensor, self.model, trials, self.scene.light,
-                           arc_count(self.scene))  # fmt: skip
+                           arc_count(self.scene), fish_count=F)  # fmt: skip
         self.config = self.brain.config
         self.dt = self.scene.solver.dt
         self.solver = JointLoopSolver.from_section(self.model, self.scene.solver)
         self.substeps = max(1, int(round(self.brain.control_dt / self.dt)))
         self.control_steps = int(round(self.scene.evolution.episode_seconds * self.config.control_rate))
-        self.initial = self.model.state()
-        self.state = self.model.state()
-        self.control = self.model.control()
+        self.initial = self.model.state(F)
+        self.state = self.model.state(F)
+        self.control = self.model.control(F)
         self.graphs = GraphCache(self.model.device)
         self.eye0, _ = eye_at_rest(self.scene)
 
     @property
     def fish_count(self) -> int:
-        return self.model.fish_count
+        """The fish of an episode: genomes times trials."""
+        return self._fish_count
 
     def _period(self) -> None:
         self.brain.apply(self.state, self.control)

@@ -13,15 +13,18 @@ the left plate, attached on the plates' mid-planes at mid-height.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import warp as wp
 
 from .builder import ModelBuilder
 from .layout import fish_joints, fish_muscles, fish_plates, plate_mesh, scene_outline
-from .model import Model
+from .model import Model, placement_origins
 from .scene import Scene
 
-__all__ = ["fish_builder", "build_model", "fish_origins", "fish_plates", "plate_mesh", "scene_outline"]
+__all__ = ["MODEL_TABLES", "build_model", "fish_builder", "fish_origins", "fish_plates", "model_for", "plate_mesh",
+           "scene_outline"]  # fmt: skip
 
 
 def fish_builder(scene: Scene) -> ModelBuilder:
@@ -43,18 +46,32 @@ def fish_builder(scene: Scene) -> ModelBuilder:
 
 
 def fish_origins(scene: Scene, fish_count: int) -> np.ndarray:
-    """World poses [fish_count, 7] of the fish frames: fish ``k`` at ``position + k spacing Y``,
-    turned by ``heading`` about +Z (float64: each fish is then simulated in its own frame,
-    :class:`warpfish.State`, so a start may lie anywhere)."""
-    f = scene.fish
-    half = 0.5 * f.heading
-    quat = np.array([0.0, 0.0, np.sin(half), np.cos(half)])
-    out = np.zeros((fish_count, 7))
-    out[:, :3] = np.asarray(f.position) + np.outer(np.arange(fish_count) * f.spacing, [0.0, 1.0, 0.0])
-    out[:, 3:] = quat
-    return out
+    """World poses [fish_count, 7] of the fish frames of a batch of the scene:
+    :func:`warpfish.model.placement_origins` of its ``[fish]``."""
+    return placement_origins(scene.fish, fish_count)
 
 
-def build_model(scene: Scene, fish_count: int = 1, device: wp.context.Device | str | None = None) -> Model:
-    """The scene's fish, ``fish_count`` of them, on ``device``."""
-    return fish_builder(scene).finalize(device, fish_count, fish_origins(scene, fish_count))
+def build_model(scene: Scene, device: wp.context.Device | str | None = None) -> Model:
+    """The scene's fish on ``device``: one model for a batch of any size, placed by the scene's
+    ``[fish]`` (:meth:`warpfish.Model.state`)."""
+    return fish_builder(scene).finalize(device, scene.fish)
+
+
+MODEL_TABLES = ("body", "joints", "muscles", "water", "world", "fish")
+"""The scene tables a model depends on: two scenes equal in these have the same model."""
+
+
+def model_for(scene: Scene, device: wp.context.Device | str | None = None) -> Model:
+    """The scene's model on ``device``, built once per process and shared: every evaluation of
+    an evolution (training, validation, champion selection, held-out lights) and every scene
+    equal to ``scene`` in :data:`MODEL_TABLES` on the same device uses this one model, whatever
+    its batch. The model is never changed once built (the kernels only read it)."""
+    device = wp.get_device(device)
+    key = (json.dumps({t: getattr(scene, t).to_dict() for t in MODEL_TABLES}, sort_keys=True), device.alias)
+    model = _MODELS.get(key)
+    if model is None:
+        model = _MODELS[key] = build_model(scene, device)
+    return model
+
+
+_MODELS: dict[tuple[str, str], Model] = {}

@@ -1,7 +1,9 @@
 """``Model`` (static arrays), ``State`` (what changes), ``Control`` (what the brain sets).
 
 All fish of a model share one morphology: per-plate, per-joint and per-muscle arrays have
-no fish dimension; state and control arrays are ``[fish_count, ...]``. Frames: world Z up;
+no fish dimension, and a model serves a batch of any size: the batch is the state's and the
+control's, whose arrays are ``[fish_count, ...]`` (as MuJoCo Warp's ``nworld`` is its
+``Data``'s). Frames: world Z up;
 each plate's frame sits at its centre of mass with x along the plate length, y along its
 normal and z along its height (the hinge axis). Quaternions are (x, y, z, w).
 """
@@ -22,7 +24,7 @@ from .fish_fields import fields_of, plate_arrays
 if TYPE_CHECKING:
     from .trajectory import FishDescription
 
-__all__ = ["Control", "Model", "State", "JOINT_FIXED", "JOINT_HINGE"]
+__all__ = ["Control", "Model", "State", "JOINT_FIXED", "JOINT_HINGE", "placement_origins"]
 
 JOINT_FIXED = JointType.FIXED
 """``joint_type`` of a fixed joint (:class:`warpfish.kernels.enums.JointType`)."""
@@ -53,6 +55,11 @@ class State:
     plate_w: wp.array
     origin: wp.array
 
+    @property
+    def fish_count(self) -> int:
+        """The fish of this state (the batch)."""
+        return self.origin.shape[0]
+
     def assign(self, other: State) -> None:
         """Copy ``other`` into this state (device to device)."""
         self.plate_q.assign(other.plate_q)
@@ -81,11 +88,17 @@ class Control:
 
     muscle_rest_length: wp.array
 
+    @property
+    def fish_count(self) -> int:
+        """The fish of this control (the batch)."""
+        return self.muscle_rest_length.shape[0]
+
 
 @dataclass(eq=False)
 class Model:
-    """Static description of ``fish_count`` identical fish (device arrays, SI units), made by
-    :meth:`from_description` (``ModelBuilder.finalize``).
+    """Static description of the fish (device arrays, SI units) that any number of identical
+    fish share: the batch is given to :meth:`state` and :meth:`control`. Made by
+    :meth:`from_description` (``ModelBuilder.finalize``); one model per scene and device.
 
     Its arrays are the rows of :data:`warpfish.fish_fields.FISH_FIELDS` that the model holds,
     each an attribute of the row's name (``model.plate_mass``, ``model.joint_parent``,
@@ -98,15 +111,15 @@ class Model:
 
     The fish: ``description``, one fish on the host, float64, as a trajectory file stores it
     (:class:`~warpfish.trajectory.FishDescription`); ``water`` the scene's ``[water]``
-    (:class:`~warpfish.scene.WaterSection`) it swims in. The batch: ``fish_count`` and
-    ``fish_origin`` (host ``[N, 7]``: pose of each fish frame in the world).
+    (:class:`~warpfish.scene.WaterSection`) it swims in; ``placement`` the scene's ``[fish]``
+    (:class:`~warpfish.scene.FishSection`: where fish ``k`` of a batch starts, :meth:`origins`;
+    None: every fish at the world origin).
     """
 
     device: wp.context.Device
-    fish_count: int
     description: FishDescription
     water: Any
-    fish_origin: np.ndarray
+    placement: Any
     arrays: dict[str, Any] = field(repr=False)
 
     def __getattr__(self, name: str) -> Any:
@@ -124,21 +137,16 @@ class Model:
         water: Any,
         gravity: tuple[float, float, float],
         plate_volume: np.ndarray,
-        fish_count: int = 1,
-        fish_origin: np.ndarray | None = None,
+        placement: Any = None,
     ) -> Model:
-        """The model of ``fish_count`` copies of the fish ``description`` in ``water`` (a
+        """The model of the fish ``description`` in ``water`` (a
         scene's ``[water]``) under ``gravity`` (m/s^2), its plates of ``plate_volume`` [P]
         (m^3, from their meshes): the description's fields and the derived ones of
-        :func:`warpfish.fish_fields.plate_arrays` uploaded to ``device`` as the table says.
-        ``fish_origin`` [fish_count, 7] places each fish frame in the world (position m,
-        quaternion xyzw); default: all at the origin."""
+        :func:`warpfish.fish_fields.plate_arrays` uploaded to ``device`` as the table says;
+        ``placement`` the scene's ``[fish]`` (where a batch starts; None: at the origin)."""
         from warpfish.kernels.fish_model import WARP_DTYPES
 
         device = wp.get_device(device)
-        if fish_origin is None:
-            fish_origin = np.tile([0, 0, 0, 0, 0, 0, 1.0], (fish_count, 1))
-        fish_origin = np.asarray(fish_origin, dtype=np.float64).reshape(fish_count, 7)
         d = description
         values = plate_arrays(d, water.quadrature, plate_volume)
         world = {"gravity": tuple(float(g) for g in gravity), "water_enabled": water.enabled,
@@ -159,8 +167,7 @@ class Model:
                 arrays[f.name] = wp.zeros(0, dtype=WARP_DTYPES[f.dtype], device=device)
                 continue
             arrays[f.name] = wp.array(a, dtype=WARP_DTYPES[f.dtype], device=device)
-        return cls(device=device, fish_count=fish_count, description=d, water=water, fish_origin=fish_origin,
-                   arrays=arrays)  # fmt: skip
+        return cls(device=device, description=d, water=water, placement=placement, arrays=arrays)
 
     @property
     def plate_count(self) -> int:
@@ -227,37 +234,56 @@ class Model:
             setattr(k, f.kernel, value)
         return k
 
-    def rest_poses(self) -> np.ndarray:
-        """Plate poses [fish, plate, 7] (world) of every fish in its rest pose."""
+    def origins(self, fish_count: int) -> np.ndarray:
+        """World poses [fish_count, 7] (position m, quaternion xyzw; float64) of the fish frames
+        of a batch: fish ``k`` at the placement's ``position + k spacing Y``, turned by its
+        ``heading`` about +Z; every fish at the world origin without a placement."""
+        return placement_origins(self.placement, fish_count)
+
+    def _origins(self, fish_count: int, fish_origin: np.ndarray | None) -> np.ndarray:
+        if fish_origin is None:
+            return self.origins(fish_count)
+        return np.asarray(fish_origin, dtype=np.float64).reshape(fish_count, 7)
+
+    def rest_poses(self, fish_count: int = 1, fish_origin: np.ndarray | None = None) -> np.ndarray:
+        """Plate poses [fish, plate, 7] (world) of ``fish_count`` fish in their rest pose, each
+        fish frame at ``fish_origin`` [fish_count, 7] (default: :meth:`origins`)."""
         from .geometry import quat_mul, quat_rotate
 
-        shape = (self.fish_count, self.plate_count)
-        oq = np.broadcast_to(self.fish_origin[:, None, 3:], shape + (4,))
+        fish_origin = self._origins(fish_count, fish_origin)
+        shape = (fish_count, self.plate_count)
+        oq = np.broadcast_to(fish_origin[:, None, 3:], shape + (4,))
         rp = np.broadcast_to(self.plate_rest[None, :, :3], shape + (3,))
         rq = np.broadcast_to(self.plate_rest[None, :, 3:], shape + (4,))
-        pos = self.fish_origin[:, None, :3] + quat_rotate(oq, rp)
+        pos = fish_origin[:, None, :3] + quat_rotate(oq, rp)
         quat = quat_mul(oq, rq)
         return np.concatenate([pos, quat], axis=-1)
 
-    def state(self, plate_q: np.ndarray | None = None) -> State:
-        """A new ``State`` at rest: the rest pose, or world poses ``plate_q`` [fish, plate, 7];
-        each fish's origin at its first plate.
+    def state(
+        self, fish_count: int = 1, fish_origin: np.ndarray | None = None, plate_q: np.ndarray | None = None
+    ) -> State:
+        """A new ``State`` of ``fish_count`` fish at rest: the rest pose with each fish frame at
+        ``fish_origin`` [fish_count, 7] (default: :meth:`origins`), or the world poses
+        ``plate_q`` [fish, plate, 7] (which then give the fish count); each fish's origin at its
+        first plate.
 
         The rest pose's relative positions come from the fish frame alone (``plate_rest``
         turned by the fish's heading), never from world coordinates, so they are the same bits
         wherever the fish starts."""
-        shape = (self.fish_count, self.plate_count)
         if plate_q is None:
             from .geometry import quat_mul, quat_rotate
 
-            oq = np.broadcast_to(self.fish_origin[:, None, 3:], shape + (4,))
+            fish_origin = self._origins(fish_count, fish_origin)
+            shape = (fish_count, self.plate_count)
+            oq = np.broadcast_to(fish_origin[:, None, 3:], shape + (4,))
             rel = self.plate_rest[None, :, :3] - self.plate_rest[None, :1, :3]
             pos = quat_rotate(oq, np.broadcast_to(rel, shape + (3,)))
             q = np.concatenate([pos, quat_mul(oq, self.plate_rest[None, :, 3:])], axis=-1)
-            first = np.broadcast_to(self.plate_rest[:1, :3], (self.fish_count, 3))
-            origin = self.fish_origin[:, :3] + quat_rotate(self.fish_origin[:, 3:], first)
+            first = np.broadcast_to(self.plate_rest[:1, :3], (fish_count, 3))
+            origin = fish_origin[:, :3] + quat_rotate(fish_origin[:, 3:], first)
         else:
             q = np.array(plate_q, dtype=np.float64)
+            shape = q.shape[:2]
             origin = q[:, 0, :3].copy()
             q[..., :3] -= origin[:, None, :]
         return State(
@@ -267,10 +293,26 @@ class Model:
             origin=wp.array(origin, dtype=wp.vec3d, device=self.device),
         )
 
-    def control(self) -> Control:
-        """A new ``Control`` with every muscle at its natural length."""
-        rest = np.tile(self.muscle_natural_length.numpy(), (self.fish_count, 1))
+    def control(self, fish_count: int = 1) -> Control:
+        """A new ``Control`` of ``fish_count`` fish with every muscle at its natural length."""
+        rest = np.tile(self.muscle_natural_length.numpy(), (fish_count, 1))
         return Control(muscle_rest_length=wp.array(rest.astype(np.float32), dtype=float, device=self.device))
+
+
+def placement_origins(placement: Any, fish_count: int) -> np.ndarray:
+    """World poses [fish_count, 7] of the fish frames of a batch placed by ``placement`` (a
+    scene's ``[fish]``: fish ``k`` at ``position + k spacing Y``, turned by ``heading`` about
+    +Z; None: every fish at the world origin), float64: each fish is then simulated in its own
+    frame (:class:`State`), so a start may lie anywhere."""
+    out = np.zeros((fish_count, 7))
+    if placement is None:
+        out[:, 6] = 1.0
+        return out
+    half = 0.5 * placement.heading
+    quat = np.array([0.0, 0.0, np.sin(half), np.cos(half)])
+    out[:, :3] = np.asarray(placement.position) + np.outer(np.arange(fish_count) * placement.spacing, [0.0, 1.0, 0.0])
+    out[:, 3:] = quat
+    return out
 
 
 def _axis_column(axes: np.ndarray) -> np.ndarray:

@@ -18,7 +18,7 @@ from .scene import Scene
 from .solver import JointLoopSolver
 from .trajectory import Trajectory
 
-__all__ = ["RECORDING_PEAK", "OpenLoopRun", "Recording", "Trajectory", "available_memory", "simulate"]
+__all__ = ["RECORDING_PEAK", "OpenLoopRun", "Recording", "Trajectory", "available_memory", "batch_size", "simulate"]
 
 
 class OpenLoopRun:
@@ -26,8 +26,9 @@ class OpenLoopRun:
 
     ``advance(n)`` runs ``n`` substeps (drive, solver step, clock) and leaves the result in
     ``self.state``; on CUDA the ``n``-substep block is captured once as a CUDA graph and
-    replayed (``use_graph=False`` turns that off). Drive parameters default to the scene's
-    ``[drive]`` table; each may be a scalar or an array [fish_count].
+    replayed (``use_graph=False`` turns that off). The batch: ``fish_count`` fish (default 1)
+    placed by the model (:meth:`warpfish.Model.state`), or those of ``state``. Drive parameters
+    default to the scene's ``[drive]`` table; each may be a scalar or an array [fish_count].
     """
 
     def __init__(
@@ -35,6 +36,7 @@ class OpenLoopRun:
         model: Model,
         scene: Scene,
         *,
+        fish_count: int | None = None,
         waveform: str | None = None,
         frequency: float | np.ndarray | None = None,
         amplitude: float | np.ndarray | None = None,
@@ -48,6 +50,7 @@ class OpenLoopRun:
         d = scene.drive
         self.model = model
         self.dt = scene.solver.dt
+        self.fish_count = batch_size(fish_count, state)
         self.drive = OpenLoopDrive(
             model,
             d.waveform if waveform is None else waveform,
@@ -55,10 +58,11 @@ class OpenLoopRun:
             d.amplitude if amplitude is None else amplitude,
             d.phase_lag if phase_lag is None else phase_lag,
             self.dt,
+            fish_count=self.fish_count,
         )
         self.solver = JointLoopSolver.from_section(model, scene.solver)
-        self.state = model.state() if state is None else state
-        self.control = model.control()
+        self.state = model.state(self.fish_count) if state is None else state
+        self.control = model.control(self.fish_count)
         self.graphs = GraphCache(model.device, use_graph)
 
     def advance(self, n: int) -> None:
@@ -66,6 +70,19 @@ class OpenLoopRun:
         if n > 0:
             s = self.state
             self.graphs.run(n, lambda: self.solver.simulate(s, s, self.control, self.dt, n, self.drive))
+
+
+def batch_size(fish_count: int | None, state=None) -> int:
+    """The fish of a run: ``state``'s where one is given (``fish_count``, if given too, must
+    agree), else ``fish_count`` (default 1); ``ValueError`` if it is not >= 1."""
+    if state is not None:
+        if fish_count is not None and int(fish_count) != state.fish_count:
+            raise ValueError(f"fish_count {fish_count} but the state holds {state.fish_count} fish")
+        return state.fish_count
+    n = 1 if fish_count is None else int(fish_count)
+    if n < 1:
+        raise ValueError(f"fish_count must be >= 1, got {fish_count}")
+    return n
 
 
 @dataclass(frozen=True)
@@ -126,6 +143,7 @@ def simulate(
     scene: Scene,
     seconds: float,
     *,
+    fish_count: int | None = None,
     waveform: str | None = None,
     frequency: float | np.ndarray | None = None,
     amplitude: float | np.ndarray | None = None,
@@ -135,7 +153,8 @@ def simulate(
     state=None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Trajectory:
-    """Drive every fish of ``model`` open-loop for ``seconds`` (s) and record ``fps`` frames/s.
+    """Drive ``fish_count`` fish of ``model`` (default 1, or those of ``state``) open-loop for
+    ``seconds`` (s) and record ``fps`` frames/s.
 
     Drive parameters default to the scene's ``[drive]`` table; each may be a scalar or an
     array [fish_count]. ``dt`` defaults to ``[solver] dt`` (another is checked as that key
@@ -145,11 +164,11 @@ def simulate(
     done after every frame.
     """
     run = OpenLoopRun(
-        model, scene, waveform=waveform, frequency=frequency, amplitude=amplitude, phase_lag=phase_lag, dt=dt,
-        state=state,
+        model, scene, fish_count=fish_count, waveform=waveform, frequency=frequency, amplitude=amplitude,
+        phase_lag=phase_lag, dt=dt, state=state,
     )  # fmt: skip
     plan = Recording.plan(seconds, run.dt, fps)
-    plan.check_memory(model.fish_count, model.plate_count, model.muscle_count)
+    plan.check_memory(run.fish_count, model.plate_count, model.muscle_count)
     steps, every = plan.steps, plan.every
     frames_q = [run.state.world_poses()]
     frames_rest = [run.control.muscle_rest_length.numpy().copy()]

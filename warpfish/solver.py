@@ -98,15 +98,21 @@ class JointLoopSolver:
         Rest lengths come from ``control.muscle_rest_length`` [fish, muscle] (m), held for the
         whole launch, or with ``drive`` from the drive at each substep's time (the control then
         receives those of the last substep); the drive's clock then moves on by ``substeps``.
+        The batch is the states': ``state_in``, ``state_out``, ``control`` and ``drive`` must
+        hold the same number of fish (``ValueError`` otherwise).
         """
         m = self.model
+        n = state_in.fish_count
+        counts = [state_out.fish_count, control.fish_count] + ([] if drive is None else [drive.fish_count])
+        if any(c != n for c in counts):
+            raise ValueError(f"the states, the control and the drive must hold the same fish, got {n} and {counts}")
         inputs = [m.kernel_model, float(dt), int(substeps), self.iterations]
         inputs += [OpenLoopDrive.disabled() if drive is None else drive.kernel_drive, control.muscle_rest_length]
         inputs += [state_in.origin, state_in.plate_q, state_in.plate_v, state_in.plate_w]
         outputs = [state_out.origin, state_out.plate_q, state_out.plate_v, state_out.plate_w]
         wp.launch(
             simulate_fish_kernel(self.max_registers if m.device.is_cuda else None),
-            dim=m.fish_count,
+            dim=state_in.fish_count,
             inputs=inputs,
             outputs=outputs,
             device=m.device,
