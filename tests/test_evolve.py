@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -15,7 +16,7 @@ from helpers import RESUMABLE_RUN, seek_file, wait_for_generation
 import warpfish
 from warpfish.checkpoint import CheckpointError, load_checkpoint, load_genome
 from warpfish.evaluate import Evaluator, fish_seeds, fitness_from
-from warpfish.evolve import evolve, select_champion
+from warpfish.evolve import evolve, load_champion, select_champion
 from warpfish.lights import trial_lights
 from warpfish.strategies import from_section
 from warpfish.workers import GenerationEvaluator
@@ -133,6 +134,47 @@ def test_an_evolve_run_builds_one_model_per_device(tmp_path, monkeypatch):
     assert len(built) == 1 and model.description.plate_count == 12  # the same model, not built again
     other = scene.replace("muscles", stiffness=2.0 * scene.muscles.stiffness)  # another fish: another model
     assert model_for(other, "cpu") is not model and len(built) == 2
+
+
+def _with_kernel_keys(scene: dict) -> dict:
+    """A scene mapping as versions before the solver's kernel choice went wrote it."""
+    old = json.loads(json.dumps(scene))
+    old["solver"]["kernel"] = "fish"
+    old.setdefault("gpu", {})["kernel"] = "fish"
+    return old
+
+
+def _age(path) -> None:
+    """Rewrite the scene in a run's ``checkpoint.npz`` or ``best.npz`` with the kernel keys."""
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["scene"] = np.asarray(json.dumps(_with_kernel_keys(json.loads(str(arrays["scene"])))))
+    np.savez(path, **arrays)
+
+
+def test_a_run_of_an_earlier_version_resumes_and_its_champion_loads(tmp_path):
+    """A run written while scenes had ``[solver] kernel`` and ``[gpu] kernel`` (always "fish",
+    the one kernel left) holds them in scene.json, its checkpoint and best.npz. It resumes from
+    its scene.json, as the interrupted run's message says, to the genomes of a run that never
+    had them, and its champion loads; the keys in a hand-written TOML scene are refused
+    (tests/test_scene.py)."""
+    scene = warpfish.load_scene(seek_file(tmp_path, RESUMABLE_RUN, generations=1))
+    new, old = tmp_path / "new", tmp_path / "old"
+    evolve(scene, new, progress=False, finish=False)
+    evolve(scene, old, progress=False, finish=False)  # interrupted after its first generation
+    record = old / "scene.json"
+    record.write_text(json.dumps(_with_kernel_keys(json.loads(record.read_text()))))
+    _age(old / "checkpoint.npz")
+    assert "kernel" in load_checkpoint(old / "checkpoint.npz")["scene"]["solver"]
+    resumed = evolve(warpfish.load_scene(record), old, resume=True, generations=2, progress=False, movie=False)
+    fresh = evolve(scene, new, resume=True, generations=2, progress=False, movie=False)
+    assert len(resumed.log) == 2
+    np.testing.assert_array_equal(resumed.best_genome, fresh.best_genome)
+    _age(old / "best.npz")
+    champion_scene, genome, _ = load_champion(old)
+    assert "kernel" not in champion_scene.to_dict()["solver"]
+    np.testing.assert_array_equal(genome, resumed.best_genome)
+    assert resumed.best_fitness == fresh.best_fitness
 
 
 def test_resume_refuses_to_change_the_population(tmp_path):

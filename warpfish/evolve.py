@@ -39,7 +39,7 @@ from .heldout import HeldOut, evaluate_held_out
 from .lights import VALIDATION_LIGHTS, trial_lights, validation_lights
 from .lock import RunLock
 from .outputs import CreatedDirs, atomic_write_text, remove_stale_temp_files
-from .scene import Scene, scene_from_dict
+from .scene import Scene, scene_from_dict, without_removed_keys
 from .strategies import Strategy, from_section
 from .workers import GenerationEvaluator
 
@@ -182,7 +182,7 @@ def _run_scene(scene: Scene, overrides: dict[str, int | None]) -> Scene:
 def _comparable(values: dict) -> dict:
     """A run's scene (plain form) as compared on resume: the keys a resumed run may change
     left out."""
-    v = json.loads(json.dumps(values))
+    v = without_removed_keys(json.loads(json.dumps(values)))
     for key in RESUME_MAY_CHANGE:
         v["evolution"].pop(key, None)
     return v
@@ -661,7 +661,7 @@ def load_champion(run_dir: str | Path) -> tuple[Scene, np.ndarray, str]:
 
     where = str(Path(run_dir) / "best.npz")
     best = load_genome(where)
-    return scene_from_dict(best["scene"], where), best["genome"], where
+    return scene_from_dict(without_removed_keys(best["scene"]), where), best["genome"], where
 
 
 def champion_held_out(run_dir: str | Path, device: str = "cpu", champion=None):

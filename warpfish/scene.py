@@ -46,6 +46,7 @@ __all__ = [
     "EvolutionSection",
     "Field",
     "REMOVED_KEYS",
+    "REMOVED_KEYS_ONE_VALUE",
     "FishSection",
     "GpuSection",
     "JointsSection",
@@ -61,6 +62,7 @@ __all__ = [
     "default_scene_path",
     "load_scene",
     "scene_from_dict",
+    "without_removed_keys",
 ]
 
 
@@ -655,6 +657,24 @@ REMOVED_KEYS: dict[tuple[str, str], str] = {
 still gives one is refused with a line that names it and says to delete it (an unknown key
 that never existed gets the list of known keys instead)."""
 
+REMOVED_KEYS_ONE_VALUE: dict[tuple[str, str], str] = {("solver", "kernel"): "fish", ("gpu", "kernel"): "fish"}
+"""The value each of :data:`REMOVED_KEYS` had in every run that the current code can continue
+(``fish``, the one kernel left): a run record that holds it is read without it."""
+
+
+def without_removed_keys(data: dict[str, Any]) -> dict[str, Any]:
+    """A run record's scene mapping (a run's ``scene.json``, the scene in its ``best.npz`` or
+    checkpoint, as earlier versions wrote them) without the :data:`REMOVED_KEYS` whose value is
+    :data:`REMOVED_KEYS_ONE_VALUE`'s: the key chose nothing, so an old run resumes, replays and
+    exports as before. A scene file written by hand (TOML) is refused instead, so that its line
+    goes; any other value of a removed key is refused in records too. ``data`` is not changed."""
+    out = {table: dict(keys) if isinstance(keys, dict) else keys for table, keys in data.items()}
+    for (table, key), value in REMOVED_KEYS_ONE_VALUE.items():
+        keys = out.get(table)
+        if isinstance(keys, dict) and keys.get(key) == value:
+            del keys[key]
+    return out
+
 
 def _check_keys(table: str, given: dict[str, Any], where: str) -> None:
     """Refuse a key of ``given`` that ``[table]`` does not have (``SceneError`` naming ``where``
@@ -987,6 +1007,8 @@ def load_scene(path: str | Path) -> Scene:
         raise SceneError(f"{path}: not valid JSON: {exc}") from exc
     if not isinstance(data, dict):
         raise SceneError(f"{path}: expected tables, got {type(data).__name__}")
+    if p.suffix == ".json":  # a run's record of its scene, perhaps of an earlier version
+        data = without_removed_keys(data)
     body = data.get("body")
     meshes = body.get("plate_meshes") if isinstance(body, dict) else None
     if isinstance(meshes, list):  # relative to the scene file, kept absolute from here on
