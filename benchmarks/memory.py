@@ -23,7 +23,13 @@ from warpfish.warp_init import init_warp
 
 
 def arrays(obj) -> list[tuple[str, wp.array]]:
-    return [(k, v) for k, v in vars(obj).items() if isinstance(v, wp.array)]
+    """``obj``'s Warp arrays: its attributes, and for a model the arrays it holds by the fish
+    table's names (``Model.arrays``)."""
+    found = [(k, v) for k, v in vars(obj).items() if isinstance(v, wp.array)]
+    table = vars(obj).get("arrays")
+    if isinstance(table, dict):
+        found += [(k, v) for k, v in table.items() if isinstance(v, wp.array)]
+    return found
 
 
 def per_fish(objs: dict[str, object], n: int, per_genome: int = 1) -> tuple[list[tuple[str, float]], int]:
