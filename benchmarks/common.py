@@ -31,12 +31,13 @@ __all__ = [
     "version_line",
 ]
 
-EQUAL_ACCURACY_DT = {"warpfish": 1.0e-3, "implicitfast": 1.25e-4, "Euler": 5.0e-4}
+EQUAL_ACCURACY_DT = {"warpfish": 1.0e-3, "implicitfast": 2.5e-4, "Euler": 5.0e-4}
 """s: the largest dt of 2, 1, 0.5, ... ms at which each simulator's travelling-wave swimmer is
-within 1 % of its own dt -> 0 speed (``python benchmarks/convergence.py``, CPU, 2026-12-15:
-warpfish 1 ms, -0.78 %; MuJoCo C implicitfast 0.125 ms, +0.72 %; Euler 0.5 ms, -0.84 %). A
-step costs the same at any dt, so a simulator's simulated seconds per second at equal accuracy
-is its steps/s times this dt."""
+within 1 % of its own dt -> 0 speed, its speed measured by warpfish's one definition for both
+(``python benchmarks/convergence.py``, CPU, 2026-12-22, commit 617a970: warpfish 1 ms, -0.81 %;
+MuJoCo C implicitfast 0.25 ms, +0.93 %; Euler 0.5 ms, -0.84 %). A step costs the same at any
+dt, so a simulator's simulated seconds per second at equal accuracy is its steps/s times this
+dt."""
 
 
 def timed(run_block, steps_per_block: int, min_seconds: float, device) -> float:

@@ -44,7 +44,7 @@ What differs from warpfish (so trajectories are comparable only qualitatively):
 - Timestep: the benchmark uses dt = 1 ms for both integrators; the scene's solver runs at
   0.5 ms with one Newton step of the joint solve per substep. At equal accuracy (the swimming
   speed within 1 % of each one's dt -> 0 limit, ``benchmarks/convergence.py``) warpfish needs
-  1 ms, MuJoCo C's implicitfast 0.125 ms and Euler 0.5 ms.
+  1 ms, MuJoCo C's implicitfast 0.25 ms and Euler 0.5 ms (2026-12-22).
 """
 
 from __future__ import annotations

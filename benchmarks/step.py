@@ -11,8 +11,8 @@ The MuJoCo model is built from the same scene (``benchmarks/mujoco_fish.py``); i
 own default dt (1 ms) on one core, so the ratio is given per step, per simulated second at
 the two defaults (warpfish's dt is the scene's, 0.5 ms), and per simulated second at equal
 accuracy: each at the dt it needs for its swimming speed within 1 % of its limit
-(``common.EQUAL_ACCURACY_DT``: warpfish 1 ms, MuJoCo implicitfast 0.125 ms), i.e. the per-step
-ratio times 8.
+(``common.EQUAL_ACCURACY_DT``: warpfish 1 ms, MuJoCo implicitfast 0.25 ms), i.e. the per-step
+ratio times 4.
 
 Warp runs a CPU launch on one thread; ``--processes N`` splits the fish over N processes (one
 per core, as the evolution's workers do), started together, and reports their summed rate and
