@@ -109,6 +109,32 @@ def test_state_round_trip_continues_exactly(name, tmp_path):
     assert a.best_fitness == b.best_fitness and a.generation == b.generation == 7
 
 
+def test_state_between_generations_round_trips(name):
+    """What a checkpoint holds: the state right after a tell (nothing asked yet), and that of a
+    strategy never asked; a strategy loaded from either asks for the same genomes."""
+    for told in (2, 0):
+        a = build(name, 6, 16, 3)
+        for _ in range(told):
+            a.tell(sphere(a.ask()))
+        b = build(name, 6, 16, 999)
+        b.load_state_dict({k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in a.state_dict().items()})
+        for _ in range(2):
+            xa, xb = a.ask(), b.ask()
+            np.testing.assert_array_equal(xa, xb)
+            a.tell(sphere(xa))
+            b.tell(sphere(xb))
+
+
+def test_a_state_of_another_shape_or_strategy_is_refused(name):
+    """load_state_dict refuses (ValueError) a state of another strategy, or of another genome
+    size or population even where the other matches."""
+    state = build(name, 6, 16, 3).state_dict()
+    other = "ga" if name != "ga" else "openai_es"
+    for s in (build(name, 7, 16, 3), build(name, 6, 32, 3), build(other, 6, 16, 3)):
+        with pytest.raises(ValueError, match="state is"):
+            s.load_state_dict(state)
+
+
 def test_non_finite_fitness_is_worst_and_never_best(name):
     s = build(name, 4, 8, 0)
     x = s.ask()
@@ -169,6 +195,7 @@ def test_parameter_defaults_are_the_schema_s_and_a_scene_sets_them():
             if f.name != "elite":
                 assert f.default == SCHEMA["evolution"][f.name].default, (cls.__name__, f.name)
     assert ESParams().init_scale == 0.5  # was 0.1 against the schema's 0.5
+    assert GAParams().elite == 2  # a GA made without a scene: the floor a scene's gets ("at least 2 genomes")
     scene = load_scene("light_seek.toml")  # cma_es, sigma 1.0, init_scale 0.0
     s = from_section(scene.evolution, 29)
     assert s.name == "cma_es" and s.params == CMAParams(sigma=1.0, init_scale=0.0, separable=False)
@@ -213,3 +240,226 @@ def test_the_ga_s_operators_follow_their_definitions():
     fitness = np.random.default_rng(1).normal(size=32)
     ga.tell(fitness)
     np.testing.assert_array_equal(ga.ask()[:2], parents[np.argsort(-fitness)[:2]])
+
+
+def search_centre(s) -> np.ndarray:
+    """What generation 0 is drawn around and spread by init_scale: a GA's (an island model's)
+    genomes themselves, an ES's or a CMA-ES's mean (a vector of G genes)."""
+    if s.name in ("ga", "islands"):
+        return s.ask().astype(np.float64).ravel()
+    return np.asarray(s.mean if s.name == "openai_es" else s.opt.mean, dtype=np.float64)
+
+
+def test_generation_0_is_normal_around_zero_with_the_init_scale(name):
+    """init_scale is "the standard deviation of the initial genomes (ES: of the mean)" around 0
+    (the schema): 20,000 GA genes, or an ES's / a CMA-ES's mean of 4,000 genes, drawn with
+    init_scale 0.3 have mean 0 (within 4 standard errors) and standard deviation 0.3 (within 4 %,
+    4 standard errors of 4,000 draws)."""
+    big = name in ("ga", "islands")
+    s = build(name, 50 if big else 4000, 400 if big else 4, 7, init_scale=0.3)
+    x = search_centre(s)
+    assert abs(x.mean()) < 4 * 0.3 / np.sqrt(len(x)), x.mean()
+    np.testing.assert_allclose(x.std(), 0.3, rtol=0.04)
+
+
+def ga_children(params: GAParams, parents: np.ndarray, seed: int = 0) -> np.ndarray:
+    """The children [P, G] a GA of ``params`` asks for after ``parents`` [P, G], all told the
+    same fitness (so that any tournament picks uniformly)."""
+    ga = GeneticAlgorithm(parents.shape[1], len(parents), seed, params)
+    ga.ask()
+    ga.tell(np.zeros(len(parents)))
+    ga.parents = parents.astype(np.float32)
+    return ga.ask().astype(np.float64)
+
+
+def test_uniform_crossover_takes_each_gene_from_either_parent():
+    """Uniform crossover with rate 0.3, no mutation, no elite, tournaments of 1: 30 % of the
+    children take each gene from one of two parents, at even odds, the others are copies of
+    one parent. Every parent's genes are distinct numbers, so each child gene names its parent.
+    1,000 children of 40 genes: the share of children with two parents is 0.3 (binomial standard
+    error 0.015; two parents the same, 1 in 1,000), and a crossed child's gene comes from the
+    parent of its gene 0 half the time (standard error 0.005 over ~11,700 genes)."""
+    P, G = 1000, 40
+    parents = np.random.default_rng(3).normal(size=(P, G))
+    params = GAParams(elite=0, tournament=1, crossover="uniform", crossover_rate=0.3, mutation_rate=0.0)
+    kids = ga_children(params, parents)
+    source = np.argmax(kids[:, None, :] == parents.astype(np.float32)[None, :, :].astype(np.float64), axis=1)
+    assert (kids == parents.astype(np.float32)[source, np.arange(G)]).all()  # every gene is a parent's
+    crossed = np.array([len(set(s)) == 2 for s in source])
+    assert all(len(set(s)) <= 2 for s in source)
+    assert abs(crossed.mean() - 0.3) < 0.05, crossed.mean()
+    same = source[crossed][:, 1:] == source[crossed][:, :1]
+    assert abs(same.mean() - 0.5) < 0.02, same.mean()
+
+
+def test_blx_crossover_draws_each_gene_from_the_parents_interval_widened_by_alpha():
+    """BLX-alpha (alpha 0.5, rate 1, no mutation, no elite, tournaments of 1) of parents whose
+    genes are all 0 or all 1: a child of a 0-parent and a 1-parent draws each gene uniformly from
+    [-alpha, 1 + alpha] = [-0.5, 1.5] (mean 0.5, standard deviation 2 / sqrt(12) = 0.577), one of
+    two equal parents is that parent. 400 children of 50 genes, half of them blends: their ~10,000
+    genes' mean within 0.02 (3.5 standard errors), standard deviation within 3 %, the extremes
+    within 0.01 of the interval's ends."""
+    P, G = 400, 50
+    parents = np.repeat((np.arange(P) % 2)[:, None], G, axis=1).astype(np.float64)
+    params = GAParams(elite=0, tournament=1, crossover="blx", crossover_rate=1.0, blx_alpha=0.5, mutation_rate=0.0)
+    kids = ga_children(params, parents)
+    copies = (kids == 0).all(axis=1) | (kids == 1).all(axis=1)
+    assert 0.4 < copies.mean() < 0.6  # a and b equal: half the time
+    blend = kids[~copies].ravel()
+    assert blend.min() >= -0.5 and blend.max() <= 1.5
+    assert blend.min() < -0.49 and blend.max() > 1.49
+    assert abs(blend.mean() - 0.5) < 0.02, blend.mean()
+    np.testing.assert_allclose(blend.std(), 2 / np.sqrt(12), rtol=0.03)
+
+
+def test_centered_ranks_spread_evenly_over_minus_to_plus_one_half():
+    """OpenAI-ES's fitness shaping: the worst genome -0.5, the best +0.5, even steps between,
+    summing to 0; a non-finite fitness (told as -inf) ranks lowest."""
+    from warpfish.strategies import centered_ranks
+
+    f = np.array([3.0, -np.inf, 1.0, 2.0, 5.0])
+    np.testing.assert_allclose(centered_ranks(f), [0.25, -0.5, -0.25, 0.0, 0.5], atol=1e-15)
+    np.testing.assert_allclose(centered_ranks(np.array([2.0, 1.0])), [0.5, -0.5])
+
+
+def test_openai_es_step_is_adam_on_the_es_gradient_estimate():
+    """OpenAI-ES (Salimans et al. 2017) with weight decay: generation t samples the mean plus
+    sigma times antithetic standard normal noise eps; its gradient estimate is
+    g = sum_i w_i eps_i / (P sigma) - weight_decay * mean, w the centred ranks of the fitness,
+    and the mean takes an Adam step (beta 0.9 / 0.999, epsilon 1e-8, bias-corrected). Four
+    generations on the sphere against that closed form, computed here from the noise alone
+    (float64 round-off). The first step moves every gene by exactly the learning rate."""
+    P, G, sigma, lr, wd = 8, 5, 0.1, 0.05, 0.05
+    s = build("openai_es", G, P, 4, sigma=sigma, learning_rate=lr, weight_decay=wd)
+    mean, m, v = s.mean.copy(), np.zeros(G), np.zeros(G)
+    for t in range(1, 5):
+        x = s.ask()
+        eps = s.noise
+        np.testing.assert_array_equal(eps[P // 2 :], -eps[: P // 2])  # antithetic pairs
+        np.testing.assert_allclose(x, mean + sigma * eps, rtol=1e-6, atol=1e-6)  # float32 genomes
+        f = sphere(x)
+        w = np.argsort(np.argsort(f)) / (P - 1) - 0.5
+        g = w @ eps / (P * sigma) - wd * mean
+        m, v = 0.9 * m + 0.1 * g, 0.999 * v + 0.001 * g * g
+        step = lr * (m / (1 - 0.9**t)) / (np.sqrt(v / (1 - 0.999**t)) + 1e-8)
+        if t == 1:
+            np.testing.assert_allclose(np.abs(step), lr, rtol=1e-6)
+        mean = mean + step
+        s.tell(f)
+        np.testing.assert_allclose(s.mean, mean, rtol=1e-12, atol=1e-14)
+
+
+def test_constructors_refuse_what_they_cannot_run():
+    """Each strategy's constructor refuses the arguments it cannot run (ValueError), the
+    island model's included: its islands must divide the population, migrants fit in an island,
+    migrate at least every generation."""
+    from warpfish.strategies import CMAES, CMAParams, IslandModel, OpenAIES
+
+    bad = [
+        lambda: GeneticAlgorithm(0, 8, 0),
+        lambda: GeneticAlgorithm(3, 1, 0),
+        lambda: GeneticAlgorithm(3, 8, 0, GAParams(crossover="one-point")),
+        lambda: GeneticAlgorithm(3, 8, 0, GAParams(elite=8)),
+        lambda: GeneticAlgorithm(3, 8, 0, GAParams(elite=-1)),
+        lambda: GeneticAlgorithm(3, 8, 0, GAParams(tournament=0)),
+        lambda: OpenAIES(3, 7, 0),
+        lambda: CMAES(3, 8, 0, CMAParams(sigma=0.0)),
+        lambda: IslandModel(3, 8, 0, 1, 1, 1, GAParams()),
+        lambda: IslandModel(3, 32, 0, 3, 1, 1, GAParams()),
+        lambda: IslandModel(3, 32, 0, 4, 1, 8, GAParams()),
+        lambda: IslandModel(3, 32, 0, 4, 1, -1, GAParams()),
+        lambda: IslandModel(3, 32, 0, 4, 0, 1, GAParams()),
+    ]
+    for i, make in enumerate(bad):
+        with pytest.raises(ValueError):
+            make()
+            pytest.fail(f"case {i} accepted")
+    GeneticAlgorithm(1, 2, 0, GAParams(elite=1, tournament=1))  # the smallest of each is accepted
+    OpenAIES(1, 2, 0)
+    IslandModel(1, 4, 0, 2, 1, 1, GAParams(elite=0))
+
+
+def test_elitism_follows_the_population_and_fits_each_island():
+    """A scene's GA keeps elite_fraction of its population (of each island's) unchanged, at least
+    2 genomes, at most all but one: 2 of 48 (the CPU default, 0.75 rounded up to the floor of 2),
+    64 of 4,096, 16 of each of 4 islands of 1,024, 1 of islands of 2. An island model given a
+    GA's parameters whose elite does not fit an island keeps all but one of each island."""
+    from warpfish.strategies import IslandModel
+
+    def elite(population, islands=1):
+        s = build("islands" if islands > 1 else "ga", 3, population, 0, islands=islands, migrants=1)
+        return {isl.params.elite for isl in s.islands} if islands > 1 else s.params.elite
+
+    assert elite(48) == 2 and elite(4096) == 64
+    assert elite(4096, 4) == {16} and elite(8, 4) == {1} and elite(48, 2) == {2}  # islands = 2: two islands
+    s = IslandModel(3, 8, 0, 4, 1, 1, GAParams(elite=2))
+    assert [isl.params.elite for isl in s.islands] == [1] * 4
+    for _ in range(3):
+        s.tell(sphere(s.ask()))
+    assert s.ask().shape == (8, 3)
+
+
+def test_tournaments_can_pick_every_parent():
+    """Tournaments of 1 among equal fitness pick uniformly among all P parents, the first
+    (the previous generation's best, an elite) included: 100 generations of 4 children of 4
+    parents, each parent picked 100 times (binomial standard deviation 8.7; within 40)."""
+    P = 4
+    parents = np.arange(P, dtype=np.float64)[:, None] * np.ones((1, 3))
+    params = GAParams(elite=0, tournament=1, crossover_rate=0.0, mutation_rate=0.0)
+    picked = np.concatenate([ga_children(params, parents, seed)[:, 0] for seed in range(100)])
+    counts = np.bincount(picked.astype(int), minlength=P)
+    assert (np.abs(counts - 100) < 40).all(), counts
+
+
+def test_champion_candidates_are_the_best_ever_the_last_best_and_the_mean(name):
+    """candidates(k), what the champion is chosen among at a run's end: the best genome ever
+    (first), the k best of the last generation and, for OpenAI-ES and CMA-ES, the search mean;
+    no genome twice. Before any generation: only the (zero) best genome and the mean."""
+    s = build(name, 4, 8, 0)
+    assert s.last_genomes.shape == (0, 4) and s.last_fitness.shape == (0,)  # no last generation yet
+    fresh = s.candidates(3)
+    np.testing.assert_array_equal(fresh[0], np.zeros(4))
+    assert len(fresh) == (1 if name in ("ga", "islands") else 2)
+    for _ in range(3):
+        s.tell(sphere(s.ask()))
+    c = s.candidates(3)
+    top = s.last_genomes[np.argsort(-s.last_fitness)[:3]]
+    means = [] if name in ("ga", "islands") else [s.mean if name == "openai_es" else s.opt.mean]
+    expected = {tuple(g) for g in [s.best_genome, *top, *np.asarray(means, dtype=np.float32)]}
+    np.testing.assert_array_equal(c[0], s.best_genome)
+    assert {tuple(g) for g in c} == expected and len(c) == len(expected)
+
+
+def test_parameters_are_frozen(name):
+    """A strategy's parameters are the scene's, left out of its state_dict: a checkpoint
+    resumes exactly only if they cannot change under a running strategy (and they hash)."""
+    import dataclasses
+
+    s = build(name, 3, 8, 0)
+    params = s.islands[0].params if name == "islands" else s.params
+    field = dataclasses.fields(params)[0].name
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(params, field, getattr(params, field))
+    hash(params)
+
+
+def test_separable_selects_sep_cma_es():
+    """separable = true is sep-CMA-ES (Ros & Hansen 2008; cmaes.SepCMA: a diagonal covariance,
+    G numbers), false the full CMA-ES (cmaes.CMA: a G x G covariance)."""
+    import cmaes
+
+    full, sep = build("cma_es", 6, 8, 0), build("sep_cma_es", 6, 8, 0)
+    assert isinstance(full.opt, cmaes.CMA) and not isinstance(full.opt, cmaes.SepCMA)
+    assert isinstance(sep.opt, cmaes.SepCMA)
+    assert full.state_dict()["cma_C"].shape == (6, 6) and sep.state_dict()["cma_C"].shape == (6,)
+
+
+def test_openai_es_samples_the_mean_plus_sigma_times_antithetic_standard_normal_noise():
+    """OpenAI-ES's generation: the mean plus sigma N(0, 1) perturbations, the second half of the
+    population the first's mirror images. 200 pairs of 50 genes, sigma 0.2: the perturbations'
+    mean 0 (within 4 standard errors) and standard deviation 0.2 (within 3 %, 4 standard errors)."""
+    s = build("openai_es", 50, 400, 5, sigma=0.2)
+    d = s.ask().astype(np.float64) - s.mean
+    np.testing.assert_allclose(d[200:], -d[:200], atol=1e-6)
+    assert abs(d[:200].mean()) < 4 * 0.2 / np.sqrt(d[:200].size), d[:200].mean()
+    np.testing.assert_allclose(d[:200].std(), 0.2, rtol=0.03)
