@@ -11,6 +11,7 @@ import pytest
 from helpers import BL, synthetic
 
 import warpfish
+from warpfish.analysis import joint_errors
 from warpfish.cli import main
 from warpfish.kinematics import STILL, AnalysisError, _frequency, analyze
 from warpfish.trajectory import FishDescription, Trajectory
@@ -58,6 +59,16 @@ def test_driven_fish_does_muscle_work_and_a_resting_one_none(make_scene, tmp_pat
     natural = np.broadcast_to(traj.fish.muscle_natural_length, traj.muscle_rest_length.shape).copy()
     relaxed = Trajectory(traj.time, traj.plate_pos, traj.plate_quat, traj.fish, traj.dt, traj.scene_json, natural)
     np.testing.assert_allclose(analyze(relaxed).muscle_work[0], 0.0852, rtol=0.03)  # J: measured 0.08521
+    # The cost of transport over a window other than 1 s: work / (mass x |U| x the window's duration).
+    half = analyze(traj, window=0.5)
+    assert half.window == pytest.approx((1.5, 2.0))
+    want = half.muscle_work / (traj.fish.mass * np.abs(half.speed) * 0.5)
+    np.testing.assert_allclose(half.cost_of_transport, want, rtol=1e-12)
+    # The joint error per fish: its largest joint separation over every recorded frame.
+    err = joint_errors(traj.fish, traj.plate_pos, traj.plate_quat)  # [frames, fish, joints]
+    assert k.joint_error.shape == (2,) and err.shape[1:] == (2, traj.fish.joint_count)
+    for i in range(2):
+        assert k.joint_error[i] == err[:, i].max()
 
 
 def test_analyze_command_prints_the_table_and_writes_the_plot(tmp_path, capsys):
@@ -85,7 +96,7 @@ def test_analyze_command_prints_the_table_and_writes_the_plot(tmp_path, capsys):
         analyze(short)
 
 
-def _rigid_glide(nodes: np.ndarray, velocity, seconds: float = 1.0, fps: float = 100.0) -> Trajectory:
+def _rigid_glide(nodes: np.ndarray, velocity, seconds: float = 0.6, fps: float = 100.0) -> Trajectory:
     """A rigid body of plates, the chords between the midline ``nodes`` [n + 1, 2] (m, nose
     first; each plate as long as its chord, so the midline is the nodes), translating at
     ``velocity`` (m/s, horizontal)."""
@@ -108,7 +119,10 @@ def _rigid_glide(nodes: np.ndarray, velocity, seconds: float = 1.0, fps: float =
 def test_the_heading_is_the_nose_to_tail_tip_chord():
     """A rigid body, its head bent 30 degrees off a straight trunk, gliding at 0.1 m/s along its
     tail-tip-to-nose chord: the heading is that chord's angle (not the trunk's), the speed is
-    0.1 m/s, and nothing beats (no amplitude, no frequency, Strouhal 0, a still fish)."""
+    0.1 m/s, and nothing beats (no amplitude, no frequency, Strouhal 0, a still fish). Gliding
+    0.3 rad off that chord (side-slipping), the speed is the velocity along the heading and the
+    tail and nose still do not swing about the swimming line. The window (the last 0.3 s of 0.6 s
+    at 100 frames/s) is short: sum (t - t_mean)^2 = 0.23 s^2."""
     trunk = np.array([[0.0, 0.0], [-0.09, 0.0], [-0.14, 0.0], [-0.17, 0.0], [-0.19, 0.0], [-0.24, 0.0]])
     nose = 0.06 * np.array([np.cos(np.pi / 6), np.sin(np.pi / 6)])
     nodes = np.concatenate([nose[None], trunk])
@@ -119,6 +133,11 @@ def test_the_heading_is_the_nose_to_tail_tip_chord():
     np.testing.assert_allclose(k.speed, 0.1, rtol=1e-9)
     assert k.amplitude[0] < 1e-12 and k.head_amplitude[0] < 1e-12 and k.still[0]
     assert k.frequency[0] == 0.0 and k.strouhal[0] == 0.0 and np.isnan(k.amplitude_ratio[0])
+    slip = heading + 0.3
+    k = analyze(_rigid_glide(nodes, 0.1 * np.array([np.cos(slip), np.sin(slip)])))
+    np.testing.assert_allclose(k.heading, heading, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(k.speed, 0.1 * np.cos(0.3), rtol=1e-9)
+    assert k.amplitude[0] < 1e-12 and k.head_amplitude[0] < 1e-12
 
 
 def test_a_swimmer_beats_and_a_straight_glider_is_still():
@@ -129,6 +148,8 @@ def test_a_swimmer_beats_and_a_straight_glider_is_still():
     np.testing.assert_allclose(k.amplitude_ratio, k.amplitude / k.head_amplitude, rtol=1e-12)
     glide = analyze(synthetic(0.0, 0.0, 0.12))
     assert glide.still[0] and np.isnan(glide.amplitude_ratio[0]) and glide.frequency[0] == 0.0
+    rest = analyze(synthetic(0.0, 0.0, 0.0))  # a fish that does not move: no Strouhal number
+    assert abs(rest.speed[0]) < 1e-12 and rest.strouhal[0] == np.inf and rest.table_cell("strouhal", 0, ".2f") == "-"
 
 
 def test_a_swing_of_still_or_more_is_a_beat():
@@ -152,11 +173,15 @@ def test_the_frequency_is_from_interpolated_zero_crossings():
     """The upward zero crossings, each interpolated between the two frames that straddle it:
     a 2.7 Hz beat at 200 frames/s (no whole number of frames per beat) comes out to 3e-7 (the
     frames of the crossings alone would be 0.1 % off); a beat of 2.5 Hz whose amplitude triples
-    over 2 s (a fish starting up) to 0.09 % (the mean removed is not quite zero); two crossings
-    are enough."""
+    over 2 s (a fish starting up) to 0.09 % (the mean removed is not quite zero); a beat about
+    an offset, and one sampled on its zeros, come out exact; two crossings are enough."""
     t = np.arange(401) / 200.0
     assert _frequency(t, 0.03 * np.sin(2 * np.pi * 2.7 * t + 0.3)) == pytest.approx(2.7, rel=1e-5)
     assert _frequency(t, 0.01 * (1.0 + t) * np.sin(2 * np.pi * 2.5 * t + 0.3)) == pytest.approx(2.5, rel=3e-3)
+    offset = 0.02 + 0.01 * np.sin(2 * np.pi * 2.5 * t)  # a beat to one side: the crossings are about its mean
+    assert _frequency(t, offset) == pytest.approx(2.5, rel=1e-9)
+    on = 0.01 * np.array([0.0, 1.0, 0.0, -1.0, 0.0, 1.0, 0.0, -1.0, 0.0])  # frames on the zeros: each crossing once
+    assert _frequency(t[:9], on) == pytest.approx(50.0, rel=1e-12)
     two = 0.01 * np.array([-1.0, 1.0, -1.0, 1.0])  # crossings at 0.0025 s and 0.0125 s
     assert _frequency(t[:4], two) == pytest.approx(100.0, rel=1e-12)
     assert _frequency(t[:3], two[:3]) == 0.0  # one crossing: no frequency
@@ -181,6 +206,9 @@ def test_the_window_and_its_checks():
     assert analyze(later).window == pytest.approx((12.0, 14.0))  # the default: the second half of the recording
     three = synthetic(2.5, 0.03, 0.12, seconds=0.01)
     assert len(three.time) == 3 and analyze(three, window=0.01).window == pytest.approx((0.0, 0.01))
+    np.testing.assert_allclose(analyze(three, window=0.01).speed, 0.12, rtol=0.01)  # measured 0.1 % low
+    with pytest.raises(AnalysisError, match="window 0.005 s holds 2 frame"):
+        analyze(traj, window=0.005)
     for bad in (0.0, -1.0, np.inf, np.nan):
         with pytest.raises(AnalysisError, match="must be a finite number of seconds > 0"):
             analyze(traj, window=bad)
