@@ -357,7 +357,7 @@ def test_constructors_refuse_what_they_cannot_run():
 
     bad = [
         lambda: GeneticAlgorithm(0, 8, 0),
-        lambda: GeneticAlgorithm(3, 1, 0),
+        lambda: GeneticAlgorithm(3, 1, 0, GAParams(elite=0)),
         lambda: GeneticAlgorithm(3, 8, 0, GAParams(crossover="one-point")),
         lambda: GeneticAlgorithm(3, 8, 0, GAParams(elite=8)),
         lambda: GeneticAlgorithm(3, 8, 0, GAParams(elite=-1)),
@@ -381,8 +381,8 @@ def test_constructors_refuse_what_they_cannot_run():
 
 def test_elitism_follows_the_population_and_fits_each_island():
     """A scene's GA keeps elite_fraction of its population (of each island's) unchanged, at least
-    2 genomes, at most all but one: 2 of 48 (the CPU default, 0.75 rounded up to the floor of 2),
-    64 of 4,096, 16 of each of 4 islands of 1,024, 1 of islands of 2. An island model given a
+    2 genomes, at most all but one: 2 of 48 (the CPU default: 0.75, rounded, raised to the floor
+    of 2), 64 of 4,096, 1 of 2, 16 of each of 4 islands of 1,024, 1 of islands of 2. An island model given a
     GA's parameters whose elite does not fit an island keeps all but one of each island."""
     from warpfish.strategies import IslandModel
 
@@ -390,7 +390,7 @@ def test_elitism_follows_the_population_and_fits_each_island():
         s = build("islands" if islands > 1 else "ga", 3, population, 0, islands=islands, migrants=1)
         return {isl.params.elite for isl in s.islands} if islands > 1 else s.params.elite
 
-    assert elite(48) == 2 and elite(4096) == 64
+    assert elite(48) == 2 and elite(4096) == 64 and elite(2) == 1
     assert elite(4096, 4) == {16} and elite(8, 4) == {1} and elite(48, 2) == {2}  # islands = 2: two islands
     s = IslandModel(3, 8, 0, 4, 1, 1, GAParams(elite=2))
     assert [isl.params.elite for isl in s.islands] == [1] * 4
@@ -463,3 +463,28 @@ def test_openai_es_samples_the_mean_plus_sigma_times_antithetic_standard_normal_
     np.testing.assert_allclose(d[200:], -d[:200], atol=1e-6)
     assert abs(d[:200].mean()) < 4 * 0.2 / np.sqrt(d[:200].size), d[:200].mean()
     np.testing.assert_allclose(d[:200].std(), 0.2, rtol=0.03)
+
+
+def test_islands_migrate_every_interval_generations_only():
+    """Migration (interval 3, 1 migrant) changes an island's parents -- its last generation --
+    after generations 3 and 6 only: after the others each island breeds from its own genomes."""
+    m = build("islands", 5, 32, 0, islands=4, migrants=1, migration_interval=3)
+    for g in range(1, 8):
+        m.tell(sphere(m.ask()))
+        own = [(isl.parents == isl.last_genomes).all() for isl in m.islands]
+        assert own == [g % 3 != 0] * 4, (g, own)
+
+
+def test_a_generation_of_only_non_finite_fitness_never_becomes_the_best(name):
+    """Non-finite fitness "never becomes the best": a generation of only unstable genomes
+    leaves the best genome (zeros) and fitness (-inf) as they were, and the next finite one
+    sets them."""
+    s = build(name, 4, 8, 0)
+    s.tell(np.full(8, np.nan))
+    assert s.best_fitness == -np.inf
+    np.testing.assert_array_equal(s.best_genome, np.zeros(4))
+    x = s.ask()
+    f = sphere(x)
+    s.tell(f)
+    assert s.best_fitness == f.max()
+    np.testing.assert_array_equal(s.best_genome, x[np.argmax(f)])
