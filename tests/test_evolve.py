@@ -177,6 +177,41 @@ def test_a_run_of_an_earlier_version_resumes_and_its_champion_loads(tmp_path):
     assert resumed.best_fitness == fresh.best_fitness
 
 
+def test_a_checkpoint_write_stopped_by_a_signal_leaves_the_old_file_and_nothing_to_print(tmp_path, monkeypatch):
+    """SIGTERM or Ctrl-C raised while a checkpoint is being written (the stop's exception comes
+    out of the middle of the zip): the old checkpoint is kept whole, and no half-open ZipFile is
+    left for the garbage collector, whose ZipFile.__del__ would print "Exception ignored ...
+    seek of closed file" after the one stop line (seen once in CI's SIGTERM test)."""
+    import gc
+
+    from warpfish.checkpoint import atomic_write_npz
+
+    path = tmp_path / "checkpoint.npz"
+    atomic_write_npz(path, a=np.arange(3), b=np.ones(2))
+    before = path.read_bytes()
+    written = []
+    original = np.lib.format.write_array
+
+    def stopped(fp, array, *args, **kwargs):
+        if written:
+            raise KeyboardInterrupt  # what the stop handlers raise, in the middle of the write
+        written.append(array)
+        return original(fp, array, *args, **kwargs)
+
+    unraisable = []
+    monkeypatch.setattr(np.lib.format, "write_array", stopped)
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write_npz(path, a=np.arange(4), b=np.zeros(2))
+    gc.collect()
+    assert unraisable == [], [u.exc_value for u in unraisable]
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.npz"]  # no temporary left
+    monkeypatch.undo()
+    with np.load(path) as z:
+        np.testing.assert_array_equal(z["a"], np.arange(3))
+
+
 def test_resume_refuses_to_change_the_population(tmp_path):
     path = seek_file(tmp_path, RESUMABLE_RUN, generations=1)
     scene = warpfish.load_scene(path)

@@ -36,8 +36,14 @@ def atomic_write_npz(path: str | Path, **arrays: Any) -> None:
     (:func:`warpfish.outputs.atomic_path` with ``durable``)."""
 
     def write(tmp: Path) -> None:
-        with open(tmp, "wb") as fh:  # a file object: numpy appends no ".npz"
-            np.savez(fh, **arrays)
+        # np.savez's format (one uncompressed .npy per array), written through a ZipFile that is
+        # closed however the write ends: np.savez leaves its ZipFile open when a signal (SIGTERM,
+        # Ctrl-C) is raised inside it, and once this file is closed the garbage collector's
+        # ZipFile.__del__ prints "Exception ignored ... seek of closed file" after the stop line.
+        with open(tmp, "wb") as fh, zipfile.ZipFile(fh, mode="w", allowZip64=True) as zf:
+            for name, value in arrays.items():
+                with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
+                    np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
     atomic_write(path, write, durable=True)
 
