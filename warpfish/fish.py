@@ -1,14 +1,6 @@
 """The paper's fish (Fukumoto et al. 2009) from a scene: 2 x n plates in one closed loop, as a
-builder and a model (its layout, numpy only, is :mod:`warpfish.layout`, whose names this module
-exports too).
-
-Plate ``i`` of the left side is named ``L{i+1}``, of the right side ``R{i+1}`` (head to tail);
-plate indices are ``0..n-1`` left, ``n..2n-1`` right. Joints (the solve walks them round
-the loop, :mod:`warpfish.joint_loop`): fixed nose (L1-R1), left hinges (L_i-L_{i+1}), fixed
-tail tip (Ln-Rn), right hinges.
-Muscles: for each pair on plate ``p``, ``a-b`` from the front end of the left plate to the
-rear end of the right plate, ``c-d`` from the front end of the right plate to the rear end of
-the left plate, attached on the plates' mid-planes at mid-height.
+builder and a model. Its layout (plate, joint and muscle names and indices, numpy only) is
+:mod:`warpfish.layout`, whose names this module exports too.
 """
 
 from __future__ import annotations
