@@ -18,7 +18,7 @@ from __future__ import annotations
 import enum
 from typing import Self
 
-__all__ = ["Activation", "JointType", "Proprioception", "SensorInput", "SharedEnum", "Waveform"]
+__all__ = ["Activation", "JointType", "Proprioception", "SensorInput", "SharedEnum", "TankWalls", "Waveform"]
 
 
 class SharedEnum(enum.IntEnum):
@@ -92,3 +92,12 @@ class SensorInput(SharedEnum):
     FORWARD = 4
     LEFT = 5
     UP = 6
+
+
+class TankWalls(SharedEnum):
+    """``[tank] walls``: no walls (an open sea), the inner faces of a box, or a vertical
+    cylinder with its floor and ceiling."""
+
+    NONE = 0
+    BOX = 1
+    CYLINDER = 2

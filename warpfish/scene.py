@@ -48,6 +48,7 @@ __all__ = [
     "REMOVED_KEYS",
     "REMOVED_KEYS_ONE_VALUE",
     "FishSection",
+    "TankSection",
     "GpuSection",
     "JointsSection",
     "LightSection",
@@ -103,6 +104,13 @@ leaves nothing to measure (at 0, a division by zero)."""
 MAX_SCENE_BYTES = 16 * 2**20
 """The largest scene file read (16 MiB: the shipped scenes are 5 KB; a list of fixed lights
 of a million points would still fit)."""
+MAX_TANK_FISH = 256
+"""The most fish one tank holds (``[tank] fish``): each fish tests every other fish of its
+tank for contact at every substep, so a tank's cost grows with the square of its fish."""
+TANK_WALLS = ("none", "box", "cylinder")
+"""``[tank] walls``: the names of :class:`warpfish.kernels.enums.TankWalls`."""
+MAX_SENSE_DIRECTIONS = 32
+"""The most neighbour sectors and the most range rays (``[sensor] neighbours`` / ``rays``)."""
 MAX_CLOCK_STEPS = 2**24
 """The most steps a device clock may count in one run: the drive's (substeps) and the brain's
 (control periods) time is ``float(step) * dt`` in float32, which tells every step from the
@@ -113,7 +121,7 @@ next up to 2^24 steps (8,389 s of substeps at 0.5 ms, 3.9 days of control steps 
 class Field:
     """One scene key: its type, default (or required), unit, check and description."""
 
-    kind: str  # "float", "int", "bool", "str", "strs", "floats", "ints", "vec3", "vec3s" (list of points)
+    kind: str  # "float", "int", "bool", "str", "strs", "floats", "ints", "vec3", "vec3s" / "vec4s" (lists of them)
     default: Any
     unit: str
     doc: str
@@ -177,6 +185,22 @@ def _gene_scale(check: Callable[[Any], str | None]) -> Callable[[Any], str | Non
 
 def _seed(v: Any) -> str | None:
     return None if 0 <= v < 2**63 else "must be in 0..2^63-1"
+
+
+def _tank_fish(v: Any) -> str | None:
+    return None if 1 <= v <= MAX_TANK_FISH else f"must be in 1..{MAX_TANK_FISH}"
+
+
+def _tank_size(v: Any) -> str | None:
+    return None if all(x > 0 for x in v) else f"every extent must be > 0 m, got {list(v)}"
+
+
+def _tank_region(v: Any) -> str | None:
+    return None if all(x >= 0 for x in v) else f"every extent must be >= 0 m, got {list(v)}"
+
+
+def _directions(v: Any) -> str | None:
+    return None if 0 <= v <= MAX_SENSE_DIRECTIONS else f"must be in 0..{MAX_SENSE_DIRECTIONS}"
 
 
 SCHEMA: dict[str, dict[str, Field]] = {
@@ -312,6 +336,29 @@ SCHEMA: dict[str, dict[str, Field]] = {
             _pos,
         ),
         "noise": Field("float", 0.0, "-", "standard deviation of Gaussian noise added to each sensor input", _nonneg),
+        "neighbours": Field(
+            "int",
+            0,
+            "-",
+            "K sectors round the body (sector 0 ahead, counter-clockwise): per sector the nearest other fish of the "
+            "tank, two inputs: its distance in body lengths / neighbour_range (1: none within range) and its "
+            "heading relative to this fish / pi (0: none); 0 = no neighbour sense",
+            _directions,
+        ),
+        "neighbour_range": Field(
+            "float", 2.0, "body lengths", "how far the neighbour sense reaches (eye to the other fish's eye)", _pos
+        ),
+        "rays": Field(
+            "int",
+            0,
+            "-",
+            "K range rays from the eye in the horizontal plane, spread evenly over ray_spread about the heading "
+            "(one ray: straight ahead): per ray the distance to the first wall, obstacle or other fish's body hit, "
+            "/ ray_range (1: nothing within range); 0 = no range sense",
+            _directions,
+        ),
+        "ray_range": Field("float", 1.0, "m", "how far the range rays reach", _pos),
+        "ray_spread": Field("float", 3.1416, "rad", "full angle of the fan of range rays", _nonneg),
         "inputs": Field(
             "strs",
             ["intensity", "bearing", "elevation", "distance"],
@@ -480,6 +527,101 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "trials": Field("int", 16, "-", "episodes per genome on a GPU (0 = as [evolution])", _nonneg),
         "generations": Field("int", 0, "-", "generations on a GPU (0 = as [evolution])", _nonneg),
     },
+    "tank": {
+        "fish": Field(
+            "int",
+            1,
+            "-",
+            f"fish per tank (1..{MAX_TANK_FISH}); fish f of a batch swims in tank f // fish, and tanks never "
+            "interact (each is a world of its own, in the same coordinates)",
+            _tank_fish,
+        ),
+        "tanks": Field(
+            "int",
+            1,
+            "-",
+            "tanks in the batch that warpfish simulate runs (its --fish overrides tanks x fish)",
+            _at_least_one,
+        ),
+        "walls": Field(
+            "str",
+            "none",
+            "-",
+            "none, box (the inner faces of a box of size) or cylinder (a vertical cylinder of diameter size[0] "
+            "and height size[2], floor and ceiling included)",
+            choices=TANK_WALLS,
+        ),
+        "centre": Field("vec3", [0.0, 0.0, -1.0], "m", "the tank's centre (world frame)"),
+        "size": Field(
+            "vec3",
+            [2.0, 2.0, 0.5],
+            "m",
+            "inner extents of the box along X, Y, Z (a cylinder: size[0] = size[1] its diameter, size[2] its "
+            "height); also the height that the vertical obstacles span",
+            _tank_size,
+        ),
+        "cylinders": Field(
+            "vec3s",
+            [],
+            "m",
+            "fixed vertical cylinders (posts) as [x, y, radius], x and y relative to the centre, spanning the "
+            "tank's height",
+            allow_empty=True,
+        ),
+        "spheres": Field(
+            "vec4s",
+            [],
+            "m",
+            "fixed spheres as [x, y, z, radius] relative to the centre",
+            allow_empty=True,
+        ),
+        "random_cylinders": Field(
+            "int", 0, "-", "more posts drawn per tank from the seed, inside the fish's region", _nonneg
+        ),
+        "random_radius": Field(
+            "floats", [0.03, 0.08], "m", "radius range (low <= high) of the drawn posts", _pos, length=2
+        ),
+        "region": Field(
+            "vec3",
+            [1.0, 1.0, 0.0],
+            "m",
+            "extents of the box about the centre in which the fish start (their body centres, drawn from the "
+            "seed, at least one body length apart and clear of every obstacle and wall)",
+            _tank_region,
+        ),
+        "heading_spread": Field(
+            "float",
+            6.2832,
+            "rad",
+            "start headings are drawn within [fish] heading +- heading_spread / 2 (6.2832: any heading)",
+            _nonneg,
+        ),
+        "seed": Field(
+            "int", 0, "-", "seed of the fish placement and the drawn posts (tank k: stream (seed, k))", _seed
+        ),
+        "contact": Field(
+            "bool",
+            True,
+            "-",
+            "plates of different fish of a tank push each other apart (walls and obstacles always do)",
+        ),
+        "contact_frequency": Field(
+            "float",
+            150.0,
+            "Hz",
+            "f_c: a contact point of a plate of mass m is a spring of stiffness m (2 pi f_c)^2 (of a fish pair: the "
+            "reduced mass); below 1 / (2 pi dt) (the explicit step's limit)",
+            _pos,
+        ),
+        "contact_damping": Field(
+            "float",
+            0.5,
+            "-",
+            "damping ratio zeta of the contact spring (restitution exp(-zeta pi / sqrt(1 - zeta^2)): 0.16 at 0.5); "
+            "the contact only pushes",
+            _unit_interval,
+        ),
+    },
     "fish": {
         "position": Field(
             "vec3", [0.0, 0.0, -1.0], "m", "nose position of fish 0 at rest (world frame), within 1e7 m of the origin"
@@ -551,7 +693,26 @@ def _light_rules(L: Any) -> tuple[str, str] | None:
     return None
 
 
-TABLE_CHECKS.update(brain=_brain_rules, evolution=_evolution_rules, light=_light_rules)
+def _tank_rules(t: Any) -> tuple[str, str] | None:
+    lo, hi = t.random_radius
+    if not lo <= hi:
+        return "random_radius", f"needs low <= high, got {list(t.random_radius)}"
+    if t.walls == "cylinder" and t.size[0] != t.size[1]:
+        return "size", f"a cylinder's size[0] and size[1] are its diameter, got {list(t.size)}"
+    for i, c in enumerate(t.cylinders):
+        if c[2] <= 0:
+            return "cylinders", f"entry {i} {list(c)}: the radius (third value) must be > 0 m"
+    for i, c in enumerate(t.spheres):
+        if c[3] <= 0:
+            return "spheres", f"entry {i} {list(c)}: the radius (fourth value) must be > 0 m"
+    if t.walls != "none" and any(r > s for r, s in zip(t.region, t.size, strict=True)):
+        return "region", f"{list(t.region)} m is larger than the tank ({list(t.size)} m)"
+    if math.hypot(*t.centre) > MAX_POSITION:
+        return "centre", f"{math.hypot(*t.centre):g} m from the origin, {_TOO_FAR}"
+    return None
+
+
+TABLE_CHECKS.update(brain=_brain_rules, evolution=_evolution_rules, light=_light_rules, tank=_tank_rules)
 
 
 # -- typed sections ------------------------------------------------------------------------------
@@ -565,6 +726,7 @@ _PYTHON_TYPES: dict[str, Any] = {
     "ints": tuple[int, ...],
     "vec3": tuple[float, float, float],
     "vec3s": tuple[tuple[float, float, float], ...],
+    "vec4s": tuple[tuple[float, float, float, float], ...],
 }
 
 
@@ -646,6 +808,7 @@ LightSection = SECTIONS["light"]
 EvolutionSection = SECTIONS["evolution"]
 GpuSection = SECTIONS["gpu"]
 FishSection = SECTIONS["fish"]
+TankSection = SECTIONS["tank"]
 assert all(globals()[cls.__name__] is cls for cls in SECTIONS.values()), "every table needs its module-level name"
 
 
@@ -799,10 +962,12 @@ def _coerce(f: Field, v: Any, where: str) -> Any:
             if len(set(v)) != len(v):
                 raise bad(f"lists an entry twice: {list(v)!r}")
         return list(v)
-    if f.kind == "vec3s":
+    if f.kind in ("vec3s", "vec4s"):
+        n = 3 if f.kind == "vec3s" else 4
         if not isinstance(v, list | tuple):
-            raise bad(f"expected a list of [x, y, z] points, got {v!r}")
-        return [_coerce(Field("vec3", None, f.unit, f.doc), p, f"{where}[{i}]") for i, p in enumerate(v)]
+            raise bad(f"expected a list of [{', '.join('xyzr'[:n] if n == 4 else 'xyz')}] entries, got {v!r}")
+        entry = Field("floats", None, f.unit, f.doc, length=n)
+        return [_coerce(entry, p, f"{where}[{i}]") for i, p in enumerate(v)]
     if f.kind in ("floats", "ints", "vec3"):
         if not isinstance(v, list | tuple) or (not v and not f.allow_empty):
             raise bad(f"expected a non-empty list, got {v!r}")
@@ -873,6 +1038,21 @@ def _cross_checks(scene: Scene) -> None:
     _placement_checks(scene)
     _trial_checks(scene)
     _light_path_checks(scene)
+    _contact_checks(scene)
+
+
+def _contact_checks(scene: Scene) -> None:
+    """The contact spring is explicit: its angular frequency times dt must stay below 1 (the
+    symplectic step is stable below 2; 1 keeps a margin for a plate hit at a corner, whose
+    effective mass is a quarter of its own)."""
+    f, dt = scene.tank.contact_frequency, scene.solver.dt
+    if 2.0 * math.pi * f * dt >= 1.0:
+        raise scene.error(
+            "tank",
+            "contact_frequency",
+            f"{f:g} Hz is not below 1 / (2 pi dt) = {1.0 / (2.0 * math.pi * dt):.4g} Hz, the explicit contact "
+            f"step's limit at [solver] dt {dt:g} s",
+        )
 
 
 def _body_mass_checks(scene: Scene) -> None:

@@ -18,7 +18,14 @@ File (npz, plain arrays, loadable with ``allow_pickle=False``; :data:`FORMAT` in
   (:class:`FishDescription`'s fields under their own names); the plate meshes as
   ``fish/mesh_vertices`` [sum V, 3] (m, plate frame) and ``fish/mesh_faces`` [sum T, 3]
   (vertex indices within the plate's own mesh), with the per-plate counts
-  ``fish/mesh_vertex_count`` / ``fish/mesh_face_count`` [plates], 0 for a box plate.
+  ``fish/mesh_vertex_count`` / ``fish/mesh_face_count`` [plates], 0 for a box plate;
+- ``tank/*`` (optional) the tanks the fish swim in, their walls and obstacles and which fish
+  share one (:class:`warpfish.tank.TankLayout`; absent: every fish alone in open water);
+- ``contact_depth`` [F, fish] (m, optional) the deepest penetration of any of the fish's
+  plates into a wall, an obstacle or another fish over the interval that ends at each frame
+  (0: no contact; frame 0: 0);
+- ``fish_contact`` [F, fish] (int, optional) 1 where the fish touched another fish of its
+  tank in that interval.
 
 Frames: world Z up; each plate's frame sits at its centre of mass with x along the plate
 length (nose to tail), y along its normal and z along its height (the hinge axis). The fish
@@ -37,6 +44,7 @@ from .fish_fields import fields_of
 from .kernels.enums import JointType
 from .mass import body_inertia, body_mass
 from .outputs import atomic_write
+from .tank import TankLayout
 
 __all__ = ["FORMAT", "FishDescription", "PlateMesh", "Trajectory", "TrajectoryError", "halves"]
 
@@ -321,6 +329,9 @@ class Trajectory:
     dt: float
     scene_json: str = "{}"
     muscle_rest_length: np.ndarray | None = None
+    tank: TankLayout | None = None
+    contact_depth: np.ndarray | None = None
+    fish_contact: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.time = _numbers("time", self.time, np.float64)
@@ -343,8 +354,34 @@ class Trajectory:
             want = self.plate_pos.shape[:2] + (M,)
             if self.muscle_rest_length.shape != want:
                 raise ValueError(f"muscle_rest_length: shape {self.muscle_rest_length.shape}, expected {want}")
+        self._check_tank()
         self._check_time()
         self._check_quaternions()
+
+    def _check_tank(self) -> None:
+        """The tanks hold the fish (tanks x fish per tank of them); the contact records have one
+        entry per frame and fish, finite and >= 0 (``fish_contact``: 0 or 1)."""
+        shape = self.plate_pos.shape[:2]
+        if self.tank is not None:
+            if not isinstance(self.tank, TankLayout):
+                raise TypeError(f"tank: a TankLayout, got {type(self.tank).__name__}")
+            if self.tank.fish_count != shape[1]:
+                raise ValueError(f"tank: {self.tank.tanks} tanks of {self.tank.fish} fish hold {self.tank.fish_count} "
+                                 f"fish, the frames {shape[1]}")  # fmt: skip
+        for name in ("contact_depth", "fish_contact"):
+            a = getattr(self, name)
+            if a is None:
+                continue
+            a = _numbers(name, a, np.float64 if name == "contact_depth" else None)
+            if a.shape != shape:
+                raise ValueError(f"{name}: shape {a.shape}, expected {shape} (frames, fish)")
+            if not np.isfinite(a).all() or (a < 0).any():
+                raise ValueError(f"{name}: every entry must be finite and >= 0")
+            if name == "fish_contact":
+                if not np.isin(a, (0, 1)).all():
+                    raise ValueError("fish_contact: every entry must be 0 or 1")
+                a = a.astype(np.int8)
+            setattr(self, name, a)
 
     def _check_time(self) -> None:
         """``time``: one finite value per frame, strictly increasing; ``dt`` finite and >= 0."""
@@ -416,7 +453,10 @@ class Trajectory:
             dt=np.float64(self.dt),
             scene=np.asarray(self.scene_json),
             **({} if self.muscle_rest_length is None else {"muscle_rest_length": self.muscle_rest_length}),
+            **({} if self.contact_depth is None else {"contact_depth": self.contact_depth}),
+            **({} if self.fish_contact is None else {"fish_contact": self.fish_contact}),
             **self.fish.arrays(),
+            **({} if self.tank is None else self.tank.arrays()),
         )
 
     @classmethod
@@ -449,6 +489,12 @@ class Trajectory:
             except ValueError as exc:
                 raise TrajectoryError(f"{path}: the fish's description is inconsistent ({exc})") from None
             try:
+                tank = TankLayout.from_arrays(z)
+            except KeyError as exc:
+                raise TrajectoryError(f"{path}: the tanks' layout lacks {exc.args[0]}") from None
+            except ValueError as exc:
+                raise TrajectoryError(f"{path}: the tanks' layout is inconsistent ({exc})") from None
+            try:
                 return cls(
                     time=z["time"],
                     plate_pos=z["plate_pos"],
@@ -457,6 +503,9 @@ class Trajectory:
                     dt=z["dt"] if "dt" in files else 0.0,
                     scene_json=str(z["scene"]) if "scene" in files else "{}",
                     muscle_rest_length=z["muscle_rest_length"] if "muscle_rest_length" in files else None,
+                    tank=tank,
+                    contact_depth=z["contact_depth"] if "contact_depth" in files else None,
+                    fish_contact=z["fish_contact"] if "fish_contact" in files else None,
                 )
             except ValueError as exc:
                 raise TrajectoryError(f"{path}: {exc}") from None
