@@ -15,7 +15,8 @@ reader (analysis, USD, plots) needs no scene:
 - ``cylinders`` [tanks, C, 3] vertical posts (x, y of the axis, m, world; radius, m), from
   ``centre[2] - size[2] / 2`` to ``centre[2] + size[2] / 2``;
 - ``spheres`` [tanks, S, 4] (x, y, z, m, world; radius, m);
-- ``index`` [tanks] each tank's number in its scene (its random streams are ``(seed, index, 0)`` for its posts and ``(seed, index, 1)`` for its fish).
+- ``index`` [tanks] each tank's number in its scene (its random streams: ``(seed, index,
+  0)`` its posts, ``(seed, index, 1)`` its fish).
 
 :func:`tank_layout` draws a scene's tanks; :func:`tank_origins` places their fish.
 """
