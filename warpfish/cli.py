@@ -397,9 +397,10 @@ def _analyze(args: argparse.Namespace) -> int:
     import json
 
     from .errors import UsageError, check_positive
+    from .group import group_metrics, report_lines, summary_line
     from .kinematics import UNDEFINED, AnalysisError, analyze
     from .outputs import CreatedDirs, atomic_write_text, check_dir, remove_stale_temp_files
-    from .plots import plot_envelope
+    from .plots import plot_envelope, plot_group
 
     src = Path(args.trajectory)
     window = None if args.window is None else check_positive("--window", args.window)
@@ -424,16 +425,27 @@ def _analyze(args: argparse.Namespace) -> int:
         print(f"| {i} | " + " | ".join(row) + " |")
     if any("-" in row for row in cells):
         print(UNDEFINED)
+    group = None
+    if traj.tank is not None and traj.tank.fish < 2:
+        print(f"group metrics: none ({traj.tank.tanks} tanks of one fish each)")
+    elif traj.tank is not None:
+        group = group_metrics(traj)
+        print(f"group metrics (warpfish.group): {summary_line(traj, group)}")
+        for line in report_lines(group):
+            print(line)
     try:
         with CreatedDirs() as made:
             made.make(out)
             remove_stale_temp_files(out)
             plot_envelope(traj, kin, out / "envelope.png", fish=args.plot_fish)
+            if group is not None:
+                plot_group(group, out / "group.png")
             doc = {"source": str(src), "window": list(kin.window), "fish": kin.json_rows()}
             atomic_write_text(out / "kinematics.json", json.dumps(doc, indent=1, allow_nan=False))
     except KeyboardInterrupt:
         raise Interrupted(f"{out}/kinematics.json was not written") from None
-    print(f"wrote {out}/envelope.png (fish {args.plot_fish}), {out}/kinematics.json")
+    also = "" if group is None else f", {out}/group.png"
+    print(f"wrote {out}/envelope.png (fish {args.plot_fish}){also}, {out}/kinematics.json")
     return 0
 
 
@@ -534,10 +546,12 @@ def build_parser() -> argparse.ArgumentParser:
     _common(x)
     x.set_defaults(func=_export)
 
-    a = sub.add_parser("analyze", help="swimming kinematics of a trajectory: speed, tail beat, Strouhal, stride, CoT")
+    a = sub.add_parser("analyze", help="swimming kinematics of a trajectory: speed, tail beat, Strouhal, stride, "
+                       "CoT; with tanks also polarisation, milling, neighbour distance, collisions")  # fmt: skip
     a.add_argument("trajectory", help="trajectory.npz (from simulate, or export of a run)")
     a.add_argument("--window", type=float, default=None, help="analyse the last S seconds (default: half the run)")
-    a.add_argument("--out", default=None, help="directory for envelope.png and kinematics.json (default: beside it)")
+    a.add_argument("--out", default=None, help="directory for envelope.png, kinematics.json and, with tanks, group.png "
+                   "(default: beside it)")  # fmt: skip
     a.add_argument("--plot-fish", type=int, default=0, help="fish drawn in envelope.png")
     _common(a)
     a.set_defaults(func=_analyze)

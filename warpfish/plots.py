@@ -1,4 +1,5 @@
-"""Figures: ``midline.png``, the body seen from above over one or two beats (paper Fig. 4)."""
+"""Figures: ``midline.png``, the body seen from above over one or two beats (paper Fig. 4);
+``envelope.png``, ``fitness.png``, ``champion.png``; ``group.png``, a tank's group metrics over time."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from .trajectory import Trajectory
 
 matplotlib.use("Agg")  # files only, no display
 
-__all__ = ["plot_champion", "plot_envelope", "plot_fitness", "plot_midline"]
+__all__ = ["plot_champion", "plot_envelope", "plot_fitness", "plot_group", "plot_midline"]
 
 
 def _pyplot():
@@ -190,4 +191,51 @@ def plot_envelope(traj: Trajectory, kin, path: str | Path, fish: int = 0, snapsh
         f"St {kin.strouhal[fish]:.2f}, stride {kin.stride_bl[fish]:.3f} BL",
         fontsize=9,
     )
+    _save(fig, path)
+
+
+GROUP_LINES = 8
+"""Tanks up to which :func:`plot_group` draws one line per tank (more: the median and the
+10-90 % band over the tanks)."""
+
+
+def plot_group(g, path: str | Path) -> None:
+    """``group.png``: the group metrics ``g`` (:class:`warpfish.group.GroupMetrics`) against
+    time, three panels: polarisation P, rotation order M (both with the state thresholds of
+    :mod:`warpfish.group` dashed) and the median nearest-neighbour distance (body lengths);
+    one line per tank up to :data:`GROUP_LINES` tanks, else the median over the tanks and the
+    band between their 10th and 90th percentiles."""
+    from .group import HIGH, LOW
+
+    plt = _pyplot()
+    t = g.time
+    panels = (
+        (g.polarisation, "polarisation P", True),
+        (g.rotation, "rotation order M", True),
+        (g.nnd_median, "NND, median over the fish (BL)", False),
+    )
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    for ax, (y, label, order) in zip(axes, panels, strict=True):
+        if g.tanks <= GROUP_LINES:
+            for k in range(g.tanks):
+                ax.plot(t, y[:, k], lw=1.2, label=f"tank {k}")
+        else:
+            with np.errstate(all="ignore"):
+                lo, mid, hi = np.nanpercentile(y, [10, 50, 90], axis=1)
+            ax.fill_between(t, lo, hi, alpha=0.3, lw=0, label="10-90 % of the tanks")
+            ax.plot(t, mid, "k-", lw=1.5, label="median over the tanks")
+        if order:
+            for level in (LOW, HIGH):
+                ax.axhline(level, color="grey", ls="--", lw=0.8)
+            ax.set_ylim(-0.02, 1.02)
+        else:
+            finite = y[np.isfinite(y)]
+            ax.set_ylim(0.0, 1.15 * finite.max() if finite.size and finite.max() > 0 else 1.0)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].legend(loc="upper center", bbox_to_anchor=(0.5, 1.32), ncol=min(4, max(1, g.tanks)), fontsize=8,
+                   frameon=False)  # fmt: skip
+    fig.suptitle(f"{g.tanks} tank{'s' if g.tanks != 1 else ''} x {g.fish} fish; dashed: the state thresholds "
+                 f"{LOW:g} and {HIGH:g} (Tunstrom et al. 2013)", fontsize=9)  # fmt: skip
     _save(fig, path)
