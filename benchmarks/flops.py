@@ -40,9 +40,9 @@ METRICS = {
 PEAK_FP32 = {"H100": 66.9e12, "H200": 66.9e12}
 
 
-def cubin_resources(cubin: bytes) -> dict[str, int]:
-    """Registers per thread and stack frame (bytes per thread) of a cubin's forward kernel
-    (the symbol ending ``_cuda_kernel_forward``), from its ``.nv.info`` attributes
+def cubin_resources(cubin: bytes, kernel: str = "simulate_fish") -> dict[str, int]:
+    """Registers per thread and stack frame (bytes per thread) of the cubin's forward kernel
+    ``kernel`` (the symbol that names it and ends ``_cuda_kernel_forward``), from its ``.nv.info`` attributes
     (EIATTR_REGCOUNT 0x2f, EIATTR_FRAME_SIZE 0x11: records of ``format 0x04, attribute, u16
     size, u32 symbol, u32 value``), the figures ``ptxas -v`` prints."""
     shoff = struct.unpack_from("<Q", cubin, 0x28)[0]
@@ -72,8 +72,9 @@ def cubin_resources(cubin: bytes) -> dict[str, int]:
             pos += 2
         else:
             break
-    (kernel,) = (i for i in found[0x2F] if symbols[i].endswith(b"_cuda_kernel_forward"))
-    return {"registers": found[0x2F][kernel], "frame": found[0x11][kernel]}
+    name = kernel.encode()
+    (k,) = (i for i in found[0x2F] if symbols[i].endswith(b"_cuda_kernel_forward") and name in symbols[i])
+    return {"registers": found[0x2F][k], "frame": found[0x11][k]}
 
 
 def sass_histogram(cubin_path: str) -> dict[str, int] | None:

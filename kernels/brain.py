@@ -14,6 +14,8 @@ Inputs, in order (see ``warpfish.brain`` for the genome layout):
        intensity, bearing / pi, elevation / (pi/2), the light direction's forward, left and
        up components in the head frame, distance / distance_scale; all 0 when the light is
        outside the field of view), each plus N(0, noise^2);
+  then the tank's senses (:func:`tank_senses`): per neighbour sector the nearest tank mate's
+       distance and relative heading, per range ray the distance to what it hits;
   then proprioception: hinge angles * 2 (rad, the 10 hinges) or muscle strains
        (L / L0 - 1) / alpha (the 8 muscles), or nothing (:class:`.enums.Proprioception`);
   then the clock: sin(2 pi f t), cos(2 pi f t), f = f_lo + (f_hi - f_lo) sigmoid(gene);
@@ -48,6 +50,7 @@ from .enums import Activation, JointType, Proprioception, SensorInput
 from .fish_model import FishModel
 from .hinges import hinge_angle
 from .sensor import head_frame, photosensor
+from .tank import Tank, ray_plate, ray_world
 
 wp.set_module_options({"enable_backward": False})
 
@@ -83,6 +86,12 @@ class Sensor:
     falloff: float  # m: intensity 1 / (1 + (d / falloff)^2); 0: intensity 1 when seen
     noise: float  # standard deviation of the Gaussian noise on each photosensor input
     inputs: wp.array(dtype=int)  # [n] SensorInput of each photosensor input, in order
+    body_length: float  # m: the neighbour sense's unit
+    neighbours: int  # K sectors of the neighbour sense (0: none)
+    neighbour_range: float  # body lengths: how far it reaches (eye to eye)
+    rays: int  # range rays (0: none)
+    ray_range: float  # m: how far they reach
+    ray_spread: float  # rad: the full angle of their fan about the heading
 
 
 @wp.struct
@@ -226,6 +235,93 @@ def sense(
 
 
 @wp.func
+def shifted(X: wp.transform, off: wp.vec3) -> wp.transform:
+    """The pose ``X`` with its translation moved by ``off``."""
+    return wp.transform(wp.transform_get_translation(X) + off, wp.transform_get_rotation(X))
+
+
+@wp.func
+def eye_of(sensor: Sensor, plate_q: wp.array2d(dtype=wp.transform), fish: int, off: wp.vec3):
+    """(eye, heading, left) of ``fish``, its positions moved by ``off`` (m)."""
+    nose, heading, left, up = head_frame(
+        shifted(plate_q[fish, sensor.head_left], off),
+        shifted(plate_q[fish, sensor.head_right], off),
+        sensor.head_half_length,
+    )
+    return nose - heading * sensor.eye_offset, heading, left
+
+
+@wp.func
+def tank_senses(
+    m: FishModel,
+    sensor: Sensor,
+    tank: Tank,
+    plate_q: wp.array2d(dtype=wp.transform),
+    origin: wp.array(dtype=wp.vec3d),
+    fish: int,
+    k0: int,
+    data: BrainData,
+) -> int:
+    """The neighbour and range inputs from ``data.activations[fish, 0, k0]`` on (noise-free):
+    per sector (``sensor.neighbours``; sector 0 centred ahead, counter-clockwise) the nearest
+    other fish of the tank, eye to eye: its distance / (neighbour_range body lengths) (1: none
+    in range) and its heading relative to this fish's / pi (0: none); then per range ray
+    (``sensor.rays``, horizontal, evenly over ``ray_spread`` from right to left about the heading)
+    the distance to the first wall, obstacle or plate of another fish / ``ray_range`` (1: none
+    in range). Returns the next input index."""
+    n_sec = sensor.neighbours
+    n_ray = sensor.rays
+    if n_sec == 0 and n_ray == 0:
+        return k0
+    eye, heading, left = eye_of(sensor, plate_q, fish, wp.vec3(0.0))
+    first = (fish / tank.fish) * tank.fish
+    for s in range(n_sec):
+        data.activations[fish, 0, k0 + 2 * s] = 1.0
+        data.activations[fish, 0, k0 + 2 * s + 1] = 0.0
+    if n_sec > 0:
+        reach = sensor.neighbour_range * sensor.body_length
+        width = 2.0 * wp.pi / float(n_sec)
+        for j in range(tank.fish):
+            other = first + j
+            if other == fish:
+                continue
+            eye_j, heading_j, left_j = eye_of(sensor, plate_q, other, wp.vec3(origin[other] - origin[fish]))
+            d = eye_j - eye
+            dist = wp.length(d)
+            if dist >= reach:
+                continue
+            bearing = wp.atan2(wp.dot(d, left), wp.dot(d, heading))
+            sector = int(wp.floor((bearing + 0.5 * width) / width))
+            sector = ((sector % n_sec) + n_sec) % n_sec
+            slot = k0 + 2 * sector
+            if dist / reach < data.activations[fish, 0, slot]:
+                data.activations[fish, 0, slot] = dist / reach
+                rel = wp.atan2(wp.dot(heading_j, left), wp.dot(heading_j, heading))
+                data.activations[fish, 0, slot + 1] = rel / wp.pi
+    k = k0 + 2 * n_sec
+    if n_ray > 0:
+        flat = wp.normalize(wp.vec3(heading[0], heading[1], 0.0))
+        side = wp.vec3(-flat[1], flat[0], 0.0)
+        to_tank = wp.vec3(origin[fish] - tank.centre)
+        tank_id = fish / tank.fish
+        for r in range(n_ray):
+            angle = wp.float32(0.0)
+            if n_ray > 1:
+                angle = -0.5 * sensor.ray_spread + sensor.ray_spread * float(r) / float(n_ray - 1)
+            d = flat * wp.cos(angle) + side * wp.sin(angle)
+            t = ray_world(tank, tank_id, eye + to_tank, d, sensor.ray_range)
+            for j in range(tank.fish):
+                other = first + j
+                if other == fish:
+                    continue
+                off = wp.vec3(origin[other] - origin[fish])
+                for b in range(m.plate_mass.shape[0]):
+                    t = ray_plate(eye, d, shifted(plate_q[other, b], off), m.plate_half_extent[b], t)
+            data.activations[fish, 0, k + r] = t / sensor.ray_range
+    return k + n_ray
+
+
+@wp.func
 def proprioception_inputs(
     m: FishModel, net: Network, plate_q: wp.array2d(dtype=wp.transform), fish: int, k0: int, data: BrainData
 ) -> int:
@@ -323,6 +419,7 @@ def brain_control(
     m: FishModel,
     net: Network,
     sensor: Sensor,
+    tank: Tank,
     # data in
     episode: Episode,
     # state in
@@ -344,7 +441,8 @@ def brain_control(
     g = fish / net.trials
     step = episode.control_step[0]
     n_sensor = sense(sensor, episode, plate_q, origin, fish, step, data)
-    k = proprioception_inputs(m, net, plate_q, fish, n_sensor, data)
+    k = tank_senses(m, sensor, tank, plate_q, origin, fish, n_sensor, data)
+    k = proprioception_inputs(m, net, plate_q, fish, k, data)
     clock_inputs(net, g, step, episode.control_dt, fish, k, data)
     modulation_inputs(net, n_sensor, k, fish, data)
     row = dense_layers(net, g, fish, data)

@@ -25,11 +25,12 @@ import warp as wp
 
 from .capacity import MUSCLE_CAPACITY, PLATE_CAPACITY
 from .drive import Drive, drive_rest_length
-from .enums import Waveform
+from .enums import TankWalls, Waveform
 from .fish_model import FishModel
 from .integrate import accumulate_loads, predict_plate
 from .joints import SymMat, solve_joints
 from .rigid import rotation_matrix
+from .tank import Tank, fish_loads, plate_radius, world_loads
 
 SLP_DEPTH_LIMIT = "-mllvm=-slp-recursion-max-depth=4"
 """The flag of Warp 1.19's default ``wp.config.cpu_compiler_flags`` that this module drops."""
@@ -55,8 +56,12 @@ def simulate_fish(
     dt: float,
     substeps: int,
     iterations: int,
-    # drive in (waveform Waveform.NONE: no drive, rest lengths from the control)
+    # drive in (waveform Waveform.NONE: no drive, rest lengths from the control); the first
+    # substep's time is (drive.step[0] + substep0) dt
     drive: Drive,
+    substep0: int,
+    # tanks in (contact; Tank.fish 1 and no walls or obstacles: none)
+    tank: Tank,
     # control in (out when driven: the drive's rest lengths of the last substep)
     muscle_rest_length: wp.array2d(dtype=float),
     # state in
@@ -69,6 +74,10 @@ def simulate_fish(
     plate_q_out: wp.array2d(dtype=wp.transform),
     plate_v_out: wp.array2d(dtype=wp.vec3),
     plate_w_out: wp.array2d(dtype=wp.vec3),
+    # contact record out: the deepest overlap (m) and 1 if another fish was touched, kept as the
+    # most since the caller last cleared them
+    contact_depth: wp.array(dtype=float),
+    fish_contact: wp.array(dtype=int),
 ):
     fish_id = wp.tid()
     x = wp.zeros(shape=PLATE_CAPACITY, dtype=wp.vec3)
@@ -104,7 +113,13 @@ def simulate_fish(
         for mu in range(n_muscles):
             rest[mu] = muscle_rest_length[fish_id, mu]
     else:
-        step0 = drive.step[0]
+        step0 = drive.step[0] + substep0
+    tank_id = fish_id / tank.fish
+    has_world = tank.walls != TankWalls.NONE or tank.cylinders.shape[1] > 0 or tank.spheres.shape[1] > 0
+    # the other fish are read from the *_in arrays: the caller runs one substep a launch then
+    has_fish = tank.fish > 1 and tank.fish_contact != 0
+    deepest = wp.float32(0.0)
+    touched = wp.int32(0)
 
     for s in range(substeps):
         if drive.waveform != Waveform.NONE:
@@ -116,6 +131,14 @@ def simulate_fish(
         for i in range(n_plates):  # one matrix per plate for the loads, the predict step and the solve
             rot[i] = rotation_matrix(q[i])
         accumulate_loads(m, rest, x, q, rot, v, w, force, torque)
+        if has_world:
+            offset = wp.vec3(origin - tank.centre)
+            deepest = wp.max(deepest, world_loads(m, tank, tank_id, offset, x, rot, v, w, force, torque))
+        if has_fish:
+            d = fish_loads(m, tank, fish_id, plate_q_in, plate_v_in, plate_w_in, origin_in, x, force, torque)
+            if d > 0.0:
+                touched = 1
+                deepest = wp.max(deepest, d)
         for i in range(n_plates):
             xi, qi, vi, wi = predict_plate(i, m, dt, force[i], torque[i], x[i], q[i], rot[i], v[i], w[i])
             x[i] = xi
@@ -141,6 +164,32 @@ def simulate_fish(
     if drive.waveform != Waveform.NONE:  # the control shows the rest lengths of the last substep
         for mu in range(n_muscles):
             muscle_rest_length[fish_id, mu] = rest[mu]
+    if has_world or has_fish:
+        contact_depth[fish_id] = wp.max(contact_depth[fish_id], deepest)
+        fish_contact[fish_id] = wp.max(fish_contact[fish_id], touched)
+
+
+@wp.kernel
+def fish_bounds(
+    m: FishModel,
+    plate_q: wp.array2d(dtype=wp.transform),
+    # out
+    bound: wp.array(dtype=wp.vec4),
+):
+    """Each fish's bounding sphere (threads ``fish_id``): the centroid of its plate centres (m,
+    its own frame) and the radius (m) that holds every plate's contact shape."""
+    fish_id = wp.tid()
+    n = m.plate_mass.shape[0]
+    c = wp.vec3(0.0)
+    for i in range(n):
+        c += wp.transform_get_translation(plate_q[fish_id, i])
+    c = c / float(n)
+    r = wp.float32(0.0)
+    for i in range(n):
+        r = wp.max(
+            r, wp.length(wp.transform_get_translation(plate_q[fish_id, i]) - c) + plate_radius(m.plate_half_extent[i])
+        )
+    bound[fish_id] = wp.vec4(c[0], c[1], c[2], r)
 
 
 _REGISTER_VARIANTS: dict[int, wp.Kernel] = {}

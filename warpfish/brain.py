@@ -10,7 +10,8 @@ Genome layout (a flat float32 vector, ``genome_size`` long), in this order:
    ``f = f_lo + (f_hi - f_lo) sigmoid(c)`` (Hz).
 
 Inputs (``n_inputs``, named by :meth:`BrainConfig.input_names`): the photosensor values of
-``[sensor] inputs``, then 10 hinge angles or 8 muscle strains (or none), then sin and cos of
+``[sensor] inputs``, then two per neighbour sector and one per range ray (``[sensor]
+neighbours``, ``rays``), then 10 hinge angles or 8 muscle strains (or none), then sin and cos of
 the clock, then (``[brain] modulation``) each photosensor value times sin and times cos of the
 clock; see :mod:`warpfish.kernels.brain`.
 """
@@ -29,6 +30,7 @@ from warpfish.kernels.enums import Activation, Proprioception, SensorInput
 from .lights import LightPaths
 from .model import Model
 from .scene import BrainSection, LightSection, Scene, SensorSection
+from .tank_device import alone
 from .trajectory import FishDescription
 
 __all__ = ["BrainConfig", "Brain", "GenomeError", "numpy_forward"]
@@ -57,6 +59,8 @@ class BrainConfig:
     control_rate: float
     sensor_inputs: tuple[str, ...] = ("intensity", "bearing", "elevation", "distance")
     modulation: bool = False
+    neighbours: int = 0
+    rays: int = 0
 
     @classmethod
     def from_section(cls, brain: BrainSection, fish: FishDescription, sensor: SensorSection) -> BrainConfig:
@@ -84,6 +88,8 @@ class BrainConfig:
             control_rate=brain.control_rate,
             sensor_inputs=tuple(sensor.inputs),
             modulation=brain.modulation,
+            neighbours=sensor.neighbours,
+            rays=sensor.rays,
         )
 
     @classmethod
@@ -104,6 +110,8 @@ class BrainConfig:
         proprioception's (``hinge3``, ``muscle7``), the clock's (``clock_sin``, ``clock_cos``),
         the products (``bearing*clock_sin``)."""
         names = list(self.sensor_inputs)
+        names += [f"neighbour{k}_{q}" for k in range(self.neighbours) for q in ("distance", "heading")]
+        names += [f"ray{k}" for k in range(self.rays)]
         kind = {"hinges": "hinge", "muscles": "muscle"}.get(self.proprioception, "")
         names += [f"{kind}{i}" for i in range(self.proprio)]
         if self.clock:
@@ -115,7 +123,8 @@ class BrainConfig:
     @property
     def n_inputs(self) -> int:
         n = len(self.sensor_inputs)
-        return n + self.proprio + ((2 + 2 * n * self.modulation) if self.clock else 0)
+        tank = 2 * self.neighbours + self.rays
+        return n + tank + self.proprio + ((2 + 2 * n * self.modulation) if self.clock else 0)
 
     @property
     def layer_sizes(self) -> list[int]:
@@ -215,11 +224,15 @@ class Brain:
         arcs: int = 1,
         *,
         fish_count: int,
+        tanks=None,
     ):
         if fish_count < 1 or fish_count % trials:
             raise ValueError(f"fish_count {fish_count} is not a positive multiple of trials {trials}")
         self.fish_count = int(fish_count)
         self.model = model
+        if tanks is not None and tanks.fish_count != self.fish_count:
+            raise ValueError(f"tanks of {tanks.fish_count} fish for a brain of {fish_count}")
+        self.tanks = tanks  # a DeviceTanks (the neighbour and range senses' world), or None: fish alone
         model.kernel_model  # noqa: B018 (built here: its host copies would break a CUDA graph capture of apply())
         self.sensor = sensor
         self.config = BrainConfig.from_section(brain, model.description, sensor)
@@ -272,6 +285,9 @@ class Brain:
         sensor.falloff = s.falloff
         sensor.noise = s.noise
         sensor.inputs = self.sensor_inputs
+        sensor.body_length = float(self.model.body_length)
+        sensor.neighbours, sensor.neighbour_range = int(s.neighbours), float(s.neighbour_range)
+        sensor.rays, sensor.ray_range, sensor.ray_spread = int(s.rays), float(s.ray_range), float(s.ray_spread)
         episode = Episode()
         episode.light_start, episode.light_path = self.fish_light, self.fish_light_path
         episode.light_speed, episode.light_interval = self.light_speed, self.light_interval
@@ -324,6 +340,7 @@ class Brain:
                 m.kernel_model,
                 self.kernel_network,
                 self.kernel_sensor,
+                alone(m.device)[0] if self.tanks is None else self.tanks.kernel_tank,
                 self.kernel_episode,
                 state.plate_q,
                 state.origin,

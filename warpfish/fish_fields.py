@@ -127,6 +127,9 @@ FISH_FIELDS: tuple[FishField, ...] = (
     _f("drag_spin", "plate", "vec2", "-", "the angular velocity about the normal's response to those two",
        derived_by=_KERNEL, model=None, kernel="drag_spin"),
     _f("plate_friction_area", "plate", "float", "m^2", "wetted area of both faces", derived_by=_PLATE_ARRAYS),
+    _f("plate_half_extent", "plate", "vec3", "m",
+       "half the plate's length, thickness and height: the contact shape, the mid-plane rectangle swept by half "
+       "the thickness (kernels/tank.py)", derived_by=_PLATE_ARRAYS, kernel="plate_half_extent"),
     _f("friction_coefficient", "plate", "float", "kg/m", "1/2 rho C_f times plate_friction_area",
        derived_by=_KERNEL, model=None, kernel="friction_coefficient"),
     _f("plate_added_mass", "plate", "float", "kg",
@@ -288,6 +291,7 @@ def plate_arrays(description: Any, quadrature: tuple[int, int], volume: np.ndarr
         "plate_volume": np.asarray(volume, dtype=np.float64),
         "plate_cob": np.zeros((d.plate_count, 3)),
         "plate_friction_area": friction_area(d.plate_size),
+        "plate_half_extent": 0.5 * np.asarray(d.plate_size, dtype=np.float64).reshape(-1, 3),
     }
     out.update(drag_quadrature(d.plate_size, quadrature))
     return out

@@ -109,6 +109,10 @@ MAX_TANK_FISH = 256
 tank for contact at every substep, so a tank's cost grows with the square of its fish."""
 TANK_WALLS = ("none", "box", "cylinder")
 """``[tank] walls``: the names of :class:`warpfish.kernels.enums.TankWalls`."""
+MIN_CONTACT_DAMPING = 0.05
+"""``[tank] contact_damping``'s least damping ratio: an undamped contact spring, stepped
+explicitly, gains 0.5-0.8 % of the energy of a head-on collision of two fish in air
+(``tests/test_tank.py``); at 0.05 the collision loses 15 % of it."""
 MAX_SENSE_DIRECTIONS = 32
 """The most neighbour sectors and the most range rays (``[sensor] neighbours`` / ``rays``)."""
 MAX_CLOCK_STEPS = 2**24
@@ -197,6 +201,13 @@ def _tank_size(v: Any) -> str | None:
 
 def _tank_region(v: Any) -> str | None:
     return None if all(x >= 0 for x in v) else f"every extent must be >= 0 m, got {list(v)}"
+
+
+def _contact_damping(v: Any) -> str | None:
+    if MIN_CONTACT_DAMPING <= v < 1.0:
+        return None
+    return (f"must be in [{MIN_CONTACT_DAMPING:g}, 1): an undamped contact's explicit step gains energy (0.5-0.8 % a "
+            f"head-on collision of two fish at zeta 0; at {MIN_CONTACT_DAMPING:g} it loses 15 %)")  # fmt: skip
 
 
 def _directions(v: Any) -> str | None:
@@ -617,9 +628,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "float",
             0.5,
             "-",
-            "damping ratio zeta of the contact spring (restitution exp(-zeta pi / sqrt(1 - zeta^2)): 0.16 at 0.5); "
-            "the contact only pushes",
-            _unit_interval,
+            f"damping ratio zeta of the contact spring, {MIN_CONTACT_DAMPING:g} <= zeta < 1 (below, the explicit "
+            "step of an undamped contact gains energy); the contact only pushes",
+            _contact_damping,
         ),
     },
     "fish": {

@@ -16,9 +16,19 @@ from .graphs import GraphCache
 from .model import Model
 from .scene import Scene
 from .solver import JointLoopSolver
+from .tank import uses_tanks
 from .trajectory import Trajectory
 
-__all__ = ["RECORDING_PEAK", "OpenLoopRun", "Recording", "Trajectory", "available_memory", "batch_size", "simulate"]
+__all__ = [
+    "RECORDING_PEAK",
+    "OpenLoopRun",
+    "Recording",
+    "Trajectory",
+    "available_memory",
+    "batch_size",
+    "scene_tanks",
+    "simulate",
+]
 
 
 class OpenLoopRun:
@@ -43,6 +53,7 @@ class OpenLoopRun:
         phase_lag: float | np.ndarray | None = None,
         dt: float | None = None,
         state=None,
+        tanks=None,
         use_graph: bool | None = None,
     ):
         if dt is not None and float(dt) != scene.solver.dt:
@@ -63,13 +74,14 @@ class OpenLoopRun:
         self.solver = JointLoopSolver.from_section(model, scene.solver)
         self.state = model.state(self.fish_count) if state is None else state
         self.control = model.control(self.fish_count)
+        self.tanks = tanks
         self.graphs = GraphCache(model.device, use_graph)
 
     def advance(self, n: int) -> None:
         """Run ``n`` substeps (asynchronous on CUDA)."""
         if n > 0:
             s = self.state
-            self.graphs.run(n, lambda: self.solver.simulate(s, s, self.control, self.dt, n, self.drive))
+            self.graphs.run(n, lambda: self.solver.simulate(s, s, self.control, self.dt, n, self.drive, self.tanks))
 
 
 def batch_size(fish_count: int | None, state=None) -> int:
@@ -151,6 +163,7 @@ def simulate(
     dt: float | None = None,
     fps: float = 100.0,
     state=None,
+    tanks=None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Trajectory:
     """Drive ``fish_count`` fish of ``model`` (default 1, or those of ``state``) open-loop for
@@ -162,24 +175,41 @@ def simulate(
     (:meth:`Recording.plan`), then that the recording fits in memory
     (:meth:`Recording.check_memory`). ``progress(done, total)`` is called with the substeps
     done after every frame.
+
+    Tanks: a scene whose ``[tank]`` has more than one fish a tank, walls or obstacles
+    (:func:`warpfish.tank.uses_tanks`) runs ``fish_count`` fish (default ``[tank] tanks x
+    fish``; a multiple of ``[tank] fish``) in tanks, placed by :func:`warpfish.tank.tank_origins`
+    unless ``state`` is given; ``tanks`` (a :class:`~warpfish.tank_device.DeviceTanks`) gives
+    them explicitly. The trajectory then carries the layout and the contact records.
     """
+    if tanks is None and uses_tanks(scene):
+        tanks, state = scene_tanks(model, scene, fish_count, state)
+    if tanks is not None:
+        fish_count = tanks.fish_count
     run = OpenLoopRun(
         model, scene, fish_count=fish_count, waveform=waveform, frequency=frequency, amplitude=amplitude,
-        phase_lag=phase_lag, dt=dt, state=state,
+        phase_lag=phase_lag, dt=dt, state=state, tanks=tanks,
     )  # fmt: skip
     plan = Recording.plan(seconds, run.dt, fps)
     plan.check_memory(run.fish_count, model.plate_count, model.muscle_count)
     steps, every = plan.steps, plan.every
     frames_q = [run.state.world_poses()]
     frames_rest = [run.control.muscle_rest_length.numpy().copy()]
+    depth = [np.zeros(run.fish_count)]
+    touch = [np.zeros(run.fish_count, dtype=np.int8)]
     times = [0.0]
     done = 0
     while done < steps:
         n = min(every, steps - done)
+        if tanks is not None:
+            tanks.clear()
         run.advance(n)
         done += n
         frames_q.append(run.state.world_poses())
         frames_rest.append(run.control.muscle_rest_length.numpy().copy())
+        if tanks is not None:
+            depth.append(tanks.contact_depth.numpy().astype(np.float64))
+            touch.append(tanks.fish_contact.numpy().astype(np.int8))
         times.append(done * run.dt)
         if progress is not None:
             progress(done, steps)
@@ -193,4 +223,24 @@ def simulate(
         dt=run.dt,
         scene_json=scene.to_json(),
         muscle_rest_length=np.stack(frames_rest).astype(np.float64),
+        tank=None if tanks is None else tanks.layout,
+        contact_depth=None if tanks is None else np.stack(depth),
+        fish_contact=None if tanks is None else np.stack(touch),
     )
+
+
+def scene_tanks(model: Model, scene: Scene, fish_count: int | None = None, state=None):
+    """(tanks, state): the scene's tanks on the model's device (``fish_count`` fish, default
+    ``[tank] tanks x fish``, a multiple of ``[tank] fish``; ``ValueError`` otherwise) and their
+    fish placed in them (``state``, if given, is kept)."""
+    from .tank import tank_layout, tank_origins
+    from .tank_device import DeviceTanks
+
+    per = scene.tank.fish
+    n = scene.tank.tanks * per if fish_count is None else int(fish_count)
+    if n < per or n % per:
+        raise ValueError(f"{n} fish do not fill tanks of [tank] fish = {per}: use a multiple of {per}")
+    layout = tank_layout(scene, n // per)
+    if state is None:
+        state = model.state(n, fish_origin=tank_origins(scene, layout, model.body_length))
+    return DeviceTanks(layout, scene.tank, model.device), state

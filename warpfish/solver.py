@@ -15,11 +15,12 @@ from __future__ import annotations
 import warp as wp
 
 from warpfish.kernels.capacity import MUSCLE_CAPACITY, PLATE_CAPACITY
-from warpfish.kernels.substep import simulate_fish_kernel
+from warpfish.kernels.substep import fish_bounds, simulate_fish_kernel
 
 from .drive import OpenLoopDrive
 from .model import Control, Model, State
 from .scene import Scene, SolverSection
+from .tank_device import DeviceTanks, alone
 
 __all__ = ["JointLoopSolver"]
 
@@ -91,25 +92,60 @@ class JointLoopSolver:
         dt: float,
         substeps: int,
         drive: OpenLoopDrive | None = None,
+        tanks: DeviceTanks | None = None,
     ) -> None:
-        """Advance every fish by ``substeps`` substeps of ``dt`` (s) in one launch.
+        """Advance every fish by ``substeps`` substeps of ``dt`` (s) in one launch (with
+        ``tanks`` whose fish touch each other: one launch a substep).
 
         ``state_out`` may be ``state_in`` (each thread reads its fish before writing it).
         Rest lengths come from ``control.muscle_rest_length`` [fish, muscle] (m), held for the
         whole launch, or with ``drive`` from the drive at each substep's time (the control then
         receives those of the last substep); the drive's clock then moves on by ``substeps``.
-        The batch is the states': ``state_in``, ``state_out``, ``control`` and ``drive`` must
-        hold the same number of fish (``ValueError`` otherwise).
+        The batch is the states': ``state_in``, ``state_out``, ``control``, ``drive`` and
+        ``tanks`` must hold the same number of fish (``ValueError`` otherwise). ``tanks``
+        (:class:`~warpfish.tank_device.DeviceTanks`): the walls, obstacles and tank mates the
+        fish touch, whose contact records (``tanks.contact_depth``, ``tanks.fish_contact``) then
+        keep the most since ``tanks.clear()``; None: every fish alone in open water.
         """
         m = self.model
         n = state_in.fish_count
         counts = [state_out.fish_count, control.fish_count] + ([] if drive is None else [drive.fish_count])
+        counts += [] if tanks is None else [tanks.fish_count]
         if any(c != n for c in counts):
-            raise ValueError(f"the states, the control and the drive must hold the same fish, got {n} and {counts}")
+            raise ValueError(
+                f"the states, the control, the drive and the tanks must hold the same fish, got {n} and {counts}"
+            )
+        kernel_drive = OpenLoopDrive.disabled() if drive is None else drive.kernel_drive
+        if tanks is None:
+            kernel_tank, depth, touch = alone(m.device)
+        else:
+            kernel_tank, depth, touch = tanks.kernel_tank, tanks.contact_depth, tanks.fish_contact
+        if tanks is None or not tanks.couples:
+            self._launch(dt, kernel_drive, 0, substeps, kernel_tank, control, state_in, state_out, depth, touch)
+        else:
+            # one substep a launch, each reading every fish's poses at its start: ping-pong
+            # between state_out and a scratch state, ending in state_out
+            scratch = tanks.scratch(m)
+            src = state_in
+            for s in range(substeps):
+                dst = state_out if (substeps - s) % 2 == 1 else scratch
+                if dst is src:  # state_in is state_out: the other buffer takes this substep
+                    dst = scratch if dst is state_out else state_out
+                wp.launch(fish_bounds, dim=n, inputs=[m.kernel_model, src.plate_q], outputs=[kernel_tank.bound],
+                          device=m.device)  # fmt: skip
+                self._launch(dt, kernel_drive, s, 1, kernel_tank, control, src, dst, depth, touch)
+                src = dst
+            if src is not state_out:
+                state_out.assign(src)
+        if drive is not None:
+            drive.advance(substeps)
+
+    def _launch(self, dt, kernel_drive, substep0, substeps, kernel_tank, control, state_in, state_out, depth, touch):
+        m = self.model
         inputs = [m.kernel_model, float(dt), int(substeps), self.iterations]
-        inputs += [OpenLoopDrive.disabled() if drive is None else drive.kernel_drive, control.muscle_rest_length]
+        inputs += [kernel_drive, int(substep0), kernel_tank, control.muscle_rest_length]
         inputs += [state_in.origin, state_in.plate_q, state_in.plate_v, state_in.plate_w]
-        outputs = [state_out.origin, state_out.plate_q, state_out.plate_v, state_out.plate_w]
+        outputs = [state_out.origin, state_out.plate_q, state_out.plate_v, state_out.plate_w, depth, touch]
         wp.launch(
             simulate_fish_kernel(self.max_registers if m.device.is_cuda else None),
             dim=state_in.fish_count,
@@ -119,5 +155,3 @@ class JointLoopSolver:
             block_dim=self.block_dim if m.device.is_cuda else None,
             max_blocks=self.max_blocks if m.device.is_cuda else 0,
         )
-        if drive is not None:
-            drive.advance(substeps)

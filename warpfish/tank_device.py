@@ -1,0 +1,100 @@
+"""The tanks of a batch on a device: :class:`DeviceTanks`, the kernels' ``Tank`` struct
+(:mod:`warpfish.kernels.tank`) with its per-batch arrays, and the contact records."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from warpfish.kernels.enums import TankWalls
+from warpfish.kernels.tank import Tank
+
+from .tank import TankLayout
+
+__all__ = ["DeviceTanks", "alone"]
+
+
+class DeviceTanks:
+    """``layout``'s tanks (:class:`warpfish.tank.TankLayout`) with the contact constants of a
+    scene's ``[tank]`` (``section``) on ``device``, for a batch of ``layout.fish_count`` fish.
+
+    - ``kernel_tank``: the struct the kernels read;
+    - ``couples``: whether the fish of a tank touch each other (more than one fish a tank and
+      ``[tank] contact``): the solver then runs one substep a launch, each reading every fish's
+      poses at the substep's start;
+    - ``contact_depth`` [fish] (m) and ``fish_contact`` [fish] (int): the deepest overlap of
+      each fish's plates and whether it touched another fish, the most since :meth:`clear`.
+    """
+
+    def __init__(self, layout: TankLayout, section, device: wp.context.Device | str | None):
+        device = wp.get_device(device)
+        self.layout = layout
+        self.device = device
+        n = layout.fish_count
+        centre = layout.centre
+        k = Tank()
+        k.fish = layout.fish
+        k.walls = int(TankWalls.parse(layout.walls))
+        k.centre = wp.vec3d(*centre)
+        half = 0.5 * layout.size
+        if layout.walls == "cylinder":
+            half = np.array([half[0], half[0], half[2]])
+        k.half_size = wp.vec3(*half)
+        k.post_half_height = float(half[2])
+        cyl = layout.cylinders.copy()
+        cyl[..., :2] -= centre[:2]
+        sph = layout.spheres.copy()
+        sph[..., :3] -= centre
+        k.cylinders = wp.array(cyl.astype(np.float32), dtype=wp.vec3, device=device)
+        k.spheres = wp.array(sph.astype(np.float32), dtype=wp.vec4, device=device)
+        k.fish_contact = int(bool(section.contact))
+        omega = 2.0 * math.pi * float(section.contact_frequency)
+        k.omega2 = omega * omega
+        k.damping = 2.0 * float(section.contact_damping) * omega
+        k.bound = wp.zeros(n, dtype=wp.vec4, device=device)
+        self.kernel_tank = k
+        self.couples = layout.fish > 1 and bool(section.contact)
+        self.contact_depth = wp.zeros(n, dtype=float, device=device)
+        self.fish_contact = wp.zeros(n, dtype=int, device=device)
+        self._scratch = None
+
+    @property
+    def fish_count(self) -> int:
+        return self.layout.fish_count
+
+    def clear(self) -> None:
+        """Start new contact records."""
+        self.contact_depth.zero_()
+        self.fish_contact.zero_()
+
+    def scratch(self, model):
+        """A second state of the batch for the solver's one-substep launches (made once)."""
+        if self._scratch is None:
+            self._scratch = model.state(self.fish_count)
+        return self._scratch
+
+
+_ALONE: dict[str, tuple] = {}
+
+
+def alone(device: wp.context.Device) -> tuple:
+    """(struct, contact_depth, fish_contact) for fish that swim alone in open water: one fish a
+    tank, no walls, no obstacles (the kernels then compute no contact); one per device."""
+    key = device.alias
+    if key not in _ALONE:
+        k = Tank()
+        k.fish = 1
+        k.walls = int(TankWalls.NONE)
+        k.centre = wp.vec3d(0.0, 0.0, 0.0)
+        k.half_size = wp.vec3(0.0)
+        k.post_half_height = 0.0
+        k.cylinders = wp.zeros((1, 0), dtype=wp.vec3, device=device)
+        k.spheres = wp.zeros((1, 0), dtype=wp.vec4, device=device)
+        k.fish_contact = 0
+        k.omega2 = 0.0
+        k.damping = 0.0
+        k.bound = wp.zeros(1, dtype=wp.vec4, device=device)
+        _ALONE[key] = (k, wp.zeros(1, dtype=float, device=device), wp.zeros(1, dtype=int, device=device))
+    return _ALONE[key]
