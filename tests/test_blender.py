@@ -230,3 +230,120 @@ def test_render_of_a_run_directory_exports_its_champion_first(bpy, tmp_path, cap
     far = [c for c in colours if abs((colorsys.rgb_to_hsv(*c)[0] - 0.1 + 0.5) % 1.0 - 0.5) > 0.15]
     assert sum(_hue_pixels(out, c) >= 10 for c in far) >= 4
     assert not (tmp_path / "run" / "champion.usdc").exists()  # the export was temporary
+
+
+# -- tanks -------------------------------------------------------------------------------------
+
+
+def _tank_traj(frames: int = 3):
+    """4 box tanks (2 x 1.5 x 0.5 m) of 4 rigid rest-pose fish each at ``tank_origins``, a fixed
+    post, a drawn post and a sphere per tank, held still ``frames`` frames at 50 fps (built as
+    test_usd.py's tank trajectories are)."""
+    from warpfish.fish import build_model
+    from warpfish.scene import load_scene
+    from warpfish.tank import tank_layout, tank_origins
+    from warpfish.trajectory import Trajectory
+
+    scene = load_scene("scenes/fukumoto2009.toml")
+    model = build_model(scene, "cpu")
+    tank = dict(fish=4, tanks=4, walls="box", size=[2.0, 1.5, 0.5], region=[1.4, 1.0, 0.2], random_cylinders=1,
+                cylinders=[[0.6, 0.45, 0.05]], spheres=[[-0.6, 0.4, 0.05, 0.08]])  # fmt: skip
+    scene = scene.replace("tank", **tank)
+    layout = tank_layout(scene)
+    poses = model.rest_poses(layout.fish_count, tank_origins(scene, layout, model.description.body_length))
+    return Trajectory(time=np.arange(frames) * 0.02, plate_pos=np.repeat(poses[None, ..., :3], frames, axis=0),
+                      plate_quat=np.repeat(poses[None, ..., 3:], frames, axis=0), fish=model.description,
+                      dt=scene.solver.dt, scene_json=scene.to_json(), tank=layout)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def tank_traj():
+    return _tank_traj()
+
+
+def _children(bpy, parent: str) -> dict[str, object]:
+    """Base name (Blender's ``.001`` suffix dropped) -> object, of the objects parented to
+    ``parent``."""
+    return {re.sub(r"\.\d{3}$", "", o.name): o for o in bpy.data.objects if o.parent and o.parent.name == parent}
+
+
+@pytest.mark.parametrize("layout", ["prims", "instancer"])
+def test_blender_imports_tanks_where_usd_core_puts_them(bpy, tank_traj, tmp_path, layout):
+    """Each tank arrives as an empty ``tank_000k`` at its grid offset holding its Floor and
+    Walls (the box's size, about its offset centre, the walls' material translucent), its posts
+    (2 r across, the tank's height tall, on the post's offset axis) and its sphere (2 r across)
+    as meshes; the fish are offset with their tanks; and the render's framing
+    (``_world_points``) is the four tanks' walls, fish inside."""
+    from warpfish.render import _world_points, load_stage
+    from warpfish.usd import tank_offsets
+
+    tank = tank_traj.tank
+    path = tmp_path / f"tanks_{layout}.usdc"
+    export_usd(tank_traj, path, layout=layout)
+    load_stage(path)
+    offsets = tank_offsets(4, tank.size)
+    centre, size = tank.centre, tank.size
+    bottom, top = tank.post_span
+    for k in range(4):
+        root = bpy.data.objects[f"tank_{k:04d}"]
+        assert root.type == "EMPTY"
+        np.testing.assert_allclose(root.matrix_world.translation, offsets[k], atol=1e-6)
+        kids = _children(bpy, root.name)
+        assert sorted(kids) == ["Floor", "Post_000", "Post_001", "Sphere_000", "Walls"]
+        assert all(o.type == "MESH" for o in kids.values())
+        np.testing.assert_allclose(kids["Walls"].dimensions, size, rtol=1e-6)
+        np.testing.assert_allclose(kids["Walls"].matrix_world.translation, centre + offsets[k], atol=1e-6)
+        np.testing.assert_allclose(kids["Floor"].dimensions[:2], size[:2], rtol=1e-6)
+        assert [s.material.name for s in kids["Walls"].material_slots] == ["Tank_Walls"]
+        for c, (x, y, r) in enumerate(tank.cylinders[k]):
+            post = kids[f"Post_{c:03d}"]
+            dims = np.array(post.dimensions)
+            assert dims[0] == pytest.approx(2 * r, rel=1e-6) and dims[2] == pytest.approx(top - bottom, rel=1e-6)
+            assert dims[1] == pytest.approx(2 * r, rel=0.06)  # Blender's tessellation of the round side
+            want = [x + offsets[k, 0], y + offsets[k, 1], 0.5 * (bottom + top)]
+            np.testing.assert_allclose(post.matrix_world.translation, want, atol=1e-6)
+        x, y, z, r = tank.spheres[k, 0]
+        ball = kids["Sphere_000"]
+        assert ball.dimensions[0] == pytest.approx(2 * r, rel=1e-6)
+        np.testing.assert_allclose(ball.matrix_world.translation, [x, y, z] + offsets[k], atol=1e-6)
+    bsdf = bpy.data.materials["Tank_Walls"].node_tree.nodes["Principled BSDF"]
+    assert bsdf.inputs["Alpha"].default_value == pytest.approx(0.2)
+    pts = _world_points([0])
+    np.testing.assert_allclose(pts.min(axis=0), centre - 0.5 * size + offsets.min(axis=0), atol=1e-5)
+    np.testing.assert_allclose(pts.max(axis=0), centre + 0.5 * size + offsets.max(axis=0), atol=1e-5)
+    if layout == "prims":
+        for f in range(16):
+            np.testing.assert_allclose(bpy.data.objects[f"Fish_{f:03d}"].matrix_world.translation, offsets[f // 4])
+
+
+def test_render_frames_the_tanks(bpy, tank_traj, tmp_path, capsys):
+    """``warpfish render`` of a 4-tank export: every corner of every tank's walls is in the
+    camera's view, the posts and spheres (imported without their material) get one of their
+    displayColor, and the floors' sand colour shows over a tenth of the picture."""
+    import matplotlib.image
+    from bpy_extras.object_utils import world_to_camera_view
+    from mathutils import Vector
+
+    from warpfish.usd import FLOOR_COLOUR, tank_offsets
+
+    path = tmp_path / "tanks.usdc"
+    export_usd(tank_traj, path)
+    out = tmp_path / "tanks.png"
+    assert warpfish.cli.main(["render", str(path), "--out", str(out), "--size", "160x90", "--samples", "4"]) == 0
+    assert "tanks.png" in capsys.readouterr().out
+    scene = bpy.context.scene
+    tank = tank_traj.tank
+    for off in tank_offsets(4, tank.size):
+        for sign in np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]):
+            p = world_to_camera_view(scene, scene.camera, Vector(tank.centre + off + 0.5 * sign * tank.size))
+            assert 0.0 < p.x < 1.0 and 0.0 < p.y < 1.0 and p.z > 0, (off, sign, tuple(p))
+    posts = [o for o in bpy.data.objects if re.match(r"(Post|Sphere)_\d{3}", o.name)]
+    assert len(posts) == 12 and all(o.material_slots[0].material.name == "warpfish_displayColor" for o in posts)
+    img = matplotlib.image.imread(str(out))[..., :3]
+    assert img.shape == (90, 160, 3)
+    sand = colorsys.rgb_to_hsv(*FLOOR_COLOUR)[0]
+    hsv = np.array([colorsys.rgb_to_hsv(*p) for p in img.reshape(-1, 3)])
+    # the sand colour in the picture (sRGB, sunlit: saturation about 0.1) covers 22 % of it (measured
+    # 2026-12-22); the sky and ground are grey-blue (hue 0.55-0.6)
+    floor = (np.abs(hsv[:, 0] - sand) < 0.06) & (hsv[:, 1] > 0.04) & (hsv[:, 2] > 0.6)
+    assert floor.mean() > 0.1, floor.mean()

@@ -262,3 +262,241 @@ def test_many_fish_share_colour_groups(traj, tmp_path):
     idx = np.array(inst.GetProtoIndicesAttr().Get()).reshape(n, 12)
     np.testing.assert_array_equal(idx[MAX_COLOUR_GROUPS + 2], idx[2])
     assert len(set(idx[:, 0])) == MAX_COLOUR_GROUPS
+
+
+# -- tanks -------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def paper_model():
+    """The paper's scene and its model (the fish description and rest poses of the tank tests)."""
+    from warpfish.fish import build_model
+    from warpfish.scene import load_scene
+
+    scene = load_scene("scenes/fukumoto2009.toml")
+    return scene, build_model(scene, "cpu")
+
+
+def _tank_traj(paper_model, frames: int = 3, **tank) -> Trajectory:
+    """Rigid rest-pose fish at ``tank_origins`` in the tanks of the paper's scene with ``[tank]``
+    keys ``tank``, held still for ``frames`` frames at 50 fps."""
+    from warpfish.tank import tank_layout, tank_origins
+
+    scene, model = paper_model
+    scene = scene.replace("tank", **tank)
+    layout = tank_layout(scene)
+    poses = model.rest_poses(layout.fish_count, tank_origins(scene, layout, model.description.body_length))
+    return Trajectory(
+        time=np.arange(frames) * 0.02,
+        plate_pos=np.repeat(poses[None, ..., :3], frames, axis=0),
+        plate_quat=np.repeat(poses[None, ..., 3:], frames, axis=0),
+        fish=model.description,
+        dt=scene.solver.dt,
+        scene_json=scene.to_json(),
+        tank=layout,
+    )
+
+
+BOX_TANKS = dict(fish=4, tanks=4, walls="box", size=[2.0, 1.5, 0.5], region=[1.4, 1.0, 0.2], random_cylinders=1,
+                 cylinders=[[0.6, 0.45, 0.05]], spheres=[[-0.6, 0.4, 0.05, 0.08]])  # fmt: skip
+
+
+def _rel(a, b, rel: float = 1e-9) -> None:
+    np.testing.assert_allclose(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64), rtol=rel, atol=0)
+
+
+def _world_translation(prim, t: int = 0) -> np.ndarray:
+    return np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t).ExtractTranslation())
+
+
+def _world_box(prim, t: int = 0) -> np.ndarray:
+    """[2, 3] (min, max) world box of a boundable prim (m), from its authored extent."""
+    cache = UsdGeom.BBoxCache(t, [UsdGeom.Tokens.default_], useExtentsHint=False)
+    r = cache.ComputeWorldBound(prim).ComputeAlignedRange()
+    return np.array([r.GetMin(), r.GetMax()])
+
+
+def _expected_offsets(n: int, size) -> np.ndarray:
+    """The viewing grid as docs/usd.md states it: ceil(sqrt(n)) columns along +X, rows along
+    -Y, spacing the size plus a quarter of the larger horizontal extent; tank 0 not moved."""
+    cols = int(np.ceil(np.sqrt(n)))
+    gap = 0.25 * max(size[0], size[1])
+    return np.array([[(j % cols) * (size[0] + gap), -(j // cols) * (size[1] + gap), 0.0] for j in range(n)])
+
+
+@pytest.mark.parametrize("layout", ["prims", "instancer"])
+def test_tank_walls_and_obstacles_are_prims_on_the_viewing_grid(paper_model, tmp_path, layout):
+    """4 box tanks of 4 fish, a fixed post, a drawn post and a sphere each: /World/Tanks/tank_000k
+    is translated by its grid offset (also its warpfish:offset and /World's customData), its
+    Floor and Walls meshes span the box about the (offset) centre, each post is a Cylinder
+    (axis Z) of the post's radius and the tank's height at the post's (offset) axis, each sphere
+    a Sphere, all to 1e-9 relative; materials as the fish's (UsdPreviewSurface), the walls
+    translucent; every plate of every fish lies inside its own tank's offset walls in frame 0,
+    and its world pose is its simulated one plus its tank's offset."""
+    from warpfish.geometry import quat_rotate
+
+    traj = _tank_traj(paper_model, **BOX_TANKS)
+    tank = traj.tank
+    path = tmp_path / f"tanks_{layout}.usda"
+    info = export_usd(traj, path, layout=layout)
+    assert info.tanks == 4 and info.fish == 16
+    assert _errors(path) == []
+    stage = Usd.Stage.Open(str(path))
+    offsets = _expected_offsets(4, tank.size)
+    assert offsets[1, 0] == 2.5 and offsets[2, 1] == -2.0  # 2 + 0.5, 1.5 + 0.5
+    grid = stage.GetDefaultPrim().GetCustomDataByKey("warpfish:tanks")
+    assert grid["columns"] == 2 and grid["fishPerTank"] == 4 and grid["walls"] == "box"
+    assert list(grid["tanks"]) == [0, 1, 2, 3]
+    _rel(np.array(grid["offsets"]), offsets)
+    centre, half = tank.centre, 0.5 * tank.size
+    bottom, top = tank.post_span
+    for k in range(4):
+        root = stage.GetPrimAtPath(f"/World/Tanks/tank_{k:04d}")
+        assert root.IsA(UsdGeom.Xform)
+        _rel(_world_translation(root), offsets[k])
+        _rel(root.GetAttribute("warpfish:offset").Get(), offsets[k])
+        assert root.GetAttribute("warpfish:tank").Get() == k
+        names = sorted(c.GetName() for c in root.GetChildren())
+        assert names == ["Floor", "Post_000", "Post_001", "Sphere_000", "Walls"]
+        walls, floor = root.GetChild("Walls"), root.GetChild("Floor")
+        assert walls.IsA(UsdGeom.Mesh) and floor.IsA(UsdGeom.Mesh)
+        _rel(_world_box(walls), [centre - half + offsets[k], centre + half + offsets[k]])
+        lo = centre - half + offsets[k]
+        _rel(_world_box(floor), [lo, [*(centre + half + offsets[k])[:2], lo[2]]])
+        assert UsdGeom.Mesh(walls).GetFaceVertexCountsAttr().Get() == [4] * 4  # open at the top
+        assert UsdGeom.Mesh(walls).GetDoubleSidedAttr().Get()
+        for c, (x, y, r) in enumerate(tank.cylinders[k]):
+            post = root.GetChild(f"Post_{c:03d}")
+            assert post.IsA(UsdGeom.Cylinder)
+            cyl = UsdGeom.Cylinder(post)
+            assert cyl.GetAxisAttr().Get() == UsdGeom.Tokens.z
+            _rel(cyl.GetRadiusAttr().Get(), r)
+            _rel(cyl.GetHeightAttr().Get(), top - bottom)
+            _rel(_world_translation(post), [x + offsets[k, 0], y + offsets[k, 1], 0.5 * (bottom + top)])
+            np.testing.assert_allclose(cyl.GetExtentAttr().Get(), [[-r, -r, -0.25], [r, r, 0.25]], rtol=1e-6)
+        x, y, z, r = tank.spheres[k, 0]
+        ball = root.GetChild("Sphere_000")
+        assert ball.IsA(UsdGeom.Sphere)
+        _rel(UsdGeom.Sphere(ball).GetRadiusAttr().Get(), r)
+        _rel(_world_translation(ball), [x, y, z] + offsets[k])
+        for prim, look in ((walls, "Walls"), (floor, "Floor"), (post, "Obstacle"), (ball, "Obstacle")):
+            mat, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+            assert mat.GetPath() == f"/World/Looks/Tank_{look}"
+            assert mat.ComputeSurfaceSource()[0].GetIdAttr().Get() == "UsdPreviewSurface"
+    walls_mat = UsdShade.Material(stage.GetPrimAtPath("/World/Looks/Tank_Walls"))
+    assert walls_mat.ComputeSurfaceSource()[0].GetInput("opacity").Get() == pytest.approx(0.2)
+
+    # the fish: inside their own tank's offset walls, at their simulated pose + the offset
+    pos, quat = _read_back(stage, layout, 0, 16, traj.plate_names)
+    tank_of = np.arange(16) // 4
+    np.testing.assert_allclose(pos, traj.plate_pos[0] + offsets[tank_of][:, None], atol=1e-5)
+    assert _quat_angle_deg(quat, traj.plate_quat[0]).max() < 1e-3
+    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)])
+    corners = pos[:, :, None] + quat_rotate(quat[:, :, None], 0.5 * traj.plate_size[None, :, None] * signs)
+    for f in range(16):
+        own = offsets[tank_of[f]]
+        assert (corners[f] > centre - half + own).all() and (corners[f] < centre + half + own).all(), f
+    if layout == "prims":
+        for f in range(16):
+            fish = stage.GetPrimAtPath(f"/World/Fish_{f:03d}")
+            assert fish.GetAttribute("warpfish:tank").Get() == tank_of[f]
+            _rel(_world_translation(fish), offsets[tank_of[f]])
+    else:
+        inst = stage.GetPrimAtPath("/World/Fish")
+        assert list(inst.GetAttribute("warpfish:fishTank").Get()) == list(tank_of)
+        ext = np.array(UsdGeom.PointInstancer(inst).GetExtentAttr().Get(0))
+        np.testing.assert_allclose(ext, np.array(UsdGeom.PointInstancer(inst).ComputeExtentAtTime(0, 0)), atol=1e-5)
+
+
+def test_cylinder_tank_alone_is_not_moved(paper_model, tmp_path):
+    """One cylinder tank (diameter 2.4 m, height 0.6 m): no offset; its Walls are a tube of 64
+    quads of radius 1.2 m and its Floor a disc at the bottom, both about the centre; its posts
+    span the tank's height; the fish stay where they swam."""
+    traj = _tank_traj(paper_model, fish=6, walls="cylinder", size=[2.4, 2.4, 0.6], region=[1.2, 1.2, 0.3],
+                      cylinders=[[0.5, -0.3, 0.07]])  # fmt: skip
+    path = tmp_path / "cylinder.usdc"
+    export_usd(traj, path)
+    assert _errors(path) == []
+    stage = Usd.Stage.Open(str(path))
+    root = stage.GetPrimAtPath("/World/Tanks/tank_0000")
+    _rel(_world_translation(root), [0.0, 0.0, 0.0])
+    _rel(root.GetAttribute("warpfish:offset").Get(), [0.0, 0.0, 0.0])
+    c = traj.tank.centre
+    walls = UsdGeom.Mesh(root.GetChild("Walls"))
+    assert list(walls.GetFaceVertexCountsAttr().Get()) == [4] * 64
+    m = np.array(walls.ComputeLocalToWorldTransform(0))  # row vectors
+    pts = np.c_[np.array(walls.GetPointsAttr().Get()), np.ones(128)] @ m
+    np.testing.assert_allclose(np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]), 1.2, rtol=1e-6)
+    assert sorted(set(np.round(pts[:, 2] - c[2], 9))) == [-0.3, 0.3]
+    _rel(_world_box(root.GetChild("Walls")), [c - [1.2, 1.2, 0.3], c + [1.2, 1.2, 0.3]])
+    floor = UsdGeom.Mesh(root.GetChild("Floor"))
+    assert list(floor.GetFaceVertexCountsAttr().Get()) == [64]
+    _rel(_world_box(floor.GetPrim())[:, 2], [c[2] - 0.3, c[2] - 0.3])
+    post = UsdGeom.Cylinder(root.GetChild("Post_000"))
+    _rel([post.GetRadiusAttr().Get(), post.GetHeightAttr().Get()], [0.07, 0.6])
+    _rel(_world_translation(post.GetPrim()), [0.5 + c[0], -0.3 + c[1], c[2]])
+    pos, _ = _read_back(stage, "prims", 0, 6, traj.plate_names)
+    np.testing.assert_allclose(pos, traj.plate_pos[0], atol=1e-6)
+    r = np.hypot(pos[..., 0] - c[0], pos[..., 1] - c[1])
+    assert r.max() < 1.2 and (np.abs(pos[..., 2] - c[2]) < 0.3).all()
+
+
+def test_tank_selection_and_no_grid(paper_model, tmp_path):
+    """``fish`` 4-7 and 12-15 (tanks 1 and 3 of 4): only those tanks are drawn, laid out as a
+    grid of two; ``tank_grid=False`` leaves every tank where it was simulated; a trajectory
+    without tanks has no /World/Tanks."""
+    traj = _tank_traj(paper_model, **BOX_TANKS)
+    sel = np.r_[4:8, 12:16]
+    path = tmp_path / "sel.usda"
+    export_usd(traj, path, fish=sel, layout="instancer")
+    stage = Usd.Stage.Open(str(path))
+    assert [p.GetName() for p in stage.GetPrimAtPath("/World/Tanks").GetChildren()] == ["tank_0001", "tank_0003"]
+    offsets = _expected_offsets(2, traj.tank.size)
+    _rel(_world_translation(stage.GetPrimAtPath("/World/Tanks/tank_0003")), offsets[1])
+    pos, _ = _read_back(stage, "instancer", 0, 8, traj.plate_names)
+    np.testing.assert_allclose(pos[4:], traj.plate_pos[0, 12:] + offsets[1], atol=1e-5)
+    np.testing.assert_allclose(pos[:4], traj.plate_pos[0, 4:8], atol=1e-6)
+    export_usd(traj, tmp_path / "flat.usda", layout="prims", tank_grid=False)
+    flat = Usd.Stage.Open(str(tmp_path / "flat.usda"))
+    for k in range(4):
+        _rel(_world_translation(flat.GetPrimAtPath(f"/World/Tanks/tank_{k:04d}")), [0.0, 0.0, 0.0])
+    pos, _ = _read_back(flat, "prims", 0, 16, traj.plate_names)
+    np.testing.assert_allclose(pos, traj.plate_pos[0], atol=1e-6)
+    plain = Trajectory(time=traj.time, plate_pos=traj.plate_pos, plate_quat=traj.plate_quat, fish=traj.fish, dt=traj.dt)
+    export_usd(plain, tmp_path / "plain.usda")
+    assert not Usd.Stage.Open(str(tmp_path / "plain.usda")).GetPrimAtPath("/World/Tanks")
+
+
+@pytest.mark.parametrize(
+    ("tank", "fish", "tanks"),
+    [
+        (dict(fish=256, walls="box", size=[8.0, 8.0, 1.0], region=[7.0, 7.0, 0.6], random_cylinders=6), 256, 1),
+        (dict(fish=16, tanks=64, walls="cylinder", size=[2.4, 2.4, 0.6], region=[1.5, 1.5, 0.4], random_cylinders=2,
+              spheres=[[0.0, 0.0, 0.0, 0.06]]), 1024, 64),
+    ],
+    ids=["one_tank_of_256", "64_tanks_of_16"],
+)  # fmt: skip
+def test_large_tank_batches_export(paper_model, tmp_path, tank, fish, tanks):
+    """A tank of 256 fish and a batch of 64 tanks x 16 fish export in the instancer layout (20
+    frames: about a second, a few MB); every tank is drawn with its posts, and the instances
+    sit in their tanks' offset boxes."""
+    import time
+
+    traj = _tank_traj(paper_model, frames=20, **tank)
+    path = tmp_path / "big.usdc"
+    t0 = time.perf_counter()
+    info = export_usd(traj, path)
+    seconds = time.perf_counter() - t0
+    mb = path.stat().st_size / 1e6
+    print(f"{fish} fish in {tanks} tanks x 20 frames: export {seconds:.2f} s, {mb:.1f} MB")
+    assert (info.layout, info.fish, info.tanks) == ("instancer", fish, tanks)
+    assert seconds < 30 and mb < 60
+    stage = Usd.Stage.Open(str(path))
+    kids = stage.GetPrimAtPath("/World/Tanks").GetChildren()
+    assert [p.GetName() for p in kids] == [f"tank_{k:04d}" for k in range(tanks)]
+    assert all(sum(c.IsA(UsdGeom.Cylinder) for c in k.GetChildren()) == traj.tank.cylinders.shape[1] for k in kids)
+    offsets = _expected_offsets(tanks, traj.tank.size)
+    pos, _ = _read_back(stage, "instancer", 19, fish, traj.plate_names)
+    own = offsets[np.arange(fish) // traj.tank.fish][:, None]
+    half = 0.5 * traj.tank.size
+    assert (np.abs(pos - own - traj.tank.centre) < half).all()

@@ -8,10 +8,13 @@ Cycles renders on the CPU. A run directory is first exported (its champion repla
 held-out lights, as ``warpfish export`` does) to a temporary USD file.
 
 The camera looks down at 60 degrees from the -y side and is fitted (``camera_fit_coords``) to
-the world boxes of every drawn plate and light at the frame rendered (for a movie, at every
-frame rendered). The stage's lights (``UsdLux.SphereLight``, the fish's targets) are drawn as
-small glowing spheres of their radius; they cast no light of their own. Colours are shown with
-Blender's ``Standard`` view transform, so a plate's colour is its material's.
+the world boxes of every drawn mesh and light at the frame rendered (for a movie, at every
+frame rendered): the plates, and a tank export's floors, walls, posts and spheres (the
+translucent walls show the fish inside; the posts and spheres, which Blender imports without
+their material, get one of their ``displayColor``). The stage's lights (``UsdLux.SphereLight``,
+the fish's targets) are drawn as small glowing spheres of their radius; they cast no light of
+their own. Colours are shown with Blender's ``Standard`` view transform, so a plate's colour is
+its material's.
 """
 
 from __future__ import annotations
@@ -181,8 +184,9 @@ def drawn_meshes(frame: int) -> list[DrawnMesh]:
 
 
 def _world_points(frames: list[int]) -> np.ndarray:
-    """[N, 3] corners of the world boxes of every drawn plate, and the positions of the lights,
-    at ``frames``."""
+    """[N, 3] corners of the world boxes of every drawn mesh (the plates, and a tank export's
+    floors, walls, posts and spheres: the camera frames the tanks, not only their fish), and
+    the positions of the lights, at ``frames``."""
     bpy = import_bpy()
     pts = []
     for f in frames:
@@ -205,6 +209,30 @@ def _material(name: str, colour, *, roughness: float = 0.8, emission: float = 0.
         bsdf.inputs["Emission Color"].default_value = (*colour, 1.0)
         bsdf.inputs["Emission Strength"].default_value = emission
     return mat
+
+
+def _colour_shapes() -> int:
+    """Give every imported mesh that has no material but a ``displayColor`` attribute (Blender
+    4.5 imports ``UsdGeom`` shapes, a tank's posts and spheres, as meshes without their bound
+    material, their ``displayColor`` as a colour attribute) a material of that colour. Returns
+    how many it coloured."""
+    bpy = import_bpy()
+    mat = None
+    done = 0
+    for obj in bpy.context.scene.objects:
+        if obj.type != "MESH" or obj.name.startswith("warpfish_") or any(s.material for s in obj.material_slots):
+            continue
+        if "displayColor" not in obj.data.attributes:
+            continue
+        if mat is None:
+            mat = _material("warpfish_displayColor", (0.5, 0.5, 0.5), roughness=0.7)
+            nodes = mat.node_tree.nodes
+            attr = nodes.new("ShaderNodeAttribute")
+            attr.attribute_name = "displayColor"
+            mat.node_tree.links.new(attr.outputs["Color"], nodes["Principled BSDF"].inputs["Base Color"])
+        obj.data.materials.append(mat)
+        done += 1
+    return done
 
 
 def _stage_set(points: np.ndarray, size: tuple[int, int], samples: int) -> None:
@@ -397,6 +425,7 @@ def render(
         points = _world_points(shown if f in shown else [*shown, f])
         if len(points) == 0:
             raise RenderError(f"{src}: Blender draws nothing of it (no meshes)")
+        _colour_shapes()
         _stage_set(points, (w, h), samples)
 
         scene.render.image_settings.file_format = IMAGE_SUFFIXES[out.suffix.lower()]

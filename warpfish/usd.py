@@ -26,6 +26,20 @@ Two layouts (``auto`` picks ``prims`` up to 16 fish, else ``instancer``):
   one set of 12 plate prototypes per colour group (``Prototypes/Colour_000/L1`` ...), one group
   per fish up to :data:`MAX_COLOUR_GROUPS`, beyond that fish ``k`` shares group ``k % 64``.
 
+Tanks (``traj.tank``, :class:`warpfish.tank.TankLayout`): the tanks of a batch share world
+coordinates (they overlap; they never interact), so for viewing tank ``k`` of the exported tanks
+is moved by an offset on a grid (:func:`tank_offsets`: ``ceil(sqrt(T))`` columns along +X, rows
+along -Y, spacing the tank's size plus :data:`TANK_MARGIN` of its larger horizontal extent; one
+tank: no offset), its walls, obstacles and fish alike. ``/World/Tanks/tank_0007`` (an Xform
+whose translate is the offset, also its ``warpfish:offset`` attribute) holds tank 7's ``Floor``
+and ``Walls`` (meshes of a unit box or cylinder, open at the top, scaled to ``size`` about
+``centre``), its posts ``Post_000`` ... (``UsdGeom.Cylinder``, axis Z) and spheres
+``Sphere_000`` ... (``UsdGeom.Sphere``); their own transforms are world (simulation)
+coordinates. Prims layout: ``/World/Fish_012`` carries its tank's offset as its translate;
+instancer layout: the offset is added to ``positions``. ``/World``'s customData
+``warpfish:tanks`` says the grid; a reader undoes it by subtracting the offset of the fish's
+tank (``warpfish:tank`` on the fish prim, ``warpfish:fishTank`` [fish] on the instancer).
+
 An optional physics layer (``<name>.physics.usda`` beside the file) describes one fish with
 UsdPhysics (RigidBodyAPI, MassAPI, RevoluteJoint, FixedJoint) for inspection; it is never
 mixed into the playback layer. Files are written to a temporary name and renamed, so a failed
@@ -36,6 +50,7 @@ from __future__ import annotations
 
 import colorsys
 import json
+import math
 import os
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -52,9 +67,11 @@ __all__ = [
     "ExportInfo",
     "LAYOUTS",
     "MAX_COLOUR_GROUPS",
+    "TANK_MARGIN",
     "export_usd",
     "fish_colours",
     "frame_rate",
+    "tank_offsets",
 ]
 
 LAYOUTS = ("auto", "prims", "instancer")
@@ -62,6 +79,14 @@ AUTO_PRIMS_MAX_FISH = 16
 MAX_COLOUR_GROUPS = 64  # instancer: prototype sets (12 meshes, 2 materials each) with a colour of their own
 RATE_DENOMINATORS = (1, 2, 3, 4, 5, 6, 8, 10, 1001)  # frame_rate snaps to n / d for these d
 SMOOTH_ANGLE_DEG = 30.0  # mesh-file plates: corner normals average across gentler edges only
+TANK_MARGIN = 0.25
+"""The gap between neighbouring tanks of the viewing grid, as a fraction of a tank's larger
+horizontal extent (``max(size[0], size[1])``)."""
+TANK_SEGMENTS = 64  # sides of a cylinder tank's wall and floor
+WALL_OPACITY = 0.2  # the walls' UsdPreviewSurface opacity (and displayOpacity): the fish show through
+WALL_COLOUR = (0.55, 0.75, 0.85)
+FLOOR_COLOUR = (0.72, 0.66, 0.52)
+OBSTACLE_COLOUR = (0.42, 0.38, 0.34)
 
 
 class ExportError(ValueError):
@@ -75,6 +100,7 @@ class ExportInfo:
     frames: int
     fish: int
     physics_path: Path | None = None
+    tanks: int = 0  # tanks drawn (0: the trajectory has no tanks)
 
 
 def fish_colours(n_fish: int, n_plates: int, left: np.ndarray | None = None) -> np.ndarray:
@@ -237,17 +263,20 @@ def _define_mesh(stage, path: str, geo: _PlateGeometry, colour=None, material=No
     return mesh
 
 
-def _define_material(stage, path: str, colour: np.ndarray):
+def _define_material(stage, path: str, colour: np.ndarray, opacity: float = 1.0, roughness: float = 0.45):
     """A ``UsdShade.Material`` at ``path`` whose surface is a ``UsdPreviewSurface`` of
-    ``diffuseColor`` ``colour`` [3] (linear RGB), roughness 0.45, not metallic."""
+    ``diffuseColor`` ``colour`` [3] (linear RGB), ``roughness``, not metallic, of ``opacity``
+    (authored only below 1)."""
     from pxr import Gf, Sdf, UsdShade
 
     mat = UsdShade.Material.Define(stage, path)
     shader = UsdShade.Shader.Define(stage, f"{path}/PreviewSurface")
     shader.CreateIdAttr("UsdPreviewSurface")
     shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*(float(c) for c in colour)))
-    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(0.45)
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(float(roughness))
     shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    if opacity < 1.0:
+        shader.CreateInput("opacity", Sdf.ValueTypeNames.Float).Set(float(opacity))
     mat.CreateSurfaceOutput().ConnectToSource(shader.ConnectableAPI(), "surface")
     return mat
 
@@ -277,11 +306,15 @@ def export_usd(
     fish: np.ndarray | None = None,
     lights: np.ndarray | None = None,
     physics: bool = False,
+    tank_grid: bool = True,
 ) -> ExportInfo:
     """Write ``traj`` to ``path`` (.usd, .usda or .usdc). ``fps``: export rate (frames/s;
     default the trajectory's own, :func:`frame_rate`); ``fish``: indices to export (default
-    all); ``lights`` [L, 3] or [frames_of_traj, L, 3] (m, world); ``physics``: also write the
-    UsdPhysics layer ``<stem>.physics.usda``. Returns what was written."""
+    all); ``lights`` [L, 3] or [frames_of_traj, L, 3] (m, world; never moved with the tanks);
+    ``physics``: also write the UsdPhysics layer ``<stem>.physics.usda``. A trajectory with
+    tanks gets the tanks of the exported fish drawn (``/World/Tanks``), each with its fish moved
+    by its place on the viewing grid (:func:`tank_offsets`; ``tank_grid=False``: no offsets,
+    the tanks overlap as simulated). Returns what was written."""
     from pxr import Gf, UsdLux
 
     if layout not in LAYOUTS:
@@ -301,6 +334,8 @@ def export_usd(
     else:
         alive = _finite_frames(traj.plate_pos[:, sel], traj.plate_quat[:, sel])[idx]
 
+    tanks = _exported_tanks(traj.tank, sel, tank_grid)
+
     with _new_stage(path, "/World") as stage:
         stage.SetTimeCodesPerSecond(fps)
         stage.SetFramesPerSecond(fps)
@@ -308,10 +343,12 @@ def export_usd(
         stage.SetEndTimeCode(max(0, n_frames - 1))
         stage.GetDefaultPrim().SetCustomDataByKey("warpfish:scene", traj.scene_json)
         colours = fish_colours(n_fish, n_plates, traj.fish.is_left)
+        if tanks is not None:
+            _author_tanks(stage, traj.tank, tanks)
         if layout == "prims":
-            _author_prims(stage, traj, sel, idx, alive, colours)
+            _author_prims(stage, traj, sel, idx, alive, colours, tanks)
         else:
-            _author_instancer(stage, traj, sel, idx, alive, colours)
+            _author_instancer(stage, traj, sel, idx, alive, colours, tanks)
         if lights is not None:
             L = np.asarray(lights, dtype=np.float64)
             for k in range(L.shape[-2]):
@@ -325,15 +362,183 @@ def export_usd(
                     for t, i in enumerate(idx):
                         op.Set(Gf.Vec3d(*L[i, k]), t)
     phys = _write_physics_layer(traj, path) if physics else None
-    return ExportInfo(path, layout, n_frames, n_fish, phys)
+    return ExportInfo(path, layout, n_frames, n_fish, phys, 0 if tanks is None else len(tanks.number))
 
 
-def _author_prims(stage, traj, sel, idx, alive, colours) -> None:
-    from pxr import Gf, UsdGeom
+def tank_offsets(count: int, size) -> np.ndarray:
+    """[count, 3] (m) the viewing grid's offset of each of ``count`` tanks of inner extents
+    ``size`` [3] (m): ``ceil(sqrt(count))`` columns, tank ``j`` in column ``j % columns``
+    (along +X) and row ``j // columns`` (along -Y), neighbours ``size[:2] + TANK_MARGIN *
+    max(size[0], size[1])`` apart, no vertical offset; tank 0 (and so a single tank) is not
+    moved."""
+    columns = max(1, math.ceil(math.sqrt(count)))
+    spacing = _grid_spacing(size)
+    j = np.arange(count)
+    out = np.zeros((count, 3))
+    out[:, 0] = (j % columns) * spacing[0]
+    out[:, 1] = -(j // columns) * spacing[1]
+    return out
+
+
+def _grid_spacing(size) -> np.ndarray:
+    """[2] (m) the viewing grid's spacing along X and Y for tanks of inner extents ``size`` [3]."""
+    size = np.asarray(size, dtype=np.float64).reshape(3)
+    return size[:2] + TANK_MARGIN * max(size[0], size[1])
+
+
+@dataclass
+class _Tanks:
+    """The tanks of an export: ``number`` [T] their places in the batch (``f // fish``),
+    ``offset`` [T, 3] (m) their viewing offsets, ``of_fish`` [exported fish] each exported
+    fish's row in these, ``columns`` of the grid."""
+
+    number: np.ndarray
+    offset: np.ndarray
+    of_fish: np.ndarray
+    columns: int
+
+
+def _exported_tanks(tank, sel: np.ndarray, grid: bool) -> _Tanks | None:
+    """The tanks holding the fish ``sel`` (in batch order), laid out on the viewing grid."""
+    if tank is None:
+        return None
+    number, of_fish = np.unique(np.asarray(sel) // tank.fish, return_inverse=True)
+    offset = tank_offsets(len(number), tank.size)
+    if not grid:
+        offset[:] = 0.0
+    return _Tanks(number, offset, of_fish.reshape(-1), max(1, math.ceil(math.sqrt(len(number)))))
+
+
+def _oriented_quads(quads: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """``quads`` [Q, 4, 3] with each quad's corners reordered so that it faces ``normals``
+    [Q, 3] (counter-clockwise seen from that side, USD's right-handed orientation)."""
+    out = quads.copy()
+    for q, n in zip(out, normals, strict=True):
+        if np.dot(np.cross(q[1] - q[0], q[2] - q[0]), n) < 0:
+            q[:] = q[::-1]
+    return out
+
+
+def _wall_meshes(walls: str) -> tuple[_PlateGeometry, _PlateGeometry]:
+    """(floor, walls) of a unit tank (box: the cube [-0.5, 0.5]^3; cylinder: diameter 1 and
+    height 1 about the origin), facing into the water, open at the top; scaled to the tank's
+    size by the prims' own transforms."""
+    if walls == "box":
+        floor = np.array([[[-0.5, -0.5, -0.5], [0.5, -0.5, -0.5], [0.5, 0.5, -0.5], [-0.5, 0.5, -0.5]]])
+        sides, inward = [], []
+        for axis in (0, 1):
+            other = 1 - axis
+            for sign in (-1.0, 1.0):
+                corners = np.zeros((4, 3))
+                corners[:, axis] = 0.5 * sign
+                corners[:, other] = [-0.5, 0.5, 0.5, -0.5]
+                corners[:, 2] = [-0.5, -0.5, 0.5, 0.5]
+                n = np.zeros(3)
+                n[axis] = -sign
+                sides.append(corners)
+                inward.append(n)
+        floor = _oriented_quads(floor, np.array([[0.0, 0.0, 1.0]]))[0]
+        quads = _oriented_quads(np.array(sides), np.array(inward))
+        fn = np.repeat(np.array(inward), 4, axis=0)
+        return (
+            _PlateGeometry(floor, np.array([4]), np.arange(4), np.tile([0.0, 0.0, 1.0], (4, 1))),
+            _PlateGeometry(quads.reshape(-1, 3), np.full(4, 4), np.arange(16), fn),
+        )
+    a = 2 * np.pi * np.arange(TANK_SEGMENTS) / TANK_SEGMENTS
+    ring = np.stack([0.5 * np.cos(a), 0.5 * np.sin(a)], axis=1)
+    floor_pts = np.column_stack([ring, np.full(TANK_SEGMENTS, -0.5)])  # counter-clockwise from above: faces +z
+    floor = _PlateGeometry(floor_pts, np.array([TANK_SEGMENTS]), np.arange(TANK_SEGMENTS),
+                           np.tile([0.0, 0.0, 1.0], (TANK_SEGMENTS, 1)))  # fmt: skip
+    pts = np.concatenate([np.column_stack([ring, np.full(TANK_SEGMENTS, z)]) for z in (-0.5, 0.5)])
+    i = np.arange(TANK_SEGMENTS)
+    nxt = (i + 1) % TANK_SEGMENTS
+    # counter-clockwise seen from the axis: (bottom i, top i, top i+1, bottom i+1)
+    indices = np.stack([i, i + TANK_SEGMENTS, nxt + TANK_SEGMENTS, nxt], axis=1).ravel()
+    inward = -np.column_stack([np.cos(a), np.sin(a), np.zeros(TANK_SEGMENTS)])
+    return floor, _PlateGeometry(pts, np.full(TANK_SEGMENTS, 4), indices, inward[indices % TANK_SEGMENTS])
+
+
+def _author_tanks(stage, tank, tanks: _Tanks) -> None:
+    """``/World/Tanks/tank_NNNN`` for each exported tank: an Xform translated by its viewing
+    offset, holding its floor and walls, posts and spheres in world (simulation) coordinates;
+    the grid in ``/World``'s customData ``warpfish:tanks``."""
+    from pxr import Gf, Sdf, UsdGeom, Vt
+
+    UsdGeom.Xform.Define(stage, "/World/Tanks")
+    looks = {
+        "walls": _define_material(stage, "/World/Looks/Tank_Walls", np.array(WALL_COLOUR), WALL_OPACITY, 0.1),
+        "floor": _define_material(stage, "/World/Looks/Tank_Floor", np.array(FLOOR_COLOUR), 1.0, 0.9),
+        "obstacle": _define_material(stage, "/World/Looks/Tank_Obstacle", np.array(OBSTACLE_COLOUR), 1.0, 0.7),
+    }
+    walls = _wall_meshes(tank.walls) if tank.walls != "none" else None
+    bottom, top = tank.post_span
+    stage.GetDefaultPrim().SetCustomDataByKey(
+        "warpfish:tanks",
+        {
+            "fishPerTank": int(tank.fish),
+            "walls": tank.walls,
+            "centre": Gf.Vec3d(*tank.centre),
+            "size": Gf.Vec3d(*tank.size),
+            "columns": int(tanks.columns),
+            "spacing": Gf.Vec2d(*(_grid_spacing(tank.size) if tanks.offset.any() else (0.0, 0.0))),
+            "tanks": Vt.IntArray([int(k) for k in tanks.number]),
+            "offsets": Vt.Vec3dArray([Gf.Vec3d(*o) for o in tanks.offset]),
+            "note": "world = simulation + the offset of the fish's tank (/World/Tanks/tank_NNNN's translate)",
+        },
+    )
+    for j, k in enumerate(tanks.number):
+        root = f"/World/Tanks/tank_{k:04d}"
+        x = UsdGeom.Xform.Define(stage, root)
+        x.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble).Set(Gf.Vec3d(*tanks.offset[j]))
+        prim = x.GetPrim()
+        prim.CreateAttribute("warpfish:offset", Sdf.ValueTypeNames.Double3, custom=True).Set(Gf.Vec3d(*tanks.offset[j]))
+        prim.CreateAttribute("warpfish:tank", Sdf.ValueTypeNames.Int, custom=True).Set(int(k))
+        prim.CreateAttribute("warpfish:index", Sdf.ValueTypeNames.Int, custom=True).Set(int(tank.index[k]))
+        if walls is not None:
+            for name, geo, look in (("Floor", walls[0], "floor"), ("Walls", walls[1], "walls")):
+                mesh = _define_mesh(stage, f"{root}/{name}", geo, None, looks[look])
+                mesh.CreateDoubleSidedAttr(True)
+                colour = FLOOR_COLOUR if look == "floor" else WALL_COLOUR
+                mesh.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*colour)]))
+                if look == "walls":
+                    mesh.CreateDisplayOpacityAttr(Vt.FloatArray([WALL_OPACITY]))
+                mesh.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble).Set(Gf.Vec3d(*tank.centre))
+                mesh.AddScaleOp(UsdGeom.XformOp.PrecisionDouble).Set(Gf.Vec3d(*tank.size))
+        for c, (cx, cy, r) in enumerate(tank.cylinders[k]):
+            post = UsdGeom.Cylinder.Define(stage, f"{root}/Post_{c:03d}")
+            post.CreateAxisAttr(UsdGeom.Tokens.z)
+            post.CreateRadiusAttr(float(r))
+            post.CreateHeightAttr(top - bottom)
+            post.CreateExtentAttr([Gf.Vec3f(-r, -r, -0.5 * (top - bottom)), Gf.Vec3f(r, r, 0.5 * (top - bottom))])
+            post.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*OBSTACLE_COLOUR)]))
+            post.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble).Set(Gf.Vec3d(cx, cy, 0.5 * (bottom + top)))
+            _bind(post, looks["obstacle"])
+        for b, (sx, sy, sz, r) in enumerate(tank.spheres[k]):
+            ball = UsdGeom.Sphere.Define(stage, f"{root}/Sphere_{b:03d}")
+            ball.CreateRadiusAttr(float(r))
+            ball.CreateExtentAttr([Gf.Vec3f(-r, -r, -r), Gf.Vec3f(r, r, r)])
+            ball.CreateDisplayColorAttr(Vt.Vec3fArray([Gf.Vec3f(*OBSTACLE_COLOUR)]))
+            ball.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble).Set(Gf.Vec3d(sx, sy, sz))
+            _bind(ball, looks["obstacle"])
+
+
+def _bind(gprim, material) -> None:
+    from pxr import UsdShade
+
+    UsdShade.MaterialBindingAPI.Apply(gprim.GetPrim()).Bind(material)
+
+
+def _author_prims(stage, traj, sel, idx, alive, colours, tanks: _Tanks | None = None) -> None:
+    from pxr import Gf, Sdf, UsdGeom
 
     meshes = _plate_meshes(traj)
     for j, f in enumerate(sel):
         root = UsdGeom.Xform.Define(stage, f"/World/Fish_{f:03d}")
+        if tanks is not None:  # the fish's tank's viewing offset; its plates keep world poses
+            t = tanks.of_fish[j]
+            root.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble).Set(Gf.Vec3d(*tanks.offset[t]))
+            tank_attr = root.GetPrim().CreateAttribute("warpfish:tank", Sdf.ValueTypeNames.Int, custom=True)
+            tank_attr.Set(int(tanks.number[t]))
         vis = root.CreateVisibilityAttr()
         dead = np.where(~alive[:, j])[0]
         vis.Set(UsdGeom.Tokens.inherited, 0)
@@ -379,7 +584,7 @@ def _instances_extent(pos: np.ndarray, quat: np.ndarray, box_c: np.ndarray, box_
     return out
 
 
-def _author_instancer(stage, traj, sel, idx, alive, colours) -> None:
+def _author_instancer(stage, traj, sel, idx, alive, colours, tanks: _Tanks | None = None) -> None:
     from pxr import Sdf, UsdGeom, Vt
 
     n_fish, n_plates = len(sel), len(traj.plate_names)
@@ -412,9 +617,18 @@ def _author_instancer(stage, traj, sel, idx, alive, colours) -> None:
     ext_attr = inst.CreateExtentAttr()
     inv_attr = inst.CreateInvisibleIdsAttr()
     ids = np.arange(n_fish * n_plates, dtype=np.int64).reshape(n_fish, n_plates)
+    shift = None  # [fish x plates, 3] the tanks' viewing offsets, added to the positions
+    if tanks is not None:
+        attr = inst.GetPrim().CreateAttribute("warpfish:fishTank", Sdf.ValueTypeNames.IntArray, custom=True)
+        attr.Set(Vt.IntArray.FromNumpy(tanks.number[tanks.of_fish].astype(np.int32)))
+        if tanks.offset.any():
+            shift = np.repeat(tanks.offset[tanks.of_fish], n_plates, axis=0)
     last_dead = None
     for t, i in enumerate(idx):
-        pos = np.asarray(traj.plate_pos[i, sel], dtype=np.float32).reshape(-1, 3)
+        if shift is None:
+            pos = np.asarray(traj.plate_pos[i, sel], dtype=np.float32).reshape(-1, 3)
+        else:  # the offset in float64, then rounded once
+            pos = (np.asarray(traj.plate_pos[i, sel]).reshape(-1, 3) + shift).astype(np.float32)
         quat = np.asarray(traj.plate_quat[i, sel], dtype=np.float32).reshape(-1, 4)
         dead = ~alive[t]
         bad = np.repeat(dead, n_plates)
