@@ -113,6 +113,24 @@ def wall_depth(tank: Tank, p: wp.vec3, r: float):
 
 
 @wp.func
+def plate_radius(he: wp.vec3) -> float:
+    """m: the radius of the sphere about a plate's centre that holds its contact shape."""
+    return wp.sqrt(he[0] * he[0] + he[2] * he[2]) + he[1]
+
+
+@wp.func
+def near_walls(tank: Tank, c: wp.vec3, rho: float) -> bool:
+    """Whether the sphere of radius ``rho`` at ``c`` (m, from the tank's centre) reaches a wall."""
+    h = tank.half_size
+    near = wp.bool(False)
+    if tank.walls == TankWalls.BOX:
+        near = wp.abs(c[0]) + rho > h[0] or wp.abs(c[1]) + rho > h[1] or wp.abs(c[2]) + rho > h[2]
+    elif tank.walls == TankWalls.CYLINDER:
+        near = wp.sqrt(c[0] * c[0] + c[1] * c[1]) + rho > h[0] or wp.abs(c[2]) + rho > h[2]
+    return near
+
+
+@wp.func
 def add_load(i: int, f: wp.vec3, point: wp.vec3, x: wp.array(dtype=wp.vec3), force: wp.array(dtype=wp.vec3),
              torque: wp.array(dtype=wp.vec3)):  # fmt: skip
     """Add the force ``f`` (N) at ``point`` (m) to plate ``i`` (centre ``x[i]``)."""
@@ -149,7 +167,8 @@ def world_loads(
         ez = wp.vec3(R[0, 2], R[1, 2], R[2, 2])
         c = x[i] + offset
         mass = m.plate_mass[i]
-        if tank.walls != TankWalls.NONE:
+        rho = plate_radius(he)  # every point of the plate's contact shape is within rho of c
+        if near_walls(tank, c, rho):
             for k in range(4):
                 sx = wp.where(k % 2 == 0, -hx, hx)
                 sz = wp.where(k < 2, -hz, hz)
@@ -162,6 +181,8 @@ def world_loads(
         for k in range(n_sph):
             s = tank.spheres[tank_id, k]
             centre = wp.vec3(s[0], s[1], s[2])
+            if wp.length(c - centre) >= s[3] + rho:
+                continue
             p = closest_on_plate(c, ex, ez, hx, hz, centre)
             d = p - centre
             dist = wp.length(d)
@@ -173,6 +194,8 @@ def world_loads(
                 add_load(i, push(depth, n, vp, mass, tank), p - offset, x, force, torque)
         for k in range(n_cyl):
             post = tank.cylinders[tank_id, k]
+            if wp.sqrt((c[0] - post[0]) * (c[0] - post[0]) + (c[1] - post[1]) * (c[1] - post[1])) >= post[2] + rho:
+                continue
             zb = -tank.post_half_height
             zt = tank.post_half_height
             q = wp.vec3(post[0], post[1], wp.clamp(c[2], zb, zt))
@@ -191,12 +214,6 @@ def world_loads(
                 vp = v[i] + wp.cross(w[i], p - c)
                 add_load(i, push(depth, n, vp, mass, tank), p - offset, x, force, torque)
     return deepest
-
-
-@wp.func
-def plate_radius(he: wp.vec3) -> float:
-    """m: the radius of the sphere about a plate's centre that holds its contact shape."""
-    return wp.sqrt(he[0] * he[0] + he[2] * he[2]) + he[1]
 
 
 @wp.func

@@ -28,10 +28,10 @@ def pose_with_eye(eye, heading: float, eye_offset: float) -> np.ndarray:
     return np.array([*nose, 0.0, 0.0, math.sin(0.5 * heading), math.cos(0.5 * heading)])
 
 
-def senses(scene, poses: np.ndarray, tanks_of: int):
+def senses(scene, poses: np.ndarray, tanks_of: int, device: str = "cpu"):
     """The tank-sense inputs [fish, 2 K + R] of fish placed at ``poses`` [fish, 7], in tanks
     of ``tanks_of`` fish, and the model."""
-    model = build_model(scene, "cpu")
+    model = build_model(scene, device)
     n = len(poses)
     layout = tank_layout(scene.replace("tank", fish=tanks_of), n // tanks_of)
     tanks = DeviceTanks(layout, scene.tank, model.device)
@@ -47,7 +47,7 @@ def senses(scene, poses: np.ndarray, tanks_of: int):
     return brain.inputs()[:, first : first + width], model
 
 
-def test_the_neighbour_sectors_hold_the_nearest_tank_mate_its_distance_and_heading():
+def test_the_neighbour_sectors_hold_the_nearest_tank_mate_its_distance_and_heading(device):
     scene = BASE.replace("sensor", neighbours=4, neighbour_range=2.0)
     eo = scene.sensor.eye_offset
     poses = np.stack([
@@ -63,7 +63,7 @@ def test_the_neighbour_sectors_hold_the_nearest_tank_mate_its_distance_and_headi
         pose_with_eye((3.0, -3.0, 0.0), 0.0, eo),
         pose_with_eye((-3.0, -3.0, 0.0), 0.0, eo),
     ])  # fmt: skip
-    x, model = senses(scene, poses, tanks_of=5)
+    x, model = senses(scene, poses, tanks_of=5, device=device)
     reach = 2.0 * model.body_length
     # fish 3 at 0.45 m is farther than fish 4 at 0.42 m: fish 4 holds sector 3
     expect = [0.5 / reach, 0.5, 0.4 / reach, 1.0, 1.0, 0.0, math.hypot(0.3, 0.3) / reach, 0.0]
@@ -96,19 +96,19 @@ def ray_rectangle(p, d, pose, size) -> float:
     return t if ok and t > 0 else np.inf
 
 
-def test_the_range_rays_stop_at_walls_posts_spheres_and_other_fish():
+def test_the_range_rays_stop_at_walls_posts_spheres_and_other_fish(device):
     scene = BASE.replace("sensor", rays=3, ray_spread=math.pi, ray_range=1.5)
     scene = scene.replace("tank", walls="box", size=(2.0, 2.0, 0.4), centre=(0.0, 0.0, 0.0))
     eo = scene.sensor.eye_offset
     observer = pose_with_eye((0.0, 0.0, 0.0), 0.0, eo)
     far = pose_with_eye((0.7, -0.7, 0.0), 0.0, eo)  # a tank mate off every ray
     # rays right (-y), ahead (+x), left (+y): the walls at 1 m
-    x, _ = senses(scene, np.stack([observer, far]), tanks_of=2)
+    x, _ = senses(scene, np.stack([observer, far]), tanks_of=2, device=device)
     np.testing.assert_allclose(x[0], [1.0 / 1.5, 1.0 / 1.5, 1.0 / 1.5], rtol=1e-6)
     # a post ahead, a sphere to the right, a fish across the left ray
     scene = scene.replace("tank", cylinders=((0.5, 0.0, 0.1),), spheres=((0.0, -0.5, 0.0, 0.1),))
     crossing = pose_with_eye((-0.12, 0.3, 0.0), math.pi, eo)  # heading -x, its body across x = 0 at y ~ 0.3
-    x, model = senses(scene, np.stack([observer, crossing]), tanks_of=2)
+    x, model = senses(scene, np.stack([observer, crossing]), tanks_of=2, device=device)
     state = model.state(2, fish_origin=np.stack([observer, crossing]))
     poses = state.world_poses()[1]
     p, d = np.zeros(3), np.array([0.0, 1.0, 0.0])

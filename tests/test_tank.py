@@ -58,9 +58,9 @@ def run_substeps(model, scene, state, tanks, seconds: float, every: int = 1):
     return np.stack(poses), np.stack(vs), np.stack(ws), np.stack(depth)
 
 
-def head_on(scene, speed: float = 0.3, gap: float = 0.03, seconds: float = 0.25):
+def head_on(scene, device: str = "cpu", speed: float = 0.3, gap: float = 0.03, seconds: float = 0.25):
     """Two fish nose to nose ``gap`` (m) apart, swimming at each other at ``speed`` (m/s) each."""
-    model = build_model(scene, "cpu")
+    model = build_model(scene, device)
     origins = np.stack([yaw_pose((-0.5 * gap, 0.0, 0.0), 0.0), yaw_pose((0.5 * gap, 0.0, 0.0), math.pi)])
     state = model.state(2, fish_origin=origins)
     v = np.zeros((2, model.plate_count, 3), dtype=np.float32)
@@ -87,8 +87,8 @@ def momenta(model, pose, v, w):
     return p, L
 
 
-def test_a_head_on_collision_conserves_the_pairs_momentum_and_angular_momentum():
-    model, (pose, v, w, depth) = head_on(AIR)
+def test_a_head_on_collision_conserves_the_pairs_momentum_and_angular_momentum(device):
+    model, (pose, v, w, depth) = head_on(AIR, device)
     assert depth.max() > 1e-4, "the fish never touched"
     p, L = momenta(model, pose, v, w)
     scale = model.description.plate_mass.sum() * 0.3  # one fish's momentum, kg m/s
@@ -107,11 +107,11 @@ def test_fish_without_fish_contact_pass_through_each_other():
 
 
 @pytest.mark.parametrize("zeta", [0.05, 0.5])
-def test_a_collision_leaves_no_more_energy_than_it_found(zeta):
+def test_a_collision_leaves_no_more_energy_than_it_found(zeta, device):
     # no internal damping, so that only the contact can change the energy
     scene = AIR.replace("muscles", damping=0.0).replace("joints", hinge_damping=0.0)
     scene = scene.replace("tank", contact_damping=zeta)
-    model, (pose, v, w, depth) = head_on(scene)
+    model, (pose, v, w, depth) = head_on(scene, device)
     assert depth[-1].max() == 0.0 and depth.max() > 1e-4, "the collision must be over, and have happened"
     d = model.description
     energy = mechanical_energy(d, pose[..., :3], pose[..., 3:], v, w).sum(-1)
@@ -134,9 +134,9 @@ def plate_corners(model, pose: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("heading", [0.0, math.pi / 4, math.pi / 2, math.pi])
-def test_a_fish_thrown_at_a_wall_at_half_a_metre_per_second_never_passes_it(heading):
+def test_a_fish_thrown_at_a_wall_at_half_a_metre_per_second_never_passes_it(heading, device):
     scene = AIR.replace("tank", walls="box", size=(1.0, 1.0, 0.4), centre=(0.0, 0.0, 0.0))
-    model = build_model(scene, "cpu")
+    model = build_model(scene, device)
     layout = tank_layout(scene, 1)
     # the fish's body centre 0.3 m from the +x wall (at x = 0.5), heading as given, flying at +x
     forward = np.array([math.cos(heading), math.sin(heading), 0.0])
@@ -176,13 +176,13 @@ def clear_of(model, pose: np.ndarray, kind: str) -> np.ndarray:
 
 
 @pytest.mark.parametrize("kind", ["wall", "post"])
-def test_a_fish_driven_into_a_wall_or_a_post_for_ten_seconds_stays_outside_it(kind):
+def test_a_fish_driven_into_a_wall_or_a_post_for_ten_seconds_stays_outside_it(kind, device):
     tank = {"walls": "box", "size": (1.0, 1.0, 0.4), "centre": (0.0, 0.0, 0.0)}
     if kind == "post":
         tank["cylinders"] = ((0.4, 0.0, 0.05),)
     scene = BASE.replace("tank", **tank).replace("drive", waveform="sine", frequency=2.0, amplitude=0.3,
                                                     phase_lag=0.8)  # fmt: skip
-    model = build_model(scene, "cpu")
+    model = build_model(scene, device)
     layout = tank_layout(scene, 1)
     # nose 5 cm from the wall (or the post), heading straight at it: the drive swims it forward
     nose = (0.45 if kind == "wall" else 0.3, 0.0, 0.0)
@@ -205,11 +205,11 @@ def test_a_fish_driven_into_a_wall_or_a_post_for_ten_seconds_stays_outside_it(ki
     assert worst >= -1e-3
 
 
-def test_a_tank_is_the_same_bits_alone_or_in_a_batch():
+def test_a_tank_is_the_same_bits_alone_or_in_a_batch(device):
     scene = BASE.replace("tank", fish=4, tanks=3, walls="box", size=(0.9, 0.9, 0.4), region=(0.6, 0.6, 0.0),
                          random_cylinders=1, seed=5)  # fmt: skip
     scene = scene.replace("drive", phase_lag=0.8, amplitude=0.3)
-    model = build_model(scene, "cpu")
+    model = build_model(scene, device)
     batch = simulate(model, scene, 1.0, fps=50)
     assert batch.fish_contact.any() or batch.contact_depth.max() > 0.0, "no contact: the test would show nothing"
     layout = tank_layout(scene, 3).select([1])
@@ -235,3 +235,14 @@ def test_the_scene_places_fish_apart_and_clear_of_the_obstacles():
         for x, y, r in tanks.layout.cylinders[k]:
             assert (np.hypot(c[:, 0] - x, c[:, 1] - y) - r).min() > 0.4 * model.body_length
     assert not np.array_equal(tanks.layout.cylinders[0], tanks.layout.cylinders[1])  # drawn per tank
+
+
+def test_a_tank_scene_refuses_a_contact_its_explicit_step_cannot_hold():
+    from warpfish.errors import SceneError
+
+    walled = BASE.replace("tank", walls="box")
+    with pytest.raises(SceneError, match=r"\[tank\] contact_frequency: 150 Hz is not below"):
+        walled.replace("solver", dt=0.002)
+    with pytest.raises(SceneError, match=r"\[tank\] contact_damping: must be in \[0.05, 1\)"):
+        walled.replace("tank", contact_damping=0.0)
+    assert BASE.replace("solver", dt=0.002).solver.dt == 0.002  # without a tank nothing touches: no limit

@@ -145,13 +145,20 @@ def _simulate(args: argparse.Namespace) -> int:
     from .progress import SimulationProgress, note
     from .scene import MAX_POSITION
     from .simulate import Recording, simulate
+    from .tank import uses_tanks
 
     scene = _drive_scene(args)
+    tanked = uses_tanks(scene)
+    if args.fish is None:
+        args.fish = scene.tank.tanks * scene.tank.fish if tanked else 1
     if args.fish < 1:
         raise UsageError(f"--fish {args.fish}: must be >= 1")
+    if tanked and args.fish % scene.tank.fish:
+        raise UsageError(f"--fish {args.fish}: tanks of [tank] fish = {scene.tank.fish} take a multiple of "
+                         f"{scene.tank.fish}")  # fmt: skip
     plan = Recording.plan(args.seconds, scene.solver.dt, args.fps, prefix="--")
     far = math.hypot(*scene.fish.position) + (args.fish - 1) * scene.fish.spacing
-    if far > MAX_POSITION:
+    if not tanked and far > MAX_POSITION:
         raise UsageError(f"--fish {args.fish}: the last fish would start {far:.3g} m from the origin ([fish] spacing "
                          f"{scene.fish.spacing:g} m), beyond {MAX_POSITION:g} m, as far as warpfish keeps positions "
                          f"exact")  # fmt: skip
@@ -213,6 +220,10 @@ def _simulate(args: argparse.Namespace) -> int:
         f"constraint error {summary.joint_error.max() * 1000:.4f} mm "
         f"[{args.fish} fish, {args.seconds:g} s, {device}; wrote {out}/trajectory.npz, {out}/midline.png]"
     )
+    if traj.tank is not None:
+        from .group import summary_line
+
+        print(summary_line(traj))
     return 0
 
 
@@ -506,7 +517,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--amplitude", type=float, default=None,
                    help="alpha, fraction of the natural length, in [0, 1); sets [drive] amplitude")  # fmt: skip
     s.add_argument("--drive", choices=("square", "sine"), default=None, help="drive waveform; sets [drive] waveform")
-    s.add_argument("--fish", type=int, default=1, help="number of fish simulated together (same drive)")
+    s.add_argument("--fish", type=int, default=None,
+                   help="fish simulated together (same drive); default 1, or [tank] tanks x fish")  # fmt: skip
     s.add_argument("--fps", type=float, default=100.0,
                    help="recorded frames per second (at most 1 / [solver] dt), default 100")  # fmt: skip
     s.add_argument("--device", default=None, help=DEVICE_HELP)
