@@ -37,14 +37,16 @@ from warpfish.warp_init import init_warp
 SUBSTEPS = 20  # a control period of 50 Hz at dt 0.5 ms
 
 
-def scene_for(per_tank: int | None, fish: int):
-    """scenes/tank.toml with tanks of ``per_tank`` fish and senses on (None: the fish alone)."""
+def scene_for(per_tank: int | None, fish: int, contact: bool = True):
+    """scenes/tank.toml with tanks of ``per_tank`` fish and senses on (None: the fish alone);
+    ``contact`` False: tank mates pass through each other."""
     base = warpfish.load_scene("tank.toml")
     if per_tank is None:
         return base.replace("tank", fish=1, tanks=fish, walls="none", cylinders=(), random_cylinders=0)
     side = max(2.0, 3.0 * math.sqrt(per_tank / 16.0))
     scene = base.replace("tank", fish=per_tank, tanks=fish // per_tank, size=(side, side, 0.5),
-                         region=(side - 0.6, side - 0.6, 0.0), cylinders=((0.3, -0.2, 0.08),))  # fmt: skip
+                         region=(side - 0.6, side - 0.6, 0.0), cylinders=((0.3, -0.2, 0.08),),
+                         contact=contact)  # fmt: skip
     return scene.replace("sensor", neighbours=4, rays=4)
 
 
@@ -52,14 +54,17 @@ def nbytes(*arrays) -> int:
     return sum(a.capacity for a in arrays if isinstance(a, wp.array))
 
 
-def measure(per_tank: int | None, fish: int, device, seconds: float) -> tuple[float, float, bool]:
-    """(fish-substeps/s, device bytes per fish, whether the state stayed finite)."""
-    scene = scene_for(per_tank, fish)
+def measure(per_tank: int | None, fish: int, device, seconds: float, contact: bool = True,
+            split: bool = False) -> tuple[float, float, bool]:  # fmt: skip
+    """(fish-substeps/s, device bytes per fish, whether the state stayed finite); ``split``:
+    one launch a substep (with a bounds launch) even where no tank mate touches."""
+    scene = scene_for(per_tank, fish, contact)
     model = warpfish.build_model(scene, device)
     if per_tank is None:
         tanks, state = None, model.state(fish, fish_origin=np.tile([0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0], (fish, 1)))
     else:
         tanks, state = scene_tanks(model, scene, fish)
+        tanks.couples = tanks.couples or split
     control = model.control(fish)
     brain = Brain(scene.brain, scene.sensor, model, 1, scene.light, fish_count=fish, tanks=tanks)
     rng = np.random.default_rng(0)
@@ -105,6 +110,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fish", type=int, default=1024, help="fish in the batch (a multiple of every --per-tank)")
     p.add_argument("--per-tank", type=int, nargs="+", default=[1, 4, 16, 64, 256])
     p.add_argument("--seconds", type=float, default=3.0, help="least time each row is timed")
+    p.add_argument("--breakdown", type=int, default=0, metavar="N",
+                   help="also time tanks of N fish with no fish-fish contact (one launch a control period), and "
+                        "tanks of one fish run one launch a substep: where the time goes")  # fmt: skip
     args = p.parse_args(argv)
     init_warp(quiet=True)
     device = wp.get_device(args.device)
@@ -124,6 +132,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {n} | {args.fish // n} | {rate:,.0f} | {rate / solo_rate:.2f} | {per_fish:,.0f} | "
               f"{per_fish / solo_bytes:.2f} |{'' if ok else ' non-finite!'}")  # fmt: skip
         sys.stdout.flush()
+    if args.breakdown:
+        n = args.breakdown
+        print()
+        print("| tanks | launches | fish-substeps/s | of the fish alone |")
+        print("| --- | --- | ---: | ---: |")
+        for label, per, contact, split, launches in (
+            (f"{n} fish, no fish-fish contact", n, False, False, "one a control period"),
+            ("1 fish (walls, posts)", 1, True, False, "one a control period"),
+            ("1 fish (walls, posts)", 1, True, True, "two a substep (bounds, substep)"),
+            (f"{n} fish, contact", n, True, False, "two a substep (bounds, substep)"),
+        ):
+            rate, _, ok = measure(per, args.fish, device, args.seconds, contact, split)
+            print(f"| {label} | {launches} | {rate:,.0f} | {rate / solo_rate:.2f} |{'' if ok else ' non-finite!'}")
+            sys.stdout.flush()
     return 0
 
 
