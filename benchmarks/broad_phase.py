@@ -37,7 +37,7 @@ def pairs_by_loop(centres: wp.array(dtype=wp.vec3), per_tank: int, reach: float,
     fish = wp.tid()
     first = (fish / per_tank) * per_tank
     c = centres[fish]
-    n = 0
+    n = wp.int32(0)
     for k in range(per_tank):
         other = first + k
         if other != fish:
@@ -53,9 +53,9 @@ def pairs_by_grid(grid: wp.uint64, shifted: wp.array(dtype=wp.vec3), per_tank: i
     fish = wp.tid()
     c = shifted[fish]
     tank = fish / per_tank
-    n = 0
+    n = wp.int32(0)
     query = wp.hash_grid_query(grid, c, reach)
-    other = 0
+    other = wp.int32(0)
     while wp.hash_grid_query_next(query, other):
         if other != fish and other / per_tank == tank:
             d = shifted[other] - c
@@ -76,6 +76,41 @@ def timed(body, device, seconds: float) -> float:
     return (time.perf_counter() - t0) / calls
 
 
+def row(base, model, per: int, fish: int, device, seconds: float) -> str:
+    """The table row of tanks of ``per`` fish."""
+    side = max(2.0, 3.0 * math.sqrt(per / 16.0))
+    scene = base.replace("tank", fish=per, tanks=fish // per, size=(side, side, 0.5),
+                         region=(side - 0.6, side - 0.6, 0.0), cylinders=((0.3, -0.2, 0.08),))  # fmt: skip
+    layout = tank_layout(scene)
+    origins = tank_origins(scene, layout, model.body_length)
+    heading = 2.0 * np.arctan2(origins[:, 5], origins[:, 6])
+    body = origins[:, :3] - 0.5 * model.body_length * np.stack([np.cos(heading), np.sin(heading), 0 * heading], 1)
+    shifted = body.copy()
+    shifted[:, 0] += SHIFT * (np.arange(len(body)) // per)
+    centres = wp.array(body.astype(np.float32), dtype=wp.vec3, device=device)
+    moved = wp.array(shifted.astype(np.float32), dtype=wp.vec3, device=device)
+    loop_count = wp.zeros(len(body), dtype=int, device=device)
+    grid_count = wp.zeros(len(body), dtype=int, device=device)
+    grid = wp.HashGrid(128, 128, 1, device=device)  # the fish swim at one depth: one cell deep
+
+    def loop():
+        wp.launch(pairs_by_loop, dim=len(body), inputs=[centres, per, REACH, loop_count], device=device)
+
+    def build():
+        grid.build(moved, REACH)
+
+    def grid_pairs():
+        build()
+        wp.launch(pairs_by_grid, dim=len(body), inputs=[grid.id, moved, per, REACH, grid_count], device=device)
+
+    t_loop = timed(loop, device, seconds)
+    t_grid = timed(grid_pairs, device, seconds)
+    t_build = timed(build, device, seconds)
+    n_loop, n_grid = int(loop_count.numpy().sum()), int(grid_count.numpy().sum())
+    same = "" if n_loop == n_grid else f" (the grid found {n_grid}!)"
+    return f"| {per} | {n_loop}{same} | {t_loop * 1e6:,.1f} | {t_grid * 1e6:,.1f} | {t_build * 1e6:,.1f} |"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", default="cpu")
@@ -94,37 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("| ---: | ---: | ---: | ---: | ---: |")
     for per in args.per_tank:
-        side = max(2.0, 3.0 * math.sqrt(per / 16.0))
-        scene = base.replace("tank", fish=per, tanks=args.fish // per, size=(side, side, 0.5),
-                             region=(side - 0.6, side - 0.6, 0.0), cylinders=((0.3, -0.2, 0.08),))  # fmt: skip
-        layout = tank_layout(scene)
-        origins = tank_origins(scene, layout, model.body_length)
-        heading = 2.0 * np.arctan2(origins[:, 5], origins[:, 6])
-        body = origins[:, :3] - 0.5 * model.body_length * np.stack([np.cos(heading), np.sin(heading), 0 * heading], 1)
-        shifted = body.copy()
-        shifted[:, 0] += SHIFT * (np.arange(len(body)) // per)
-        centres = wp.array(body.astype(np.float32), dtype=wp.vec3, device=device)
-        moved = wp.array(shifted.astype(np.float32), dtype=wp.vec3, device=device)
-        loop_count = wp.zeros(len(body), dtype=int, device=device)
-        grid_count = wp.zeros(len(body), dtype=int, device=device)
-        grid = wp.HashGrid(128, 128, 1, device=device)  # the fish swim at one depth: one cell deep
-
-        def loop():
-            wp.launch(pairs_by_loop, dim=len(body), inputs=[centres, per, REACH, loop_count], device=device)
-
-        def build():
-            grid.build(moved, REACH)
-
-        def grid_pairs():
-            build()
-            wp.launch(pairs_by_grid, dim=len(body), inputs=[grid.id, moved, per, REACH, grid_count], device=device)
-
-        t_loop = timed(loop, device, args.seconds)
-        t_grid = timed(grid_pairs, device, args.seconds)
-        t_build = timed(build, device, args.seconds)
-        n_loop, n_grid = int(loop_count.numpy().sum()), int(grid_count.numpy().sum())
-        same = "" if n_loop == n_grid else f" (the grid found {n_grid}!)"
-        print(f"| {per} | {n_loop}{same} | {t_loop * 1e6:,.1f} | {t_grid * 1e6:,.1f} | {t_build * 1e6:,.1f} |")
+        print(row(base, model, per, args.fish, device, args.seconds))
         sys.stdout.flush()
     return 0
 
