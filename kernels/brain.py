@@ -92,6 +92,7 @@ class Sensor:
     rays: int  # range rays (0: none)
     ray_range: float  # m: how far they reach
     ray_spread: float  # rad: the full angle of their fan about the heading
+    fish_reach: float  # m: no point of a fish's plates is farther than this from its first plate's centre
 
 
 @wp.struct
@@ -315,6 +316,11 @@ def tank_senses(
                 if other == fish:
                     continue
                 off = wp.vec3(origin[other] - origin[fish])
+                # every plate of a fish lies within fish_reach of its first plate's centre: a fish
+                # farther than that beyond the nearest hit cannot be hit first
+                gap = wp.length(wp.transform_get_translation(plate_q[other, 0]) + off - eye)
+                if gap - sensor.fish_reach >= t:
+                    continue
                 for b in range(m.plate_mass.shape[0]):
                     t = ray_plate(eye, d, shifted(plate_q[other, b], off), m.plate_half_extent[b], t)
             data.activations[fish, 0, k + r] = t / sensor.ray_range

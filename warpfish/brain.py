@@ -197,6 +197,14 @@ def numpy_forward(config: BrainConfig, genome: np.ndarray, inputs: np.ndarray, c
     return x, new_context
 
 
+def fish_reach(fish: FishDescription) -> float:
+    """m: how far from the centre of its first plate any point of a fish's plates can be, however
+    it bends: the joints keep each plate's centre within the loop's half perimeter (half the sum
+    of every plate's length) of it, and a plate's corners within its half diagonal of its centre."""
+    size = np.asarray(fish.plate_size, dtype=np.float64)
+    return float(0.5 * size[:, 0].sum() + np.max(0.5 * np.hypot(size[:, 0], size[:, 2]) + 0.5 * size[:, 1]))
+
+
 class Brain:
     """Device arrays and the launch of ``brain_control`` for ``fish_count`` fish of ``model``.
 
@@ -288,6 +296,7 @@ class Brain:
         sensor.body_length = float(self.model.body_length)
         sensor.neighbours, sensor.neighbour_range = int(s.neighbours), float(s.neighbour_range)
         sensor.rays, sensor.ray_range, sensor.ray_spread = int(s.rays), float(s.ray_range), float(s.ray_spread)
+        sensor.fish_reach = fish_reach(self.model.description)
         episode = Episode()
         episode.light_start, episode.light_path = self.fish_light, self.fish_light_path
         episode.light_speed, episode.light_interval = self.light_speed, self.light_interval
