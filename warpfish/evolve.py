@@ -465,7 +465,8 @@ def evolve(
 def check_can_learn(scene: Scene) -> None:
     """Refuse (:class:`~warpfish.scene.SceneError`) an evolution in which no genome can move the
     fish, so that every genome would score the same: a brain whose outputs change no rest length
-    (``[brain] amplitude = 0``) or muscles that pull with no force (``[muscles] stiffness = 0``)."""
+    (``[brain] amplitude = 0``) or muscles that pull with no force (``[muscles] stiffness = 0``);
+    and a scene with tanks, which the evaluation (fish alone in open water) would ignore."""
     if scene.brain.amplitude == 0:
         raise scene.error(
             "brain",
@@ -479,6 +480,15 @@ def check_can_learn(scene: Scene) -> None:
             "stiffness",
             "0 N/m: the muscles would pull with no force, so no genome could move the fish and every genome "
             "would score the same: nothing to evolve",
+        )
+    from .tank import uses_tanks
+
+    if uses_tanks(scene):
+        raise scene.error(
+            "tank",
+            "fish",
+            "an evolution swims every fish alone in open water: evolving brains in tanks (walls, obstacles, tank "
+            "mates) is not built yet; remove the [tank] table to evolve, or run the tank with warpfish simulate",
         )
 
 
