@@ -12,9 +12,11 @@ its fish (3 m for 16, at least 2 m), so the tanks of 16 or more fish are as crow
 baseline ("alone") is the same batch of fish in open water, no tank, no contact, the brain
 without the tank senses: today's solo fish. One control period (brain, then 20 substeps) is one CUDA graph on a GPU.
 
-A tank of more than one fish runs one launch a substep (every fish reads its tank mates'
-poses at the substep's start, kernels/tank.py) and a bounds launch before it; a tank of one
-fish with walls keeps the fused launch of the whole control period.
+A tank of more than one fish reads its tank mates' poses at every substep's start: tanks of
+up to 32 fish run whole tanks in a thread block, sharing the poses through the block's shared
+memory, one launch a control period (``JointLoopSolver(tank_block=None)``); larger tanks (or
+``tank_block=0``) run one launch a substep, reading global memory, with a bounds launch before
+it. A tank of one fish with walls keeps the fused launch of the whole control period.
 """
 
 from __future__ import annotations
@@ -55,9 +57,10 @@ def nbytes(*arrays) -> int:
 
 
 def measure(per_tank: int | None, fish: int, device, seconds: float, contact: bool = True,
-            split: bool = False) -> tuple[float, float, bool]:  # fmt: skip
+            split: bool = False, tank_block: int | None = None) -> tuple[float, float, bool]:  # fmt: skip
     """(fish-substeps/s, device bytes per fish, whether the state stayed finite); ``split``:
-    one launch a substep (with a bounds launch) even where no tank mate touches."""
+    one launch a substep (with a bounds launch) even where no tank mate touches;
+    ``tank_block``: the solver's (None: its choice; 0: one launch a substep)."""
     scene = scene_for(per_tank, fish, contact)
     model = warpfish.build_model(scene, device)
     if per_tank is None:
@@ -70,7 +73,7 @@ def measure(per_tank: int | None, fish: int, device, seconds: float, contact: bo
     rng = np.random.default_rng(0)
     brain.set_genomes(rng.normal(0.0, 0.5, (fish, brain.config.genome_size)).astype(np.float32))
     brain.reset(state.positions()[:, 0] + np.array([1.0, 0.0, 0.0]), np.arange(fish))
-    solver = JointLoopSolver.from_scene(model, scene)
+    solver = JointLoopSolver.from_scene(model, scene, tank_block=0 if split else tank_block)
     graphs = GraphCache(model.device)
     dt = scene.solver.dt
 
@@ -137,13 +140,14 @@ def main(argv: list[str] | None = None) -> int:
         print()
         print("| tanks | launches | fish-substeps/s | of the fish alone |")
         print("| --- | --- | ---: | ---: |")
-        for label, per, contact, split, launches in (
-            (f"{n} fish, no fish-fish contact", n, False, False, "one a control period"),
-            ("1 fish (walls, posts)", 1, True, False, "one a control period"),
-            ("1 fish (walls, posts)", 1, True, True, "two a substep (bounds, substep)"),
-            (f"{n} fish, contact", n, True, False, "two a substep (bounds, substep)"),
+        for label, per, contact, split, block, launches in (
+            (f"{n} fish, no fish-fish contact", n, False, False, None, "one a control period"),
+            ("1 fish (walls, posts)", 1, True, False, None, "one a control period"),
+            ("1 fish (walls, posts)", 1, True, True, None, "two a substep (bounds, substep)"),
+            (f"{n} fish, contact", n, True, False, 0, "two a substep (bounds, substep)"),
+            (f"{n} fish, contact, whole tanks a block", n, True, False, None, "one a control period"),
         ):
-            rate, _, ok = measure(per, args.fish, device, args.seconds, contact, split)
+            rate, _, ok = measure(per, args.fish, device, args.seconds, contact, split, block)
             print(f"| {label} | {launches} | {rate:,.0f} | {rate / solo_rate:.2f} |{'' if ok else ' non-finite!'}")
             sys.stdout.flush()
     return 0

@@ -32,6 +32,8 @@ fixed by the fish and plate indices within the tank, so a tank's result does not
 where it sits in the batch.
 """
 
+from typing import Any
+
 import warp as wp
 
 from .enums import TankWalls
@@ -116,6 +118,21 @@ def wall_depth(tank: Tank, p: wp.vec3, r: float):
 def plate_radius(he: wp.vec3) -> float:
     """m: the radius of the sphere about a plate's centre that holds its contact shape."""
     return wp.sqrt(he[0] * he[0] + he[2] * he[2]) + he[1]
+
+
+@wp.func
+def fish_bound(m: FishModel, x: wp.array(dtype=wp.vec3)) -> wp.vec4:
+    """A fish's bounding sphere from its plate centres ``x`` (m, its own frame): the centroid of
+    the centres and the radius (m) that holds every plate's contact shape."""
+    n = m.plate_mass.shape[0]
+    c = wp.vec3(0.0)
+    for i in range(n):
+        c += x[i]
+    c = c / float(n)
+    r = wp.float32(0.0)
+    for i in range(n):
+        r = wp.max(r, wp.length(x[i] - c) + plate_radius(m.plate_half_extent[i]))
+    return wp.vec4(c[0], c[1], c[2], r)
 
 
 @wp.func
@@ -267,18 +284,23 @@ def fish_loads(
     m: FishModel,
     tank: Tank,
     fish: int,
-    plate_q: wp.array2d(dtype=wp.transform),
-    plate_v: wp.array2d(dtype=wp.vec3),
-    plate_w: wp.array2d(dtype=wp.vec3),
-    origin: wp.array(dtype=wp.vec3d),
+    base: int,
+    plate_q: Any,
+    plate_v: Any,
+    plate_w: Any,
+    origin: Any,
+    bound: Any,
     x: wp.array(dtype=wp.vec3),
     force: wp.array(dtype=wp.vec3),
     torque: wp.array(dtype=wp.vec3),
 ) -> float:
     """Add the contact forces of the other fish of ``fish``'s tank on its plates (centres ``x``,
-    its own frame) to ``force`` / ``torque``, from the state ``plate_q``, ``plate_v``,
-    ``plate_w``, ``origin`` of every fish at the substep's start; returns the deepest overlap
-    (m, 0: none)."""
+    its own frame) to ``force`` / ``torque``, from the state of every fish at the substep's
+    start: ``plate_q`` [fish, plate] (``wp.transform``), ``plate_v``, ``plate_w`` [fish, plate]
+    (``wp.vec3``), ``origin`` [fish] (``wp.vec3d``) and the bounding spheres ``bound`` [fish]
+    (``wp.vec4``), each indexed by the fish's index less ``base``: the state's global arrays
+    (``base`` 0), or a thread block's shared tiles of its tanks' fish (``base`` its first fish).
+    Returns the deepest overlap (m, 0: none)."""
     deepest = wp.float32(0.0)
     first = (fish / tank.fish) * tank.fish
     n_plates = m.plate_mass.shape[0]
@@ -287,11 +309,11 @@ def fish_loads(
         if other == fish:
             continue
         # canonical order: the lower fish index is "a", everything in its frame
-        lo = wp.min(fish, other)
-        hi = wp.max(fish, other)
+        lo = wp.min(fish, other) - base
+        hi = wp.max(fish, other) - base
         off = wp.vec3(origin[hi] - origin[lo])
-        bl = tank.bound[lo]
-        bh = tank.bound[hi]
+        bl = bound[lo]
+        bh = bound[hi]
         gap = wp.vec3(bh[0], bh[1], bh[2]) + off - wp.vec3(bl[0], bl[1], bl[2])
         reach = bl[3] + bh[3]
         if wp.dot(gap, gap) >= reach * reach:
@@ -300,7 +322,7 @@ def fish_loads(
             for j in range(n_plates):
                 pa = i
                 pb = j
-                if fish != lo:
+                if fish - base != lo:
                     pa = j
                     pb = i
                 qa = plate_q[lo, pa]
@@ -315,7 +337,7 @@ def fish_loads(
                 )
                 if depth > 0.0:
                     deepest = wp.max(deepest, depth)
-                    if fish == lo:
+                    if fish - base == lo:
                         add_load(i, -f, point, x, force, torque)
                     else:
                         add_load(i, f, point - off, x, force, torque)

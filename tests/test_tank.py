@@ -257,3 +257,37 @@ def test_evolve_refuses_a_scene_with_tanks_in_one_line(tmp_path, capsys, monkeyp
     assert code == 2
     assert_one_line(err, "[tank] fish", "not built yet")
     assert not (tmp_path / "run" / "log.csv").exists()
+
+
+def test_whole_tanks_in_a_thread_block_give_the_bits_of_one_launch_a_substep(device):
+    """Tank mates share their poses through a block's shared memory, a control period a launch,
+    or through global memory, one launch a substep: the same arithmetic, the same bits, whatever
+    the block (4, 8 or 16 fish: one, two or four tanks)."""
+    scene = BASE.replace("tank", fish=4, tanks=4, walls="box", size=(2.0, 2.0, 0.4), centre=(0.0, 0.0, 0.0))
+    model = build_model(scene, device)
+    from warpfish.drive import OpenLoopDrive
+
+    # in each tank two pairs of fish nose to nose, 3 cm apart, flying at each other
+    poses, speeds = [], []
+    for tank in range(4):
+        for y in (0.0, 0.2 + 0.05 * tank):
+            poses += [yaw_pose((-0.015 - 0.01 * tank, y, 0.0), 0.0), yaw_pose((0.015, y, 0.0), math.pi)]
+            speeds += [0.3, -0.3]
+    d, dt = scene.drive, scene.solver.dt
+    runs = {}
+    for block in (0, 4, 8, 16):
+        tanks = DeviceTanks(tank_layout(scene), scene.tank, model.device)
+        state = model.state(16, fish_origin=np.stack(poses))
+        v = np.zeros((16, model.plate_count, 3), dtype=np.float32)
+        v[..., 0] = np.asarray(speeds)[:, None]
+        set_velocity(state, v=v)
+        drive = OpenLoopDrive(model, d.waveform, d.frequency, d.amplitude, d.phase_lag, dt, fish_count=16)
+        solver = JointLoopSolver.from_scene(model, scene, tank_block=block)
+        control = model.control(16)
+        for _ in range(12):
+            solver.simulate(state, state, control, dt, 50, drive, tanks)
+        runs[block] = (state.world_poses(), tanks.contact_depth.numpy().copy(), tanks.fish_contact.numpy().copy())
+    assert runs[0][2].all(), "every fish touched its partner"
+    for block in (4, 8, 16):
+        for a, b in zip(runs[0], runs[block], strict=True):
+            assert np.array_equal(a, b), f"tank_block {block}"

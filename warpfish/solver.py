@@ -15,14 +15,19 @@ from __future__ import annotations
 import warp as wp
 
 from warpfish.kernels.capacity import MUSCLE_CAPACITY, PLATE_CAPACITY
-from warpfish.kernels.substep import fish_bounds, simulate_fish_kernel
+from warpfish.kernels.substep import fish_bounds, simulate_fish_kernel, tank_block_kernel
 
 from .drive import OpenLoopDrive
 from .model import Control, Model, State
 from .scene import Scene, SolverSection
 from .tank_device import DeviceTanks, alone
 
-__all__ = ["JointLoopSolver"]
+__all__ = ["TANK_BLOCK", "JointLoopSolver"]
+
+TANK_BLOCK = 32
+"""The most threads a block of whole tanks (a coupled tank's launch): 32 fish x 0.9 KB of shared
+poses and velocities, 28 KB, within the 48 KB a block may use without asking for more; tanks of
+more fish run one launch a substep."""
 
 
 class JointLoopSolver:
@@ -42,6 +47,7 @@ class JointLoopSolver:
         block_dim: int | None = None,
         max_blocks: int = 0,
         max_registers: int | None = None,
+        tank_block: int | None = None,
     ):
         if iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {iterations}")
@@ -67,12 +73,21 @@ class JointLoopSolver:
         self.block_dim = block_dim
         self.max_blocks = int(max_blocks)
         self.max_registers = max_registers
+        # tanks whose fish touch each other: tank_block threads a block, whole tanks in each, their
+        # poses shared each substep through the block's shared memory (any number of substeps a
+        # launch); None: on CUDA the widest block of whole tanks up to TANK_BLOCK threads that
+        # divides the batch, on the CPU 0 (benchmarks/tank.py: its cooperative fibers make a tank of
+        # 16 0.57 of the fish alone, one launch a substep 0.67); 0: one launch a substep, the tank
+        # mates read from global memory. The same bits either way (tests/test_tank.py).
+        if tank_block is not None and tank_block < 0:
+            raise ValueError(f"tank_block must be >= 0, got {tank_block}")
+        self.tank_block = tank_block
 
     @classmethod
     def from_section(cls, model: Model, solver: SolverSection, **launch: int | None) -> JointLoopSolver:
         """The solver of a scene's ``[solver]`` section (``iterations``; its ``dt``
         is the caller's, handed to :meth:`step` / :meth:`simulate`); ``launch``: ``block_dim``
-        / ``max_blocks`` / ``max_registers``."""
+        / ``max_blocks`` / ``max_registers`` / ``tank_block``."""
         return cls(model, solver.iterations, **launch)
 
     @classmethod
@@ -120,8 +135,11 @@ class JointLoopSolver:
             kernel_tank, depth, touch = alone(m.device)
         else:
             kernel_tank, depth, touch = tanks.kernel_tank, tanks.contact_depth, tanks.fish_contact
+        block = 0 if tanks is None or not tanks.couples else self._tank_block(tanks)
         if tanks is None or not tanks.couples:
             self._launch(dt, kernel_drive, 0, substeps, kernel_tank, control, state_in, state_out, depth, touch)
+        elif block:
+            self._launch(dt, kernel_drive, 0, substeps, kernel_tank, control, state_in, state_out, depth, touch, block)
         else:
             # one substep a launch, each reading every fish's poses at its start: ping-pong
             # between state_out and a scratch state, ending in state_out
@@ -140,12 +158,32 @@ class JointLoopSolver:
         if drive is not None:
             drive.advance(substeps)
 
-    def _launch(self, dt, kernel_drive, substep0, substeps, kernel_tank, control, state_in, state_out, depth, touch):
+    def _tank_block(self, tanks: DeviceTanks) -> int:
+        """Threads a block for ``tanks``' coupled launch (0: one launch a substep)."""
+        per, count = tanks.layout.fish, tanks.layout.tanks
+        if self.tank_block is not None:
+            if self.tank_block and (self.tank_block % per or (per * count) % self.tank_block):
+                raise ValueError(f"tank_block {self.tank_block} must hold whole tanks of {per} fish and divide the "
+                                 f"batch of {per * count}")  # fmt: skip
+            return self.tank_block
+        if not self.model.device.is_cuda:
+            return 0  # the CPU's fibers pay more for a block's barriers than a launch a substep costs there
+        for k in (8, 4, 2, 1):
+            if per * k <= TANK_BLOCK and count % k == 0:
+                return per * k
+        return 0
+
+    def _launch(self, dt, kernel_drive, substep0, substeps, kernel_tank, control, state_in, state_out, depth, touch,
+                block: int = 0):  # fmt: skip
         m = self.model
         inputs = [m.kernel_model, float(dt), int(substeps), self.iterations]
         inputs += [kernel_drive, int(substep0), kernel_tank, control.muscle_rest_length]
         inputs += [state_in.origin, state_in.plate_q, state_in.plate_v, state_in.plate_w]
         outputs = [state_out.origin, state_out.plate_q, state_out.plate_v, state_out.plate_w, depth, touch]
+        if block:
+            wp.launch(tank_block_kernel(block), dim=state_in.fish_count, inputs=inputs, outputs=outputs,
+                      device=m.device, block_dim=block)  # fmt: skip
+            return
         wp.launch(
             simulate_fish_kernel(self.max_registers if m.device.is_cuda else None),
             dim=state_in.fish_count,
