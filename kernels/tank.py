@@ -318,18 +318,42 @@ def fish_loads(
         reach = bl[3] + bh[3]
         if wp.dot(gap, gap) >= reach * reach:
             continue
+        # a pair of plates is tested only where each plate's sphere reaches the other fish's
+        # bounding sphere and the two plates' spheres meet: one condition, computed in the
+        # canonical frame, so both fish's threads test the same pairs
+        centre_l = wp.vec3(bl[0], bl[1], bl[2])
+        centre_h = wp.vec3(bh[0], bh[1], bh[2]) + off
+        own_is_lo = fish - base == lo
         for i in range(n_plates):
+            ci = wp.transform_get_translation(plate_q[wp.where(own_is_lo, lo, hi), i])
+            if not own_is_lo:
+                ci = ci + off
+            ri = plate_radius(m.plate_half_extent[i])
+            far = wp.where(own_is_lo, centre_h, centre_l) - ci
+            far_r = wp.where(own_is_lo, bh[3], bl[3]) + ri
+            if wp.dot(far, far) >= far_r * far_r:
+                continue
             for j in range(n_plates):
                 pa = i
                 pb = j
-                if fish - base != lo:
+                if not own_is_lo:
                     pa = j
                     pb = i
                 qa = plate_q[lo, pa]
                 qh = plate_q[hi, pb]
                 qb = wp.transform(wp.transform_get_translation(qh) + off, wp.transform_get_rotation(qh))
-                sep = wp.transform_get_translation(qb) - wp.transform_get_translation(qa)
-                reach_p = plate_radius(m.plate_half_extent[pa]) + plate_radius(m.plate_half_extent[pb])
+                ca = wp.transform_get_translation(qa)
+                cb = wp.transform_get_translation(qb)
+                ra_p = plate_radius(m.plate_half_extent[pa])
+                rb_p = plate_radius(m.plate_half_extent[pb])
+                to_h = centre_h - ca
+                to_l = centre_l - cb
+                if wp.dot(to_h, to_h) >= (bh[3] + ra_p) * (bh[3] + ra_p):
+                    continue
+                if wp.dot(to_l, to_l) >= (bl[3] + rb_p) * (bl[3] + rb_p):
+                    continue
+                sep = cb - ca
+                reach_p = ra_p + rb_p
                 if wp.dot(sep, sep) >= reach_p * reach_p:
                     continue
                 depth, f, point = pair_contact(
@@ -337,7 +361,7 @@ def fish_loads(
                 )
                 if depth > 0.0:
                     deepest = wp.max(deepest, depth)
-                    if fish - base == lo:
+                    if own_is_lo:
                         add_load(i, -f, point, x, force, torque)
                     else:
                         add_load(i, f, point - off, x, force, torque)
