@@ -115,12 +115,6 @@ def wall_depth(tank: Tank, p: wp.vec3, r: float):
 
 
 @wp.func
-def plate_radius(he: wp.vec3) -> float:
-    """m: the radius of the sphere about a plate's centre that holds its contact shape."""
-    return wp.sqrt(he[0] * he[0] + he[2] * he[2]) + he[1]
-
-
-@wp.func
 def fish_bound(m: FishModel, x: wp.array(dtype=wp.vec3)) -> wp.vec4:
     """A fish's bounding sphere from its plate centres ``x`` (m, its own frame): the centroid of
     the centres and the radius (m) that holds every plate's contact shape."""
@@ -131,7 +125,7 @@ def fish_bound(m: FishModel, x: wp.array(dtype=wp.vec3)) -> wp.vec4:
     c = c / float(n)
     r = wp.float32(0.0)
     for i in range(n):
-        r = wp.max(r, wp.length(x[i] - c) + plate_radius(m.plate_half_extent[i]))
+        r = wp.max(r, wp.length(x[i] - c) + m.plate_reach[i])
     return wp.vec4(c[0], c[1], c[2], r)
 
 
@@ -184,7 +178,7 @@ def world_loads(
         ez = wp.vec3(R[0, 2], R[1, 2], R[2, 2])
         c = x[i] + offset
         mass = m.plate_mass[i]
-        rho = plate_radius(he)  # every point of the plate's contact shape is within rho of c
+        rho = m.plate_reach[i]  # every point of the plate's contact shape is within rho of c
         if near_walls(tank, c, rho):
             for k in range(4):
                 sx = wp.where(k % 2 == 0, -hx, hx)
@@ -328,7 +322,7 @@ def fish_loads(
             ci = wp.transform_get_translation(plate_q[wp.where(own_is_lo, lo, hi), i])
             if not own_is_lo:
                 ci = ci + off
-            ri = plate_radius(m.plate_half_extent[i])
+            ri = m.plate_reach[i]
             far = wp.where(own_is_lo, centre_h, centre_l) - ci
             far_r = wp.where(own_is_lo, bh[3], bl[3]) + ri
             if wp.dot(far, far) >= far_r * far_r:
@@ -344,8 +338,8 @@ def fish_loads(
                 qb = wp.transform(wp.transform_get_translation(qh) + off, wp.transform_get_rotation(qh))
                 ca = wp.transform_get_translation(qa)
                 cb = wp.transform_get_translation(qb)
-                ra_p = plate_radius(m.plate_half_extent[pa])
-                rb_p = plate_radius(m.plate_half_extent[pb])
+                ra_p = m.plate_reach[pa]
+                rb_p = m.plate_reach[pb]
                 to_h = centre_h - ca
                 to_l = centre_l - cb
                 if wp.dot(to_h, to_h) >= (bh[3] + ra_p) * (bh[3] + ra_p):

@@ -130,6 +130,10 @@ FISH_FIELDS: tuple[FishField, ...] = (
     _f("plate_half_extent", "plate", "vec3", "m",
        "half the plate's length, thickness and height: the contact shape, the mid-plane rectangle swept by half "
        "the thickness (kernels/tank.py)", derived_by=_PLATE_ARRAYS, kernel="plate_half_extent"),
+    _f("plate_reach", "plate", "float", "m",
+       "the radius about the plate's centre within which its contact shape lies, hypot(half length, half height) "
+       "+ half thickness, one part in a million over (the contact tests' early-outs)", derived_by=_PLATE_ARRAYS,
+       kernel="plate_reach"),
     _f("friction_coefficient", "plate", "float", "kg/m", "1/2 rho C_f times plate_friction_area",
        derived_by=_KERNEL, model=None, kernel="friction_coefficient"),
     _f("plate_added_mass", "plate", "float", "kg",
@@ -284,6 +288,7 @@ def plate_arrays(description: Any, quadrature: tuple[int, int], volume: np.ndarr
     the centroid of a uniform plate's displaced volume is its centre of mass)."""
     d = description
     inertia = body_inertia(d.plate_inertia, d.plate_added_inertia)
+    half = 0.5 * np.asarray(d.plate_size, dtype=np.float64).reshape(-1, 3)
     out = {
         "plate_body_inv_mass": body_inverse_mass(d.plate_mass, d.plate_added_mass),
         "plate_body_inertia": inertia,
@@ -291,7 +296,8 @@ def plate_arrays(description: Any, quadrature: tuple[int, int], volume: np.ndarr
         "plate_volume": np.asarray(volume, dtype=np.float64),
         "plate_cob": np.zeros((d.plate_count, 3)),
         "plate_friction_area": friction_area(d.plate_size),
-        "plate_half_extent": 0.5 * np.asarray(d.plate_size, dtype=np.float64).reshape(-1, 3),
+        "plate_half_extent": half,
+        "plate_reach": (np.hypot(half[:, 0], half[:, 2]) + half[:, 1]) * (1.0 + 1e-6),
     }
     out.update(drag_quadrature(d.plate_size, quadrature))
     return out
