@@ -76,9 +76,9 @@ class JointLoopSolver:
         # tanks whose fish touch each other: tank_block threads a block, whole tanks in each, their
         # poses shared each substep through the block's shared memory (any number of substeps a
         # launch); None: on CUDA the widest block of whole tanks up to TANK_BLOCK threads that
-        # divides the batch, on the CPU 0 (benchmarks/tank.py: its cooperative fibers make a tank of
-        # 16 0.57 of the fish alone, one launch a substep 0.67); 0: one launch a substep, the tank
-        # mates read from global memory. The same bits either way (tests/test_tank.py).
+        # divides the batch, on the CPU 0 (benchmarks/tank.py: with its cooperative fibers a tank of
+        # 16 runs no faster there, 0.73 of the fish alone either way); 0: one launch a substep, the
+        # tank mates read from global memory. The same bits either way (tests/test_tank.py).
         if tank_block is not None and tank_block < 0:
             raise ValueError(f"tank_block must be >= 0, got {tank_block}")
         self.tank_block = tank_block
@@ -167,7 +167,7 @@ class JointLoopSolver:
                                  f"batch of {per * count}")  # fmt: skip
             return self.tank_block
         if not self.model.device.is_cuda:
-            return 0  # the CPU's fibers pay more for a block's barriers than a launch a substep costs there
+            return 0  # the CPU's fibers gain nothing there over a launch a substep
         for k in (8, 4, 2, 1):
             if per * k <= TANK_BLOCK and count % k == 0:
                 return per * k
