@@ -18,11 +18,10 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 
 import numpy as np
 import warp as wp
-from common import version_line  # benchmarks/common.py
+from common import timed, version_line  # benchmarks/common.py
 
 import warpfish
 from warpfish.tank import tank_layout, tank_origins
@@ -64,18 +63,6 @@ def pairs_by_grid(grid: wp.uint64, shifted: wp.array(dtype=wp.vec3), per_tank: i
     count[fish] = n
 
 
-def timed(body, device, seconds: float) -> float:
-    body()
-    wp.synchronize_device(device)
-    calls, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        for _ in range(10):
-            body()
-        calls += 10
-        wp.synchronize_device(device)
-    return (time.perf_counter() - t0) / calls
-
-
 def row(base, model, per: int, fish: int, device, seconds: float) -> str:
     """The table row of tanks of ``per`` fish."""
     side = max(2.0, 3.0 * math.sqrt(per / 16.0))
@@ -103,9 +90,9 @@ def row(base, model, per: int, fish: int, device, seconds: float) -> str:
         build()
         wp.launch(pairs_by_grid, dim=len(body), inputs=[grid.id, moved, per, REACH, grid_count], device=device)
 
-    t_loop = timed(loop, device, seconds)
-    t_grid = timed(grid_pairs, device, seconds)
-    t_build = timed(build, device, seconds)
+    t_loop = 1.0 / timed(loop, 1, seconds, device)  # s a call
+    t_grid = 1.0 / timed(grid_pairs, 1, seconds, device)
+    t_build = 1.0 / timed(build, 1, seconds, device)
     n_loop, n_grid = int(loop_count.numpy().sum()), int(grid_count.numpy().sum())
     same = "" if n_loop == n_grid else f" (the grid found {n_grid}!)"
     return f"| {per} | {n_loop}{same} | {t_loop * 1e6:,.1f} | {t_grid * 1e6:,.1f} | {t_build * 1e6:,.1f} |"

@@ -27,7 +27,7 @@ import sys
 
 import numpy as np
 import warp as wp
-from common import version_line  # benchmarks/common.py
+from common import timed, version_line  # benchmarks/common.py
 
 import warpfish
 from warpfish.brain import Brain
@@ -85,17 +85,7 @@ def measure(per_tank: int | None, fish: int, device, seconds: float, contact: bo
     def block():
         graphs.run("period", period)
 
-    block()
-    wp.synchronize_device(device)
-    import time
-
-    periods, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        for _ in range(5):
-            block()
-        periods += 5
-        wp.synchronize_device(device)
-    rate = fish * SUBSTEPS * periods / (time.perf_counter() - t0)
+    rate = fish * SUBSTEPS * timed(block, 1, seconds, device)  # control periods a second
     held = nbytes(state.plate_q, state.plate_v, state.plate_w, state.origin, control.muscle_rest_length)
     held += sum(nbytes(getattr(brain, a)) for a in vars(brain) if isinstance(getattr(brain, a), wp.array))
     if tanks is not None:

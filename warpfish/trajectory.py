@@ -305,6 +305,17 @@ def _plate_mesh(vertices, faces) -> PlateMesh:
     return PlateMesh(v, f)
 
 
+def _read_part(path, what: str, read, z):
+    """``read(z)``, or a :class:`TrajectoryError` naming ``path`` and ``what`` it lacks or that is
+    inconsistent."""
+    try:
+        return read(z)
+    except KeyError as exc:
+        raise TrajectoryError(f"{path}: {what} lacks {exc.args[0]}") from None
+    except ValueError as exc:
+        raise TrajectoryError(f"{path}: {what} is inconsistent ({exc})") from None
+
+
 def _numbers(name: str, values, dtype=None) -> np.ndarray:
     """``values`` as a numeric array (float64 with ``dtype``, else float as given), or a
     ``ValueError`` naming ``name``."""
@@ -482,18 +493,8 @@ class Trajectory:
                 )
             if fmt != FORMAT:
                 raise TrajectoryError(f"{path}: format {fmt!r}, this warpfish reads {FORMAT!r}")
-            try:
-                fish = FishDescription.from_arrays(z)
-            except KeyError as exc:
-                raise TrajectoryError(f"{path}: the fish's description lacks {exc.args[0]}") from None
-            except ValueError as exc:
-                raise TrajectoryError(f"{path}: the fish's description is inconsistent ({exc})") from None
-            try:
-                tank = TankLayout.from_arrays(z)
-            except KeyError as exc:
-                raise TrajectoryError(f"{path}: the tanks' layout lacks {exc.args[0]}") from None
-            except ValueError as exc:
-                raise TrajectoryError(f"{path}: the tanks' layout is inconsistent ({exc})") from None
+            fish = _read_part(path, "the fish's description", FishDescription.from_arrays, z)
+            tank = _read_part(path, "the tanks' layout", TankLayout.from_arrays, z)
             try:
                 return cls(
                     time=z["time"],
