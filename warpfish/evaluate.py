@@ -27,7 +27,7 @@ import warp as wp
 
 from .brain import Brain
 from .fish import model_for
-from .geometry import quat_rotate
+from .geometry import head_heading, quat_rotate
 from .graphs import GraphCache
 from .lights import LightPaths, arc_count, eye_at_rest
 from .scene import FITNESS_KINDS, Scene
@@ -175,7 +175,6 @@ class Evaluator:
         head = list(self.model.description.head)
         half = self.brain.head_half_length
         pos, quat = q[:, head, :3], q[:, head, 3:]
-        ax = quat_rotate(quat, np.array([1.0, 0.0, 0.0])).sum(axis=1)
-        heading = -ax / np.linalg.norm(ax, axis=1, keepdims=True)
+        heading = head_heading(quat)
         nose = (pos - quat_rotate(quat, np.array([half, 0.0, 0.0]))).mean(axis=1)
         return nose - heading * self.scene.sensor.eye_offset

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Outline", "fish_outline", "quat_from_matrix", "quat_rotate", "quat_mul", "quat_conj"]
+__all__ = ["Outline", "fish_outline", "head_heading", "quat_from_matrix", "quat_rotate", "quat_mul", "quat_conj"]
 
 
 @dataclass
@@ -141,3 +141,13 @@ def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     w = q[..., 3:4]
     t = 2.0 * np.cross(u, v)
     return v + w * t + np.cross(u, t)
+
+
+def head_heading(nose_quat: np.ndarray) -> np.ndarray:
+    """Unit headings [..., 3] (world) of fish whose two nose plates have the orientations
+    ``nose_quat`` [..., 2, 4] (x, y, z, w): minus the normalised sum of their x axes (each plate
+    frame's x points tailward), the numpy form of ``head_frame`` in ``kernels/sensor.py``; NaN
+    where the axes cancel."""
+    ax = quat_rotate(np.asarray(nose_quat), np.array([1.0, 0.0, 0.0])).sum(axis=-2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return -ax / np.linalg.norm(ax, axis=-1, keepdims=True)

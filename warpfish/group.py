@@ -49,7 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import quat_rotate
+from .geometry import head_heading
 from .trajectory import Trajectory
 
 __all__ = [
@@ -121,12 +121,9 @@ def tank_shape(traj: Trajectory) -> tuple[int, int]:
 
 
 def headings(traj: Trajectory) -> np.ndarray:
-    """[F, fish, 3] unit headings (world): minus the normalised sum of the nose plates' x axes,
-    the numpy form of ``head_frame`` in ``kernels/sensor.py``."""
-    head = list(traj.fish.head)
-    ax = quat_rotate(traj.plate_quat[:, :, head], np.array([1.0, 0.0, 0.0])).sum(axis=2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return -ax / np.linalg.norm(ax, axis=-1, keepdims=True)
+    """[F, fish, 3] unit headings (world): :func:`warpfish.geometry.head_heading` of the nose
+    plates."""
+    return head_heading(traj.plate_quat[:, :, list(traj.fish.head)])
 
 
 def fish_centres(traj: Trajectory) -> np.ndarray:
