@@ -67,7 +67,8 @@ def measure(per_tank: int | None, fish: int, device, seconds: float, contact: bo
         tanks, state = None, model.state(fish, fish_origin=np.tile([0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0], (fish, 1)))
     else:
         tanks, state = scene_tanks(model, scene, fish)
-        tanks.couples = tanks.couples or split
+        if split and not tanks.couples:  # one launch a substep for fish that touch no tank mate
+            tanks.couples, tanks.scratch = True, model.state(fish)
     control = model.control(fish)
     brain = Brain(scene.brain, scene.sensor, model, 1, scene.light, fish_count=fish, tanks=tanks)
     rng = np.random.default_rng(0)
@@ -91,8 +92,9 @@ def measure(per_tank: int | None, fish: int, device, seconds: float, contact: bo
     if tanks is not None:
         k = tanks.kernel_tank
         held += nbytes(k.cylinders, k.spheres, k.bound, tanks.contact_depth, tanks.fish_contact)
-        s = tanks.scratch(model)
-        held += nbytes(s.plate_q, s.plate_v, s.plate_w, s.origin)
+        if tanks.scratch is not None:  # the solver's second state, for tanks whose fish touch
+            s = tanks.scratch
+            held += nbytes(s.plate_q, s.plate_v, s.plate_w, s.origin)
     finite = all(np.isfinite(a.numpy()).all() for a in (state.plate_q, state.plate_v))
     return rate, held / fish, finite
 

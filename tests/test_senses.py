@@ -34,7 +34,7 @@ def senses(scene, poses: np.ndarray, tanks_of: int, device: str = "cpu"):
     model = build_model(scene, device)
     n = len(poses)
     layout = tank_layout(scene.replace("tank", fish=tanks_of), n // tanks_of)
-    tanks = DeviceTanks(layout, scene.tank, model.device)
+    tanks = DeviceTanks(layout, scene.tank, model)
     brain = Brain(scene.brain, scene.sensor, model, fish_count=n, tanks=tanks)
     brain.set_genomes(np.zeros((n, brain.config.genome_size), dtype=np.float32))
     brain.reset(np.zeros((n, 3)) + 10.0, np.zeros(n, dtype=np.int64))

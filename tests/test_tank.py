@@ -67,7 +67,7 @@ def head_on(scene, device: str = "cpu", speed: float = 0.3, gap: float = 0.03, s
     v[0, :, 0], v[1, :, 0] = speed, -speed
     set_velocity(state, v=v)
     layout = tank_layout(scene.replace("tank", fish=2), 1)
-    tanks = DeviceTanks(layout, scene.tank, model.device)
+    tanks = DeviceTanks(layout, scene.tank, model)
     return model, run_substeps(model, scene, state, tanks, seconds)
 
 
@@ -145,7 +145,7 @@ def test_a_fish_thrown_at_a_wall_at_half_a_metre_per_second_never_passes_it(head
     v = np.zeros((1, model.plate_count, 3), dtype=np.float32)
     v[..., 0] = 0.5
     set_velocity(state, v=v)
-    tanks = DeviceTanks(layout, scene.tank, model.device)
+    tanks = DeviceTanks(layout, scene.tank, model)
     pose, vel, _, depth = run_substeps(model, scene, state, tanks, 1.0)
     half_thickness = 0.5 * model.description.plate_size[:, 1]
     reach = plate_corners(model, pose)[..., 0] + half_thickness[None, None, :, None]  # [steps, 1, P, 4]
@@ -187,7 +187,7 @@ def test_a_fish_driven_into_a_wall_or_a_post_for_ten_seconds_stays_outside_it(ki
     # nose 5 cm from the wall (or the post), heading straight at it: the drive swims it forward
     nose = (0.45 if kind == "wall" else 0.3, 0.0, 0.0)
     state = model.state(1, fish_origin=yaw_pose(nose, 0.0)[None])
-    tanks = DeviceTanks(layout, scene.tank, model.device)
+    tanks = DeviceTanks(layout, scene.tank, model)
     from warpfish.drive import OpenLoopDrive
 
     d = scene.drive
@@ -214,7 +214,7 @@ def test_a_tank_is_the_same_bits_alone_or_in_a_batch(device):
     assert batch.fish_contact.any() or batch.contact_depth.max() > 0.0, "no contact: the test would show nothing"
     layout = tank_layout(scene, 3).select([1])
     origins = tank_origins(scene, layout, model.body_length)
-    alone_tanks = DeviceTanks(layout, scene.tank, model.device)
+    alone_tanks = DeviceTanks(layout, scene.tank, model)
     alone = simulate(model, scene, 1.0, fps=50, state=model.state(4, fish_origin=origins), tanks=alone_tanks)
     assert np.array_equal(alone.plate_pos, batch.plate_pos[:, 4:8])
     assert np.array_equal(alone.plate_quat, batch.plate_quat[:, 4:8])
@@ -276,7 +276,7 @@ def test_whole_tanks_in_a_thread_block_give_the_bits_of_one_launch_a_substep(dev
     d, dt = scene.drive, scene.solver.dt
     runs = {}
     for block in (0, 4, 8, 16):
-        tanks = DeviceTanks(tank_layout(scene), scene.tank, model.device)
+        tanks = DeviceTanks(tank_layout(scene), scene.tank, model)
         state = model.state(16, fish_origin=np.stack(poses))
         v = np.zeros((16, model.plate_count, 3), dtype=np.float32)
         v[..., 0] = np.asarray(speeds)[:, None]

@@ -243,4 +243,4 @@ def scene_tanks(model: Model, scene: Scene, fish_count: int | None = None, state
     layout = tank_layout(scene, n // per)
     if state is None:
         state = model.state(n, fish_origin=tank_origins(scene, layout, model.body_length))
-    return DeviceTanks(layout, scene.tank, model.device), state
+    return DeviceTanks(layout, scene.tank, model), state

@@ -62,6 +62,7 @@ class JointLoopSolver:
             )
         model.joint_loop  # noqa: B018 (raises ValueError here, not at the first launch, if the joints are no loop)
         model.kernel_model  # noqa: B018 (built here: its host copies would break a CUDA graph capture of the first step)
+        alone(model.device)  # the open water's tank struct, made here for the same reason
         self.model = model
         self.iterations = int(iterations)
         # The CUDA launch shape (benchmarks/launch_config.py), ignored on the CPU; it never
@@ -143,7 +144,7 @@ class JointLoopSolver:
         else:
             # one substep a launch, each reading every fish's poses at its start: ping-pong
             # between state_out and a scratch state, ending in state_out
-            scratch = tanks.scratch(m)
+            scratch = tanks.scratch
             src = state_in
             for s in range(substeps):
                 dst = state_out if (substeps - s) % 2 == 1 else scratch

@@ -18,18 +18,22 @@ __all__ = ["DeviceTanks", "alone"]
 
 class DeviceTanks:
     """``layout``'s tanks (:class:`warpfish.tank.TankLayout`) with the contact constants of a
-    scene's ``[tank]`` (``section``) on ``device``, for a batch of ``layout.fish_count`` fish.
+    scene's ``[tank]`` (``section``) for a batch of ``layout.fish_count`` fish of ``model``
+    (:class:`warpfish.Model`), on its device. Every array is made here, so that no launch of the
+    solver allocates or uploads anything (a CUDA graph capture records host-to-device copies
+    from buffers that are gone when it replays).
 
     - ``kernel_tank``: the struct the kernels read;
     - ``couples``: whether the fish of a tank touch each other (more than one fish a tank and
       ``[tank] contact``): the solver then runs one substep a launch, each reading every fish's
       poses at the substep's start;
     - ``contact_depth`` [fish] (m) and ``fish_contact`` [fish] (int): the deepest overlap of
-      each fish's plates and whether it touched another fish, the most since :meth:`clear`.
+      each fish's plates and whether it touched another fish, the most since :meth:`clear`;
+    - ``scratch``: the solver's second state of the batch where it couples (None otherwise).
     """
 
-    def __init__(self, layout: TankLayout, section, device: wp.context.Device | str | None):
-        device = wp.get_device(device)
+    def __init__(self, layout: TankLayout, section, model):
+        device = model.device
         self.layout = layout
         self.device = device
         n = layout.fish_count
@@ -58,7 +62,8 @@ class DeviceTanks:
         self.couples = layout.fish > 1 and bool(section.contact)
         self.contact_depth = wp.zeros(n, dtype=float, device=device)
         self.fish_contact = wp.zeros(n, dtype=int, device=device)
-        self._scratch = None
+        # the solver's second state for one launch a substep (ping-pong)
+        self.scratch = model.state(n) if self.couples else None
 
     @property
     def fish_count(self) -> int:
@@ -68,12 +73,6 @@ class DeviceTanks:
         """Start new contact records."""
         self.contact_depth.zero_()
         self.fish_contact.zero_()
-
-    def scratch(self, model):
-        """A second state of the batch for the solver's one-substep launches (made once)."""
-        if self._scratch is None:
-            self._scratch = model.state(self.fish_count)
-        return self._scratch
 
 
 _ALONE: dict[str, tuple] = {}
