@@ -78,7 +78,7 @@ class JointLoopSolver:
         # poses shared each substep through the block's shared memory (any number of substeps a
         # launch); None: on CUDA the widest block of whole tanks up to TANK_BLOCK threads that
         # divides the batch, on the CPU 0 (benchmarks/tank.py: with its cooperative fibers a tank of
-        # 16 runs no faster there, 0.73 of the fish alone either way); 0: one launch a substep, the
+        # 16 runs no faster there, 0.65-0.73 of the fish alone either way); 0: one launch a substep, the
         # tank mates read from global memory. The same bits either way (tests/test_tank.py).
         if tank_block is not None and tank_block < 0:
             raise ValueError(f"tank_block must be >= 0, got {tank_block}")
