@@ -14,7 +14,12 @@ A substep of length ``dt``:
 1. muscle rest lengths: from ``muscle_rest_length`` (the brain's control, held over the
    launch), or, when the drive is on (``drive.waveform`` not ``Waveform.NONE``), from the
    open-loop drive at time ``(drive.step[0] + s) dt`` (:func:`.drive.drive_rest_length`);
-2. explicit loads from the poses at the start of the substep (:func:`.integrate.accumulate_loads`);
+2. explicit loads from the poses at the start of the substep (:func:`.integrate.accumulate_loads`),
+   and in tanks the contacts (:mod:`.tank`): walls and obstacles (:func:`.tank.world_loads`),
+   and the tank mates (:func:`.tank.fish_loads`), whose poses at the substep's start come from
+   the ``*_in`` arrays (the caller then runs one substep a launch) or, in the variant of
+   :func:`tank_block_kernel`, from the thread block's shared memory, whole tanks a block, a
+   barrier between substeps (any number of substeps a launch);
 3. velocity update, implicit water drag and the predicted pose of every plate
    (:func:`.integrate.predict_plate`);
 4. ``iterations`` Newton steps of the direct joint solve over the whole loop, with the

@@ -7,7 +7,10 @@ of the fish's whole joint loop; all fish in one kernel launch per block of subst
 :func:`warpfish.kernels.substep.simulate_fish`, runs one thread per fish with the fish's
 plates in registers / local memory throughout; each substep predicts the plates' poses from
 the loads and then closes the joints by ``iterations`` Newton steps of the whole loop at once
-(:mod:`warpfish.kernels.joints`).
+(:mod:`warpfish.kernels.joints`). In tanks (``simulate(..., tanks=)``) the fish also touch walls,
+obstacles and their tank mates: tank mates that touch run whole tanks a thread block on CUDA
+(their poses shared through shared memory, a block of substeps one launch) and one launch a
+substep on the CPU, the same bits either way.
 """
 
 from __future__ import annotations
