@@ -291,3 +291,19 @@ def test_whole_tanks_in_a_thread_block_give_the_bits_of_one_launch_a_substep(dev
     for block in (4, 8, 16):
         for a, b in zip(runs[0], runs[block], strict=True):
             assert np.array_equal(a, b), f"tank_block {block}"
+
+
+def test_simulate_of_the_tank_scene_writes_its_tanks_and_says_so(tmp_path, capsys, monkeypatch):
+    from helpers import run_cli
+
+    from warpfish.trajectory import Trajectory
+
+    out = tmp_path / "o"
+    args = ["simulate", "tank.toml", "--out", str(out), "--seconds", "0.2", "--quiet", "--usd", str(out / "t.usda")]
+    code, printed, _ = run_cli(args, tmp_path, capsys, monkeypatch)
+    assert code == 0
+    assert "16 fish in 1 tank)" in printed  # the export's line
+    assert "1 tank x 16 fish; final (median over tanks) P" in printed and "deepest penetration" in printed
+    traj = Trajectory.load(out / "trajectory.npz")
+    assert traj.tank is not None and traj.tank.fish == 16 and traj.tank.cylinders.shape == (1, 2, 3)
+    assert traj.contact_depth.shape == traj.plate_pos.shape[:2]

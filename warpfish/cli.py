@@ -203,7 +203,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
                 info = export_usd(traj, usd, layout=args.layout, physics=args.physics)
                 written.append(info.path)
-                print(f"wrote {info.path} ({info.layout} layout, {info.frames} frames, {info.fish} fish)")
+                tanks = _tanks_drawn(info)
+                print(f"wrote {info.path} ({info.layout} layout, {info.frames} frames, {info.fish} fish{tanks})")
     except KeyboardInterrupt:
         raise Interrupted(f"wrote {', '.join(map(str, written))}" if written else "nothing was written") from None
     f = 0
@@ -225,6 +226,11 @@ def _simulate(args: argparse.Namespace) -> int:
 
         print(summary_line(traj))
     return 0
+
+
+def _tanks_drawn(info) -> str:
+    """ ", in N tanks" of an export that drew tanks (their walls and obstacles), else ""."""
+    return f" in {info.tanks} tank{'s' if info.tanks != 1 else ''}" if info.tanks else ""
 
 
 def _still_drive(scene, args: argparse.Namespace) -> str | None:
@@ -376,7 +382,7 @@ def _export(args: argparse.Namespace) -> int:
             info = export_usd(traj, usd, fps=fps, layout=args.layout, fish=sel, physics=args.physics)
     except KeyboardInterrupt:
         raise Interrupted(f"nothing was written ({usd} not begun or its temporary file removed)") from None
-    print(f"wrote {info.path} ({info.layout} layout, {info.frames} frames, {info.fish} fish)")
+    print(f"wrote {info.path} ({info.layout} layout, {info.frames} frames, {info.fish} fish{_tanks_drawn(info)})")
     return 0
 
 
