@@ -48,9 +48,6 @@ CPU_COMPILER_FLAGS = wp.config.cpu_compiler_flags
 if CPU_COMPILER_FLAGS:
     CPU_COMPILER_FLAGS = " ".join(f for f in CPU_COMPILER_FLAGS.split() if f != SLP_DEPTH_LIMIT)
 wp.set_module_options({"enable_backward": False, "cpu_compiler_flags": CPU_COMPILER_FLAGS})
-# the tank-block variants run blocks of several threads on the CPU too (Warp's cooperative
-# fibers; launches of block_dim 1, every other launch of warpfish, are unchanged)
-wp.config.enable_cpu_blocks = True
 
 RECENTRE = wp.constant(1.0)
 """m: how far the first plate may move from its fish's origin before the origin follows."""
@@ -258,6 +255,9 @@ def tank_block_kernel(block: int) -> wp.Kernel:
     so any number of substeps is one launch. The same arithmetic as one launch a substep (the
     same bits, ``tests/test_tank.py``); a module of its own per ``block``, compiled on first use.
     On the CPU the block's threads are Warp's cooperative fibers (``wp.config.enable_cpu_blocks``)."""
+    # blocks of several threads on the CPU too (Warp's cooperative fibers; a launch of block_dim
+    # 1, every other launch of warpfish, is unchanged by it)
+    wp.config.enable_cpu_blocks = True
     if block not in _BLOCK_VARIANTS:
         _BLOCK_VARIANTS[block] = _simulate_kernel(block)
     return _BLOCK_VARIANTS[block]

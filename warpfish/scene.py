@@ -1056,10 +1056,11 @@ def _contact_checks(scene: Scene) -> None:
     """The contact spring is explicit: in a scene with tanks, its angular frequency times dt
     must stay below 1 (the symplectic step is stable below 2; 1 keeps a margin for a plate hit
     at a corner, whose effective mass is a quarter of its own)."""
-    t = scene.tank
-    if not (t.fish > 1 or t.walls != "none" or t.cylinders or t.spheres or t.random_cylinders):
-        return  # no tank: nothing touches (warpfish.tank.uses_tanks)
-    f, dt = t.contact_frequency, scene.solver.dt
+    from .tank import uses_tanks
+
+    if not uses_tanks(scene):
+        return  # no tank: nothing touches
+    f, dt = scene.tank.contact_frequency, scene.solver.dt
     if 2.0 * math.pi * f * dt >= 1.0:
         raise scene.error(
             "tank",

@@ -25,8 +25,8 @@ class DeviceTanks:
 
     - ``kernel_tank``: the struct the kernels read;
     - ``couples``: whether the fish of a tank touch each other (more than one fish a tank and
-      ``[tank] contact``): the solver then runs one substep a launch, each reading every fish's
-      poses at the substep's start;
+      ``[tank] contact``): every fish then reads its tank mates' poses at each substep's start
+      (whole tanks a thread block, or one launch a substep: :class:`warpfish.JointLoopSolver`);
     - ``contact_depth`` [fish] (m) and ``fish_contact`` [fish] (int): the deepest overlap of
       each fish's plates and whether it touched another fish, the most since :meth:`clear`;
     - ``scratch``: the solver's second state of the batch where it couples (None otherwise).
@@ -37,28 +37,8 @@ class DeviceTanks:
         self.layout = layout
         self.device = device
         n = layout.fish_count
-        centre = layout.centre
-        k = Tank()
-        k.fish = layout.fish
-        k.walls = int(TankWalls.parse(layout.walls))
-        k.centre = wp.vec3d(*centre)
-        half = 0.5 * layout.size
-        if layout.walls == "cylinder":
-            half = np.array([half[0], half[0], half[2]])
-        k.half_size = wp.vec3(*half)
-        k.post_half_height = float(half[2])
-        cyl = layout.cylinders.copy()
-        cyl[..., :2] -= centre[:2]
-        sph = layout.spheres.copy()
-        sph[..., :3] -= centre
-        k.cylinders = wp.array(cyl.astype(np.float32), dtype=wp.vec3, device=device)
-        k.spheres = wp.array(sph.astype(np.float32), dtype=wp.vec4, device=device)
-        k.fish_contact = int(bool(section.contact))
-        omega = 2.0 * math.pi * float(section.contact_frequency)
-        k.omega2 = omega * omega
-        k.damping = 2.0 * float(section.contact_damping) * omega
-        k.bound = wp.zeros(n, dtype=wp.vec4, device=device)
-        self.kernel_tank = k
+        self.kernel_tank = _kernel_tank(layout, section.contact, section.contact_frequency, section.contact_damping,
+                                        device)  # fmt: skip
         self.couples = layout.fish > 1 and bool(section.contact)
         self.contact_depth = wp.zeros(n, dtype=float, device=device)
         self.fish_contact = wp.zeros(n, dtype=int, device=device)
@@ -78,22 +58,49 @@ class DeviceTanks:
 _ALONE: dict[str, tuple] = {}
 
 
+def _kernel_tank(layout: TankLayout, contact: bool, frequency: float, damping_ratio: float, device) -> Tank:
+    """The kernels' :class:`~warpfish.kernels.tank.Tank` of ``layout`` on ``device``: its walls
+    and obstacles relative to the tanks' centre, the contact spring of ``frequency`` (Hz) and
+    ``damping_ratio``, fish-fish contact on where ``contact``, room for each fish's bounding
+    sphere."""
+    k = Tank()
+    k.fish = layout.fish
+    k.walls = int(TankWalls.parse(layout.walls))
+    centre = layout.centre
+    k.centre = wp.vec3d(*centre)
+    half = 0.5 * layout.size
+    if layout.walls == "cylinder":
+        half = np.array([half[0], half[0], half[2]])
+    k.half_size = wp.vec3(*half)
+    k.post_half_height = float(half[2])
+    cyl = layout.cylinders.copy()
+    cyl[..., :2] -= centre[:2]
+    sph = layout.spheres.copy()
+    sph[..., :3] -= centre
+    k.cylinders = wp.array(cyl.astype(np.float32), dtype=wp.vec3, device=device)
+    k.spheres = wp.array(sph.astype(np.float32), dtype=wp.vec4, device=device)
+    k.fish_contact = int(bool(contact))
+    omega = 2.0 * math.pi * float(frequency)
+    k.omega2 = omega * omega
+    k.damping = 2.0 * float(damping_ratio) * omega
+    k.bound = wp.zeros(layout.fish_count, dtype=wp.vec4, device=device)
+    return k
+
+
+OPEN_WATER = TankLayout(fish=1, walls="none", centre=np.zeros(3), size=np.ones(3), cylinders=np.zeros((1, 0, 3)),
+                        spheres=np.zeros((1, 0, 4)), index=[0])  # fmt: skip
+"""One fish alone in open water: no walls, no obstacles, no tank mates (the kernels compute no
+contact for it, whatever the batch: a fish's tank is ``fish // 1`` and tank 0's obstacles are
+read by none)."""
+
+_ALONE: dict[str, tuple] = {}
+
+
 def alone(device: wp.context.Device) -> tuple:
-    """(struct, contact_depth, fish_contact) for fish that swim alone in open water: one fish a
-    tank, no walls, no obstacles (the kernels then compute no contact); one per device."""
+    """(struct, contact_depth, fish_contact) for fish that swim alone in open water
+    (:data:`OPEN_WATER`): the kernels then compute no contact; one per device."""
     key = device.alias
     if key not in _ALONE:
-        k = Tank()
-        k.fish = 1
-        k.walls = int(TankWalls.NONE)
-        k.centre = wp.vec3d(0.0, 0.0, 0.0)
-        k.half_size = wp.vec3(0.0)
-        k.post_half_height = 0.0
-        k.cylinders = wp.zeros((1, 0), dtype=wp.vec3, device=device)
-        k.spheres = wp.zeros((1, 0), dtype=wp.vec4, device=device)
-        k.fish_contact = 0
-        k.omega2 = 0.0
-        k.damping = 0.0
-        k.bound = wp.zeros(1, dtype=wp.vec4, device=device)
+        k = _kernel_tank(OPEN_WATER, False, 0.0, 0.0, device)
         _ALONE[key] = (k, wp.zeros(1, dtype=float, device=device), wp.zeros(1, dtype=int, device=device))
     return _ALONE[key]
