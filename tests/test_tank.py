@@ -27,6 +27,11 @@ from warpfish.tank_device import DeviceTanks
 
 BASE = load_scene(ROOT / "scenes" / "fukumoto2009.toml")
 AIR = BASE.replace("water", enabled=False).replace("world", gravity=(0.0, 0.0, 0.0))
+THROWS = (0.0, math.pi / 4, math.pi / 2, math.pi)
+"""rad: the headings at which a fish is thrown at a wall (head first, at 45 degrees, side on,
+tail first)."""
+SPEEDS = (0.1, 0.3, 0.5)
+"""m/s: each fish's speed in the head-on collisions."""
 
 
 def yaw_pose(nose, heading: float) -> np.ndarray:
@@ -58,8 +63,9 @@ def run_substeps(model, scene, state, tanks, seconds: float, every: int = 1):
     return np.stack(poses), np.stack(vs), np.stack(ws), np.stack(depth)
 
 
-def head_on(scene, device: str = "cpu", speed: float = 0.3, gap: float = 0.03, seconds: float = 0.25):
-    """Two fish nose to nose ``gap`` (m) apart, swimming at each other at ``speed`` (m/s) each."""
+def head_on(scene, device: str = "cpu", speed: float = 0.3, gap: float = 0.03, seconds: float = 0.25, section=None):
+    """Two fish nose to nose ``gap`` (m) apart, swimming at each other at ``speed`` (m/s) each;
+    ``section``: the contact constants (default the scene's ``[tank]``)."""
     model = build_model(scene, device)
     origins = np.stack([yaw_pose((-0.5 * gap, 0.0, 0.0), 0.0), yaw_pose((0.5 * gap, 0.0, 0.0), math.pi)])
     state = model.state(2, fish_origin=origins)
@@ -67,7 +73,7 @@ def head_on(scene, device: str = "cpu", speed: float = 0.3, gap: float = 0.03, s
     v[0, :, 0], v[1, :, 0] = speed, -speed
     set_velocity(state, v=v)
     layout = tank_layout(scene.replace("tank", fish=2), 1)
-    tanks = DeviceTanks(layout, scene.tank, model)
+    tanks = DeviceTanks(layout, scene.tank if section is None else section, model)
     return model, run_substeps(model, scene, state, tanks, seconds)
 
 
@@ -133,20 +139,26 @@ def plate_corners(model, pose: np.ndarray) -> np.ndarray:
     return pose[..., None, :3] + quat_rotate(quat, np.broadcast_to(local, pose.shape[:-2] + local.shape))
 
 
-@pytest.mark.parametrize("heading", [0.0, math.pi / 4, math.pi / 2, math.pi])
-def test_a_fish_thrown_at_a_wall_at_half_a_metre_per_second_never_passes_it(heading, device):
+def thrown_at_wall(heading: float, device: str = "cpu", seconds: float = 1.0):
+    """A fish in air flying at 0.5 m/s along +x at the +x wall of a 1 m box (x = 0.5), its body
+    centre 0.3 m from it, heading ``heading`` (rad): (model, poses, velocities, contact depth)
+    every substep."""
     scene = AIR.replace("tank", walls="box", size=(1.0, 1.0, 0.4), centre=(0.0, 0.0, 0.0))
     model = build_model(scene, device)
-    layout = tank_layout(scene, 1)
-    # the fish's body centre 0.3 m from the +x wall (at x = 0.5), heading as given, flying at +x
     forward = np.array([math.cos(heading), math.sin(heading), 0.0])
     nose = np.array([0.2, 0.0, 0.0]) + 0.5 * model.body_length * forward
     state = model.state(1, fish_origin=yaw_pose(nose, heading)[None])
     v = np.zeros((1, model.plate_count, 3), dtype=np.float32)
     v[..., 0] = 0.5
     set_velocity(state, v=v)
-    tanks = DeviceTanks(layout, scene.tank, model)
-    pose, vel, _, depth = run_substeps(model, scene, state, tanks, 1.0)
+    tanks = DeviceTanks(tank_layout(scene, 1), scene.tank, model)
+    pose, vel, _, depth = run_substeps(model, scene, state, tanks, seconds)
+    return model, pose, vel, depth
+
+
+@pytest.mark.parametrize("heading", THROWS)
+def test_a_fish_thrown_at_a_wall_at_half_a_metre_per_second_never_passes_it(heading, device):
+    model, pose, vel, depth = thrown_at_wall(heading, device)
     half_thickness = 0.5 * model.description.plate_size[:, 1]
     reach = plate_corners(model, pose)[..., 0] + half_thickness[None, None, :, None]  # [steps, 1, P, 4]
     assert reach.max() <= 0.5 + 1e-3  # the rounded plates never pass the wall by more than 1 mm
