@@ -76,15 +76,6 @@ class TankLayout:
         """The fish of the batch: tanks x fish per tank."""
         return self.tanks * self.fish
 
-    def tank_of(self, fish: np.ndarray | int) -> np.ndarray | int:
-        """The tank of fish ``fish`` (an index of the batch, or an array of them)."""
-        return np.asarray(fish) // self.fish if not isinstance(fish, int) else fish // self.fish
-
-    @property
-    def has_geometry(self) -> bool:
-        """Whether the tanks have walls or obstacles (anything but open water)."""
-        return self.walls != "none" or self.cylinders.shape[1] > 0 or self.spheres.shape[1] > 0
-
     @property
     def post_span(self) -> tuple[float, float]:
         """(bottom, top) z of the vertical posts (m, world)."""
