@@ -18,6 +18,13 @@ scene's ``[gpu]`` settings, as the ``evolve`` command runs it), then
   swims farthest straight ahead, no steering), random genomes of the scene's network (median
   and best of ``--random``), and the hand-written reactive controller (the gait biased by the
   light's bearing, tuned on the validation lights): :mod:`warpfish.baselines`;
+- in a scene with tanks (obstacle_seek.toml) also each champion's collisions on the held-out
+  trials: the share of episodes in which it touched a post or a wall (*collided*), and the
+  median share of an episode spent touching one (*contact*); and a fourth baseline, the
+  champion of light_seek.toml (``--blind``: a finished run's directory; by default seed 0 of
+  light_seek.toml is evolved into ``OUT/light_seek/seed0``, or reused from there) in this scene's
+  network with its rays' weights 0 (:func:`warpfish.baselines.embed_genome`): a light seeker
+  blind to the posts;
 - learning curves (``--figure``): held-out success of every ``--curve-every``-th generation's
   best genome against generations and against wall time, the seeds as a band (range) around
   their median, the baselines as lines.
@@ -39,11 +46,19 @@ import numpy as np
 import warp as wp
 
 import warpfish
-from warpfish.baselines import best_straight_gait, controller_scene, gait_genome, random_genomes, tune_reactive
+from warpfish.baselines import (
+    best_straight_gait,
+    controller_scene,
+    embed_genome,
+    gait_genome,
+    random_genomes,
+    tune_reactive,
+)
 from warpfish.brain import BrainConfig
 from warpfish.checkpoint import load_checkpoint, load_genome
 from warpfish.evolve import evolve, scene_for_device
 from warpfish.heldout import evaluate_held_out
+from warpfish.tank import uses_tanks
 from warpfish.warp_init import init_warp
 
 
@@ -66,6 +81,7 @@ def run_seed(scene, seed: int, device: str, out: Path, workers: int | None, fres
     timing = json.loads((out / "timing.json").read_text()) if (out / "timing.json").exists() else {"wall_s": np.nan}
     return {
         "seed": seed,
+        **collision_figures(held, 0),
         "success": float(held.success[0]),
         "arrival": float(held.arrival[0]),
         "closest": float(np.median(held.closest[0])),
@@ -80,6 +96,31 @@ def run_seed(scene, seed: int, device: str, out: Path, workers: int | None, fres
     }
 
 
+def collision_figures(held, i: int) -> dict:
+    """Genome ``i``'s collisions on the held-out trials (none without tanks): the share of
+    episodes with one, the median share of an episode in contact, the median count."""
+    if held.collisions is None:
+        return {}
+    return {
+        "collided": float((held.collisions[i] > 0).mean()),
+        "contact": float(np.median(held.contact[i])),
+        "collisions": float(np.median(held.collisions[i])),
+    }
+
+
+def blind_champion(scene, device: str, run: Path | None, out: Path, workers: int | None) -> np.ndarray:
+    """light_seek.toml's champion (``run``'s, or seed 0's evolved into ``out`` if not there) as
+    a genome of ``scene``'s network, its extra inputs' weights 0."""
+    if run is None:
+        run = out
+        if not (run / "best.npz").exists():
+            light_seek = scene_for_device(warpfish.load_scene("light_seek.toml"), device)
+            run_seed(light_seek, 0, device, run, workers, fresh=False)
+    best = load_genome(run / "best.npz")
+    source = BrainConfig.from_scene(warpfish.scene_from_dict(best["scene"], str(run / "best.npz")))
+    return embed_genome(best["genome"], source, BrainConfig.from_scene(scene))
+
+
 def curve(run: dict, device: str, every: int) -> tuple[list[int], list[float]]:
     """Held-out success of every ``every``-th generation's best genome (and the last's)."""
     hist = run["history"]
@@ -88,8 +129,9 @@ def curve(run: dict, device: str, every: int) -> tuple[list[int], list[float]]:
     return gens, held.success.tolist()
 
 
-def baselines(scene, device: str, n_random: int) -> dict:
-    """The three baselines on the held-out lights (see the module doc)."""
+def baselines(scene, device: str, n_random: int, blind: np.ndarray | None = None) -> dict:
+    """The three baselines on the held-out lights (see the module doc), and with ``blind`` (a
+    genome of the scene's network) a fourth."""
     ctrl = controller_scene(scene)
     config = BrainConfig.from_scene(ctrl)
     straight, dist = best_straight_gait(scene, device)
@@ -103,9 +145,14 @@ def baselines(scene, device: str, n_random: int) -> dict:
             "arrival": float(held.arrival[i]),
             "closest": float(np.median(held.closest[i])),
             "follow": float(np.median(held.follow[i])),
+            **collision_figures(held, i),
         }
 
+    extra = {}
+    if blind is not None:
+        extra["blind"] = figures(evaluate_held_out(scene, blind[None], device), 0)
     return {
+        **extra,
         "straight": {"gait": straight.__dict__, "distance_m": dist, **figures(designed, 0)},
         "reactive": {"gait": reactive.__dict__, "validation": fit, **figures(designed, 1)},
         "random": {"n": n_random, "success_median": float(np.median(rand.success)),
@@ -117,24 +164,32 @@ def baselines(scene, device: str, n_random: int) -> dict:
 
 
 def table(name: str, runs: list[dict], base: dict, device: str) -> str:
-    """The markdown table of one scene: seeds, their median and range, the baselines."""
+    """The markdown table of one scene: seeds, their median and range, the baselines (with the
+    collision columns in a scene with tanks)."""
     pct = lambda x: f"{100 * x:.0f} %"  # noqa: E731
+    tanks = "collided" in runs[0]
+    head = " collided | contact |" if tanks else ""
     lines = [
         f"**{name}** ({device})",
         "",
-        "| run | held-out success | arrived | closest (BL) | follow (BL) | validation fitness | generations "
+        f"| run | held-out success | arrived | closest (BL) | follow (BL) |{head} validation fitness | generations "
         "| wall (s) | generations (s) |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| --- | ---: | ---: | ---: | ---: |" + (" ---: | ---: |" if tanks else "") + " ---: | ---: | ---: | ---: |",
     ]
+
+    def hits(r: dict) -> str:
+        return f" {pct(r['collided'])} | {pct(r['contact'])} |" if tanks else ""
+
     for r in runs:
         lines.append(f"| seed {r['seed']} | {pct(r['success'])} | {pct(r['arrival'])} | {r['closest']:.2f} | "
-                     f"{r['follow']:.2f} | {r['validation']:.3f} | {r['generations']} | {r['wall_s']:.0f} | "
+                     f"{r['follow']:.2f} |{hits(r)} {r['validation']:.3f} | {r['generations']} | {r['wall_s']:.0f} | "
                      f"{r['generations_s']:.0f} |")  # fmt: skip
     keys = ("success", "arrival", "closest", "follow", "validation", "wall_s", "generations_s")
+    keys += ("collided", "contact") if tanks else ()
     for label, fn in (("median", np.median), ("min", np.min), ("max", np.max)):
         v = {k: fn([r[k] for r in runs]) for k in keys}
         lines.append(f"| **{label}** over {len(runs)} seeds | {pct(v['success'])} | {pct(v['arrival'])} | "
-                     f"{v['closest']:.2f} | {v['follow']:.2f} | {v['validation']:.3f} | | {v['wall_s']:.0f} | "
+                     f"{v['closest']:.2f} | {v['follow']:.2f} |{hits(v)} {v['validation']:.3f} | | {v['wall_s']:.0f} | "
                      f"{v['generations_s']:.0f} |")  # fmt: skip
     s, rc, rn = base["straight"], base["reactive"], base["random"]
 
@@ -142,17 +197,21 @@ def table(name: str, runs: list[dict], base: dict, device: str) -> str:
         return f"{g['frequency']:g} Hz, lag {g['phase_lag']:g}, gain {g['gain']:g}"
 
     def cells(b: dict) -> str:
-        return f"{pct(b['success'])} | {pct(b['arrival'])} | {b['closest']:.2f} | {b['follow']:.2f}"
+        return f"{pct(b['success'])} | {pct(b['arrival'])} | {b['closest']:.2f} | {b['follow']:.2f} |{hits(b)}"
 
+    pad = " | |" if tanks else ""
+    avoid = f", avoid {rc['gait']['avoid']:g}" if rc["gait"].get("avoid") else ""
     lines += [
         f"| baseline: straight swimmer ({gait(s['gait'])}; {s['distance_m']:.2f} m in one episode) "
-        f"| {cells(s)} | | | | |",
+        f"| {cells(s)} | | | |",
         f"| baseline: {rn['n']} random genomes, median / best | {pct(rn['success_median'])} / "
         f"{pct(rn['success_best'])} | {pct(rn['arrival_median'])} | {rn['closest_median']:.2f} | "
-        f"{rn['follow_median']:.2f} | | | | |",
-        f"| baseline: reactive controller ({gait(rc['gait'])}, steer {rc['gait']['steer']:g}) "
-        f"| {cells(rc)} | {rc['validation']:.3f} | | | |",
+        f"{rn['follow_median']:.2f} |{pad} | | | |",
+        f"| baseline: reactive controller ({gait(rc['gait'])}, steer {rc['gait']['steer']:g}{avoid}) "
+        f"| {cells(rc)} {rc['validation']:.3f} | | | |",
     ]
+    if "blind" in base:
+        lines.append(f"| baseline: light_seek's champion (no range sense) | {cells(base['blind'])} | | | |")
     return "\n".join(lines)
 
 
@@ -205,6 +264,12 @@ def main() -> None:
     p.add_argument("--figure", default=None, help="write the learning curves here (PNG)")
     p.add_argument("--fresh", action="store_true", help="run every seed again, even if its run is there")
     p.add_argument(
+        "--blind",
+        default=None,
+        help="a finished light_seek run: its champion is the tank scenes' "
+        "fourth baseline (default: seed 0 of light_seek.toml, evolved into OUT/light_seek/seed0)",
+    )
+    p.add_argument(
         "--replot",
         metavar="JSON",
         nargs="+",
@@ -231,7 +296,11 @@ def main() -> None:
         for r in runs:
             gens, succ = curve(r, args.device, args.curve_every)
             curves.append({"seed": r["seed"], "generations": gens, "success": succ})
-        base = baselines(scene, args.device, args.random)
+        blind = None
+        if uses_tanks(scene):
+            blind = blind_champion(scene, args.device, Path(args.blind) if args.blind else None,
+                                   out / "light_seek" / "seed0", args.workers)  # fmt: skip
+        base = baselines(scene, args.device, args.random, blind)
         e = scene.evolution
         name = (f"{stem}: {e.strategy}, {e.population} x {e.trials}, {e.generations} generations, "
                 f"{e.episode_seconds:g} s episodes, fitness {e.fitness}")  # fmt: skip

@@ -453,3 +453,33 @@ def brain_control(
     modulation_inputs(net, n_sensor, k, fish, data)
     row = dense_layers(net, g, fish, data)
     muscle_outputs(m, net, fish, row, data, muscle_rest_length)
+
+
+@wp.kernel
+def episode_contacts(
+    # data in / out: the solver's contact records since the last control step (cleared here)
+    contact_depth: wp.array(dtype=float),
+    fish_contact: wp.array(dtype=int),
+    # episode records in / out
+    touching: wp.array(dtype=int),
+    collisions: wp.array(dtype=int),
+    contact_steps: wp.array(dtype=int),
+    fish_touches: wp.array(dtype=int),
+    deepest: wp.array(dtype=float),
+):
+    """Once per control period, after its substeps (threads ``fish_id``): ``contact_steps``
+    counts the periods in which the fish's plates overlapped a wall or an obstacle
+    (``contact_depth`` > 0), ``collisions`` those of them after a period without (``touching``:
+    the last period's), ``fish_touches`` the periods in which it touched another fish;
+    ``deepest`` keeps the deepest overlap (m). The solver's records then start again."""
+    fish = wp.tid()
+    depth = contact_depth[fish]
+    now = wp.where(depth > 0.0, 1, 0)
+    if now == 1 and touching[fish] == 0:
+        collisions[fish] = collisions[fish] + 1
+    touching[fish] = now
+    contact_steps[fish] = contact_steps[fish] + now
+    fish_touches[fish] = fish_touches[fish] + wp.where(fish_contact[fish] != 0, 1, 0)
+    deepest[fish] = wp.max(deepest[fish], depth)
+    contact_depth[fish] = 0.0
+    fish_contact[fish] = 0

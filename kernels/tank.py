@@ -52,7 +52,7 @@ class Tank:
     centre: wp.vec3d  # m, world: the centre of every tank (each tank is a world of its own)
     half_size: wp.vec3  # m: half the box's extents (a cylinder: radius, radius, half height)
     post_half_height: float  # m: the posts span centre z +- this
-    cylinders: wp.array2d(dtype=wp.vec3)  # [tanks, C] posts: x, y (m, from the centre), radius (m)
+    cylinders: wp.array2d(dtype=wp.vec3)  # [tanks, C] posts: x, y (m, from the centre), radius (m; 0: no post)
     spheres: wp.array2d(dtype=wp.vec4)  # [tanks, S] x, y, z (m, from the centre), radius (m)
     fish_contact: int  # 1: the plates of different fish of a tank push each other apart
     omega2: float  # (2 pi f_c)^2 (1/s^2): stiffness per kg
@@ -205,6 +205,8 @@ def world_loads(
                 add_load(i, push(depth, n, vp, mass, tank), p - offset, x, force, torque)
         for k in range(n_cyl):
             post = tank.cylinders[tank_id, k]
+            if post[2] <= 0.0:
+                continue  # radius 0: an unused slot
             if wp.sqrt((c[0] - post[0]) * (c[0] - post[0]) + (c[1] - post[1]) * (c[1] - post[1])) >= post[2] + rho:
                 continue
             zb = -tank.post_half_height
@@ -451,6 +453,8 @@ def ray_world(tank: Tank, tank_id: int, p: wp.vec3, d: wp.vec3, t_max: float) ->
         t = ray_plane(p, d, 2, -h[2], t)
     for k in range(tank.cylinders.shape[1]):
         post = tank.cylinders[tank_id, k]
+        if post[2] <= 0.0:
+            continue
         s = ray_circle(p[0], p[1], d[0], d[1], post[0], post[1], post[2], 0, t)
         z = p[2] + d[2] * s
         if s < t and wp.abs(z) <= tank.post_half_height:

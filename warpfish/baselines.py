@@ -10,13 +10,20 @@ and the clock (sin, cos of 2 pi f t), so that pair ``k`` (head to tail) gets
 
 -- a wave travelling head to tail (``phase_lag`` > 0), squared off by ``gain``, its mean
 shifted towards the light by ``steer``: the gait biased by the light's bearing. With
-``steer = 0`` it is the brainless straight swimmer, an open-loop gait that never turns.
+``steer = 0`` it is the brainless straight swimmer, an open-loop gait that never turns. In a
+scene with range rays (``[sensor] rays``) the reactive controller also steers away from what
+the rays see: ``+ avoid sum_r sin(a_r) ray_r`` inside the tanh, ``a_r`` the ray's angle
+(+ left), ``ray_r`` its reading (1: nothing in range), so a near post on the left (a short
+ray there) turns the fish right.
 
 - :func:`best_straight_gait`: the gait (frequency, phase lag, gain) of a grid that swims
-  farthest straight ahead in one episode (no lights involved);
+  farthest straight ahead in one episode (no lights involved, in open water);
 - :func:`tune_reactive`: the gait and steering gain of a grid that scores best on the scene's
   validation lights (never on the held-out ones);
-- :func:`random_genomes`: genomes of the scene's own network drawn N(0, 1) per gene.
+- :func:`random_genomes`: genomes of the scene's own network drawn N(0, 1) per gene;
+- :func:`embed_genome`: a genome of one network as a genome of another that has more inputs
+  (light_seek's champion in obstacle_seek's network, its rays' weights 0: the champion blind
+  to the posts).
 """
 
 from __future__ import annotations
@@ -28,10 +35,13 @@ import numpy as np
 
 from .brain import BrainConfig
 from .evaluate import Evaluator, fitness_from
-from .lights import VALIDATION_LIGHTS, eye_at_rest, light_paths, validation_lights
+from .lights import VALIDATION_LIGHTS, eye_at_rest, light_paths
 from .scene import SCHEMA, Scene
+from .tank import open_water
+from .trials import validation_trials
 
-__all__ = ["Gait", "best_straight_gait", "controller_scene", "gait_genome", "random_genomes", "tune_reactive"]
+__all__ = ["Gait", "best_straight_gait", "controller_scene", "embed_genome", "gait_genome", "random_genomes",
+           "tune_reactive"]  # fmt: skip
 
 CONTROLLER_BRAIN = {"hidden": [], "proprioception": "none", "recurrence": "none", "clock": True, "modulation": False}
 CONTROLLER_EYE = SCHEMA["sensor"]["inputs"].default  # intensity, bearing, elevation, distance
@@ -40,12 +50,14 @@ CONTROLLER_EYE = SCHEMA["sensor"]["inputs"].default  # intensity, bearing, eleva
 @dataclass(frozen=True)
 class Gait:
     """``frequency`` (Hz), ``phase_lag`` (rad between successive pairs), ``gain`` (squaring of
-    the wave), ``steer`` (bearing gain; 0 = no steering)."""
+    the wave), ``steer`` (bearing gain; 0 = no steering), ``avoid`` (range-ray gain; 0 = the
+    rays ignored)."""
 
     frequency: float
     phase_lag: float
     gain: float
     steer: float = 0.0
+    avoid: float = 0.0
 
 
 def controller_scene(scene: Scene) -> Scene:
@@ -68,6 +80,13 @@ def gait_genome(config: BrainConfig, gait: Gait) -> np.ndarray:
     W = genome[: pairs * n_in].reshape(pairs, n_in)
     k = np.arange(pairs)
     W[:, names.index("bearing")] = gait.steer  # bearing / pi
+    if config.rays:
+        spread = config.ray_spread
+        for r in range(config.rays):
+            angle = 0.0 if config.rays == 1 else -0.5 * spread + spread * r / (config.rays - 1)
+            W[:, names.index(f"ray{r}")] = gait.avoid * np.sin(angle)
+    elif gait.avoid:
+        raise ValueError("an avoiding gait needs range rays ([sensor] rays)")
     # sin(wt - k lag) = sin wt cos(k lag) - cos wt sin(k lag)
     W[:, names.index("clock_sin")] = gait.gain * np.cos(k * gait.phase_lag)
     W[:, names.index("clock_cos")] = -gait.gain * np.sin(k * gait.phase_lag)
@@ -88,13 +107,15 @@ REACTIVE_GRID = {
     "gain": [2.0, 4.0],
     "steer": [2.0, 3.0, 4.5],
 }
+AVOID_GRID = [0.0, 2.0, 4.0, 8.0]
+"""The range-ray gains :func:`tune_reactive` tries in a scene with rays (with every gait above)."""
 
 
 def best_straight_gait(scene: Scene, device: str = "cpu") -> tuple[Gait, float]:
     """The gait of :data:`STRAIGHT_GRID` whose eye gets farthest along the start heading in one
     episode (all gaits one batch), and that distance (m). The light, 100 m ahead, is never
     used: ``steer`` is 0."""
-    ctrl = controller_scene(scene)
+    ctrl = controller_scene(open_water(scene))
     gaits = _grid(**STRAIGHT_GRID)
     ev = Evaluator(ctrl, len(gaits), 1, device)
     eye, heading = eye_at_rest(ev.scene)
@@ -107,16 +128,18 @@ def best_straight_gait(scene: Scene, device: str = "cpu") -> tuple[Gait, float]:
 
 
 def tune_reactive(scene: Scene, device: str = "cpu") -> tuple[Gait, float]:
-    """The gait and steering gain of :data:`REACTIVE_GRID` with the best fitness (the scene's
-    ``[evolution] fitness``) on the validation lights, and that fitness."""
+    """The gait and steering gain of :data:`REACTIVE_GRID` (and with range rays the ray gain of
+    :data:`AVOID_GRID`) with the best fitness (the scene's ``[evolution] fitness``) on the
+    validation trials, and that fitness."""
     ctrl = controller_scene(scene)
-    gaits = _grid(**REACTIVE_GRID)
+    axes = dict(REACTIVE_GRID, avoid=AVOID_GRID) if ctrl.sensor.rays else REACTIVE_GRID
+    gaits = _grid(**axes)
     V = VALIDATION_LIGHTS
     ev = Evaluator(ctrl, len(gaits), V, device)
-    lights = validation_lights(ctrl).tile(len(gaits))
+    lights = validation_trials(ctrl).tile(len(gaits))
     genomes = np.stack([gait_genome(ev.config, g) for g in gaits])
     r = ev.run(genomes, lights, np.arange(len(gaits) * V))
-    fitness = fitness_from(r, V, ctrl.evolution.fitness)[0]
+    fitness = fitness_from(r, V, ctrl.evolution.fitness, ctrl.evolution.contact_penalty)[0]
     i = int(np.argmax(fitness))
     return gaits[i], float(fitness[i])
 
@@ -125,3 +148,32 @@ def random_genomes(scene: Scene, n: int, seed: int = 0) -> np.ndarray:
     """``n`` genomes [n, G] of the scene's own network, every gene N(0, 1)."""
     config = BrainConfig.from_scene(scene)
     return np.random.default_rng([seed, 0xBA5E]).normal(0.0, 1.0, (n, config.genome_size)).astype(np.float32)
+
+
+def embed_genome(genome: np.ndarray, source: BrainConfig, target: BrainConfig) -> np.ndarray:
+    """``genome`` [G] of the network ``source`` as a genome of ``target`` that behaves the same
+    on the inputs they share: the first layer's weights moved to the inputs of the same names,
+    0 on the inputs ``source`` lacks; every other block (biases, deeper layers, recurrence, the
+    clock gene) copied. ``ValueError`` where ``source`` has an input ``target`` lacks or another
+    block differs in shape."""
+    src = {name: (shape, off) for name, shape, off in source.layout()}
+    dst = {name: (shape, off) for name, shape, off in target.layout()}
+    if set(src) != set(dst):
+        raise ValueError(f"networks of other blocks: {sorted(src)} and {sorted(dst)}")
+    g = np.asarray(genome, dtype=np.float64)
+    out = np.zeros(target.genome_size)
+    names_in, names_out = source.input_names(), target.input_names()
+    missing = [n for n in names_in if n not in names_out]
+    if missing:
+        raise ValueError(f"the target network lacks the inputs {missing}")
+    for name, (shape, off) in src.items():
+        block = g[off : off + int(np.prod(shape))].reshape(shape)
+        t_shape, t_off = dst[name]
+        if name == "W0":
+            W = np.zeros(t_shape)
+            W[:, [names_out.index(n) for n in names_in]] = block
+            block = W
+        elif t_shape != shape:
+            raise ValueError(f"block {name}: {shape} and {t_shape}")
+        out[t_off : t_off + block.size] = block.ravel()
+    return out.astype(np.float32)

@@ -61,6 +61,7 @@ class BrainConfig:
     modulation: bool = False
     neighbours: int = 0
     rays: int = 0
+    ray_spread: float = 0.0  # rad: the fan of the rays (ray k at -spread / 2 + spread k / (rays - 1), + left)
 
     @classmethod
     def from_section(cls, brain: BrainSection, fish: FishDescription, sensor: SensorSection) -> BrainConfig:
@@ -90,6 +91,7 @@ class BrainConfig:
             modulation=brain.modulation,
             neighbours=sensor.neighbours,
             rays=sensor.rays,
+            ray_spread=sensor.ray_spread,
         )
 
     @classmethod

@@ -9,6 +9,12 @@ distance from the eye to that trial's light (``[evolution] fitness``):
   getting close early and staying close (the moving light's fitness, as Sims 1994 scored
   following).
 
+In a scene with tanks (``[tank]``: walls, posts, the posts between the eye and the light of
+``[tank] obstacles``) every fish swims in a tank of its own, its trial's
+(:class:`~warpfish.trials.Trials`); an episode then also counts each fish's *collisions* (control
+periods in which it touched a wall or a post after one in which it did not) and keeps its deepest
+overlap.
+
 A genome any of whose trial fish became non-finite gets the worst fitness (-inf: never
 selected, never the best) and is counted as unstable. Success (for held-out evaluations): the
 eye came within one body length of the light at some control step of the episode.
@@ -25,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from warpfish.kernels.brain import episode_contacts
+
 from .brain import Brain
 from .fish import model_for
 from .geometry import head_heading, quat_rotate
@@ -33,6 +41,9 @@ from .lights import LightPaths, arc_count, eye_at_rest
 from .scene import FITNESS_KINDS, Scene
 from .seeding import seed_sequence_words
 from .solver import JointLoopSolver
+from .tank import TankLayout, uses_tanks
+from .tank_device import DeviceTanks
+from .trials import Trials
 
 __all__ = [
     "FITNESS_KINDS",
@@ -61,13 +72,22 @@ class EpisodeResult:
     path: np.ndarray | None = None
     poses: np.ndarray | None = None
     rest_lengths: np.ndarray | None = None
+    collisions: np.ndarray | None = None
+    contact_share: np.ndarray | None = None
+    fish_touches: np.ndarray | None = None
+    deepest: np.ndarray | None = None
 
 
-def fitness_from(result: EpisodeResult, trials: int, kind: str = "final") -> tuple[np.ndarray, np.ndarray]:
+def fitness_from(
+    result: EpisodeResult, trials: int, kind: str = "final", contact_penalty: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """(fitness [P], unstable [P]) from an episode of P x trials fish; ``kind`` one of
-    :data:`FITNESS_KINDS` (see the module doc)."""
+    :data:`FITNESS_KINDS` (see the module doc); in tanks each trial's progress less
+    ``contact_penalty`` times the share of the episode the fish spent touching a wall or a post."""
     reached = {"final": result.final_distance, "closest": result.min_distance, "mean": result.mean_distance}[kind]
     progress = (result.start_distance - reached) / result.start_distance
+    if contact_penalty and result.contact_share is not None:
+        progress = progress - contact_penalty * result.contact_share
     progress = progress.reshape(-1, trials)
     unstable = result.unstable.reshape(-1, trials).any(axis=1) | ~np.isfinite(progress).all(axis=1)
     fitness = np.where(unstable, -np.inf, progress.mean(axis=1))
@@ -97,15 +117,17 @@ class Evaluator:
     (and on CUDA the captured control-period graph) between generations. The model is the
     scene's one model on the device (:func:`warpfish.fish.model_for`), whatever the batch, so
     the evaluators of one evolution (training, validation, champion selection, held-out lights)
-    share it."""
+    share it. In a scene with tanks every fish has a tank of its own (``tanks``, a
+    :class:`~warpfish.tank_device.DeviceTanks` whose posts each episode's trials load)."""
 
     def __init__(self, scene: Scene, genomes: int, trials: int, device: str | None = None):
         self.scene = evolution_scene(scene)
         self.trials = int(trials)
         self.model = model_for(self.scene, device)
         self._fish_count = F = int(genomes) * self.trials
+        self.tanks = _episode_tanks(self.scene, F, self.model)
         self.brain = Brain(self.scene.brain, self.scene.sensor, self.model, trials, self.scene.light,
-                           arc_count(self.scene), fish_count=F)  # fmt: skip
+                           arc_count(self.scene), fish_count=F, tanks=self.tanks)  # fmt: skip
         self.config = self.brain.config
         self.dt = self.scene.solver.dt
         self.solver = JointLoopSolver.from_section(self.model, self.scene.solver)
@@ -116,6 +138,11 @@ class Evaluator:
         self.control = self.model.control(F)
         self.graphs = GraphCache(self.model.device)
         self.eye0, _ = eye_at_rest(self.scene)
+        dev = self.model.device
+        self.touching, self.collisions, self.contact_steps, self.fish_touches = (
+            wp.zeros(F, dtype=int, device=dev) for _ in range(4)
+        )
+        self.deepest = wp.zeros(F, dtype=float, device=dev)
 
     @property
     def fish_count(self) -> int:
@@ -125,22 +152,42 @@ class Evaluator:
     def _period(self) -> None:
         self.brain.apply(self.state, self.control)
         self.brain.advance()
-        self.solver.simulate(self.state, self.state, self.control, self.dt, self.substeps)
+        self.solver.simulate(self.state, self.state, self.control, self.dt, self.substeps, tanks=self.tanks)
+        if self.tanks is not None:
+            t = self.tanks
+            wp.launch(episode_contacts, dim=self.fish_count, inputs=[t.contact_depth, t.fish_contact],
+                      outputs=[self.touching, self.collisions, self.contact_steps, self.fish_touches, self.deepest],
+                      device=self.model.device)  # fmt: skip
 
     def _advance(self) -> None:
         self.graphs.run("period", self._period)
 
+    def _load(self, trials: Trials | LightPaths) -> LightPaths:
+        """Each fish's tank from ``trials`` onto the device (in a scene with tanks); its lights."""
+        trials = trials if isinstance(trials, Trials) else Trials(trials)
+        if len(trials) != self.fish_count:
+            raise ValueError(f"{len(trials)} trials for {self.fish_count} fish")
+        if (trials.tanks is None) != (self.tanks is None):
+            need = "a tank for every fish (warpfish.trials)" if self.tanks is not None else "no tanks"
+            raise ValueError(f"this evaluator's scene needs {need}")
+        if self.tanks is not None:
+            self.tanks.load(trials.tanks)
+            self.tanks.clear()
+            for a in (self.touching, self.collisions, self.contact_steps, self.fish_touches, self.deepest):
+                a.zero_()
+        return trials.lights
+
     def run(
-        self, genomes: np.ndarray, lights: LightPaths, seeds: np.ndarray, record: bool | str = False
+        self, genomes: np.ndarray, trials: Trials | LightPaths, seeds: np.ndarray, record: bool | str = False
     ) -> EpisodeResult:
-        """One episode. ``genomes`` [P, G]; ``lights`` the F fish's lights
-        (:class:`~warpfish.lights.LightPaths`); ``seeds`` [F]; ``record``: True keeps the eye
+        """One episode. ``genomes`` [P, G]; ``trials`` the F fish's trials
+        (:class:`~warpfish.trials.Trials`; in a scene without tanks their lights alone will do,
+        :class:`~warpfish.lights.LightPaths`); ``seeds`` [F]; ``record``: True keeps the eye
         path, the plate poses and the rest lengths of every control step; ``"path"`` the eye
         path alone (no copies of the whole state kept)."""
         t0 = time.perf_counter()
         self.brain.set_genomes(genomes)
-        if len(lights) != self.fish_count:
-            raise ValueError(f"{len(lights)} lights for {self.fish_count} fish")
+        lights = self._load(trials)
         self.brain.reset(lights, seeds)
         self.state.assign(self.initial)
         keep_all = record is True
@@ -156,6 +203,7 @@ class Evaluator:
         self.brain.apply(self.state, self.control)  # final sensor reading
         wp.synchronize_device(self.model.device)
         start = np.linalg.norm(lights.start - self.eye0, axis=1)
+        tanked = self.tanks is not None
         return EpisodeResult(
             start_distance=start,
             final_distance=self.brain.distance.numpy().astype(np.float64).copy(),
@@ -167,6 +215,10 @@ class Evaluator:
             path=np.stack(path) if record else None,
             poses=np.stack(poses) if keep_all else None,
             rest_lengths=np.stack(rests).astype(np.float64) if keep_all else None,
+            collisions=self.collisions.numpy().astype(np.int64) if tanked else None,
+            contact_share=self.contact_steps.numpy() / self.control_steps if tanked else None,
+            fish_touches=self.fish_touches.numpy().astype(np.int64) if tanked else None,
+            deepest=self.deepest.numpy().astype(np.float64) if tanked else None,
         )
 
     def eye_positions(self) -> np.ndarray:
@@ -178,3 +230,18 @@ class Evaluator:
         heading = head_heading(quat)
         nose = (pos - quat_rotate(quat, np.array([half, 0.0, 0.0]))).mean(axis=1)
         return nose - heading * self.scene.sensor.eye_offset
+
+
+def _episode_tanks(scene: Scene, fish: int, model) -> DeviceTanks | None:
+    """A tank for each of ``fish`` fish on the model's device where the scene uses tanks (room
+    for the scene's fixed posts, its posts between the eye and the light and its drawn posts;
+    each episode loads its trials' own), else None."""
+    if not uses_tanks(scene):
+        return None
+    t = scene.tank
+    if t.fish != 1:
+        raise ValueError(f"an evolution's fish each swim in a tank of their own; [tank] fish is {t.fish}")
+    posts = len(t.cylinders) + t.obstacles[1] + t.random_cylinders
+    layout = TankLayout(1, t.walls, t.centre, t.size, np.zeros((fish, posts, 3)),
+                        np.zeros((fish, len(t.spheres), 4)), np.arange(fish))  # fmt: skip
+    return DeviceTanks(layout, t, model)

@@ -36,11 +36,12 @@ from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint, save_
 from .errors import UnstableError, UsageError
 from .evaluate import Evaluator, fitness_from
 from .heldout import HeldOut, evaluate_held_out
-from .lights import VALIDATION_LIGHTS, trial_lights, validation_lights
+from .lights import VALIDATION_LIGHTS
 from .lock import RunLock
 from .outputs import CreatedDirs, atomic_write_text, remove_stale_temp_files
 from .scene import Scene, scene_from_dict, without_removed_keys
 from .strategies import Strategy, from_section
+from .trials import check_trials, training_trials, validation_trials
 from .workers import GenerationEvaluator
 
 __all__ = [
@@ -466,7 +467,7 @@ def check_can_learn(scene: Scene) -> None:
     """Refuse (:class:`~warpfish.scene.SceneError`) an evolution in which no genome can move the
     fish, so that every genome would score the same: a brain whose outputs change no rest length
     (``[brain] amplitude = 0``) or muscles that pull with no force (``[muscles] stiffness = 0``);
-    and a scene with tanks, which the evaluation (fish alone in open water) would ignore."""
+    tanks of more than one fish; lights outside the tank's walls (:func:`~warpfish.trials.check_trials`)."""
     if scene.brain.amplitude == 0:
         raise scene.error(
             "brain",
@@ -481,15 +482,15 @@ def check_can_learn(scene: Scene) -> None:
             "0 N/m: the muscles would pull with no force, so no genome could move the fish and every genome "
             "would score the same: nothing to evolve",
         )
-    from .tank import uses_tanks
-
-    if uses_tanks(scene):
+    if scene.tank.fish > 1:
         raise scene.error(
             "tank",
             "fish",
-            "an evolution swims every fish alone in open water: evolving brains in tanks (walls, obstacles, tank "
-            "mates) is not built yet; remove the [tank] table to evolve, or run the tank with warpfish simulate",
+            f"{scene.tank.fish}: an evolution swims each fish in a tank of its own (walls, posts, the posts between "
+            f"the eye and the light); tanks of several fish sharing a genome are not built yet: set [tank] fish = 1 "
+            f"to evolve, or run the tank with warpfish simulate",
         )
+    check_trials(scene)
 
 
 def _worker_count(scene: Scene, device: str, ray: str | None) -> int | None:
@@ -535,11 +536,11 @@ def _generation(scene: Scene, state: RunState, gen_eval: GenerationEvaluator, va
     K, g = ev.trials, strategy.generation
     t0 = time.perf_counter()
     genomes = strategy.ask()
-    evaluation = gen_eval.evaluate(genomes, trial_lights(scene, ev.seed, g, K), ev.seed, g)
+    evaluation = gen_eval.evaluate(genomes, training_trials(scene, ev.seed, g, K), ev.seed, g)
     result = evaluation.result
     for msg in evaluation.failures:
         _note(f"generation {g}: {msg}")
-    fitness, unstable = fitness_from(result, K, ev.fitness)
+    fitness, unstable = fitness_from(result, K, ev.fitness, ev.contact_penalty)
     if unstable.all() and not np.isfinite(strategy.best_fitness):
         raise UnstableError(
             f"{out}: every genome of generation {g} became unstable (non-finite) and none ever was "
@@ -622,11 +623,12 @@ class Validator:
     def __init__(self, scene: Scene, n: int, device: str):
         self.n, self.V = int(n), VALIDATION_LIGHTS
         self.evaluator = Evaluator(scene, self.n, self.V, device)
-        self.lights = validation_lights(scene).tile(self.n)
+        self.trials = validation_trials(scene).tile(self.n)
 
     def fitness(self, genomes: np.ndarray) -> np.ndarray:
-        r = self.evaluator.run(genomes, self.lights, np.arange(self.n * self.V))
-        return fitness_from(r, self.V, self.evaluator.scene.evolution.fitness)[0]
+        r = self.evaluator.run(genomes, self.trials, np.arange(self.n * self.V))
+        ev = self.evaluator.scene.evolution
+        return fitness_from(r, self.V, ev.fitness, ev.contact_penalty)[0]
 
 
 def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -> tuple[np.ndarray, float]:

@@ -23,8 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .evaluate import Evaluator
-from .lights import LightPaths, held_out_lights
+from .lights import LightPaths
 from .scene import Scene
+from .tank import TankLayout
+from .trials import held_out_trials
 
 __all__ = ["ARRIVED", "HeldOut", "evaluate_held_out"]
 
@@ -38,7 +40,10 @@ class HeldOut:
     lights (:class:`~warpfish.lights.LightPaths`; ``lights`` [H, 3], m, world, where they are at
     time 0); ``start`` [3] the eye at rest (m); ``time`` [T + 1] (s) the control steps; with
     ``record``: ``paths`` [T + 1, N, H, 3] (m) the eye, ``poses`` [T + 1, N, H, plates, 7] the
-    plates (position, quaternion xyzw)."""
+    plates (position, quaternion xyzw). In a scene with tanks: ``tanks`` the H trials' tanks
+    (:class:`~warpfish.tank.TankLayout`, one fish each), ``collisions`` [N, H] each episode's
+    collisions with walls and posts (:mod:`warpfish.evaluate`), ``contact`` [N, H] the
+    share of it spent touching them, ``deepest`` [N, H] (m) its deepest overlap."""
 
     reached: np.ndarray
     closest: np.ndarray
@@ -52,6 +57,10 @@ class HeldOut:
     poses: np.ndarray | None = None
     rest_lengths: np.ndarray | None = None
     trajectory_info: dict | None = None
+    tanks: TankLayout | None = None
+    collisions: np.ndarray | None = None
+    contact: np.ndarray | None = None
+    deepest: np.ndarray | None = None
 
     @property
     def success(self) -> np.ndarray:
@@ -98,6 +107,7 @@ class HeldOut:
             plate_pos=q[..., :3],
             plate_quat=q[..., 3:],
             muscle_rest_length=self.rest_lengths[:, n],
+            tank=self.tanks,
             **self.trajectory_info,
         )
 
@@ -110,13 +120,15 @@ def evaluate_held_out(
     ``where``."""
     genomes = np.asarray(genomes, dtype=np.float32)
     genomes = genomes[None] if genomes.ndim == 1 else genomes
-    lights = held_out_lights(scene)
+    trials = held_out_trials(scene)
+    lights = trials.lights
     N, H = len(genomes), len(lights)
     ev = Evaluator(scene, N * H, 1, device)
     genomes = ev.config.check_genomes(genomes, where)
     fish_lights = lights.tile(N)
     # the eye path is needed for the follow distance; the whole state only for ``record``
-    r = ev.run(np.repeat(genomes, H, axis=0), fish_lights, np.tile(np.arange(H), N), record=True if record else "path")
+    seeds = np.tile(np.arange(H), N)
+    r = ev.run(np.repeat(genomes, H, axis=0), trials.tile(N), seeds, record=True if record else "path")
     steps = ev.control_steps
     time = np.arange(steps + 1) * ev.brain.control_dt
     eye = np.concatenate([np.broadcast_to(ev.eye0, (1, N * H, 3)), r.path], axis=0)  # [T + 1, N H, 3]
@@ -127,7 +139,11 @@ def evaluate_held_out(
     closest = np.where(unstable, np.inf, r.min_distance.reshape(N, H) / bl)
     follow = dist[steps // 2 :].mean(axis=0).reshape(N, H) / bl
     follow = np.where(unstable, np.inf, follow)
-    out = HeldOut(reached, closest, follow, unstable, lights, ev.eye0.copy(), time, bl)
+    out = HeldOut(reached, closest, follow, unstable, lights, ev.eye0.copy(), time, bl, tanks=trials.tanks)
+    if r.collisions is not None:
+        out.collisions = r.collisions.reshape(N, H)
+        out.contact = r.contact_share.reshape(N, H)
+        out.deepest = r.deepest.reshape(N, H)
     if record:
         out.paths = eye.reshape(steps + 1, N, H, 3)
         out.poses = r.poses.reshape(steps + 1, N, H, *r.poses.shape[2:])

@@ -109,6 +109,8 @@ MAX_TANK_FISH = 256
 tank for contact at every substep, so a tank's cost grows with the square of its fish."""
 TANK_WALLS = ("none", "box", "cylinder")
 """``[tank] walls``: the names of :class:`warpfish.kernels.enums.TankWalls`."""
+MAX_OBSTACLES = 8
+"""The most posts ``[tank] obstacles`` draws between the eye and the light in one trial."""
 MIN_CONTACT_DAMPING = 0.05
 """``[tank] contact_damping``'s least damping ratio: an undamped contact spring, stepped
 explicitly, gains 0.5-0.8 % of the energy of a head-on collision of two fish in air
@@ -197,6 +199,10 @@ def _tank_fish(v: Any) -> str | None:
 
 def _tank_size(v: Any) -> str | None:
     return None if all(x > 0 for x in v) else f"every extent must be > 0 m, got {list(v)}"
+
+
+def _fraction(v: Any) -> str | None:
+    return None if all(0.0 < x < 1.0 for x in v) else f"every value must be in (0, 1), got {list(v)}"
 
 
 def _tank_region(v: Any) -> str | None:
@@ -495,6 +501,14 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "d the eye-to-light distance",
             choices=FITNESS_KINDS,
         ),
+        "contact_penalty": Field(
+            "float",
+            0.0,
+            "-",
+            "in tanks: each trial's fitness less this times the share of the episode the fish touched a wall or a "
+            "post (0: collisions cost nothing)",
+            _nonneg,
+        ),
         "seed": Field("int", 0, "-", "seed of every random stream of the run (0..2^63-1)", _seed),
         "workers": Field(
             "int",
@@ -591,6 +605,32 @@ SCHEMA: dict[str, dict[str, Field]] = {
         ),
         "random_radius": Field(
             "floats", [0.03, 0.08], "m", "radius range (low <= high) of the drawn posts", _pos, length=2
+        ),
+        "obstacles": Field(
+            "ints",
+            [0, 0],
+            "-",
+            "an evolution's posts between the eye and the light: each trial draws low..high of them (inclusive), "
+            f"placed across the straight line from the eye to that trial's light (at most {MAX_OBSTACLES})",
+            _nonneg,
+            length=2,
+        ),
+        "obstacle_radius": Field(
+            "floats",
+            [0.06, 0.1],
+            "m",
+            "radius range (low <= high) of the posts between the eye and the light",
+            _pos,
+            length=2,
+        ),
+        "obstacle_span": Field(
+            "floats",
+            [0.35, 0.65],
+            "-",
+            "where along the eye-to-light line (fractions of its length, low <= high) the posts' axes lie; the first "
+            "post sits on the line, the others within one body length of it",
+            _fraction,
+            length=2,
         ),
         "region": Field(
             "vec3",
@@ -708,6 +748,12 @@ def _tank_rules(t: Any) -> tuple[str, str] | None:
     lo, hi = t.random_radius
     if not lo <= hi:
         return "random_radius", f"needs low <= high, got {list(t.random_radius)}"
+    for key in ("obstacles", "obstacle_radius", "obstacle_span"):
+        lo, hi = getattr(t, key)
+        if not lo <= hi:
+            return key, f"needs low <= high, got {list(getattr(t, key))}"
+    if t.obstacles[1] > MAX_OBSTACLES:
+        return "obstacles", f"at most {MAX_OBSTACLES} posts a trial, got {list(t.obstacles)}"
     if t.walls == "cylinder" and t.size[0] != t.size[1]:
         return "size", f"a cylinder's size[0] and size[1] are its diameter, got {list(t.size)}"
     for i, c in enumerate(t.cylinders):

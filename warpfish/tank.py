@@ -31,7 +31,7 @@ import numpy as np
 
 from .errors import SceneError
 
-__all__ = ["TankLayout", "tank_layout", "tank_origins", "uses_tanks"]
+__all__ = ["TankLayout", "open_water", "tank_layout", "tank_origins", "uses_tanks"]
 
 PLACEMENT_TRIES = 200
 """Draws per fish (and per post) before the placement gives up and says the region is too small."""
@@ -123,7 +123,22 @@ def uses_tanks(scene) -> bool:
     or obstacles. A scene without (every shipped light scene) swims its fish alone, in open water,
     each fish placed by ``[fish]``."""
     t = scene.tank
-    return t.fish > 1 or t.walls != "none" or bool(t.cylinders) or bool(t.spheres) or t.random_cylinders > 0
+    return (
+        t.fish > 1
+        or t.walls != "none"
+        or bool(t.cylinders)
+        or bool(t.spheres)
+        or t.random_cylinders > 0
+        or t.obstacles[1] > 0
+    )
+
+
+def open_water(scene):
+    """``scene`` with its fish alone in open water: ``[tank]`` as if absent (no walls, no posts,
+    one fish a tank); ``scene`` itself where it uses no tanks."""
+    if not uses_tanks(scene):
+        return scene
+    return scene.replace("tank", fish=1, walls="none", cylinders=[], spheres=[], random_cylinders=0, obstacles=[0, 0])
 
 
 def _rng(seed: int, tank: int, stream: int) -> np.random.Generator:

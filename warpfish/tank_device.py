@@ -49,13 +49,33 @@ class DeviceTanks:
     def fish_count(self) -> int:
         return self.layout.fish_count
 
+    def load(self, layout: TankLayout) -> None:
+        """Take ``layout``'s posts and spheres into the arrays the kernels read (in place: a
+        captured CUDA graph keeps reading them): a layout of the same fish per tank, walls,
+        centre, size and as many tanks, posts and spheres; ``ValueError`` otherwise."""
+        old = self.layout
+        same = (layout.fish, layout.walls, layout.tanks) == (old.fish, old.walls, old.tanks)
+        same = same and np.array_equal(layout.centre, old.centre) and np.array_equal(layout.size, old.size)
+        if not same or layout.cylinders.shape != old.cylinders.shape or layout.spheres.shape != old.spheres.shape:
+            raise ValueError("a tank layout of other walls, size or shape than the device's")
+        cyl, sph = _relative(layout)
+        self.kernel_tank.cylinders.assign(cyl.astype(np.float32))
+        self.kernel_tank.spheres.assign(sph.astype(np.float32))
+        self.layout = layout
+
     def clear(self) -> None:
         """Start new contact records."""
         self.contact_depth.zero_()
         self.fish_contact.zero_()
 
 
-_ALONE: dict[str, tuple] = {}
+def _relative(layout: TankLayout) -> tuple[np.ndarray, np.ndarray]:
+    """The posts and spheres of ``layout`` relative to the tanks' centre (radii as they are)."""
+    cyl = layout.cylinders.copy()
+    cyl[..., :2] -= layout.centre[:2]
+    sph = layout.spheres.copy()
+    sph[..., :3] -= layout.centre
+    return cyl, sph
 
 
 def _kernel_tank(layout: TankLayout, contact: bool, frequency: float, damping_ratio: float, device) -> Tank:
@@ -73,10 +93,7 @@ def _kernel_tank(layout: TankLayout, contact: bool, frequency: float, damping_ra
         half = np.array([half[0], half[0], half[2]])
     k.half_size = wp.vec3(*half)
     k.post_half_height = float(half[2])
-    cyl = layout.cylinders.copy()
-    cyl[..., :2] -= centre[:2]
-    sph = layout.spheres.copy()
-    sph[..., :3] -= centre
+    cyl, sph = _relative(layout)
     k.cylinders = wp.array(cyl.astype(np.float32), dtype=wp.vec3, device=device)
     k.spheres = wp.array(sph.astype(np.float32), dtype=wp.vec4, device=device)
     k.fish_contact = int(bool(contact))

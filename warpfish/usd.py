@@ -505,6 +505,8 @@ def _author_tanks(stage, tank, tanks: _Tanks) -> None:
                 mesh.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble).Set(Gf.Vec3d(*tank.centre))
                 mesh.AddScaleOp(UsdGeom.XformOp.PrecisionDouble).Set(Gf.Vec3d(*tank.size))
         for c, (cx, cy, r) in enumerate(tank.cylinders[k]):
+            if r <= 0.0:
+                continue  # an unused slot (a trial with fewer posts than the batch's widest)
             post = UsdGeom.Cylinder.Define(stage, f"{root}/Post_{c:03d}")
             post.CreateAxisAttr(UsdGeom.Tokens.z)
             post.CreateRadiusAttr(float(r))

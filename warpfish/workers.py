@@ -46,6 +46,7 @@ import numpy as np
 from .evaluate import EpisodeResult, Evaluator, evolution_scene, fish_seeds
 from .lights import LightPaths
 from .scene import Scene
+from .trials import Trials
 
 __all__ = ["GenerationEvaluator", "WorkerError", "check_ray_address", "ray_connect"]
 
@@ -72,6 +73,9 @@ class Evaluation:
 def _merge(parts: list[EpisodeResult], keep: int) -> EpisodeResult:
     cat = {k: np.concatenate([getattr(p, k) for p in parts])[:keep] for k in
            ("start_distance", "final_distance", "min_distance", "mean_distance", "unstable")}  # fmt: skip
+    for k in ("collisions", "contact_share", "fish_touches", "deepest"):  # in tanks only
+        if parts[0].__dict__.get(k) is not None:
+            cat[k] = np.concatenate([getattr(p, k) for p in parts])[:keep]
     per_fish = parts[0].fish_substeps // len(parts[0].unstable)  # every fish runs the same episode
     return EpisodeResult(**cat, fish_substeps=per_fish * keep, wall_seconds=max(p.wall_seconds for p in parts))
 
@@ -437,12 +441,13 @@ class GenerationEvaluator:
     def live_workers(self) -> int:
         return 1 if self._backend is None else len(self._backend.alive)
 
-    def evaluate(self, genomes: np.ndarray, lights: LightPaths, seed: int, generation: int) -> Evaluation:
-        """Genomes [P, G]; ``lights`` the ``trials`` lights (:class:`~warpfish.lights.LightPaths`),
-        the same for every genome."""
+    def evaluate(self, genomes: np.ndarray, trials: Trials | LightPaths, seed: int, generation: int) -> Evaluation:
+        """Genomes [P, G]; ``trials`` the ``trials`` trials (:class:`~warpfish.trials.Trials`: the
+        lights and, in a scene with tanks, the tanks; or the lights alone,
+        :class:`~warpfish.lights.LightPaths`), the same for every genome."""
         P, K = self.population, self.trials
         seeds = fish_seeds(seed, generation, np.arange(P), K)
-        fish_lights = lights.tile(P)
+        fish_lights = trials.tile(P)
         if self._local is not None:
             return Evaluation(self._local.run(genomes, fish_lights, seeds))
         jobs = []
