@@ -25,6 +25,13 @@ scene's ``[gpu]`` settings, as the ``evolve`` command runs it), then
   light_seek.toml is evolved into ``OUT/light_seek/seed0``, or reused from there) in this scene's
   network with its rays' weights 0 (:func:`warpfish.baselines.embed_genome`): a light seeker
   blind to the posts;
+- in a school scene (school.toml: tanks of fish sharing a genome, a predator in each) each
+  seed's champion in the held-out tanks: its survival (the fitness: 1 - the catches per fish),
+  the share of tanks whose school ends milling or polarised with the median nearest-neighbour
+  distance within 0.5-2 body lengths (*schooled*, :func:`warpfish.school.schooled`), the end
+  states and the median end P, M and NND; beside random genomes of the scene's network and the
+  Couzin zone controller tuned on the validation tanks (:func:`warpfish.baselines.tune_couzin`);
+  no learning curves;
 - learning curves (``--figure``): held-out success of every ``--curve-every``-th generation's
   best genome against generations and against wall time, the seeds as a band (range) around
   their median, the baselines as lines.
@@ -94,6 +101,101 @@ def run_seed(scene, seed: int, device: str, out: Path, workers: int | None, fres
         "gen_wall": np.cumsum([r["wall_s"] for r in rows]).tolist(),
         "run_scene": run_scene,
     }
+
+
+def school_figures(result, i: int) -> dict:
+    """Genome ``i``'s figures in the held-out tanks (see the module doc)."""
+    from warpfish.school import schooled
+
+    P, M, nnd = result.end()
+    states = result.end_state()[i]
+    return {
+        "survival": float(np.mean(result.survival[i])),
+        "schooled": float(schooled(result)[i].mean()),
+        "states": {k: int((states == k).sum()) for k in ("swarm", "milling", "polarised", "transitional")},
+        "P": float(np.median(P[i])),
+        "M": float(np.median(M[i])),
+        "nnd": float(np.median(nnd[i])),
+    }
+
+
+def run_school_seed(scene, seed: int, device: str, out: Path, workers: int | None, fresh: bool) -> dict:
+    """One evolution of a school scene (or the finished one in ``out``): its figures."""
+    from warpfish.school import evaluate_school
+
+    if fresh and out.exists():
+        shutil.rmtree(out)
+    if not (out / "best.npz").exists():
+        if out.exists():
+            shutil.rmtree(out)
+        t0 = time.perf_counter()
+        evolve(scene, out, device=device, seed=seed, workers=workers, progress=False)
+        (out / "timing.json").write_text(json.dumps({"wall_s": time.perf_counter() - t0}))
+    rows = load_checkpoint(out / "checkpoint.npz")["log"]
+    best = load_genome(out / "best.npz")
+    run_scene = warpfish.scene_from_dict(best["scene"], str(out / "best.npz"))
+    result = evaluate_school(run_scene, best["genome"], device)
+    timing = json.loads((out / "timing.json").read_text()) if (out / "timing.json").exists() else {"wall_s": np.nan}
+    return {"seed": seed, **school_figures(result, 0), "validation": float(best["fitness"]), "generations": len(rows),
+            "wall_s": float(timing["wall_s"]), "generations_s": float(sum(r["wall_s"] for r in rows))}  # fmt: skip
+
+
+def school_baselines(scene, device: str, n_random: int) -> dict:
+    """Random genomes (median and best) and the tuned zone controller in the held-out tanks."""
+    from warpfish.baselines import couzin_genome, couzin_scene, tune_couzin
+    from warpfish.school import evaluate_school
+
+    zones, fit = tune_couzin(scene, device)
+    ctrl = couzin_scene(scene)
+    zone = evaluate_school(ctrl, couzin_genome(BrainConfig.from_scene(ctrl), zones), device)
+    rand = evaluate_school(scene, random_genomes(scene, n_random), device)
+    survival = rand.survival.mean(axis=1)
+    best = int(np.argmax(survival))
+    return {
+        "couzin": {"zones": {k: v for k, v in zones.__dict__.items() if k != "gait"}, "validation": fit,
+                   **school_figures(zone, 0)},
+        "random": {"n": n_random, "survival_median": float(np.median(survival)),
+                   "best": school_figures(rand, best),
+                   "schooled_median": float(np.median([school_figures(rand, i)["schooled"] for i in range(n_random)]))},
+    }  # fmt: skip
+
+
+def school_table(name: str, runs: list[dict], base: dict, device: str) -> str:
+    """The markdown table of a school scene: seeds, their median and range, the baselines."""
+    pct = lambda x: f"{100 * x:.0f} %"  # noqa: E731
+
+    def states(d: dict) -> str:
+        return ", ".join(f"{v} {k}" for k, v in d.items() if v)
+
+    lines = [
+        f"**{name}** ({device})",
+        "",
+        "| run | survival | schooled | end states (of the held-out tanks) | end P | end M | end NND (BL) "
+        "| validation fitness | generations | wall (s) | generations (s) |",
+        "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in runs:
+        lines.append(f"| seed {r['seed']} | {r['survival']:.3f} | {pct(r['schooled'])} | {states(r['states'])} | "
+                     f"{r['P']:.2f} | {r['M']:.2f} | {r['nnd']:.2f} | {r['validation']:.3f} | {r['generations']} | "
+                     f"{r['wall_s']:.0f} | {r['generations_s']:.0f} |")  # fmt: skip
+    keys = ("survival", "schooled", "P", "M", "nnd", "validation", "wall_s", "generations_s")
+    for label, fn in (("median", np.median), ("min", np.min), ("max", np.max)):
+        v = {k: fn([r[k] for r in runs]) for k in keys}
+        lines.append(f"| **{label}** over {len(runs)} seeds | {v['survival']:.3f} | {pct(v['schooled'])} | | "
+                     f"{v['P']:.2f} | {v['M']:.2f} | {v['nnd']:.2f} | {v['validation']:.3f} | | {v['wall_s']:.0f} | "
+                     f"{v['generations_s']:.0f} |")  # fmt: skip
+    c, rn = base["couzin"], base["random"]
+    z = c["zones"]
+    b = rn["best"]
+    lines += [
+        f"| baseline: Couzin zones (repulsion {z['repulsion']:g} of the range, repel {z['repel']:g}, attract "
+        f"{z['attract']:g}, align {z['align']:g}, flee {z['flee']:g}) | {c['survival']:.3f} | {pct(c['schooled'])} | "
+        f"{states(c['states'])} | {c['P']:.2f} | {c['M']:.2f} | {c['nnd']:.2f} | {c['validation']:.3f} | | | |",
+        f"| baseline: {rn['n']} random genomes, median / best | {rn['survival_median']:.3f} / {b['survival']:.3f} | "
+        f"{pct(rn['schooled_median'])} / {pct(b['schooled'])} | (best) {states(b['states'])} | {b['P']:.2f} | "
+        f"{b['M']:.2f} | {b['nnd']:.2f} | | | | |",
+    ]
+    return "\n".join(lines)
 
 
 def collision_figures(held, i: int) -> dict:
@@ -291,6 +393,20 @@ def main() -> None:
     for scene_name in args.scenes:
         scene = scene_for_device(warpfish.load_scene(scene_name), args.device)
         stem = Path(scene_name).stem
+        e = scene.evolution
+        name = (f"{stem}: {e.strategy}, {e.population} x {e.trials}, {e.generations} generations, "
+                f"{e.episode_seconds:g} s episodes, fitness {e.fitness}")  # fmt: skip
+        if scene.predator.enabled:
+            runs = [run_school_seed(scene, s, args.device, out / stem / f"seed{s}", args.workers, args.fresh)
+                    for s in args.seeds]  # fmt: skip
+            base = school_baselines(scene, args.device, args.random)
+            texts.append(school_table(name, runs, base, stamp))
+            print(texts[-1], "\n", flush=True)
+            results[stem] = {"runs": runs, "baselines": base, "title": name, "school": True}
+            (out / "learning.md").write_text("\n\n".join(texts) + "\n")
+            (out / "learning.json").write_text(json.dumps({"date": stamp, "device": args.device, "scenes": results},
+                                                          indent=1))  # fmt: skip
+            continue
         runs = [run_seed(scene, s, args.device, out / stem / f"seed{s}", args.workers, args.fresh) for s in args.seeds]
         curves = []
         for r in runs:
@@ -301,9 +417,6 @@ def main() -> None:
             blind = blind_champion(scene, args.device, Path(args.blind) if args.blind else None,
                                    out / "light_seek" / "seed0", args.workers)  # fmt: skip
         base = baselines(scene, args.device, args.random, blind)
-        e = scene.evolution
-        name = (f"{stem}: {e.strategy}, {e.population} x {e.trials}, {e.generations} generations, "
-                f"{e.episode_seconds:g} s episodes, fitness {e.fitness}")  # fmt: skip
         texts.append(table(name, runs, base, stamp))
         print(texts[-1], "\n", flush=True)
         for r in runs:
@@ -313,8 +426,9 @@ def main() -> None:
         (out / "learning.md").write_text("\n\n".join(texts) + "\n")  # after every scene: a cut-off call keeps it
         data = {"date": stamp, "device": args.device, "scenes": results}
         (out / "learning.json").write_text(json.dumps(data, indent=1))
-    if args.figure:
-        figure(results, Path(args.figure), device_name)
+    curves = {k: v for k, v in results.items() if not v.get("school")}
+    if args.figure and curves:
+        figure(curves, Path(args.figure), device_name)
         print(f"wrote {args.figure}")
 
 

@@ -19,8 +19,9 @@ Inputs, in order (see ``warpfish.brain`` for the genome layout):
   then proprioception: hinge angles * 2 (rad, the 10 hinges) or muscle strains
        (L / L0 - 1) / alpha (the 8 muscles), or nothing (:class:`.enums.Proprioception`);
   then the clock: sin(2 pi f t), cos(2 pi f t), f = f_lo + (f_hi - f_lo) sigmoid(gene);
-  then, with ``[brain] modulation``, every photosensor input times sin and times cos of the
-       clock (sigma-pi inputs: the eye sets the gait's amplitude and phase, not only its mean).
+  then, with ``[brain] modulation``, every photosensor and tank-sense input times sin and
+       times cos of the clock (sigma-pi inputs: the senses set the gait's amplitude and phase,
+       not only its mean).
 Layers: dense, hidden activation tanh or relu (:class:`.enums.Activation`), output tanh;
 Elman recurrence adds ``R h0(t - 1)`` to the first hidden layer. Output ``u_k`` in [-1, 1]
 drives pair ``k``: rest length of a-b = L0 (1 + alpha u_k), of c-d = L0 (1 - alpha u_k).
@@ -69,7 +70,7 @@ class Network:
     clock_hi: float  # Hz, at sigmoid(gene) = 1
     activation: int  # Activation of the hidden layers (the output layer is tanh)
     proprioception: int  # Proprioception: the inputs after the photosensor's
-    modulation: int  # 1: every photosensor input times each clock input, after the clock
+    modulation: int  # 1: every sense input (photosensor, tank) times each clock input, after the clock
     amplitude: float  # alpha: rest lengths L0 (1 +- alpha u); also scales the muscle-strain inputs
 
 
@@ -365,11 +366,12 @@ def clock_inputs(net: Network, g: int, step: int, control_dt: float, fish: int, 
 
 
 @wp.func
-def modulation_inputs(net: Network, n_sensor: int, k: int, fish: int, data: BrainData):
-    """With ``net.modulation``: every photosensor input (``data.activations[fish, 0, 0:n_sensor]``)
-    times sin and times cos of the clock (at ``k``, ``k + 1``), into ``k + 2`` on, input by input."""
+def modulation_inputs(net: Network, n_senses: int, k: int, fish: int, data: BrainData):
+    """With ``net.modulation``: every sense input (the photosensor's and the tank's,
+    ``data.activations[fish, 0, 0:n_senses]``) times sin and times cos of the clock (at ``k``,
+    ``k + 1``), into ``k + 2`` on, input by input."""
     if net.modulation != 0 and net.clock_gene >= 0:
-        for i in range(n_sensor):
+        for i in range(n_senses):
             x = data.activations[fish, 0, i]
             data.activations[fish, 0, k + 2 + 2 * i] = x * data.activations[fish, 0, k]
             data.activations[fish, 0, k + 3 + 2 * i] = x * data.activations[fish, 0, k + 1]
@@ -447,10 +449,10 @@ def brain_control(
     g = fish / net.trials
     step = episode.control_step[0]
     n_sensor = sense(sensor, episode, plate_q, origin, fish, step, data)
-    k = tank_senses(m, sensor, tank, plate_q, origin, fish, n_sensor, data)
-    k = proprioception_inputs(m, net, plate_q, fish, k, data)
+    n_senses = tank_senses(m, sensor, tank, plate_q, origin, fish, n_sensor, data)
+    k = proprioception_inputs(m, net, plate_q, fish, n_senses, data)
     clock_inputs(net, g, step, episode.control_dt, fish, k, data)
-    modulation_inputs(net, n_sensor, k, fish, data)
+    modulation_inputs(net, n_senses, k, fish, data)
     row = dense_layers(net, g, fish, data)
     muscle_outputs(m, net, fish, row, data, muscle_rest_length)
 

@@ -38,7 +38,7 @@ from .evaluate import Evaluator, fitness_from
 from .lights import VALIDATION_LIGHTS, eye_at_rest, light_paths
 from .scene import SCHEMA, Scene
 from .tank import open_water
-from .trials import validation_trials
+from .trials import validation_count, validation_trials
 
 __all__ = ["Gait", "best_straight_gait", "controller_scene", "embed_genome", "gait_genome", "random_genomes",
            "tune_reactive"]  # fmt: skip
@@ -177,3 +177,94 @@ def embed_genome(genome: np.ndarray, source: BrainConfig, target: BrainConfig) -
             raise ValueError(f"block {name}: {shape} and {t_shape}")
         out[t_off : t_off + block.size] = block.ravel()
     return out.astype(np.float32)
+
+
+@dataclass(frozen=True)
+class Zones:
+    """A Couzin et al. 2002 zone controller for the school's fish (:func:`couzin_genome`): a
+    tank mate closer than ``repulsion`` (a fraction of ``[sensor] neighbour_range``) on one side
+    turns the fish away (gain ``repel``), one within range attracts it (``attract``, stronger the
+    closer), the mean relative heading of the neighbours aligns it (``align``), the predator on
+    one side turns it the other way (``flee``); the gait is ``gait``'s."""
+
+    repulsion: float
+    repel: float
+    attract: float
+    align: float
+    flee: float
+    gait: Gait = Gait(3.5, 0.7, 4.0)
+
+
+COUZIN_BRAIN = {"hidden": [12], "activation": "relu", "proprioception": "none", "recurrence": "none", "clock": True,
+                "modulation": False}  # fmt: skip
+COUZIN_GRID = {"repulsion": [0.15, 0.3], "repel": [2.0, 4.0], "attract": [1.0, 3.0], "align": [0.0, 2.0],
+               "flee": [0.0, 3.0]}  # fmt: skip
+"""The zone controllers :func:`tune_couzin` tries (32), on the validation tanks."""
+
+
+def couzin_scene(scene: Scene) -> Scene:
+    """``scene`` with the zone controller's network: one hidden layer of 12 ReLU neurons over the
+    eye (the predator's forward, left, distance), the neighbour sectors and the clock."""
+    return scene.replace("brain", **COUZIN_BRAIN).replace("sensor", inputs=["forward", "left", "distance"])
+
+
+def couzin_genome(config: BrainConfig, zones: Zones) -> np.ndarray:
+    """The genome [G] of ``zones`` in :func:`couzin_scene`'s network (4 neighbour sectors: ahead,
+    left, behind, right). Hidden neurons: relu(+-sin), relu(+-cos) of the clock (the gait passed
+    through), relu(r - d_left), relu(r - d_right) (repulsion), relu(1 - d_left),
+    relu(1 - d_right) (attraction), relu(+-sum of the relative headings) (alignment),
+    relu(+-the predator's left component) (flight); each output pair k gets the gait's
+    sin(2 pi f t - k lag) plus the turn (+ left) repel (rep_right - rep_left) + attract
+    (att_left - att_right) + align (sum) - flee (predator left)."""
+    names = config.input_names()
+    if config.hidden != (12,) or config.activation != "relu" or config.neighbours != 4 or config.modulation:
+        raise ValueError("zone genomes need the zone controller's network (couzin_scene) with 4 neighbour sectors")
+    blocks = {name: (shape, off) for name, shape, off in config.layout()}
+    genome = np.zeros(config.genome_size)
+
+    def block(name: str) -> np.ndarray:
+        shape, off = blocks[name]
+        return genome[off : off + int(np.prod(shape))].reshape(shape)
+
+    W0, b0, W1 = block("W0"), block("b0"), block("W1")
+    i = names.index
+    r = zones.repulsion
+    W0[0, i("clock_sin")], W0[1, i("clock_sin")] = 1.0, -1.0
+    W0[2, i("clock_cos")], W0[3, i("clock_cos")] = 1.0, -1.0
+    for h, sector in ((4, 1), (5, 3)):  # repulsion left, right: relu(r - d)
+        W0[h, i(f"neighbour{sector}_distance")], b0[h] = -1.0, r
+    for h, sector in ((6, 1), (7, 3)):  # attraction left, right: relu(1 - d)
+        W0[h, i(f"neighbour{sector}_distance")], b0[h] = -1.0, 1.0
+    for k in range(4):
+        W0[8, i(f"neighbour{k}_heading")], W0[9, i(f"neighbour{k}_heading")] = 1.0, -1.0
+    W0[10, i("left")], W0[11, i("left")] = 1.0, -1.0
+    g = zones.gait
+    for k in range(config.pairs):
+        W1[k, 0:2] = g.gain * np.cos(k * g.phase_lag) * np.array([1.0, -1.0])
+        W1[k, 2:4] = -g.gain * np.sin(k * g.phase_lag) * np.array([1.0, -1.0])
+        W1[k, 4], W1[k, 5] = -zones.repel, zones.repel
+        W1[k, 6], W1[k, 7] = zones.attract, -zones.attract
+        W1[k, 8], W1[k, 9] = zones.align, -zones.align
+        W1[k, 10], W1[k, 11] = -zones.flee, zones.flee
+    lo, hi = config.clock_frequency
+    s = (g.frequency - lo) / (hi - lo)
+    genome[-1] = np.log(s / (1.0 - s))
+    return genome.astype(np.float32)
+
+
+def tune_couzin(scene: Scene, device: str = "cpu") -> tuple[Zones, float]:
+    """The zone controller of :data:`COUZIN_GRID` with the best survival on the scene's
+    validation tanks (never the held-out ones), and that survival."""
+    from .evaluate import fish_per_trial
+
+    ctrl = couzin_scene(scene)
+    config = BrainConfig.from_scene(ctrl)
+    keys = list(COUZIN_GRID)
+    grid = [Zones(**dict(zip(keys, v, strict=True))) for v in itertools.product(*COUZIN_GRID.values())]
+    V = validation_count(ctrl)
+    ev = Evaluator(ctrl, len(grid), V, device)
+    trials = validation_trials(ctrl).tile(len(grid))
+    r = ev.run(np.stack([couzin_genome(config, z) for z in grid]), trials, np.arange(ev.fish_count))
+    fitness = fitness_from(r, V * fish_per_trial(ctrl), "survival")[0]
+    i = int(np.argmax(fitness))
+    return grid[i], float(fitness[i])

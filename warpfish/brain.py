@@ -12,8 +12,8 @@ Genome layout (a flat float32 vector, ``genome_size`` long), in this order:
 Inputs (``n_inputs``, named by :meth:`BrainConfig.input_names`): the photosensor values of
 ``[sensor] inputs``, then two per neighbour sector and one per range ray (``[sensor]
 neighbours``, ``rays``), then 10 hinge angles or 8 muscle strains (or none), then sin and cos of
-the clock, then (``[brain] modulation``) each photosensor value times sin and times cos of the
-clock; see :mod:`warpfish.kernels.brain`.
+the clock, then (``[brain] modulation``) each sense value (the photosensor's and the tank's)
+times sin and times cos of the clock; see :mod:`warpfish.kernels.brain`.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ class GenomeError(ValueError):
 class BrainConfig:
     """Network shape. ``hidden`` neuron counts; ``pairs`` outputs (one per muscle pair);
     ``proprio`` input count (hinges or muscles); ``sensor_inputs`` the photosensor's inputs
-    (``[sensor] inputs``); ``modulation`` their products with the clock; see the module
+    (``[sensor] inputs``); ``modulation`` the senses' products with the clock; see the module
     docstring."""
 
     hidden: tuple[int, ...]
@@ -109,24 +109,28 @@ class BrainConfig:
 
     def input_names(self) -> list[str]:
         """The name of every network input, in order: the photosensor's (``bearing``), the
-        proprioception's (``hinge3``, ``muscle7``), the clock's (``clock_sin``, ``clock_cos``),
-        the products (``bearing*clock_sin``)."""
-        names = list(self.sensor_inputs)
-        names += [f"neighbour{k}_{q}" for k in range(self.neighbours) for q in ("distance", "heading")]
-        names += [f"ray{k}" for k in range(self.rays)]
+        tank's (``neighbour0_distance``, ``ray2``), the proprioception's (``hinge3``,
+        ``muscle7``), the clock's (``clock_sin``, ``clock_cos``), the products
+        (``bearing*clock_sin``, ``ray2*clock_cos``)."""
+        names = self.sense_names()
         kind = {"hinges": "hinge", "muscles": "muscle"}.get(self.proprioception, "")
         names += [f"{kind}{i}" for i in range(self.proprio)]
         if self.clock:
             names += ["clock_sin", "clock_cos"]
             if self.modulation:
-                names += [f"{x}*{c}" for x in self.sensor_inputs for c in ("clock_sin", "clock_cos")]
+                names += [f"{x}*{c}" for x in self.sense_names() for c in ("clock_sin", "clock_cos")]
         return names
+
+    def sense_names(self) -> list[str]:
+        """The sense inputs, in order: the photosensor's, then the tank's (neighbours, rays)."""
+        names = list(self.sensor_inputs)
+        names += [f"neighbour{k}_{q}" for k in range(self.neighbours) for q in ("distance", "heading")]
+        return names + [f"ray{k}" for k in range(self.rays)]
 
     @property
     def n_inputs(self) -> int:
-        n = len(self.sensor_inputs)
-        tank = 2 * self.neighbours + self.rays
-        return n + tank + self.proprio + ((2 + 2 * n * self.modulation) if self.clock else 0)
+        n = len(self.sensor_inputs) + 2 * self.neighbours + self.rays
+        return n + self.proprio + ((2 + 2 * n * self.modulation) if self.clock else 0)
 
     @property
     def layer_sizes(self) -> list[int]:

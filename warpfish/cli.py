@@ -300,6 +300,27 @@ def _evolve(args: argparse.Namespace) -> int:
             raise OutputError(f"{_one_line(exc, False)}; {_saved_evolution(out, args)}") from exc
         raise
     last = res.log[-1] if res.log else {}
+    if res.survival is not None:
+        states = ", ".join(f"{v} {k}" for k, v in sorted(res.states.items()))
+        print(
+            f"champion fitness (survival) {res.best_fitness:.3f} on the validation tanks after {len(res.log)} "
+            f"generations (last generation: best {last.get('best', float('nan')):.3f}, mean "
+            f"{last.get('mean', float('nan')):.3f}); in the {scene.light.held_out} held-out tanks: survival "
+            f"{res.survival:.3f}, the school ends {states}; {res.success_rate * 100:.0f}% milling or polarised with "
+            f"its fish 0.5-2 body lengths apart [{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, "
+            f"fitness.png, champion.png, champion.gif]"
+        )
+    else:
+        _print_light_result(res, scene, last, device)
+    if usd:
+        try:
+            _export_run(res.out, usd, device, args.layout, None, None, args.physics)
+        except KeyboardInterrupt:
+            raise Interrupted(f"the run in {res.out} is complete; {usd} was not written") from None
+    return 0
+
+
+def _print_light_result(res, scene, last: dict, device: str) -> None:
     print(
         f"champion fitness {res.best_fitness:.3f} on the validation lights after {len(res.log)} generations "
         f"(last generation: best {last.get('best', float('nan')):.3f}, mean {last.get('mean', float('nan')):.3f}); "
@@ -309,12 +330,6 @@ def _evolve(args: argparse.Namespace) -> int:
         + (f", following them at {res.follow:.2f} body lengths (median)" if scene.light.speed > 0 else "")
         + f" [{device}; wrote {res.out}/log.csv, checkpoint.npz, best.npz, fitness.png, champion.png, champion.gif]"
     )
-    if usd:
-        try:
-            _export_run(res.out, usd, device, args.layout, None, None, args.physics)
-        except KeyboardInterrupt:
-            raise Interrupted(f"the run in {res.out} is complete; {usd} was not written") from None
-    return 0
 
 
 def _export_run(run_dir: Path, usd: Path, device: str, layout: str, fps: float | None, fish: str | None,
@@ -328,6 +343,9 @@ def _export_run(run_dir: Path, usd: Path, device: str, layout: str, fps: float |
     check_run_directory(run_dir)
     champion = load_champion(run_dir)
     scene = champion[0]
+    if scene.predator.enabled:
+        _export_school(run_dir, champion, usd, device, layout, fps, fish, physics)
+        return
     sel = parse_fish_selection(fish, scene.light.held_out)
     rate = scene.brain.control_rate  # a replay records every control step
     _check_export_rate(fps, rate, f"the replay of {run_dir}'s champion")
@@ -342,6 +360,31 @@ def _export_run(run_dir: Path, usd: Path, device: str, layout: str, fps: float |
         info = export_usd(traj, usd, fps=fps, layout=layout, fish=sel, lights=lights[..., sel, :], physics=physics)
     print(f"wrote {info.path}: the champion of {run_dir} swimming to {info.fish} held-out lights "
           f"({info.layout} layout, {info.frames} frames)")  # fmt: skip
+
+
+def _export_school(run_dir: Path, champion, usd: Path, device: str, layout: str, fps: float | None, fish: str | None,
+                   physics: bool) -> None:  # fmt: skip
+    """The champion of a school run in its held-out tanks (every tank on the USD grid; the
+    predators are not drawn), one frame every other control step."""
+    from .budget import replay_need
+    from .errors import UsageError
+    from .outputs import CreatedDirs, remove_stale_temp_files
+    from .school import evaluate_school
+    from .usd import export_usd
+
+    scene, genome, where = champion
+    if fish is not None:
+        raise UsageError(f"--fish {fish}: a school's export holds every held-out tank (select none)")
+    every = 2
+    _check_export_rate(fps, scene.brain.control_rate / every, f"the replay of {run_dir}'s champion")
+    replay_need(scene, 1, f"the champion of {run_dir}", device=device).check()
+    with CreatedDirs() as made:
+        made.make(usd.parent)
+        remove_stale_temp_files(usd.parent)
+        school = evaluate_school(scene, genome, device, record=True, where=where, every=every)
+        info = export_usd(school.trajectory(0), usd, fps=fps, layout=layout, physics=physics)
+    print(f"wrote {info.path}: the champion of {run_dir} in {school.trials.tanks.tanks} held-out tanks of "
+          f"{school.fish} fish ({info.layout} layout, {info.frames} frames)")  # fmt: skip
 
 
 def _check_export_rate(fps: float | None, rate: float, source: str) -> None:

@@ -7,7 +7,11 @@ distance from the eye to that trial's light (``[evolution] fitness``):
 - ``closest``: (d(0) - min_t d(t)) / d(0): the closest approach;
 - ``mean``:    (d(0) - mean_t d(t)) / d(0), ``d`` averaged over every control step: rewards
   getting close early and staying close (the moving light's fitness, as Sims 1994 scored
-  following).
+  following);
+- ``survival``: 1 - the times a fish was caught, averaged over the genome's fish (tanks of
+  ``[tank] fish`` fish sharing the genome, a ``[predator]`` in each: :mod:`warpfish.predator`).
+  Nothing in it rewards the fish's spacing, alignment or polarisation: what schooling there is
+  pays through the predator's confusion alone.
 
 In a scene with tanks (``[tank]``: walls, posts, the posts between the eye and the light of
 ``[tank] obstacles``) every fish swims in a tank of its own, its trial's
@@ -49,6 +53,7 @@ __all__ = [
     "FITNESS_KINDS",
     "EpisodeResult",
     "Evaluator",
+    "fish_per_trial",
     "fish_seeds",
     "fitness_from",
 ]
@@ -76,6 +81,9 @@ class EpisodeResult:
     contact_share: np.ndarray | None = None
     fish_touches: np.ndarray | None = None
     deepest: np.ndarray | None = None
+    attacks: np.ndarray | None = None
+    catches: np.ndarray | None = None
+    predator_path: np.ndarray | None = None
 
 
 def fitness_from(
@@ -83,15 +91,27 @@ def fitness_from(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(fitness [P], unstable [P]) from an episode of P x trials fish; ``kind`` one of
     :data:`FITNESS_KINDS` (see the module doc); in tanks each trial's progress less
-    ``contact_penalty`` times the share of the episode the fish spent touching a wall or a post."""
+    ``contact_penalty`` if the fish touched a wall or a post during it."""
+    if kind == "survival":
+        if result.catches is None:
+            raise ValueError("fitness survival needs a predator ([predator] enabled)")
+        progress = 1.0 - result.catches.astype(np.float64)
+        unstable = result.unstable.reshape(-1, trials).any(axis=1)
+        return np.where(unstable, -np.inf, progress.reshape(-1, trials).mean(axis=1)), unstable
     reached = {"final": result.final_distance, "closest": result.min_distance, "mean": result.mean_distance}[kind]
     progress = (result.start_distance - reached) / result.start_distance
-    if contact_penalty and result.contact_share is not None:
-        progress = progress - contact_penalty * result.contact_share
+    if contact_penalty and result.collisions is not None:
+        progress = progress - contact_penalty * (result.collisions > 0)
     progress = progress.reshape(-1, trials)
     unstable = result.unstable.reshape(-1, trials).any(axis=1) | ~np.isfinite(progress).all(axis=1)
     fitness = np.where(unstable, -np.inf, progress.mean(axis=1))
     return fitness, unstable
+
+
+def fish_per_trial(scene: Scene) -> int:
+    """The fish of one trial of a genome: ``[tank] fish`` where a ``[predator]`` hunts tanks of
+    fish sharing the genome (a school), else 1 (a fish alone, or in a tank of its own)."""
+    return int(scene.tank.fish) if scene.predator.enabled else 1
 
 
 def evolution_scene(scene: Scene) -> Scene:
@@ -113,7 +133,8 @@ def fish_seeds(seed: int, generation: int, genome_index: np.ndarray, trials: int
 
 
 class Evaluator:
-    """Runs episodes of ``genomes x trials`` fish on ``device``; keeps the compiled simulator
+    """Runs episodes of ``genomes x trials`` trials on ``device`` (a trial is one fish, or with a
+    predator a tank of ``[tank] fish`` fish: :func:`fish_per_trial`); keeps the compiled simulator
     (and on CUDA the captured control-period graph) between generations. The model is the
     scene's one model on the device (:func:`warpfish.fish.model_for`), whatever the batch, so
     the evaluators of one evolution (training, validation, champion selection, held-out lights)
@@ -123,10 +144,11 @@ class Evaluator:
     def __init__(self, scene: Scene, genomes: int, trials: int, device: str | None = None):
         self.scene = evolution_scene(scene)
         self.trials = int(trials)
+        self.fish_per_genome = self.trials * fish_per_trial(self.scene)
         self.model = model_for(self.scene, device)
-        self._fish_count = F = int(genomes) * self.trials
+        self._fish_count = F = int(genomes) * self.fish_per_genome
         self.tanks = _episode_tanks(self.scene, F, self.model)
-        self.brain = Brain(self.scene.brain, self.scene.sensor, self.model, trials, self.scene.light,
+        self.brain = Brain(self.scene.brain, self.scene.sensor, self.model, self.fish_per_genome, self.scene.light,
                            arc_count(self.scene), fish_count=F, tanks=self.tanks)  # fmt: skip
         self.config = self.brain.config
         self.dt = self.scene.solver.dt
@@ -139,6 +161,13 @@ class Evaluator:
         self.graphs = GraphCache(self.model.device)
         self.eye0, _ = eye_at_rest(self.scene)
         dev = self.model.device
+        self.rest = self.model.state(F)  # every fish at the scene's [fish] start
+        self.predators = None
+        if self.scene.predator.enabled:
+            from .predator import DevicePredators
+
+            per = self.scene.tank.fish
+            self.predators = DevicePredators(self.scene.predator, F // per, per, self.scene.tank.centre[2], dev)
         self.touching, self.collisions, self.contact_steps, self.fish_touches = (
             wp.zeros(F, dtype=int, device=dev) for _ in range(4)
         )
@@ -150,6 +179,8 @@ class Evaluator:
         return self._fish_count
 
     def _period(self) -> None:
+        if self.predators is not None:
+            self.predators.step(self.brain, self.state)
         self.brain.apply(self.state, self.control)
         self.brain.advance()
         self.solver.simulate(self.state, self.state, self.control, self.dt, self.substeps, tanks=self.tanks)
@@ -162,9 +193,18 @@ class Evaluator:
     def _advance(self) -> None:
         self.graphs.run("period", self._period)
 
-    def _load(self, trials: Trials | LightPaths) -> LightPaths:
-        """Each fish's tank from ``trials`` onto the device (in a scene with tanks); its lights."""
+    def _load(self, trials: Trials | LightPaths, seeds: np.ndarray) -> LightPaths:
+        """Each fish's tank, start pose and predator from ``trials`` onto the device (in a scene
+        with tanks); its lights."""
         trials = trials if isinstance(trials, Trials) else Trials(trials)
+        if trials.starts is None:
+            self.initial.assign(self.rest)
+        else:
+            self.initial.assign(self.model.state(self.fish_count, fish_origin=trials.starts))
+        if self.predators is not None:
+            if trials.predators is None:
+                raise ValueError("this evaluator's scene has a predator in every tank: give their starts")
+            self.predators.reset(trials.predators, np.asarray(seeds)[:: self.predators.fish])
         if len(trials) != self.fish_count:
             raise ValueError(f"{len(trials)} trials for {self.fish_count} fish")
         if (trials.tanks is None) != (self.tanks is None):
@@ -178,28 +218,39 @@ class Evaluator:
         return trials.lights
 
     def run(
-        self, genomes: np.ndarray, trials: Trials | LightPaths, seeds: np.ndarray, record: bool | str = False
+        self,
+        genomes: np.ndarray,
+        trials: Trials | LightPaths,
+        seeds: np.ndarray,
+        record: bool | str = False,
+        every: int = 1,
     ) -> EpisodeResult:
         """One episode. ``genomes`` [P, G]; ``trials`` the F fish's trials
         (:class:`~warpfish.trials.Trials`; in a scene without tanks their lights alone will do,
         :class:`~warpfish.lights.LightPaths`); ``seeds`` [F]; ``record``: True keeps the eye
-        path, the plate poses and the rest lengths of every control step; ``"path"`` the eye
-        path alone (no copies of the whole state kept)."""
+        path, the plate poses and the rest lengths (and the predators' positions) of every
+        ``every``-th control step (and the last); ``"path"`` the eye path alone (no copies of
+        the whole state kept), of every control step."""
         t0 = time.perf_counter()
         self.brain.set_genomes(genomes)
-        lights = self._load(trials)
+        lights = self._load(trials, seeds)
         self.brain.reset(lights, seeds)
         self.state.assign(self.initial)
         keep_all = record is True
         path, poses = [], [self.state.world_poses()] if keep_all else []
         rests = [np.tile(self.model.muscle_natural_length.numpy(), (self.fish_count, 1))] if keep_all else []
-        for _ in range(self.control_steps):
+        hunters = self.predators is not None and keep_all
+        hunt = [self.trials_predators(trials)] if hunters else []
+        for step in range(1, self.control_steps + 1):
             self._advance()
-            if record:
+            kept = step % every == 0 or step == self.control_steps
+            if record and (kept or record == "path"):
                 path.append(self.eye_positions())
-            if keep_all:
+            if keep_all and kept:
                 poses.append(self.state.world_poses())
                 rests.append(self.control.muscle_rest_length.numpy().copy())
+                if hunters:
+                    hunt.append(self.predators.positions())
         self.brain.apply(self.state, self.control)  # final sensor reading
         wp.synchronize_device(self.model.device)
         start = np.linalg.norm(lights.start - self.eye0, axis=1)
@@ -219,7 +270,15 @@ class Evaluator:
             contact_share=self.contact_steps.numpy() / self.control_steps if tanked else None,
             fish_touches=self.fish_touches.numpy().astype(np.int64) if tanked else None,
             deepest=self.deepest.numpy().astype(np.float64) if tanked else None,
+            attacks=None if self.predators is None else self.predators.attacks.numpy().astype(np.int64),
+            catches=None if self.predators is None else self.predators.catches.numpy().astype(np.int64),
+            predator_path=np.stack(hunt) if hunters else None,
         )
+
+    @staticmethod
+    def trials_predators(trials) -> np.ndarray:
+        """[tanks, 3] (m, world) where ``trials``' predators start."""
+        return np.asarray(trials.predators, dtype=np.float64).copy()
 
     def eye_positions(self) -> np.ndarray:
         """Eye positions [F, 3] (m, world) of the current state (host side, numpy)."""
@@ -239,9 +298,10 @@ def _episode_tanks(scene: Scene, fish: int, model) -> DeviceTanks | None:
     if not uses_tanks(scene):
         return None
     t = scene.tank
-    if t.fish != 1:
-        raise ValueError(f"an evolution's fish each swim in a tank of their own; [tank] fish is {t.fish}")
+    if fish % t.fish:
+        raise ValueError(f"{fish} fish do not fill tanks of [tank] fish = {t.fish}")
     posts = len(t.cylinders) + t.obstacles[1] + t.random_cylinders
-    layout = TankLayout(1, t.walls, t.centre, t.size, np.zeros((fish, posts, 3)),
-                        np.zeros((fish, len(t.spheres), 4)), np.arange(fish))  # fmt: skip
+    T = fish // t.fish
+    layout = TankLayout(t.fish, t.walls, t.centre, t.size, np.zeros((T, posts, 3)), np.zeros((T, len(t.spheres), 4)),
+                        np.arange(T))  # fmt: skip
     return DeviceTanks(layout, t, model)

@@ -34,14 +34,13 @@ from .brain import BrainConfig
 from .budget import evolution_need
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint, save_genome
 from .errors import UnstableError, UsageError
-from .evaluate import Evaluator, fitness_from
+from .evaluate import Evaluator, fish_per_trial, fitness_from
 from .heldout import HeldOut, evaluate_held_out
-from .lights import VALIDATION_LIGHTS
 from .lock import RunLock
 from .outputs import CreatedDirs, atomic_write_text, remove_stale_temp_files
 from .scene import Scene, scene_from_dict, without_removed_keys
 from .strategies import Strategy, from_section
-from .trials import check_trials, training_trials, validation_trials
+from .trials import check_trials, training_trials, validation_count, validation_trials
 from .workers import GenerationEvaluator
 
 __all__ = [
@@ -86,7 +85,10 @@ class EvolutionResult:
     (the share reached within one body length), ``arrival`` (the share arrived at, within
     :data:`~warpfish.heldout.ARRIVED` body lengths), ``closest`` (the median closest approach,
     body lengths) and ``follow``, the median over those lights of its mean distance to the
-    light over the second half of the episode (body lengths)."""
+    light over the second half of the episode (body lengths). Of a school scene's champion in
+    its held-out tanks: ``success_rate`` the share whose school ends milling or polarised with
+    its fish 0.5-2 body lengths apart (:func:`warpfish.school.schooled`), ``survival`` the mean
+    survival, ``states`` the count of each end state."""
 
     best_genome: np.ndarray
     best_fitness: float
@@ -96,6 +98,8 @@ class EvolutionResult:
     follow: float | None = None
     arrival: float | None = None
     closest: float | None = None
+    survival: float | None = None
+    states: dict[str, int] | None = None
 
 
 def scene_for_device(scene: Scene, device: str) -> Scene:
@@ -454,10 +458,18 @@ def evolve(
         run.write_log(state.rows)
         if not finish:
             return EvolutionResult(state.strategy.best_genome, state.strategy.best_fitness, state.rows, None, out)
-        label = f"choosing the champion, replaying it to the {scene.light.held_out} held-out lights, drawing:"
+        where = "tanks" if scene.predator.enabled else "lights"
+        label = f"choosing the champion, replaying it to the {scene.light.held_out} held-out {where}, drawing:"
         with progress_line.Ticker(lambda: label, enabled=progress):
             champion, fitness, held = finish_run(scene, state, run, config, device, movie)
         progress_line.end_line()
+        if scene.predator.enabled:
+            from .school import schooled
+
+            states = held.end_state()[0]
+            return EvolutionResult(champion, fitness, state.rows, float(schooled(held)[0].mean()), out,
+                                   survival=float(held.survival[0].mean()),
+                                   states={k: int((states == k).sum()) for k in np.unique(states)})  # fmt: skip
         return EvolutionResult(champion, fitness, state.rows, float(held.success[0]), out,
                                float(np.median(held.follow[0])), float(held.arrival[0]),
                                float(np.median(held.closest[0])))  # fmt: skip
@@ -482,14 +494,16 @@ def check_can_learn(scene: Scene) -> None:
             "0 N/m: the muscles would pull with no force, so no genome could move the fish and every genome "
             "would score the same: nothing to evolve",
         )
-    if scene.tank.fish > 1:
+    if scene.tank.fish > 1 and not scene.predator.enabled:
         raise scene.error(
             "tank",
             "fish",
-            f"{scene.tank.fish}: an evolution swims each fish in a tank of its own (walls, posts, the posts between "
-            f"the eye and the light); tanks of several fish sharing a genome are not built yet: set [tank] fish = 1 "
-            f"to evolve, or run the tank with warpfish simulate",
+            f"{scene.tank.fish}: an evolution's tanks of several fish (sharing a genome) are hunted by a predator; "
+            f"set [predator] enabled = true (fitness survival), or [tank] fish = 1 (each fish in a tank of its own)",
         )
+    if scene.predator.enabled != (scene.evolution.fitness == "survival"):
+        raise scene.error("evolution", "fitness", f"{scene.evolution.fitness!r}: the fitness survival goes with a "
+                          f"[predator] (enabled {scene.predator.enabled}), and a predator with it")  # fmt: skip
     check_trials(scene)
 
 
@@ -540,7 +554,7 @@ def _generation(scene: Scene, state: RunState, gen_eval: GenerationEvaluator, va
     result = evaluation.result
     for msg in evaluation.failures:
         _note(f"generation {g}: {msg}")
-    fitness, unstable = fitness_from(result, K, ev.fitness, ev.contact_penalty)
+    fitness, unstable = fitness_from(result, K * fish_per_trial(scene), ev.fitness, ev.contact_penalty)
     if unstable.all() and not np.isfinite(strategy.best_fitness):
         raise UnstableError(
             f"{out}: every genome of generation {g} became unstable (non-finite) and none ever was "
@@ -594,9 +608,28 @@ def finish_run(scene: Scene, state: RunState, run: RunDirectory, config: BrainCo
             f"written (the checkpoint is kept)"
         )
     run.write_champion(champion, champion_fitness, config, scene)
+    if scene.predator.enabled:
+        from .school import evaluate_school
+
+        school = evaluate_school(scene, champion, device, record=True)
+        _school_figures(scene, school, state.rows, run.out, movie)
+        return champion, champion_fitness, school
     held = evaluate_held_out(scene, champion, device, record=True)
     _figures(scene, held, state.rows, run.out, movie)
     return champion, champion_fitness, held
+
+
+def _school_figures(scene: Scene, school, rows: list[dict], out: Path, movie: bool) -> None:
+    try:
+        from .movie import write_school_movie
+        from .plots import plot_fitness, plot_school
+    except ImportError as exc:
+        _note(f"warpfish: no figures ({exc}); best.npz and log.csv are written")
+        return
+    plot_fitness(rows, out / "fitness.png", scene.evolution.fitness)
+    plot_school(school, out / "champion.png")
+    if movie:
+        write_school_movie(school, out / "champion.gif")
 
 
 def _figures(scene: Scene, held, rows: list[dict], out: Path, movie: bool) -> None:
@@ -608,27 +641,29 @@ def _figures(scene: Scene, held, rows: list[dict], out: Path, movie: bool) -> No
         return
     plot_fitness(rows, out / "fitness.png", scene.evolution.fitness)
     moving = held.light_path() if held.moving else None
+    posts = None if held.tanks is None else held.tanks.cylinders
     plot_champion(held.paths[:, 0], held.lights, held.start, held.reached[0], scene, out / "champion.png",
-                  light_paths=moving)  # fmt: skip
+                  light_paths=moving, posts=posts)  # fmt: skip
     if movie:
         write_movie(held, out / "champion.gif")
 
 
 class Validator:
-    """Fitness of ``n`` genomes on ``VALIDATION_LIGHTS`` fixed validation lights: drawn like the
+    """Fitness of ``n`` genomes on the fixed validation trials (:func:`~warpfish.trials.validation_count`:
+    ``VALIDATION_LIGHTS`` lights, or a school's tanks): drawn like the
     training lights but from their own stream (and disjoint from the held-out set), the same
     every generation, so that it is a fixed yardstick where a generation's fitness depends on
     that generation's lights."""
 
     def __init__(self, scene: Scene, n: int, device: str):
-        self.n, self.V = int(n), VALIDATION_LIGHTS
+        self.n, self.V = int(n), validation_count(scene)
         self.evaluator = Evaluator(scene, self.n, self.V, device)
         self.trials = validation_trials(scene).tile(self.n)
 
     def fitness(self, genomes: np.ndarray) -> np.ndarray:
-        r = self.evaluator.run(genomes, self.trials, np.arange(self.n * self.V))
+        r = self.evaluator.run(genomes, self.trials, np.arange(self.evaluator.fish_count))
         ev = self.evaluator.scene.evolution
-        return fitness_from(r, self.V, ev.fitness, ev.contact_penalty)[0]
+        return fitness_from(r, self.evaluator.fish_per_genome, ev.fitness, ev.contact_penalty)[0]
 
 
 def select_champion(scene: Scene, candidates: np.ndarray, device: str = "cpu") -> tuple[np.ndarray, float]:

@@ -3,7 +3,8 @@
 Every held-out light has its own fish, all starting from the same place; the movie overlays
 them, each in its light's colour: the body outline (from the plate poses), the eye's trail so
 far, the light (where it is at that instant, for a moving light), and a circle of one body
-length around it. A light turns filled once its fish's eye has come within that circle.
+length around it. A light turns filled once its fish's eye has come within that circle. In a
+scene with posts between the eye and the light, each trial's posts are discs in its colour.
 Written with matplotlib's Pillow writer (GIF), or its ffmpeg writer (MP4) where ffmpeg exists.
 """
 
@@ -18,7 +19,7 @@ from .analysis import outline_nodes
 from .heldout import HeldOut
 from .outputs import atomic_path
 
-__all__ = ["MovieError", "write_movie"]
+__all__ = ["MovieError", "write_movie", "write_school_movie"]
 
 
 class MovieError(ValueError):
@@ -73,6 +74,11 @@ def write_movie(held: HeldOut, path: str | Path, n: int = 0, fps: float = 12.5, 
     rings = [plt.Circle(light[0, h], bl, color=colours[h], fill=False, lw=0.5, ls=":") for h in range(H)]
     for r in rings:
         ax.add_patch(r)
+    if held.tanks is not None:  # each trial's posts, still, in its light's colour
+        for h in range(H):
+            for x, y, r in held.tanks.cylinders[h]:
+                if r > 0:
+                    ax.add_patch(plt.Circle((x, y), r, color=colours[h], alpha=0.2, lw=0))
     (start,) = ax.plot(*held.start[:2], "k^", ms=8)
     title = ax.set_title(f"t = 0.00 s: 0 of {H} lights reached", fontsize=10)
     fig.tight_layout()
@@ -124,3 +130,65 @@ def _write_gif(fig, moving: list, draw, frames: np.ndarray, fps: float, path: Pa
             fig.draw_artist(artist)
         images.append(Image.fromarray(np.asarray(canvas.buffer_rgba())).convert("RGB"))
     images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+
+
+def write_school_movie(result, path: str | Path, n: int = 0, tank: int = 0, fps: float = 10.0,
+                       size: float = 5.0) -> Path:  # fmt: skip
+    """Write the GIF (or MP4) of genome ``n``'s held-out tank ``tank`` of a recorded
+    :class:`warpfish.school.SchoolResult` to ``path``: the fish's outlines and the predator from
+    above, and in the title the time, the polarisation, the rotation order, the median
+    nearest-neighbour distance and the state at that frame. Returns the path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FFMpegWriter
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise MovieError(f"{path}: a movie is .gif or .mp4, got {path.suffix or 'no suffix'!r}")
+    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise MovieError(f"{path}: MP4 needs ffmpeg on the PATH; write a .gif instead")
+    if result.poses is None:
+        raise MovieError("the school evaluation was not recorded (record=True)")
+    per = result.fish
+    outline = outline_nodes(result.trajectory(n))[:, tank * per : (tank + 1) * per, :, :2]
+    pred = result.predators[:, n, tank, :2]
+    states = result.states()[:, n, tank]
+    step = float(result.time[1] - result.time[0])
+    frames = np.arange(0, len(result.time), max(1, int(round(1.0 / (fps * step)))))
+    layout = result.trials.tanks
+    c, half = layout.centre, 0.5 * layout.size
+    fig, ax = plt.subplots(figsize=(size, size), dpi=80)
+    ax.set_xlim(c[0] - half[0], c[0] + half[0])
+    ax.set_ylim(c[1] - half[1], c[1] + half[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(alpha=0.25)
+    bodies = [ax.plot([], [], color="tab:blue", lw=1.3)[0] for _ in range(per)]
+    (hunter,) = ax.plot([], [], "v", color="tab:red", ms=10)
+    title = ax.set_title("", fontsize=9)
+    fig.tight_layout()
+
+    def draw(i: int) -> None:
+        for f in range(per):
+            bodies[f].set_data(outline[i, f, :, 0], outline[i, f, :, 1])
+        hunter.set_data([pred[i, 0]], [pred[i, 1]])
+        P, M, nnd = result.polarisation[i, n, tank], result.rotation[i, n, tank], result.nnd[i, n, tank]
+        title.set_text(f"t = {result.time[i]:5.1f} s: P {P:.2f}, M {M:.2f}, NND {nnd:.2f} BL, {states[i]}")
+
+    try:
+        with atomic_path(path) as tmp:
+            if suffix == ".gif":
+                _write_gif(fig, [*bodies, hunter, title], draw, frames, fps, tmp)
+            else:
+                writer = FFMpegWriter(fps=fps)
+                with writer.saving(fig, str(tmp), dpi=80):
+                    for i in frames:
+                        draw(i)
+                        writer.grab_frame()
+    finally:
+        plt.close(fig)
+    return path

@@ -93,6 +93,7 @@ FITNESS_LABELS = {
     "final": "fitness: mean progress to the light, (d0 - dT) / d0",
     "closest": "fitness: mean closest approach, (d0 - min d) / d0",
     "mean": "fitness: mean of (d0 - mean_t d) / d0",
+    "survival": "fitness: survival, 1 - catches per fish",
 }
 
 
@@ -106,7 +107,7 @@ def plot_fitness(rows: list[dict], path: str | Path, kind: str = "final") -> Non
     labels = {
         "best": "best (this generation's lights)",
         "median": "median (this generation's lights)",
-        "validation": "best genome on the fixed validation lights",
+        "validation": f"best genome on the fixed validation {'tanks' if kind == 'survival' else 'lights'}",
     }
     for key, style, lw in (("best", "-", 1.0), ("median", "--", 1.0), ("validation", "-", 2.5)):
         ax.plot(g, [r[key] for r in rows], style, lw=lw, label=labels[key])
@@ -128,10 +129,13 @@ def plot_champion(
     scene,
     path,
     light_paths: np.ndarray | None = None,
+    posts: np.ndarray | None = None,
 ) -> None:
     """``champion.png``: the champion's eye paths [T, H, 3] to the held-out lights [H, 3] (at
     time 0), seen from above; reached lights are filled, circles of one body length around
-    each; moving lights' paths [T, H, 3] (``light_paths``) drawn dashed to where they end."""
+    each; moving lights' paths [T, H, 3] (``light_paths``) drawn dashed to where they end;
+    each trial's posts [H, C, 3] (``posts``: x, y, radius, m; radius 0 none) as discs in its
+    light's colour."""
     plt = _pyplot()
     from .layout import scene_outline
 
@@ -146,6 +150,9 @@ def plot_champion(
             ax.plot(*light_paths[-1, h, :2], "x", color=c, ms=6)
         ax.plot(*lights[h, :2], "o", color=c, ms=7, mfc=c if reached[h] else "white")
         ax.add_patch(plt.Circle(lights[h, :2], bl, color=c, fill=False, lw=0.5, ls=":"))
+        for x, y, r in [] if posts is None else posts[h]:
+            if r > 0:
+                ax.add_patch(plt.Circle((x, y), r, color=c, alpha=0.25, lw=0))
     ax.plot(*start[:2], "k^", ms=9, label="start (eye)")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
@@ -238,4 +245,64 @@ def plot_group(g, path: str | Path) -> None:
                    frameon=False)  # fmt: skip
     fig.suptitle(f"{g.tanks} tank{'s' if g.tanks != 1 else ''} x {g.fish} fish; dashed: the state thresholds "
                  f"{LOW:g} and {HIGH:g} (Tunstrom et al. 2013)", fontsize=9)  # fmt: skip
+    _save(fig, path)
+
+
+def plot_school(result, path: str | Path, n: int = 0, tank: int = 0) -> None:
+    """``school.png``: genome ``n`` of a recorded :class:`warpfish.school.SchoolResult`: held-out
+    tank ``tank`` from above at the end (the fish's outlines, their centres' tracks over the last
+    quarter, the predator's path), and the polarisation, rotation order and median
+    nearest-neighbour distance of every held-out tank against time (that tank bold)."""
+    from .analysis import outline_nodes
+    from .group import HIGH, LOW
+    from .school import NND_RANGE, schooled
+
+    plt = _pyplot()
+    traj = result.trajectory(n)
+    per = result.fish
+    fish = slice(tank * per, (tank + 1) * per)
+    outline = outline_nodes(traj)[:, fish, :, :2]  # [frames, fish, K, 2]
+    centres = traj.plate_pos[:, fish, :, :2].mean(axis=2)
+    fig = plt.figure(figsize=(12, 6.5))
+    ax = fig.add_subplot(1, 2, 1)
+    layout = result.trials.tanks
+    c, half = layout.centre, 0.5 * layout.size
+    ax.add_patch(plt.Rectangle((c[0] - half[0], c[1] - half[1]), 2 * half[0], 2 * half[1], fill=False, color="k"))
+    k = max(1, len(result.time) // 4)
+    for f in range(per):
+        ax.plot(centres[-k:, f, 0], centres[-k:, f, 1], color="tab:blue", lw=0.6, alpha=0.5)
+        ax.plot(outline[-1, f, :, 0], outline[-1, f, :, 1], color="tab:blue", lw=1.4)
+    pred = result.predators[:, n, tank, :2]
+    ax.plot(pred[:, 0], pred[:, 1], color="tab:red", lw=0.8, alpha=0.6, label="predator's path")
+    ax.plot(*pred[-1], "v", color="tab:red", ms=9, label="predator at the end")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(loc="lower left", fontsize=8)
+    state = result.end_state()[n, tank]
+    P, M, nnd = (a[n, tank] for a in result.end())
+    ax.set_title(f"held-out tank {tank} at t = {result.time[-1]:.0f} s: {state} (P {P:.2f}, M {M:.2f}, NND "
+                 f"{nnd:.2f} BL)\n{int(result.catches[n, tank])} of {int(result.attacks[n, tank])} attacks caught a "
+                 f"fish", fontsize=9)  # fmt: skip
+    panels = ((result.polarisation, "polarisation P", True), (result.rotation, "rotation order M", True),
+              (result.nnd, "NND, median over the fish (BL)", False))  # fmt: skip
+    for i, (y, label, order) in enumerate(panels):
+        a = fig.add_subplot(3, 2, 2 * i + 2)
+        for h in range(y.shape[2]):
+            a.plot(result.time, y[:, n, h], color="grey", lw=0.6, alpha=0.5)
+        a.plot(result.time, y[:, n, tank], color="tab:blue", lw=1.6)
+        if order:
+            for level in (LOW, HIGH):
+                a.axhline(level, color="k", ls="--", lw=0.7)
+            a.set_ylim(-0.02, 1.02)
+        else:
+            for level in NND_RANGE:
+                a.axhline(level, color="k", ls="--", lw=0.7)
+        a.set_ylabel(label, fontsize=8)
+        a.grid(alpha=0.3)
+    a.set_xlabel("time (s)")
+    ok = schooled(result)[n]
+    fig.suptitle(f"champion in {y.shape[2]} held-out tanks of {per} fish: survival {result.survival[n].mean():.2f}; "
+                 f"{int(ok.sum())} end milling or polarised with NND {NND_RANGE[0]:g}-{NND_RANGE[1]:g} BL "
+                 f"(grey: every tank; blue: tank {tank})", fontsize=10)  # fmt: skip
     _save(fig, path)

@@ -83,7 +83,7 @@ default dt, 0.04 um with two); more only help a scene that starts far from close
 MAX_QUADRATURE = 16
 """``[water] quadrature``: the most Gauss-Legendre points per axis (exact for polynomials of
 degree 31; every point is evaluated for every plate at every substep)."""
-FITNESS_KINDS = ("final", "closest", "mean")
+FITNESS_KINDS = ("final", "closest", "mean", "survival")
 """``[evolution] fitness``: the distance a trial is scored by (see :mod:`warpfish.evaluate`)."""
 SENSOR_INPUTS = ("intensity", "bearing", "elevation", "distance", "forward", "left", "up")
 """``[sensor] inputs``: the names of :class:`warpfish.kernels.enums.SensorInput`."""
@@ -498,7 +498,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "final",
             "-",
             "per trial: final (d0 - d(T)) / d0, closest (d0 - min d) / d0, or mean (d0 - mean d) / d0, "
-            "d the eye-to-light distance",
+            "d the eye-to-light distance; survival: 1 - the times a fish was caught by the [predator] (tanks of "
+            "several fish sharing the genome)",
             choices=FITNESS_KINDS,
         ),
         "contact_penalty": Field(
@@ -672,6 +673,25 @@ SCHEMA: dict[str, dict[str, Field]] = {
             "step of an undamped contact gains energy); the contact only pushes",
             _contact_damping,
         ),
+    },
+    "predator": {
+        "enabled": Field(
+            "bool",
+            False,
+            "-",
+            "a predator in every tank of an evolution (fitness survival): it swims at the fish nearest to it and "
+            "attacks when within reach; an attack catches its target with probability 1 / n, n the target's tank "
+            "mates within confusion_radius of it (itself included): the confusion effect",
+        ),
+        "speed": Field(
+            "float", 0.3, "m/s", "how fast the predator swims (horizontally, at the tank's centre height)", _pos
+        ),
+        "reach": Field("float", 0.1, "m", "the predator attacks when the eye of its target is this close", _pos),
+        "confusion_radius": Field(
+            "float", 0.3, "m", "fish whose eyes are this close to the target's (eye to eye) confuse the attack", _pos
+        ),
+        "rest": Field("float", 1.0, "s", "after each attack the predator stays where it is this long", _nonneg),
+        "delay": Field("float", 2.0, "s", "the predator starts to hunt this long into the episode", _nonneg),
     },
     "fish": {
         "position": Field(
@@ -866,6 +886,7 @@ EvolutionSection = SECTIONS["evolution"]
 GpuSection = SECTIONS["gpu"]
 FishSection = SECTIONS["fish"]
 TankSection = SECTIONS["tank"]
+PredatorSection = SECTIONS["predator"]
 assert all(globals()[cls.__name__] is cls for cls in SECTIONS.values()), "every table needs its module-level name"
 
 

@@ -32,9 +32,17 @@ import numpy as np
 
 from .lights import VALIDATION_LIGHTS, LightPaths, eye_at_rest, held_out_lights, trial_lights
 from .scene import Scene
-from .tank import PLACEMENT_TRIES, TankLayout, _clearance, _draw_post, uses_tanks
+from .tank import PLACEMENT_TRIES, TankLayout, _clearance, _draw_post, tank_layout, tank_origins, uses_tanks
 
-__all__ = ["Trials", "check_trials", "held_out_trials", "training_trials", "validation_trials"]
+__all__ = [
+    "Trials",
+    "check_trials",
+    "held_out_trials",
+    "school_trials",
+    "training_trials",
+    "validation_count",
+    "validation_trials",
+]
 
 POST_STREAM = 0x0B57
 """The random streams of the trials' posts: ``[seed, generation, POST_STREAM + stream]``."""
@@ -43,29 +51,59 @@ POST_GAP = 0.05
 """m: the least gap between two posts of a trial."""
 EYE_CLEARANCE = 0.10
 """m: the least gap between a post's surface and the eye's start."""
+TRAINING_TANKS = 1_000
+"""The number of generation 0's first training tank (a school's trials: tank ``TRAINING_TANKS +
+g K + k``), then :data:`VALIDATION_TANKS` and :data:`HELD_OUT_TANKS`: the three never meet for
+fewer than 10^7 tank-trials of training."""
+VALIDATION_TANKS = 10**8
+VALIDATION_SCHOOLS = 4
+"""The validation tanks of a school scene (a tank of 16 fish costs what 16 validation lights do)."""
+HELD_OUT_TANKS = 2 * 10**8
 LATERAL = 1.5
 """Body lengths: how far either side of the eye-to-light line the posts after the first lie."""
 
 
 @dataclass(frozen=True)
 class Trials:
-    """The trials of F fish: ``lights`` (F lights) and ``tanks`` (F tanks of one fish each, or
-    None: every fish alone in open water)."""
+    """The trials of F fish: ``lights`` (F lights); ``tanks`` (T tanks of ``tanks.fish`` fish
+    each, T x fish = F; None: every fish alone in open water); ``starts`` [F, 7] (m, world;
+    quaternion xyzw) each fish frame's start pose (None: the scene's ``[fish]`` start, every
+    fish at the same); ``predators`` [T, 3] (m, world) where each tank's predator starts (None:
+    no predator)."""
 
     lights: LightPaths
     tanks: TankLayout | None = None
+    starts: np.ndarray | None = None
+    predators: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if self.tanks is not None and (self.tanks.fish != 1 or self.tanks.tanks != len(self.lights)):
-            raise ValueError(f"trials of {len(self.lights)} lights need as many tanks of one fish each")
+        if self.tanks is not None and self.tanks.fish_count != len(self.lights):
+            raise ValueError(f"trials of {len(self.lights)} lights in tanks of {self.tanks.fish_count} fish")
+        if self.starts is not None and self.starts.shape != (len(self.lights), 7):
+            raise ValueError(f"start poses {self.starts.shape} for {len(self.lights)} fish")
+        if self.predators is not None and (self.tanks is None or len(self.predators) != self.tanks.tanks):
+            raise ValueError("predators need one tank each")
 
     def __len__(self) -> int:
         return len(self.lights)
 
+    @property
+    def fish_per_tank(self) -> int:
+        return 1 if self.tanks is None else self.tanks.fish
+
     def __getitem__(self, index) -> Trials:
-        """The trials of the fish ``index`` selects (an index array)."""
+        """The trials of the fish ``index`` selects (an index array), whole tanks in order."""
         k = np.arange(len(self))[index]
-        return Trials(self.lights[k], None if self.tanks is None else self.tanks.select(k))
+        per = self.fish_per_tank
+        tanks = k[::per] // per
+        if len(k) % per or not np.array_equal(k, (tanks[:, None] * per + np.arange(per)).ravel()):
+            raise ValueError(f"trials are taken in whole tanks of {per} fish")
+        return Trials(
+            self.lights[k],
+            None if self.tanks is None else self.tanks.select(tanks),
+            None if self.starts is None else self.starts[k],
+            None if self.predators is None else self.predators[tanks],
+        )
 
     def tile(self, n: int) -> Trials:
         """The F trials repeated ``n`` times (every genome of a batch the same trials)."""
@@ -73,7 +111,7 @@ class Trials:
 
     @property
     def posts(self) -> np.ndarray:
-        """[F, C, 3] each fish's posts (x, y, m, world; radius, m; radius 0: none), [F, 0, 3]
+        """[T, C, 3] each tank's posts (x, y, m, world; radius, m; radius 0: none), [F, 0, 3]
         without tanks."""
         return np.zeros((len(self), 0, 3)) if self.tanks is None else self.tanks.cylinders
 
@@ -153,24 +191,58 @@ def _trial_tanks(scene: Scene, lights: LightPaths, rng: np.random.Generator, mir
 def training_trials(scene: Scene, seed: int, generation: int, trials: int, stream: int = 0) -> Trials:
     """Generation ``generation``'s ``trials`` trials, the same for every genome: its lights
     (:func:`~warpfish.lights.trial_lights`) and, in a scene with tanks, their tanks (see the
-    module doc); ``stream`` 1 gives the validation trials."""
+    module doc); ``stream`` 1 gives the validation trials. With a ``[predator]`` a trial is a
+    tank of ``[tank] fish`` fish (:func:`school_trials`), numbered from the generation."""
+    if scene.predator.enabled:
+        base = VALIDATION_TANKS if stream else TRAINING_TANKS
+        return school_trials(scene, base + int(generation) * int(trials) + np.arange(int(trials)))
     lights = trial_lights(scene, seed, generation, trials, stream)
     rng = np.random.default_rng([int(seed), int(generation), POST_STREAM + int(stream)])
     return Trials(lights, _trial_tanks(scene, lights, rng, scene.light.mirror and trials > 1))
 
 
+def validation_count(scene: Scene) -> int:
+    """The validation trials of a scene: :data:`~warpfish.lights.VALIDATION_LIGHTS` lights, or
+    with a predator :data:`VALIDATION_SCHOOLS` tanks."""
+    return VALIDATION_SCHOOLS if scene.predator.enabled else VALIDATION_LIGHTS
+
+
 def validation_trials(scene: Scene) -> Trials:
     """The fixed validation trials, the same every generation: the training trials' draw from
-    stream 1 (:func:`~warpfish.lights.validation_lights` and their tanks)."""
-    return training_trials(scene, scene.evolution.seed, 0, VALIDATION_LIGHTS, stream=1)
+    stream 1 (:func:`~warpfish.lights.validation_lights` and their tanks; with a predator,
+    :data:`VALIDATION_SCHOOLS` tanks)."""
+    return training_trials(scene, scene.evolution.seed, 0, validation_count(scene), stream=1)
 
 
 def held_out_trials(scene: Scene) -> Trials:
     """The held-out trials: :func:`~warpfish.lights.held_out_lights` and, in a scene with tanks,
-    their tanks, from a stream no training or validation trial draws from."""
+    their tanks, from a stream no training or validation trial draws from; with a
+    ``[predator]``, ``[light] held_out`` tanks numbered from :data:`HELD_OUT_TANKS`."""
+    if scene.predator.enabled:
+        return school_trials(scene, HELD_OUT_TANKS + np.arange(scene.light.held_out))
     lights = held_out_lights(scene)
     rng = np.random.default_rng([7, HELD_OUT_POST_STREAM])
     return Trials(lights, _trial_tanks(scene, lights, rng, False))
+
+
+def school_trials(scene: Scene, numbers: np.ndarray) -> Trials:
+    """Tanks of ``[tank] fish`` fish with a predator each, the tanks numbered ``numbers`` (each
+    number's streams, :func:`warpfish.tank.tank_layout`: ``(seed, number, 0)`` its posts,
+    ``(seed, number, 1)`` its fish's start poses, ``(seed, number, 2)`` its predator's start, a
+    point on the edge of ``[tank] region`` at a uniform angle about the centre). Every fish's
+    light is its predator (where it starts)."""
+    layout = tank_layout(scene, np.asarray(numbers, dtype=np.int64))
+    starts = tank_origins(scene, layout, _body_length(scene))
+    t = scene.tank
+    half = 0.5 * np.asarray(t.region[:2], dtype=np.float64)
+    predators = np.zeros((layout.tanks, 3))
+    for k, number in enumerate(layout.index):
+        angle = np.random.default_rng(np.random.SeedSequence([int(t.seed), int(number), 2])).uniform(0, 2 * np.pi)
+        c, s_ = math.cos(angle), math.sin(angle)
+        r = min(half[0] / max(abs(c), 1e-12), half[1] / max(abs(s_), 1e-12))
+        predators[k] = layout.centre + np.array([r * c, r * s_, 0.0])
+    lights = LightPaths(np.repeat(predators, layout.fish, axis=0), np.zeros((layout.fish_count, 1, 4)), 0.0, 1.0)
+    return Trials(lights, layout, starts, predators)
 
 
 def check_trials(scene: Scene) -> None:

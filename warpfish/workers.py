@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from .evaluate import EpisodeResult, Evaluator, evolution_scene, fish_seeds
+from .evaluate import EpisodeResult, Evaluator, evolution_scene, fish_per_trial, fish_seeds
 from .lights import LightPaths
 from .scene import Scene
 from .trials import Trials
@@ -73,7 +73,7 @@ class Evaluation:
 def _merge(parts: list[EpisodeResult], keep: int) -> EpisodeResult:
     cat = {k: np.concatenate([getattr(p, k) for p in parts])[:keep] for k in
            ("start_distance", "final_distance", "min_distance", "mean_distance", "unstable")}  # fmt: skip
-    for k in ("collisions", "contact_share", "fish_touches", "deepest"):  # in tanks only
+    for k in ("collisions", "contact_share", "fish_touches", "deepest", "attacks", "catches"):  # in tanks only
         if parts[0].__dict__.get(k) is not None:
             cat[k] = np.concatenate([getattr(p, k) for p in parts])[:keep]
     per_fish = parts[0].fish_substeps // len(parts[0].unstable)  # every fish runs the same episode
@@ -423,6 +423,7 @@ class GenerationEvaluator:
     ):
         self.population, self.trials = int(population), int(trials)
         scene = evolution_scene(scene)  # made (and checked) here once: the workers' is the same scene
+        self.per_trial = fish_per_trial(scene)
         owns = ray_connect(ray) if ray else False  # a cluster started here is shut down by close()
         if workers is None:  # Ray: one worker per GPU (CUDA) or per CPU of the cluster
             workers = _cluster_workers(device) if ray else 1
@@ -445,7 +446,7 @@ class GenerationEvaluator:
         """Genomes [P, G]; ``trials`` the ``trials`` trials (:class:`~warpfish.trials.Trials`: the
         lights and, in a scene with tanks, the tanks; or the lights alone,
         :class:`~warpfish.lights.LightPaths`), the same for every genome."""
-        P, K = self.population, self.trials
+        P, K = self.population, self.trials * self.per_trial
         seeds = fish_seeds(seed, generation, np.arange(P), K)
         fish_lights = trials.tile(P)
         if self._local is not None:
