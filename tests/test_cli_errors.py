@@ -337,7 +337,7 @@ def test_a_run_whose_every_genome_is_unstable_fails_loudly(place, tmp_path, caps
     saying so, no best.npz, and the run directory it made is gone again."""
     from warpfish import evolve as evolve_module
 
-    def all_unstable(result, trials, kind="final"):
+    def all_unstable(result, trials, kind="final", contact_penalty=0.0):
         n = len(result.unstable) // trials
         return np.full(n, -np.inf), np.ones(n, bool)
 
@@ -608,7 +608,7 @@ def test_a_run_whose_genomes_all_tie_says_so(tmp_path, capsys, monkeypatch):
     one note, once, not a silent 'reached 0 %'."""
     from warpfish import evolve as evolve_module
 
-    def tied(result, trials, kind="final"):
+    def tied(result, trials, kind="final", contact_penalty=0.0):
         n = len(result.unstable) // trials
         return np.full(n, 2e-8), np.zeros(n, bool)
 

@@ -260,14 +260,14 @@ def test_a_tank_scene_refuses_a_contact_its_explicit_step_cannot_hold():
     assert BASE.replace("solver", dt=0.002).solver.dt == 0.002  # without a tank nothing touches: no limit
 
 
-def test_evolve_refuses_a_scene_with_tanks_in_one_line(tmp_path, capsys, monkeypatch):
+def test_evolve_refuses_tanks_of_fish_without_a_predator_in_one_line(tmp_path, capsys, monkeypatch):
     from helpers import assert_one_line, run_cli
 
     scene = tmp_path / "tank.toml"
     scene.write_text((ROOT / "scenes" / "tank.toml").read_text())
     code, _, err = run_cli(["evolve", str(scene), "--out", str(tmp_path / "run")], tmp_path, capsys, monkeypatch)
     assert code == 2
-    assert_one_line(err, "[tank] fish", "not built yet")
+    assert_one_line(err, "[tank] fish", "[predator] enabled")
     assert not (tmp_path / "run" / "log.csv").exists()
 
 

@@ -241,3 +241,61 @@ def test_survival_is_one_less_the_catches_per_fish():
     f, unstable = fitness_from(r, 4, "survival")
     np.testing.assert_allclose(f, [0.75, 0.0])
     assert not unstable.any()
+
+
+# -- the school's baselines and evaluation ---------------------------------------------------------
+def test_the_zone_controller_turns_away_close_towards_far_and_away_from_the_predator():
+    """numpy_forward of the zone genome: with nothing sensed it is the gait alone; a tank mate on
+    the left inside the repulsion zone turns the fish right (every pair's output lower), one
+    farther out turns it left, the predator on the left turns it right."""
+    from warpfish.baselines import Zones, couzin_genome, couzin_scene
+    from warpfish.brain import numpy_forward
+
+    ctrl = couzin_scene(SCHOOL)
+    config = BrainConfig.from_scene(ctrl)
+    z = Zones(repulsion=0.2, repel=8.0, attract=1.5, align=2.0, flee=3.0)
+    genome = couzin_genome(config, z)
+    names = config.input_names()
+
+    def out(**values) -> np.ndarray:
+        x = np.zeros(config.n_inputs)
+        for k in range(4):
+            x[names.index(f"neighbour{k}_distance")] = 1.0  # none in range
+        x[names.index("clock_sin")], x[names.index("clock_cos")] = 0.3, -0.95
+        for name, v in values.items():
+            x[names.index(name)] = v
+        return numpy_forward(config, genome, x)[0]
+
+    g = z.gait
+    k = np.arange(config.pairs)
+    gait = g.gain * (0.3 * np.cos(k * g.phase_lag) + 0.95 * np.sin(k * g.phase_lag))
+    np.testing.assert_allclose(out(), np.tanh(gait), rtol=1e-6)  # the genome is float32
+    assert (out(neighbour1_distance=0.05) < out()).all()  # close on the left: away (right)
+    assert (out(neighbour3_distance=0.05) > out()).all()  # close on the right: away (left)
+    assert (out(neighbour1_distance=0.6) > out()).all()  # farther on the left: towards it
+    assert (out(left=0.8) < out()).all()  # the predator on the left: away from it
+    assert (out(neighbour0_heading=0.5) > out()).all()  # a mate heading more to the left: align
+
+
+def test_a_school_evaluation_measures_its_held_out_tanks(device):
+    from warpfish.school import NND_RANGE, evaluate_school, schooled
+
+    scene = SCHOOL.replace("evolution", episode_seconds=3.0).replace("light", held_out=2)
+    genome = np.zeros(BrainConfig.from_scene(scene).genome_size, np.float32)
+    r = evaluate_school(scene, genome, device, record=True)
+    np.testing.assert_allclose(np.diff(r.time), 0.2)  # a frame every 10 control steps
+    assert r.polarisation.shape == (len(r.time), 1, 2) and r.poses.shape[2] == 2 * scene.tank.fish
+    assert (r.nnd[0] >= 0.9).all()  # the fish start one body length apart (body centres)
+    assert (r.catches <= r.attacks).all()
+    np.testing.assert_allclose(r.survival, 1.0 - r.catches / scene.tank.fish)
+    P, M, nnd = r.end()
+    expect = np.isin(r.end_state(), ("milling", "polarised")) & (nnd >= NND_RANGE[0]) & (nnd <= NND_RANGE[1])
+    np.testing.assert_array_equal(schooled(r), expect)
+
+
+def test_evolve_refuses_tanks_of_fish_without_a_predator_and_survival_without_one():
+    with pytest.raises(SceneError, match=r"\[tank\] fish"):
+        check_can_learn(SCHOOL.replace("predator", enabled=False).replace("evolution", fitness="closest"))
+    with pytest.raises(SceneError, match=r"\[evolution\] fitness"):
+        check_can_learn(SCHOOL.replace("evolution", fitness="closest"))
+    check_can_learn(SCHOOL)

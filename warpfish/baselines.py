@@ -183,9 +183,10 @@ def embed_genome(genome: np.ndarray, source: BrainConfig, target: BrainConfig) -
 class Zones:
     """A Couzin et al. 2002 zone controller for the school's fish (:func:`couzin_genome`): a
     tank mate closer than ``repulsion`` (a fraction of ``[sensor] neighbour_range``) on one side
-    turns the fish away (gain ``repel``), one within range attracts it (``attract``, stronger the
-    closer), the mean relative heading of the neighbours aligns it (``align``), the predator on
-    one side turns it the other way (``flee``); the gait is ``gait``'s."""
+    turns the fish away (gain ``repel``, from 0 at the zone's edge to ``repel`` at contact), one
+    within range attracts it (``attract``, stronger the closer), the sum of the relative headings
+    of the neighbours aligns it (``align``), the predator on one side turns it the other way
+    (``flee``); the gait is ``gait``'s."""
 
     repulsion: float
     repel: float
@@ -197,9 +198,11 @@ class Zones:
 
 COUZIN_BRAIN = {"hidden": [12], "activation": "relu", "proprioception": "none", "recurrence": "none", "clock": True,
                 "modulation": False}  # fmt: skip
-COUZIN_GRID = {"repulsion": [0.15, 0.3], "repel": [2.0, 4.0], "attract": [1.0, 3.0], "align": [0.0, 2.0],
+COUZIN_GRID = {"repulsion": [0.15, 0.3], "repel": [4.0, 8.0], "attract": [0.5, 1.5], "align": [0.0, 2.0],
                "flee": [0.0, 3.0]}  # fmt: skip
-"""The zone controllers :func:`tune_couzin` tries (32), on the validation tanks."""
+"""The zone controllers :func:`tune_couzin` tries (32), on the validation tanks: repel at least
+2.7 times attract, so that within the repulsion zone (half of it in: the repulsion neuron at
+0.5, the attraction one near 1) the fish turns away, as Couzin's zones rank repulsion first."""
 
 
 def couzin_scene(scene: Scene) -> Scene:
@@ -211,11 +214,12 @@ def couzin_scene(scene: Scene) -> Scene:
 def couzin_genome(config: BrainConfig, zones: Zones) -> np.ndarray:
     """The genome [G] of ``zones`` in :func:`couzin_scene`'s network (4 neighbour sectors: ahead,
     left, behind, right). Hidden neurons: relu(+-sin), relu(+-cos) of the clock (the gait passed
-    through), relu(r - d_left), relu(r - d_right) (repulsion), relu(1 - d_left),
+    through), relu(1 - d_left / r), relu(1 - d_right / r) (repulsion), relu(1 - d_left),
     relu(1 - d_right) (attraction), relu(+-sum of the relative headings) (alignment),
     relu(+-the predator's left component) (flight); each output pair k gets the gait's
     sin(2 pi f t - k lag) plus the turn (+ left) repel (rep_right - rep_left) + attract
-    (att_left - att_right) + align (sum) - flee (predator left)."""
+    (att_left - att_right) + align (sum) - flee (predator left). (Couzin's zones rank repulsion
+    first; here the gains do: the grid's repel is at least 2.7 times its attract.)"""
     names = config.input_names()
     if config.hidden != (12,) or config.activation != "relu" or config.neighbours != 4 or config.modulation:
         raise ValueError("zone genomes need the zone controller's network (couzin_scene) with 4 neighbour sectors")
@@ -231,8 +235,8 @@ def couzin_genome(config: BrainConfig, zones: Zones) -> np.ndarray:
     r = zones.repulsion
     W0[0, i("clock_sin")], W0[1, i("clock_sin")] = 1.0, -1.0
     W0[2, i("clock_cos")], W0[3, i("clock_cos")] = 1.0, -1.0
-    for h, sector in ((4, 1), (5, 3)):  # repulsion left, right: relu(r - d)
-        W0[h, i(f"neighbour{sector}_distance")], b0[h] = -1.0, r
+    for h, sector in ((4, 1), (5, 3)):  # repulsion left, right: relu(1 - d / r), 1 at contact, 0 from r out
+        W0[h, i(f"neighbour{sector}_distance")], b0[h] = -1.0 / r, 1.0
     for h, sector in ((6, 1), (7, 3)):  # attraction left, right: relu(1 - d)
         W0[h, i(f"neighbour{sector}_distance")], b0[h] = -1.0, 1.0
     for k in range(4):

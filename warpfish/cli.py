@@ -527,6 +527,14 @@ def _movie(args: argparse.Namespace) -> int:
         raise UsageError(f"--fps {args.fps!r}: faster than the {rate:g} frames/s of the champion's replay (one frame "
                          f"a control step); a movie repeats no frame, so at most {rate:g}")  # fmt: skip
     replay_need(champion[0], 1, f"the champion of {run}", device=device).check()
+    if champion[0].predator.enabled:
+        from .movie import write_school_movie
+        from .school import evaluate_school
+
+        school = evaluate_school(champion[0], champion[1], device, record=True, where=champion[2])
+        out = write_school_movie(school, out, fps=min(args.fps, 1.0 / float(school.time[1] - school.time[0])))
+        print(f"wrote {out}: the champion of {run} in held-out tank 0 of {school.trials.tanks.tanks}")
+        return 0
     _, held = champion_held_out(run, device, champion)
     out = write_movie(held, out, fps=args.fps)
     print(f"wrote {out}: the champion of {run} swimming to {held.lights.shape[0]} held-out lights, "

@@ -162,6 +162,7 @@ class Evaluator:
         self.eye0, _ = eye_at_rest(self.scene)
         dev = self.model.device
         self.rest = self.model.state(F)  # every fish at the scene's [fish] start
+        self._placed = False  # whether ``initial`` holds start poses of the last trials
         self.predators = None
         if self.scene.predator.enabled:
             from .predator import DevicePredators
@@ -197,10 +198,11 @@ class Evaluator:
         """Each fish's tank, start pose and predator from ``trials`` onto the device (in a scene
         with tanks); its lights."""
         trials = trials if isinstance(trials, Trials) else Trials(trials)
-        if trials.starts is None:
-            self.initial.assign(self.rest)
-        else:
+        if trials.starts is not None:
             self.initial.assign(self.model.state(self.fish_count, fish_origin=trials.starts))
+        elif self._placed:  # back to the scene's start after trials of their own
+            self.initial.assign(self.rest)
+        self._placed = trials.starts is not None
         if self.predators is not None:
             if trials.predators is None:
                 raise ValueError("this evaluator's scene has a predator in every tank: give their starts")

@@ -722,6 +722,13 @@ def champion_held_out(run_dir: str | Path, device: str = "cpu", champion=None):
 def replay_champion(run_dir: str | Path, device: str = "cpu", champion=None):
     """Replay the champion of a run directory (or ``champion``, as :func:`champion_held_out`)
     to every held-out light. Returns (Trajectory of H fish, lights: [H, 3] (m, world) still
-    lights, or [T + 1, H, 3] where they move, at the trajectory's frames)."""
-    _, held = champion_held_out(run_dir, device, champion)
+    lights, or [T + 1, H, 3] where they move, at the trajectory's frames); of a school's
+    champion (Trajectory of its H held-out tanks, every other control step, None)."""
+    scene, genome, where = load_champion(run_dir) if champion is None else champion
+    if scene.predator.enabled:  # a school: its held-out tanks, a frame every other control step
+        from .school import evaluate_school
+
+        school = evaluate_school(scene, genome, device, record=True, where=where, every=2)
+        return school.trajectory(0), None
+    _, held = champion_held_out(run_dir, device, (scene, genome, where))
     return held.trajectory(0), (held.light_path() if held.moving else held.lights)
