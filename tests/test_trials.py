@@ -298,4 +298,6 @@ def test_evolve_refuses_tanks_of_fish_without_a_predator_and_survival_without_on
         check_can_learn(SCHOOL.replace("predator", enabled=False).replace("evolution", fitness="closest"))
     with pytest.raises(SceneError, match=r"\[evolution\] fitness"):
         check_can_learn(SCHOOL.replace("evolution", fitness="closest"))
+    with pytest.raises(SceneError, match=r"\[predator\] enabled"):
+        check_can_learn(SCHOOL.replace("tank", fish=1, walls="none"))
     check_can_learn(SCHOOL)

@@ -501,6 +501,11 @@ def check_can_learn(scene: Scene) -> None:
             f"{scene.tank.fish}: an evolution's tanks of several fish (sharing a genome) are hunted by a predator; "
             f"set [predator] enabled = true (fitness survival), or [tank] fish = 1 (each fish in a tank of its own)",
         )
+    from .tank import uses_tanks
+
+    if scene.predator.enabled and not uses_tanks(scene):
+        raise scene.error("predator", "enabled", "a predator hunts fish in tanks: give the scene a [tank] (fish > 1 "
+                          "sharing the genome, or walls)")  # fmt: skip
     if scene.predator.enabled != (scene.evolution.fitness == "survival"):
         raise scene.error("evolution", "fitness", f"{scene.evolution.fitness!r}: the fitness survival goes with a "
                           f"[predator] (enabled {scene.predator.enabled}), and a predator with it")  # fmt: skip

@@ -34,14 +34,8 @@ def write_movie(held: HeldOut, path: str | Path, n: int = 0, fps: float = 12.5, 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.animation import FFMpegWriter
 
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in (".gif", ".mp4"):
-        raise MovieError(f"{path}: a movie is .gif or .mp4, got {path.suffix or 'no suffix'!r}")
-    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
-        raise MovieError(f"{path}: MP4 needs ffmpeg on the PATH; write a .gif instead")
+    path = _movie_path(path)
     if held.poses is None:
         raise MovieError("the held-out evaluation was not recorded (record=True)")
     traj = held.trajectory(n)
@@ -93,10 +87,32 @@ def write_movie(held: HeldOut, path: str | Path, n: int = 0, fps: float = 12.5, 
             rings[h].center = tuple(light[i, h])
         title.set_text(f"t = {held.time[i]:4.2f} s: {int(done.sum())} of {H} lights reached")
 
+    _save_movie(fig, [*rings, *bodies, *trails, *lamps, start, title], draw, frames, fps, path)
+    return path
+
+
+def _movie_path(path: str | Path) -> Path:
+    """``path`` as a movie's: .gif, or .mp4 where ffmpeg is on the PATH; else a :class:`MovieError`."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise MovieError(f"{path}: a movie is .gif or .mp4, got {path.suffix or 'no suffix'!r}")
+    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise MovieError(f"{path}: MP4 needs ffmpeg on the PATH; write a .gif instead")
+    return path
+
+
+def _save_movie(fig, moving: list, draw, frames: np.ndarray, fps: float, path: Path) -> None:
+    """``fig`` at each of ``frames`` (``draw(i)`` sets the ``moving`` artists) written to
+    ``path`` atomically: a GIF (:func:`_write_gif`) or an MP4 (matplotlib's ffmpeg writer); the
+    figure is closed."""
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FFMpegWriter
+
     try:
         with atomic_path(path) as tmp:
-            if suffix == ".gif":
-                _write_gif(fig, [*rings, *bodies, *trails, *lamps, start, title], draw, frames, fps, tmp)
+            if path.suffix.lower() == ".gif":
+                _write_gif(fig, moving, draw, frames, fps, tmp)
             else:
                 writer = FFMpegWriter(fps=fps)
                 with writer.saving(fig, str(tmp), dpi=80):
@@ -105,7 +121,6 @@ def write_movie(held: HeldOut, path: str | Path, n: int = 0, fps: float = 12.5, 
                         writer.grab_frame()
     finally:
         plt.close(fig)
-    return path
 
 
 def _write_gif(fig, moving: list, draw, frames: np.ndarray, fps: float, path: Path) -> None:
@@ -142,14 +157,8 @@ def write_school_movie(result, path: str | Path, n: int = 0, tank: int = 0, fps:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.animation import FFMpegWriter
 
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in (".gif", ".mp4"):
-        raise MovieError(f"{path}: a movie is .gif or .mp4, got {path.suffix or 'no suffix'!r}")
-    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
-        raise MovieError(f"{path}: MP4 needs ffmpeg on the PATH; write a .gif instead")
+    path = _movie_path(path)
     if result.poses is None:
         raise MovieError("the school evaluation was not recorded (record=True)")
     per = result.fish
@@ -179,16 +188,5 @@ def write_school_movie(result, path: str | Path, n: int = 0, tank: int = 0, fps:
         P, M, nnd = result.polarisation[i, n, tank], result.rotation[i, n, tank], result.nnd[i, n, tank]
         title.set_text(f"t = {result.time[i]:5.1f} s: P {P:.2f}, M {M:.2f}, NND {nnd:.2f} BL, {states[i]}")
 
-    try:
-        with atomic_path(path) as tmp:
-            if suffix == ".gif":
-                _write_gif(fig, [*bodies, hunter, title], draw, frames, fps, tmp)
-            else:
-                writer = FFMpegWriter(fps=fps)
-                with writer.saving(fig, str(tmp), dpi=80):
-                    for i in frames:
-                        draw(i)
-                        writer.grab_frame()
-    finally:
-        plt.close(fig)
+    _save_movie(fig, [*bodies, hunter, title], draw, frames, fps, path)
     return path
