@@ -301,3 +301,33 @@ def test_evolve_refuses_tanks_of_fish_without_a_predator_and_survival_without_on
     with pytest.raises(SceneError, match=r"\[predator\] enabled"):
         check_can_learn(SCHOOL.replace("tank", fish=1, walls="none"))
     check_can_learn(SCHOOL)
+
+
+@pytest.mark.parametrize(
+    ("table", "values", "words"),
+    [
+        ("tank", {"obstacles": [3, 1]}, "[tank] obstacles"),
+        ("tank", {"obstacles": [1, 9]}, "at most 8"),
+        ("tank", {"obstacle_span": [0.2, 1.2]}, "[tank] obstacle_span"),
+        ("tank", {"obstacle_radius": [0.1, 0.05]}, "[tank] obstacle_radius"),
+        ("predator", {"speed": -0.1}, "[predator] speed"),
+        ("evolution", {"contact_penalty": -1.0}, "[evolution] contact_penalty"),
+    ],
+)
+def test_bad_tank_and_predator_keys_get_one_line(tmp_path, capsys, monkeypatch, table, values, words):
+    import tomllib
+
+    from helpers import ROOT, assert_one_line, run_cli
+
+    data = tomllib.loads((ROOT / "scenes" / "school.toml").read_text())
+    data[table].update(values)
+    lines = []
+    for t, keys in data.items():
+        lines.append(f"[{t}]")
+        lines += [f"{k} = {str(v).lower() if isinstance(v, bool) else repr(v).replace(chr(39), chr(34))}"
+                  for k, v in keys.items()]  # fmt: skip
+    (tmp_path / "bad.toml").write_text("\n".join(lines) + "\n")
+    code, _, err = run_cli(["evolve", "bad.toml", "--out", "run"], tmp_path, capsys, monkeypatch)
+    assert code == 2
+    assert_one_line(err, words)
+    assert not (tmp_path / "run").exists()

@@ -1,5 +1,6 @@
 """An evolution's trials: each fish's light and, in a scene with tanks, its tank, with the
-posts between its eye and its light (``[tank] obstacles``).
+posts between its eye and its light (``[tank] obstacles``), or a school's tank with its
+predator.
 
 A :class:`Trials` is what one episode gives each fish to swim in: its light
 (:class:`~warpfish.lights.LightPaths`) and, where the scene uses tanks
@@ -21,6 +22,13 @@ The streams: the training trials of generation ``g`` from ``[seed, g, 0x0B57 + s
 (stream 1: the validation trials), the held-out trials from ``[7, 0x0B57 + 0x7A7]``, so the
 held-out layouts are never drawn in training. Lights mirrored across the start heading
 (``[light] mirror``) get their posts mirrored too.
+
+With a ``[predator]`` a trial is a tank of ``[tank] fish`` fish sharing the genome
+(:func:`school_trials`): its posts from :func:`warpfish.tank.tank_layout`, its fish's start
+poses from :func:`warpfish.tank.tank_origins` (each tank number's own streams), its predator's
+start on the edge of ``[tank] region``. Generation ``g``'s tanks are numbered
+``TRAINING_TANKS + g K + k``, the validation tanks from ``VALIDATION_TANKS``, the held-out ones
+from ``HELD_OUT_TANKS``.
 """
 
 from __future__ import annotations
