@@ -17,8 +17,8 @@ import numpy as np
 
 import warpfish
 from warpfish.baselines import random_genomes
-from warpfish.evaluate import Evaluator, fish_per_trial
-from warpfish.trials import school_trials
+from warpfish.evaluate import Evaluator
+from warpfish.trials import fish_per_trial, school_trials
 from warpfish.warp_init import init_warp
 
 

@@ -278,7 +278,7 @@ def test_the_zone_controller_turns_away_close_towards_far_and_away_from_the_pred
 
 
 def test_a_school_evaluation_measures_its_held_out_tanks(device):
-    from warpfish.school import NND_RANGE, evaluate_school, schooled
+    from warpfish.school import evaluate_school
 
     scene = SCHOOL.replace("evolution", episode_seconds=3.0).replace("light", held_out=2)
     genome = np.zeros(BrainConfig.from_scene(scene).genome_size, np.float32)
@@ -288,9 +288,24 @@ def test_a_school_evaluation_measures_its_held_out_tanks(device):
     assert (r.nnd[0] >= 0.9).all()  # the fish start one body length apart (body centres)
     assert (r.catches <= r.attacks).all()
     np.testing.assert_allclose(r.survival, 1.0 - r.catches / scene.tank.fish)
-    P, M, nnd = r.end()
-    expect = np.isin(r.end_state(), ("milling", "polarised")) & (nnd >= NND_RANGE[0]) & (nnd <= NND_RANGE[1])
-    np.testing.assert_array_equal(schooled(r), expect)
+
+
+def test_schooled_is_an_ordered_end_at_a_real_schools_spacing():
+    """Four tanks of known metrics: polarised at 1 BL, milling at 1.5 BL (schooled); polarised
+    but packed at 0.3 BL, and polarised early but a swarm over the last quarter (not)."""
+    from warpfish.school import NND_RANGE, SchoolResult, schooled
+
+    frames = 12
+    P, M, nnd = (np.zeros((frames, 1, 4)) for _ in range(3))
+    P[:, 0] = [0.9, 0.1, 0.9, 0.9]
+    M[:, 0] = [0.1, 0.9, 0.1, 0.1]
+    nnd[:, 0] = [1.0, 1.5, 0.3, 1.0]
+    P[-3:, 0, 3] = 0.1  # the last quarter: a swarm
+    z = np.zeros((1, 4))
+    r = SchoolResult(np.arange(frames) * 0.2, P, M, nnd, z, z, z, z.astype(bool), trials=None, fish=16)
+    assert r.end_state()[0].tolist() == ["polarised", "milling", "polarised", "swarm"]
+    assert schooled(r)[0].tolist() == [True, True, False, False]
+    assert NND_RANGE == (0.5, 2.0)
 
 
 def test_evolve_refuses_tanks_of_fish_without_a_predator_and_survival_without_one():
@@ -331,3 +346,18 @@ def test_bad_tank_and_predator_keys_get_one_line(tmp_path, capsys, monkeypatch, 
     assert code == 2
     assert_one_line(err, words)
     assert not (tmp_path / "run").exists()
+
+
+def test_a_schools_budget_counts_every_fish_of_its_tanks():
+    """The memory check of an evolution and of a replay counts a school's tanks of fish, not
+    one fish a trial: 16 times the episode's and the replay's fish of the same scene with one
+    fish a trial (the genomes, the strategy and the record are the same)."""
+    from warpfish.budget import evolution_need, replay_need
+
+    school = SCHOOL.replace("evolution", population=64, trials=4)
+    lone = school.replace("predator", enabled=False).replace("evolution", fitness="closest")
+    per = school.tank.fish
+    assert replay_need(school).host == pytest.approx(per * replay_need(lone).host, rel=1e-9)
+    grown = evolution_need(school, "cpu", 1).host - replay_need(school).host
+    alone = evolution_need(lone, "cpu", 1).host - replay_need(lone).host
+    assert grown > 4 * alone  # the episode's fish dominate: 64 x 4 x 16 of them against 64 x 4

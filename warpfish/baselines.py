@@ -38,7 +38,7 @@ from .evaluate import Evaluator, fitness_from
 from .lights import VALIDATION_LIGHTS, eye_at_rest, light_paths
 from .scene import SCHEMA, Scene
 from .tank import open_water
-from .trials import validation_count, validation_trials
+from .trials import fish_per_trial, validation_count, validation_trials
 
 __all__ = ["Gait", "best_straight_gait", "controller_scene", "embed_genome", "gait_genome", "random_genomes",
            "tune_reactive"]  # fmt: skip
@@ -259,8 +259,6 @@ def couzin_genome(config: BrainConfig, zones: Zones) -> np.ndarray:
 def tune_couzin(scene: Scene, device: str = "cpu") -> tuple[Zones, float]:
     """The zone controller of :data:`COUZIN_GRID` with the best survival on the scene's
     validation tanks (never the held-out ones), and that survival."""
-    from .evaluate import fish_per_trial
-
     ctrl = couzin_scene(scene)
     config = BrainConfig.from_scene(ctrl)
     keys = list(COUZIN_GRID)

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UsageError
+from .trials import fish_per_trial
 
 __all__ = [
     "Need",
@@ -202,14 +203,17 @@ def _fish_parts(need: Need, what: str, fish: float, per_fish: float, lower: str)
 
 
 def replay_need(scene, genomes: int = 1, where: str = "", need: Need | None = None, device: str = "cpu") -> Need:
-    """What replaying ``genomes`` genomes to every held-out light of ``scene``, recorded (for
-    figures, the movie and USD export), needs: the H x genomes fish and every control step's
-    poses and rest lengths (:data:`RECORDING_PEAK` times their float64 size)."""
+    """What replaying ``genomes`` genomes to every held-out light of ``scene`` (a school's: in
+    every held-out tank), recorded (for figures, the movie and USD export), needs: the H x
+    genomes fish (x the fish of a tank) and every control step's poses and rest lengths
+    (:data:`RECORDING_PEAK` times their float64 size)."""
     plates, muscles, config, arcs = _shape(scene)
     H = scene.light.held_out
-    fish = H * genomes
+    per = fish_per_trial(scene)
+    fish = H * genomes * per
     steps = int(round(scene.evolution.episode_seconds * config.control_rate)) + 1
-    need = Need(f"replaying {where or 'the champion'} to {H:,} held-out lights", device) if need is None else need
+    what = f"{H:,} held-out tanks" if per > 1 else f"{H:,} held-out lights"
+    need = Need(f"replaying {where or 'the champion'} in {what}", device) if need is None else need
     width = max(config.layer_sizes)
     context = config.hidden[0] if config.hidden else 1
     per_fish = episode_fish_bytes(plates, muscles, config.genome_size, width, context, 1, arcs)
@@ -229,13 +233,15 @@ def evolution_need(scene, device: str, workers: int, generations_done: int = 0) 
     ev = scene.evolution
     plates, muscles, config, arcs = _shape(scene)
     P, K, N, G = ev.population, ev.trials, ev.generations, config.genome_size
-    fish = P * K
+    per = fish_per_trial(scene)  # a school's trial is a tank of fish
+    fish = P * K * per
     need = Need(f"{scene.path}: evolving {P:,} genomes x {K:,} trials ({fish:,} fish, {G:,} genes) for {N:,} "
                 f"generations", device)  # fmt: skip
     width = max(config.layer_sizes)
     context = config.hidden[0] if config.hidden else 1
-    per_fish = episode_fish_bytes(plates, muscles, G, width, context, K, arcs)
-    _fish_parts(need, f"the episode's {fish:,} fish (population x trials)", fish, per_fish,
+    per_fish = episode_fish_bytes(plates, muscles, G, width, context, K * per, arcs)
+    parts = "population x trials x fish a tank" if per > 1 else "population x trials"
+    _fish_parts(need, f"the episode's {fish:,} fish ({parts})", fish, per_fish,
                 "lower [evolution] population (--population) or trials")  # fmt: skip
     state = 4 * P * G * 8.0
     lower = "a smaller network ([brain] hidden) or population (--population)"

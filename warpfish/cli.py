@@ -366,7 +366,7 @@ def _export_school(run_dir: Path, champion, usd: Path, device: str, layout: str,
                    physics: bool) -> None:  # fmt: skip
     """The champion of a school run in its held-out tanks (every tank on the USD grid; the
     predators are not drawn), one frame every other control step."""
-    from .budget import replay_need
+    from .budget import export_need, replay_need
     from .errors import UsageError
     from .outputs import CreatedDirs, remove_stale_temp_files
     from .school import evaluate_school
@@ -376,8 +376,13 @@ def _export_school(run_dir: Path, champion, usd: Path, device: str, layout: str,
     if fish is not None:
         raise UsageError(f"--fish {fish}: a school's export holds every held-out tank (select none)")
     every = 2
-    _check_export_rate(fps, scene.brain.control_rate / every, f"the replay of {run_dir}'s champion")
+    rate = scene.brain.control_rate / every
+    _check_export_rate(fps, rate, f"the replay of {run_dir}'s champion")
     replay_need(scene, 1, f"the champion of {run_dir}", device=device).check()
+    frames = int(round(scene.evolution.episode_seconds * rate)) + 1
+    frames = frames if fps is None else int(frames * fps / rate) + 1
+    fish_count = scene.light.held_out * scene.tank.fish
+    export_need(frames, fish_count, 2 * len(scene.body.plate_widths), f"{run_dir}'s champion", rate).check()
     with CreatedDirs() as made:
         made.make(usd.parent)
         remove_stale_temp_files(usd.parent)
@@ -531,8 +536,9 @@ def _movie(args: argparse.Namespace) -> int:
         from .movie import write_school_movie
         from .school import evaluate_school
 
-        school = evaluate_school(champion[0], champion[1], device, record=True, where=champion[2])
-        out = write_school_movie(school, out, fps=min(args.fps, 1.0 / float(school.time[1] - school.time[0])))
+        every = max(1, int(round(rate / args.fps)))  # a frame recorded for each of the movie's
+        school = evaluate_school(champion[0], champion[1], device, record=True, where=champion[2], every=every)
+        out = write_school_movie(school, out, fps=args.fps)
         print(f"wrote {out}: the champion of {run} in held-out tank 0 of {school.trials.tanks.tanks}")
         return 0
     _, held = champion_held_out(run, device, champion)

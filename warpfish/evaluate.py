@@ -47,13 +47,12 @@ from .seeding import seed_sequence_words
 from .solver import JointLoopSolver
 from .tank import TankLayout, uses_tanks
 from .tank_device import DeviceTanks
-from .trials import Trials
+from .trials import Trials, fish_per_trial
 
 __all__ = [
     "FITNESS_KINDS",
     "EpisodeResult",
     "Evaluator",
-    "fish_per_trial",
     "fish_seeds",
     "fitness_from",
 ]
@@ -106,12 +105,6 @@ def fitness_from(
     unstable = result.unstable.reshape(-1, trials).any(axis=1) | ~np.isfinite(progress).all(axis=1)
     fitness = np.where(unstable, -np.inf, progress.mean(axis=1))
     return fitness, unstable
-
-
-def fish_per_trial(scene: Scene) -> int:
-    """The fish of one trial of a genome: ``[tank] fish`` where a ``[predator]`` hunts tanks of
-    fish sharing the genome (a school), else 1 (a fish alone, or in a tank of its own)."""
-    return int(scene.tank.fish) if scene.predator.enabled else 1
 
 
 def evolution_scene(scene: Scene) -> Scene:
@@ -242,7 +235,7 @@ class Evaluator:
         path, poses = [], [self.state.world_poses()] if keep_all else []
         rests = [np.tile(self.model.muscle_natural_length.numpy(), (self.fish_count, 1))] if keep_all else []
         hunters = self.predators is not None and keep_all
-        hunt = [self.trials_predators(trials)] if hunters else []
+        hunt = [self.predators.positions()] if hunters else []  # where they start (reset by _load)
         for step in range(1, self.control_steps + 1):
             self._advance()
             kept = step % every == 0 or step == self.control_steps
@@ -276,11 +269,6 @@ class Evaluator:
             catches=None if self.predators is None else self.predators.catches.numpy().astype(np.int64),
             predator_path=np.stack(hunt) if hunters else None,
         )
-
-    @staticmethod
-    def trials_predators(trials) -> np.ndarray:
-        """[tanks, 3] (m, world) where ``trials``' predators start."""
-        return np.asarray(trials.predators, dtype=np.float64).copy()
 
     def eye_positions(self) -> np.ndarray:
         """Eye positions [F, 3] (m, world) of the current state (host side, numpy)."""

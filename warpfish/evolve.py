@@ -34,13 +34,14 @@ from .brain import BrainConfig
 from .budget import evolution_need
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint, save_genome
 from .errors import UnstableError, UsageError
-from .evaluate import Evaluator, fish_per_trial, fitness_from
+from .evaluate import Evaluator, fitness_from
 from .heldout import HeldOut, evaluate_held_out
 from .lock import RunLock
 from .outputs import CreatedDirs, atomic_write_text, remove_stale_temp_files
 from .scene import Scene, scene_from_dict, without_removed_keys
 from .strategies import Strategy, from_section
-from .trials import check_trials, training_trials, validation_count, validation_trials
+from .tank import uses_tanks
+from .trials import check_trials, fish_per_trial, training_trials, validation_count, validation_trials
 from .workers import GenerationEvaluator
 
 __all__ = [
@@ -501,8 +502,6 @@ def check_can_learn(scene: Scene) -> None:
             f"{scene.tank.fish}: an evolution's tanks of several fish (sharing a genome) are hunted by a predator; "
             f"set [predator] enabled = true (fitness survival), or [tank] fish = 1 (each fish in a tank of its own)",
         )
-    from .tank import uses_tanks
-
     if scene.predator.enabled and not uses_tanks(scene):
         raise scene.error("predator", "enabled", "a predator hunts fish in tanks: give the scene a [tank] (fish > 1 "
                           "sharing the genome, or walls)")  # fmt: skip

@@ -152,7 +152,9 @@ def write_school_movie(result, path: str | Path, n: int = 0, tank: int = 0, fps:
     """Write the GIF (or MP4) of genome ``n``'s held-out tank ``tank`` of a recorded
     :class:`warpfish.school.SchoolResult` to ``path``: the fish's outlines and the predator from
     above, and in the title the time, the polarisation, the rotation order, the median
-    nearest-neighbour distance and the state at that frame. Returns the path."""
+    nearest-neighbour distance and the state at that frame; ``fps`` frames per second of
+    simulated time (or the recorded frames' rate where that is lower), played in real time.
+    Returns the path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -166,7 +168,9 @@ def write_school_movie(result, path: str | Path, n: int = 0, tank: int = 0, fps:
     pred = result.predators[:, n, tank, :2]
     states = result.states()[:, n, tank]
     step = float(result.time[1] - result.time[0])
-    frames = np.arange(0, len(result.time), max(1, int(round(1.0 / (fps * step)))))
+    stride = max(1, int(round(1.0 / (fps * step))))
+    frames = np.arange(0, len(result.time), stride)
+    fps = 1.0 / (stride * step)  # played in real time, at most the recorded frames' rate
     layout = result.trials.tanks
     c, half = layout.centre, 0.5 * layout.size
     fig, ax = plt.subplots(figsize=(size, size), dpi=80)

@@ -45,6 +45,7 @@ from .tank import PLACEMENT_TRIES, TankLayout, _clearance, _draw_post, tank_layo
 __all__ = [
     "Trials",
     "check_trials",
+    "fish_per_trial",
     "held_out_trials",
     "school_trials",
     "training_trials",
@@ -122,6 +123,12 @@ class Trials:
         """[T, C, 3] each tank's posts (x, y, m, world; radius, m; radius 0: none), [F, 0, 3]
         without tanks."""
         return np.zeros((len(self), 0, 3)) if self.tanks is None else self.tanks.cylinders
+
+
+def fish_per_trial(scene: Scene) -> int:
+    """The fish of one trial of a genome: ``[tank] fish`` where a ``[predator]`` hunts tanks of
+    fish sharing the genome (a school), else 1 (a fish alone, or in a tank of its own)."""
+    return int(scene.tank.fish) if scene.predator.enabled else 1
 
 
 def _body_length(scene: Scene) -> float:

@@ -43,10 +43,10 @@ from typing import Any
 
 import numpy as np
 
-from .evaluate import EpisodeResult, Evaluator, evolution_scene, fish_per_trial, fish_seeds
+from .evaluate import EpisodeResult, Evaluator, evolution_scene, fish_seeds
 from .lights import LightPaths
 from .scene import Scene
-from .trials import Trials
+from .trials import Trials, fish_per_trial
 
 __all__ = ["GenerationEvaluator", "WorkerError", "check_ray_address", "ray_connect"]
 
